@@ -1,0 +1,52 @@
+"""Storage as the paper counts it: every stored scalar a double (8 bytes), sizes binary.
+
+These formulas reproduce every size in the paper's Table 2 and Figs 10, 11, 16 (see
+``paper/NOTES.md`` section 2 and ``tests/test_storage.py``).
+"""
+
+from __future__ import annotations
+
+__all__ = ["DOUBLE", "measured_bytes", "gensss_bytes", "homogeneous_bytes", "format_size",
+           "mib"]
+
+DOUBLE = 8
+#: Transformation parameters GenSSS stores with transformation 14: max, alpha, range per channel.
+GENSSS_PARAMS = 9
+
+
+def _pos(name: str, v: int) -> int:
+    if isinstance(v, bool) or int(v) != v or v <= 0:
+        raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    return int(v)
+
+
+def measured_bytes(width: int, height: int, kernel: int, channels: int = 3) -> int:
+    """Bytes of the measured R'(x_i, d): W*H*k^2*3 doubles."""
+    return (_pos("width", width) * _pos("height", height) * _pos("kernel", kernel) ** 2
+            * _pos("channels", channels) * DOUBLE)
+
+
+def gensss_bytes(width: int, height: int, kernel: int, K: int, *, n_params: int = GENSSS_PARAMS,
+                 channels: int = 3) -> int:
+    """Bytes of a GenSSS model: K*3*(W*H + k^2) doubles plus the transformation parameters
+    (9 doubles for transformation 14: max, alpha, range per channel)."""
+    n = _pos("width", width) * _pos("height", height)
+    d = _pos("kernel", kernel) ** 2
+    return (_pos("K", K) * _pos("channels", channels) * (n + d) + int(n_params)) * DOUBLE
+
+
+def homogeneous_bytes(kernel: int, channels: int = 3) -> int:
+    """Bytes of the homogeneous conversion of Sect. 6: g(d) per channel, 3*k^2 doubles."""
+    return _pos("channels", channels) * _pos("kernel", kernel) ** 2 * DOUBLE
+
+
+def mib(nbytes: int) -> float:
+    return nbytes / 2 ** 20
+
+
+def format_size(nbytes: float) -> str:
+    """Binary units as the paper prints them (KB, MB, GB meaning 2^10, 2^20, 2^30 bytes)."""
+    for unit, p in (("GB", 30), ("MB", 20), ("KB", 10)):
+        if nbytes >= 2 ** p:
+            return f"{nbytes / 2 ** p:.2f} {unit}"
+    return f"{int(nbytes)} B"
