@@ -19,7 +19,8 @@ import numpy as np
 
 from ._io import atomic_write, check_output_dir
 
-__all__ = ["Representation", "BaseRepresentation", "load_model", "REGISTRY", "check_rows"]
+__all__ = ["Representation", "BaseRepresentation", "GenSSSModel", "load_model", "REGISTRY",
+           "check_rows"]
 
 #: kind -> class, filled by subclassing :class:`BaseRepresentation`.
 REGISTRY: dict[str, type[BaseRepresentation]] = {}
@@ -190,3 +191,117 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
     m.fit_seconds = float(header.get("fit_seconds", 0.0))
     m.name = header.get("name", "")
     return m
+
+
+class GenSSSModel(BaseRepresentation):
+    """The GenSSS representation: per channel a transformation and K rank-1 terms.
+
+    R'(x_i, d) ~= T^-1( sum_j f_j(x_i) h_j(d) ) per channel (the paper's Eq. 3 in the
+    transformed domain, then the inverse transformation).
+
+    Attributes
+    ----------
+    F : ndarray of shape (3, K, N)
+    H : ndarray of shape (3, K, D)
+    genes : ndarray of shape (3, n_genes)
+        The GA's chromosome per channel (the same row three times for shared transformations).
+    scale : ndarray of shape (3,)
+        Channel maxima (used by max-normalized transformations).
+    history : list of dict
+        Per GA run, the generation-wise ``best``, ``mean`` fitness and ``seconds``.
+    search_seconds, fit_seconds : float
+        Seconds of the GA search and of the whole fit.
+    round_seconds : ndarray of shape (K,)
+        Seconds spent on each factorization round, summed over channels.
+    """
+
+    kind = "gensss"
+    format_version = 1
+
+    def __init__(self, *, F, H, genes, scale, transform_id, reading, width, height, kernel,
+                 history=None, search_seconds=0.0, fit_seconds=0.0, round_seconds=None,
+                 name="", search_rows=None, ga=None):
+        from . import transforms
+
+        self.F = np.asarray(F)
+        self.H = np.asarray(H)
+        self.genes = np.asarray(genes, dtype=np.float64)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        self.transform = transforms.get(int(transform_id), reading=reading)
+        self.width, self.height, self.kernel = int(width), int(height), int(kernel)
+        self.history = history or []
+        self.search_seconds = float(search_seconds)
+        self.fit_seconds = float(fit_seconds)
+        self.round_seconds = (np.zeros(self.K) if round_seconds is None
+                              else np.asarray(round_seconds, dtype=np.float64))
+        self.name = name
+        self.search_rows = search_rows
+        self.ga = ga or []
+        N, D = self.n_texels, self.n_offsets
+        if self.F.shape != (3, self.K, N) or self.H.shape != (3, self.K, D):
+            raise ValueError(f"F {self.F.shape} / H {self.H.shape} do not fit K={self.K}, "
+                             f"N={N}, D={D}")
+        if self.genes.shape != (3, self.transform.n_genes):
+            raise ValueError(f"genes must have shape (3, {self.transform.n_genes}), got "
+                             f"{self.genes.shape}")
+
+    @property
+    def K(self) -> int:
+        return int(self.F.shape[1])
+
+    def truncate(self, K: int) -> GenSSSModel:
+        """The model with the first K rounds: exactly what a K-round fit with the same genes
+        gives, since each round only depends on the rounds before it."""
+        if not 1 <= K <= self.K:
+            raise ValueError(f"K must be in 1..{self.K}, got {K}")
+        return GenSSSModel(F=self.F[:, :K], H=self.H[:, :K], genes=self.genes, scale=self.scale,
+                           transform_id=self.transform.id, reading=self.transform.reading,
+                           width=self.width, height=self.height, kernel=self.kernel,
+                           history=self.history, search_seconds=self.search_seconds,
+                           fit_seconds=self.fit_seconds - float(self.round_seconds[K:].sum()),
+                           round_seconds=self.round_seconds[:K], name=self.name,
+                           search_rows=self.search_rows, ga=self.ga)
+
+    def reconstruct(self, rows=None) -> np.ndarray:
+        from .data import radius
+
+        idx = check_rows(rows, self.n_texels)
+        r = radius(self.kernel)
+        out = np.empty((3, len(idx), self.n_offsets), dtype=self.F.dtype)
+        for c in range(3):
+            T = self.F[c][:, idx].T @ self.H[c]
+            out[c] = self.transform.inverse(T, self.genes[c], radius=r, scale=self.scale[c])
+        return out
+
+    def n_params(self) -> int:
+        t = self.transform
+        if t.per_channel:
+            return 3 * t.n_stored
+        return t.n_genes + 3 * int(t.normalized)
+
+    def storage_bytes(self) -> int:
+        return (self.K * 3 * (self.n_texels + self.n_offsets) + self.n_params()) * 8
+
+    def _arrays(self) -> dict:
+        return {"F": self.F, "H": self.H, "genes": self.genes, "scale": self.scale,
+                "round_seconds": self.round_seconds}
+
+    def _params(self) -> dict:
+        return {"K": self.K, "transform_id": self.transform.id,
+                "reading": self.transform.reading, "gene_names": self.transform.gene_names,
+                "search_seconds": self.search_seconds, "search_rows": self.search_rows,
+                "ga": self.ga,
+                "history": [{k: np.asarray(v).tolist() for k, v in h.items()}
+                            for h in self.history]}
+
+    @classmethod
+    def _from_file(cls, header, arrays):
+        p = header["params"]
+        hist = [{k: np.asarray(v) for k, v in h.items()} for h in p.get("history", [])]
+        return cls(F=arrays["F"], H=arrays["H"], genes=arrays["genes"], scale=arrays["scale"],
+                   transform_id=p["transform_id"], reading=p.get("reading"),
+                   width=header["width"], height=header["height"], kernel=header["kernel"],
+                   history=hist, search_seconds=p.get("search_seconds", 0.0),
+                   fit_seconds=header.get("fit_seconds", 0.0),
+                   round_seconds=arrays.get("round_seconds"), search_rows=p.get("search_rows"),
+                   ga=p.get("ga"))

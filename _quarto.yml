@@ -1,0 +1,29 @@
+# The gensss book. Build it with `make book` (python book/build.py): that executes the
+# chapters with caching and renders with Quarto where the `quarto` command exists, with
+# nbconvert otherwise. Plain `quarto render` works too and executes every chapter itself
+# (set GENSSS_SCALE=smoke|standard|paper first; the default is standard).
+project:
+  type: book
+  output-dir: _book
+  # Notebooks run with their own folder (book/) as the working directory, as book/build.py
+  # does.
+  execute-dir: file
+
+book:
+  title: "GenSSS, reproduced"
+  subtitle: "A genetic algorithm for measured subsurface scattering representation, rebuilt on synthetic materials"
+  chapters:
+    - index.qmd          # Quarto wants the index beside this file; it includes book/index.md
+    - book/01-method.ipynb
+
+bibliography: book/references.bib
+
+execute:
+  enabled: true
+
+format:
+  html:
+    theme: cosmo
+    code-fold: false
+    fig-format: png
+    embed-resources: false

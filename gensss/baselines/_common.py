@@ -1,0 +1,101 @@
+"""Shared checks and small kernels of the baselines (not public API)."""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any
+
+import numpy as np
+
+from ..data import ScatteringData, offsets
+
+__all__ = ["check_data", "check_int", "check_float", "values64", "truncated_svd",
+           "exit_index", "valid_mask", "seed_from"]
+
+
+def check_data(data: Any, who: str) -> ScatteringData:
+    """``data`` must be a :class:`ScatteringData` (the geometry travels with it)."""
+    if not isinstance(data, ScatteringData):
+        hint = ""
+        if isinstance(data, np.ndarray):
+            hint = (f" (got an ndarray of shape {data.shape}; wrap it: "
+                    "ScatteringData(values, width=W, height=H, kernel=k))")
+        raise TypeError(f"{who}: data must be a gensss.ScatteringData, got "
+                        f"{type(data).__name__}{hint}")
+    return data
+
+
+def check_int(name: str, v: Any, who: str, *, lo: int = 1, hi: int | None = None,
+              hi_why: str = "") -> int:
+    """A positive integer parameter in [lo, hi]; errors name the parameter and the bound."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+        raise TypeError(f"{who}: {name} must be an integer, got {v!r} ({type(v).__name__})")
+    v = int(v)
+    if v < lo:
+        raise ValueError(f"{who}: {name} must be >= {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise ValueError(f"{who}: {name} = {v} is too large: at most {hi}{hi_why}")
+    return v
+
+
+def check_float(name: str, v: Any, who: str, *, lo: float = 0.0, strict: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v):
+        raise TypeError(f"{who}: {name} must be a finite real number, got {v!r}")
+    v = float(v)
+    if (v <= lo) if strict else (v < lo):
+        raise ValueError(f"{who}: {name} must be {'>' if strict else '>='} {lo}, got {v}")
+    return v
+
+
+def values64(data: ScatteringData) -> np.ndarray:
+    """The data as an in-memory, writable float64 (3, N, D) array.
+
+    A memory-mapped data set (``load_data`` maps read-only) is read into memory here: torch
+    warns on non-writable arrays, and every baseline reads the whole array anyway.
+    """
+    v = np.asarray(data.values, dtype=np.float64)
+    if isinstance(v, np.memmap) or not v.flags.writeable:
+        v = np.array(v, dtype=np.float64, copy=True)
+    return v
+
+
+def seed_from(rng: Any) -> int:
+    """An int seed for libraries that take ``random_state`` (sklearn), drawn from ``rng``."""
+    return int(np.random.default_rng(rng).integers(0, 2 ** 31 - 1))
+
+
+def truncated_svd(A: np.ndarray, K: int, *, device: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rank-K truncated SVD ``A ≈ F.T @ H``, F (K, N), H (K, D) with the singular values in H.
+
+    Uses the project's ``gensss.factor.rank1_terms`` (K rounds of rank-1 SVD on the
+    residual, the same kernel GenSSS uses) when it exists, else LAPACK's SVD, so that the
+    plain-SVD baseline and GenSSS share one factorization.
+    """
+    try:
+        from ..factor import rank1_terms
+    except ImportError:
+        rank1_terms = None
+    if rank1_terms is not None:
+        F, H = rank1_terms(A, K, device=device)
+        return np.asarray(F, dtype=np.float64), np.asarray(H, dtype=np.float64)
+    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    return u[:, :K].T.copy(), s[:K, None] * vt[:K]
+
+
+def exit_index(width: int, height: int, kernel: int,
+               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exit texel o = x_i + d of each (row, offset) and whether it lies in the sample.
+
+    Returns ``o`` (n_rows, D) int64 (0 where invalid) and ``ok`` (n_rows, D) bool.
+    """
+    d = offsets(kernel)
+    ys, xs = np.divmod(np.asarray(rows, dtype=np.int64), width)
+    oy = ys[:, None] + d[None, :, 0]
+    ox = xs[:, None] + d[None, :, 1]
+    ok = (oy >= 0) & (oy < height) & (ox >= 0) & (ox < width)
+    return np.where(ok, oy * width + ox, 0), ok
+
+
+def valid_mask(width: int, height: int, kernel: int) -> np.ndarray:
+    """(N, D) bool, True where x_o = x_i + d lies inside the sample."""
+    return exit_index(width, height, kernel, np.arange(width * height))[1]

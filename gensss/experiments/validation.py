@@ -1,0 +1,168 @@
+"""Data of the book's validation plots: the dipole vs our Monte Carlo vs Mitsuba's volpath.
+
+The dipole (:mod:`gensss.synth.dipole`) is the model every synthetic data set is built
+from; it is an approximation, and this is where its error is measured against two exact
+(unbiased, noisy) transport estimators that share no code: the torch random walk of
+:mod:`gensss.synth.montecarlo` and Mitsuba 3 (:mod:`gensss.render.slab`).
+
+Three comparisons per material, all on a homogeneous slab with reduced coefficients (g = 0,
+σ_s = σ_s'):
+
+1. *Profile*, pencil beam, matched index: R_d(r) from the dipole (averaged over each
+   annulus) and from the Monte Carlo.
+2. *Renderer*, matched index, the finite beam a spot light makes: exit radiance along the
+   normal from Mitsuba and from the Monte Carlo (same beam), and R_tot from all three.
+3. *Boundary*, the material's own index η (Fresnel at the top): R_tot and R_d(r) from the
+   dipole and the Monte Carlo (Mitsuba's null boundary cannot do this).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from .. import scale as _scale
+from ..synth import dipole
+from ..synth.montecarlo import simulate_profile
+
+__all__ = ["dipole_vs_mc_vs_mitsuba", "SIZES"]
+
+#: Work per scale. ``mitsuba`` lists the materials rendered with Mitsuba: marble's ~10³
+#: scattering events per path are too slow for the scalar variant below paper scale.
+SIZES = {
+    "smoke": dict(materials=("skin1",), photons=3000, n_bins=8, resolution=32, spp=8,
+                  irr_spp=1 << 12, seeds=3, mitsuba=("skin1",)),
+    "standard": dict(materials=("skin1", "marble"), photons=20_000, n_bins=20,
+                     resolution=96, spp=32, irr_spp=1 << 15, seeds=4, mitsuba=("skin1",)),
+    "paper": dict(materials=("skin1", "marble"), photons=200_000, n_bins=30, resolution=192,
+                  spp=128, irr_spp=1 << 17, seeds=8, mitsuba=("skin1", "marble")),
+}
+
+
+def _annulus_mean(f, edges: np.ndarray, n: int = 16) -> np.ndarray:
+    """Area-weighted mean of f(r) (returns (3, len(r))) over each annulus, Gauss–Legendre."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    a, b = edges[:-1], edges[1:]
+    r = 0.5 * (b - a)[:, None] * (x[None] + 1) + a[:, None]          # (B, n)
+    wr = 0.5 * (b - a)[:, None] * w[None] * r                          # ∫ f r dr weights
+    vals = f(r.ravel()).reshape(3, *r.shape)
+    return (vals * wr).sum(-1) / (0.5 * (b * b - a * a))
+
+
+def _material(name: str) -> tuple[np.ndarray, np.ndarray, float]:
+    try:
+        m = dipole.JENSEN_COEFFICIENTS[name]
+    except KeyError:
+        raise ValueError(f"material {name!r} is not one of "
+                         f"{', '.join(dipole.JENSEN_COEFFICIENTS)}") from None
+    return np.asarray(m["sigma_a"], float), np.asarray(m["sigma_s"], float), float(m["eta"])
+
+
+def dipole_vs_mc_vs_mitsuba(scale: str | None = None, materials=None, *, mitsuba: bool = True,
+                            beam_radius: float = 1.0, rng: int = 0) -> dict:
+    """Radial profiles and total diffuse reflectance from the dipole, Monte Carlo and Mitsuba.
+
+    Parameters
+    ----------
+    scale : {"smoke", "standard", "paper"}, optional
+        Work size (:data:`SIZES`); default :func:`gensss.scale.current`.
+    materials : sequence of str, optional
+        Jensen materials (:data:`gensss.synth.dipole.JENSEN_COEFFICIENTS`); default by scale.
+    mitsuba : bool
+        Render with Mitsuba where the scale lists the material (and Mitsuba is installed).
+    beam_radius : float
+        Radius (mm) of the spot-light beam of comparison 2.
+    rng : int
+        Base seed of every stochastic estimate.
+
+    Returns
+    -------
+    dict
+        ``{"scale", "materials": {name: result}, "notes": [str]}``; each result holds
+        ``sigma_a, sigma_s`` (3,), ``eta``, and
+
+        - ``profile``: ``r_mm`` (B,), ``r_edges`` (B+1,), ``dipole``, ``mc``, ``mc_se``
+          (3, B) in mm⁻² (pencil beam, η = 1), ``rel_err_dipole`` (3, B) = dipole/mc − 1;
+        - ``R_tot``: ``dipole``, ``mc``, ``mc_se``, ``mitsuba``, ``mitsuba_se`` (3,) (η = 1;
+          Mitsuba entries None when not rendered);
+        - ``beam``: ``radius_mm``, ``r_mm``, ``mc``, ``mc_se``, ``mitsuba``, ``mitsuba_se``
+          (3, B) normal exit radiance (mm⁻² sr⁻¹) and ``z`` = (mitsuba − mc)/combined SE;
+        - ``fresnel``: ``eta``, ``R_tot_dipole``, ``R_tot_mc``, ``R_tot_mc_se`` (3,),
+          ``dipole``, ``mc``, ``mc_se`` (3, B) at the material's index;
+        - ``seconds``: wall time per method; ``mc_events`` for throughput.
+    """
+    sc = _scale.current(scale)
+    cfg = SIZES[sc]
+    names = tuple(materials) if materials is not None else cfg["materials"]
+    notes: list[str] = []
+    out = {"scale": sc, "materials": {}, "notes": notes}
+    render = None
+    if mitsuba:
+        try:
+            from ..render import slab as render
+            from ..render import variants
+        except ImportError as exc:
+            notes.append(f"Mitsuba not available: {exc}")
+            render = None
+    for k, name in enumerate(names):
+        sa, ss, eta = _material(name)
+        seed = rng + 1000 * k
+        res: dict = {"sigma_a": sa, "sigma_s": ss, "eta": eta, "seconds": {}}
+        mfp = 1.0 / float(np.min(sa + ss))
+        edges = np.linspace(0.0, 10.0 * mfp, cfg["n_bins"] + 1)
+        n = cfg["photons"]
+        t = time.perf_counter()
+        p = simulate_profile(sa, ss, 0.0, eta=1.0, photons=n, r_edges=edges, rng=seed)
+        pf = simulate_profile(sa, ss, 0.0, eta=eta, photons=n, r_edges=edges, rng=seed + 1)
+        res["seconds"]["mc"] = time.perf_counter() - t
+        events = p.n_events + pf.n_events
+
+        def rd(r, e=1.0, sa=sa, ss=ss):
+            return dipole.diffuse_reflectance(r[None], sa[:, None], ss[:, None], e)
+
+        dip = _annulus_mean(rd, edges)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(p.R_d > 0, dip / p.R_d - 1, np.nan)
+        res["profile"] = {"r_mm": p.r, "r_edges": edges, "dipole": dip, "mc": p.R_d,
+                          "mc_se": p.R_d_se, "rel_err_dipole": rel}
+        res["R_tot"] = {"dipole": dipole.total_reflectance(sa, ss, 1.0), "mc": p.R_tot,
+                        "mc_se": p.R_tot_se, "mitsuba": None, "mitsuba_se": None}
+        res["fresnel"] = {"eta": eta, "R_tot_dipole": dipole.total_reflectance(sa, ss, eta),
+                          "R_tot_mc": pf.R_tot, "R_tot_mc_se": pf.R_tot_se,
+                          "dipole": _annulus_mean(lambda r, e=eta: rd(r, e), edges), "mc": pf.R_d,
+                          "mc_se": pf.R_d_se}
+        beam = {"radius_mm": beam_radius, "mitsuba": None, "mitsuba_se": None, "z": None}
+        if render is not None and name in cfg["mitsuba"]:
+            # The scalar fallback warns; keep the warning as a note of the result rather
+            # than letting it escape from a function whose output is data.
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", variants.SlowVariantWarning)
+                variant = variants.choose()
+            notes.extend(str(w.message) for w in caught)
+            t = time.perf_counter()
+            m = render.render_slab(sa, ss, 0.0, r_edges=edges, resolution=cfg["resolution"],
+                                   spp=cfg["spp"], irr_spp=cfg["irr_spp"], seeds=cfg["seeds"],
+                                   beam_radius=beam_radius, variant=variant, rng=seed)
+            res["seconds"]["mitsuba"] = time.perf_counter() - t
+            t = time.perf_counter()
+            pb = simulate_profile(sa, ss, 0.0, eta=1.0, photons=n, r_edges=edges,
+                                  thickness=m.settings["depth_mm"], beam_radius=beam_radius,
+                                  normal_cone_deg=10.0, rng=seed + 2)
+            res["seconds"]["mc"] += time.perf_counter() - t
+            events += pb.n_events
+            se = np.hypot(m.L_normal_se, pb.L_normal_se)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = np.where(se > 0, (m.L_normal - pb.L_normal) / se, np.nan)
+            beam.update(r_mm=m.r, mc=pb.L_normal, mc_se=pb.L_normal_se, mitsuba=m.L_normal,
+                        mitsuba_se=m.L_normal_se, z=z, variant=m.variant,
+                        pixel_mm=m.settings["pixel_mm"])
+            res["R_tot"]["mitsuba"] = m.R_tot
+            res["R_tot"]["mitsuba_se"] = m.R_tot_se
+            res["R_tot"]["mc_finite_slab"] = pb.R_tot
+            res["R_tot"]["mc_finite_slab_se"] = pb.R_tot_se
+        res["beam"] = beam
+        res["mc_events"] = int(events)
+        out["materials"][name] = res
+    return out

@@ -1,0 +1,249 @@
+"""The GenSSS fit: GA transformation search with rank-1 fitness, then K rounds per channel.
+
+Per colour channel the GA searches the genes of the chosen transformation; the fitness of a
+chromosome is the RMSE, in the original domain, between the data and the inverse-transformed
+rank-1 reconstruction of the transformed data (the paper's Sect. 4.1-4.3). Then the K terms
+are fitted in the transformed domain on all rows.
+
+Fast path (what makes a day-long MATLAB run take minutes):
+
+- the whole population is scored at once: the transformed matrices of a chunk of members
+  are a (P, n, D) tensor and their rank-1 SVDs a batched power iteration warm-started from
+  the previous generation's best right vector;
+- the search runs on a random subsample of rows (``search_rows``); the final fit always
+  uses every row;
+- the fitness is the RMSE divided by the RMS of the channel (a relative RMSE), so the GA's
+  stall test (an absolute change for values below 1) means the same at every data scale.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from . import ga as _ga
+from . import transforms
+from .data import ScatteringData
+from .factor import as_tensor, rank1_batched, rank1_terms, threads_for
+from .model import GenSSSModel
+
+__all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS"]
+
+DEFAULT_SEARCH_ROWS = 1024
+_CHUNK_ELEMS = 1 << 25  # elements of one (members, rows, D) tensor in the batched fitness
+
+
+def _check_data(data: Any) -> ScatteringData:
+    if not isinstance(data, ScatteringData):
+        raise TypeError(f"data must be a gensss.ScatteringData, got {type(data).__name__}; "
+                        "wrap arrays with gs.ScatteringData(values, width=, height=, kernel=)")
+    return data
+
+
+def channel_max(values: np.ndarray) -> np.ndarray:
+    """Per-channel maximum, (3,), read in row blocks (memory-mapped data stays on disk)."""
+    out = np.zeros(3)
+    step = max(1, (1 << 24) // values.shape[2])
+    for c in range(3):
+        m = 0.0
+        for s in range(0, values.shape[1], step):
+            m = max(m, float(np.max(values[c, s:s + step])))
+        out[c] = m
+    return out
+
+
+def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.ndarray,
+                 scales: np.ndarray, *, chunk_elems: int = _CHUNK_ELEMS, tol: float = 1e-6,
+                 dtype: torch.dtype = torch.float32):
+    """The GA's fitness for channels ``A`` of shape (C, n, D) (C = 1 per channel, 3 shared).
+
+    Returns ``fun(pop) -> (P,)``: the relative rank-1 RMSE in the original domain, over all
+    C channels together. ``fun.state`` keeps the warm-start vectors and the number of
+    individuals scored.
+
+    The search computes in float32 (``dtype``) whatever the data's dtype: the fitness only
+    ranks chromosomes, float32 resolves relative RMSE differences far below the GA's 1e-6
+    stall tolerance, and it halves the bytes every pass moves. Sums of squares accumulate in
+    float64.
+    """
+    A = A.to(dtype)
+    C, n, D = A.shape
+    r = torch.as_tensor(radius, dtype=A.dtype, device=A.device)
+    ss = torch.stack([(A[c].to(torch.float64) ** 2).sum() for c in range(C)])
+    denom = float(torch.sqrt(ss.sum() / (C * n * D)))
+    denom = denom if denom > 0 else 1.0
+    state = {"v": [None] * C, "evaluations": 0}
+    per = max(1, chunk_elems // max(1, n * D))
+
+    def fun(pop: np.ndarray) -> np.ndarray:
+        with threads_for(min(per, len(pop)) * n * D):
+            return _fun(pop)
+
+    def _fun(pop: np.ndarray) -> np.ndarray:
+        P = len(pop)
+        sse = np.zeros(P)
+        for c in range(C):
+            for s in range(0, P, per):
+                g = pop[s:s + per]
+                T = transform.forward(A[c], g, radius=r, scale=scales[c])
+                u, sig, v = rank1_batched(T, state["v"][c], tol=tol)
+                R1 = (u * sig[:, None]).to(A.dtype).unsqueeze(2) * v.to(A.dtype).unsqueeze(1)
+                del T
+                back = transform.inverse(R1, g, radius=r, scale=scales[c], aligned=True)
+                del R1
+                diff = back - A[c]
+                sse[s:s + per] += (diff.to(torch.float64) ** 2).sum((1, 2)).cpu().numpy()
+                del back, diff
+                best = int(np.argmin(sse[s:s + per])) if C == 1 else 0
+                state["v"][c] = v[best].clone()
+        state["evaluations"] += P
+        rmse = np.sqrt(sse / (C * n * D))
+        return rmse / denom
+
+    fun.state = state
+    return fun
+
+
+def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str | None = None,
+        rng: Any = 0, device: Any = None, search_rows: int | None = DEFAULT_SEARCH_ROWS,
+        genes: np.ndarray | None = None, ga_options: dict | None = None,
+        progress: bool = False) -> GenSSSModel:
+    """Fit GenSSS to a data set.
+
+    Parameters
+    ----------
+    data : ScatteringData
+    K : int
+        Rank-1 rounds per channel, ``1 <= K <= min(N, D)``.
+    transform : int
+        Transformation ID of Table 1 (reconstructed), 1..15; 14 is the paper's choice.
+    reading : {"power", "log"}
+        The reading of ID 14 (see :mod:`gensss.transforms`).
+    rng : None, int or numpy Generator
+        Seeds the row subsample and the GA; the same value gives the same model on the CPU.
+    device : torch device
+    search_rows : int or None
+        Rows drawn (without replacement) for the GA search; None uses all rows. The final
+        factorization always uses all rows.
+    genes : ndarray of shape (3, n_genes), optional
+        Skip the search and use these genes.
+    ga_options : dict
+        Passed to :func:`gensss.ga.minimize` (e.g. ``max_generations``).
+    progress : bool
+        Show tqdm progress bars.
+
+    Returns
+    -------
+    GenSSSModel
+    """
+    t_start = time.perf_counter()
+    data = _check_data(data)
+    t = transforms.get(transform, reading=reading)
+    N, D = data.n_texels, data.n_offsets
+    if isinstance(K, bool) or not isinstance(K, (int, np.integer)):
+        raise TypeError(f"K must be an integer, got {K!r}")
+    if K <= 0 or K > min(N, D):
+        raise ValueError(f"K must be in 1..min(N, D) = {min(N, D)} for this data "
+                         f"(N={N}, D={D}); got {K}")
+    if search_rows is not None and (int(search_rows) <= 0):
+        raise ValueError(f"search_rows must be a positive integer or None, got {search_rows!r}")
+    rng = np.random.default_rng(rng)
+    radius = data.radius
+    scales = channel_max(data.values)
+    dev = torch.device(device) if device is not None else torch.device("cpu")
+    ga_kw = dict(ga_options or {})
+    lo, hi = t.bounds(data)
+
+    history, ga_info = [], []
+    t0 = time.perf_counter()
+    if genes is None:
+        if search_rows is None or search_rows >= N:
+            rows = np.arange(N)
+        else:
+            rows = np.sort(rng.choice(N, size=int(search_rows), replace=False))
+        As = as_tensor(np.asarray(data.values[:, rows]), dev)
+        seeds = rng.spawn(3)
+        groups = [[0], [1], [2]] if t.per_channel else [[0, 1, 2]]
+        genes_out = np.zeros((3, t.n_genes))
+        bar = _bar(progress, len(groups), ga_kw.get("max_generations", 100 * t.n_genes))
+        for gi, chans in enumerate(groups):
+            fun = make_fitness(As[chans], t, radius, scales[chans])
+            cb = _callback(bar, gi, chans)
+            res = _ga.minimize(fun, lo, hi, rng=seeds[gi], callback=cb, **ga_kw)
+            for c in chans:
+                genes_out[c] = res.x
+            history.append({k: np.asarray(v) for k, v in res.history.items()})
+            ga_info.append({"channels": chans, "x": res.x.tolist(), "fun": res.fun,
+                            "generations": res.generations, "stop_reason": res.stop_reason,
+                            "n_evaluations": res.n_evaluations})
+        if bar is not None:
+            bar.close()
+        del As
+        search_rows_used = len(rows)
+    else:
+        genes_out = np.asarray(genes, dtype=np.float64)
+        if genes_out.ndim == 1:
+            genes_out = np.tile(genes_out, (3, 1))
+        if genes_out.shape != (3, t.n_genes):
+            raise ValueError(f"genes must have shape (3, {t.n_genes}) for {t.gene_names}; got "
+                             f"{genes_out.shape}")
+        if np.any(genes_out < lo - 1e-12) or np.any(genes_out > hi + 1e-12):
+            raise ValueError(f"genes lie outside the bounds {lo.tolist()}..{hi.tolist()}")
+        search_rows_used = 0
+    search_seconds = time.perf_counter() - t0
+
+    dtype = data.values.dtype
+    F = np.zeros((3, K, N), dtype=dtype)
+    H = np.zeros((3, K, D), dtype=dtype)
+    round_seconds = np.zeros(K)
+    chan_iter = range(3)
+    if progress:
+        from tqdm.auto import tqdm
+        chan_iter = tqdm(chan_iter, desc=f"factorizing K={K}", unit="channel")
+    for c in chan_iter:
+        A = as_tensor(np.asarray(data.values[c]), dev)
+        T = t.forward(A, genes_out[c], radius=radius, scale=scales[c])
+        del A
+        with threads_for(N * D):
+            Fc, Hc, info = _timed_rounds(T, K)
+        round_seconds += info
+        del T
+        F[c], H[c] = Fc.cpu().numpy(), Hc.cpu().numpy()
+    model = GenSSSModel(F=F, H=H, genes=genes_out, scale=scales, transform_id=t.id,
+                        reading=t.reading, width=data.width, height=data.height,
+                        kernel=data.kernel, history=history, search_seconds=search_seconds,
+                        round_seconds=round_seconds, name=data.name,
+                        search_rows=search_rows_used, ga=ga_info)
+    model.fit_seconds = time.perf_counter() - t_start
+    return model
+
+
+def _timed_rounds(T: torch.Tensor, K: int):
+    """rank1_terms with the measured seconds of each round (a round depends only on those
+    before it, so the first j rounds' time is the factorization time of a j-term model)."""
+    F, H, info = rank1_terms(T, K, return_info=True)
+    sec = np.zeros(K)
+    sec[:len(info["seconds"])] = info["seconds"]
+    return F, H, sec
+
+
+def _bar(progress: bool, n_groups: int, max_gen: int):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+    return tqdm(total=n_groups * max_gen, desc="GA search", unit="gen")
+
+
+def _callback(bar, gi, chans):
+    if bar is None:
+        return None
+
+    def cb(g, pop, scores):
+        bar.update(1)
+        bar.set_postfix(channel="RGB" if len(chans) == 3 else "RGB"[chans[0]],
+                        best=f"{np.min(scores):.4g}")
+
+    return cb

@@ -1,0 +1,90 @@
+"""Error and size measures: RMSE, relative RMSE, PSNR, compression ratio, colour difference.
+
+RMSE is over all 3*N*D entries unless a figure says otherwise (``per_channel=True``).
+Large arrays are reduced in row blocks with float64 accumulation, so float32 data of
+hundreds of millions of entries keep every digit of the sum.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["rmse", "relative_rmse", "psnr", "compression_ratio", "sse", "model_rmse",
+           "delta_e2000"]
+
+
+def _pair(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
+    a = np.asarray(a)
+    b = np.asarray(b)
+    if a.shape != b.shape:
+        raise ValueError(f"shapes differ: {a.shape} vs {b.shape}")
+    return a, b
+
+
+def sse(a: Any, b: Any, axis: Any = None) -> np.ndarray:
+    """Sum of squared differences in float64."""
+    a, b = _pair(a, b)
+    return np.sum((a.astype(np.float64) - b.astype(np.float64)) ** 2, axis=axis)
+
+
+def rmse(a: Any, b: Any, *, per_channel: bool = False) -> Any:
+    """Root-mean-square error; with ``per_channel`` one value per entry of axis 0."""
+    a, b = _pair(a, b)
+    if per_channel:
+        return np.sqrt(sse(a, b, axis=tuple(range(1, a.ndim))) / (a.size / a.shape[0]))
+    return float(np.sqrt(sse(a, b) / a.size)) if a.size else 0.0
+
+
+def relative_rmse(a: Any, reference: Any) -> float:
+    """RMSE divided by the RMS of ``reference`` (scale-free)."""
+    ref = np.asarray(reference, dtype=np.float64)
+    rms = float(np.sqrt(np.mean(ref ** 2))) if ref.size else 0.0
+    e = rmse(a, reference)
+    return e / rms if rms > 0 else e
+
+
+def psnr(a: Any, reference: Any, *, peak: float | None = None) -> float:
+    """Peak signal-to-noise ratio in dB; ``peak`` defaults to the reference's maximum."""
+    ref = np.asarray(reference)
+    p = float(np.max(ref)) if peak is None else float(peak)
+    e = rmse(a, ref)
+    if e == 0:
+        return float("inf")
+    if p <= 0:
+        raise ValueError("psnr needs a positive peak; the reference is all zero")
+    return 20.0 * np.log10(p / e)
+
+
+def compression_ratio(model: Any, data: Any) -> float:
+    """Factored size / measured size (the paper's CR, e.g. 1/298), sizes as the paper counts
+    them: every stored scalar a double."""
+    from .storage import measured_bytes
+
+    meas = measured_bytes(data.width, data.height, data.kernel)
+    return model.storage_bytes() / meas
+
+
+def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int = 4096
+               ) -> Any:
+    """RMSE of a representation against the data, over all rows, reconstructed in blocks."""
+    N = data.n_texels
+    acc = np.zeros(3)
+    for s in range(0, N, block):
+        rows = np.arange(s, min(N, s + block))
+        rec = model.reconstruct(rows)
+        ref = np.asarray(data.values[:, rows])
+        acc += sse(rec, ref, axis=(1, 2))
+    per = np.sqrt(acc / (N * data.n_offsets))
+    return per if per_channel else float(np.sqrt(acc.sum() / (3 * N * data.n_offsets)))
+
+
+def delta_e2000(rgb_a: Any, rgb_b: Any) -> np.ndarray:
+    """CIEDE2000 between two linear-sRGB images (..., 3), via colour-science."""
+    import colour
+
+    lab = [colour.XYZ_to_Lab(colour.sRGB_to_XYZ(np.clip(np.asarray(x, float), 0, None),
+                                                apply_cctf_decoding=False))
+           for x in (rgb_a, rgb_b)]
+    return colour.delta_E(lab[0], lab[1], method="CIE 2000")

@@ -1,0 +1,459 @@
+"""Plotting helpers the book's chapters share: one look, colours through colour-science.
+
+Every helper returns a :class:`matplotlib.figure.Figure` built without pyplot, so it works
+headless under any backend (Agg renders it) and a notebook shows it exactly once when the
+cell returns it. Every figure carries a footer ``scale: <name>`` naming the
+``GENSSS_SCALE`` that made it.
+
+Colour rules (DESIGN.md, "The book"): linear RGB is encoded for display with
+``colour.cctf_encoding(x, "sRGB")``, never an ad-hoc gamma; colour differences are
+CIEDE2000 (:func:`gensss.metrics.delta_e2000`).
+
+Examples
+--------
+>>> import numpy as np
+>>> from gensss import plots
+>>> fig = plots.albedo_image(np.full((3, 4, 5), 0.5), scale="smoke")
+>>> fig.axes[0].images[0].get_array().shape
+(4, 5, 3)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm, Normalize
+from matplotlib.figure import Figure
+
+__all__ = [
+    "BookFigure",
+    "CHANNEL_COLOURS",
+    "STYLE",
+    "accuracy_vs_k",
+    "accuracy_vs_time",
+    "albedo_image",
+    "delta_e_image",
+    "difference_image",
+    "figure",
+    "ga_convergence",
+    "matrix_image",
+    "matrix_pair",
+    "scale_badge",
+    "srgb",
+]
+
+#: Line colours for the R, G, B channels (muted, distinguishable in print).
+CHANNEL_COLOURS = ("#c0392b", "#27884a", "#2c5fa8")
+#: Colours for method series (GenSSS first), from matplotlib's tab10.
+SERIES_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b",
+                  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+STYLE = {
+    "figure.dpi": 110,
+    "savefig.dpi": 110,
+    "font.size": 9,
+    "axes.titlesize": 10,
+    "axes.labelsize": 9,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.6,
+    "legend.fontsize": 8,
+    "legend.frameon": False,
+    "lines.linewidth": 1.4,
+    "image.interpolation": "nearest",
+}
+WIDTH = 6.5  # inches: one book column
+
+
+class BookFigure(Figure):
+    """A Figure that IPython displays as PNG by itself (``_repr_png_``), so a chapter shows
+    it without pyplot or an inline backend, and exactly once."""
+
+    def _repr_png_(self) -> bytes:
+        import io
+
+        buf = io.BytesIO()
+        self.savefig(buf, format="png", bbox_inches="tight", facecolor="white")
+        return buf.getvalue()
+
+
+@contextmanager
+def _style():
+    with mpl.rc_context(STYLE):
+        yield
+
+
+def figure(ncols: int = 1, nrows: int = 1, *, width: float = WIDTH, height: float | None = None,
+           **subplot_kw: Any) -> tuple[Figure, np.ndarray]:
+    """A Figure in the book's style and its axes, always a 2-D array ``(nrows, ncols)``."""
+    height = height if height is not None else 0.62 * width * nrows / max(ncols, 1) + 0.3
+    with _style():
+        fig = BookFigure(figsize=(width, height), layout="constrained")
+        FigureCanvasAgg(fig)  # an explicit Agg canvas: renders with no display or pyplot
+        axes = fig.subplots(nrows, ncols, squeeze=False, subplot_kw=subplot_kw or None)
+    return fig, axes
+
+
+def _scale_name(scale: str | None) -> str:
+    from .scale import current
+
+    return current(scale)
+
+
+def scale_badge(fig: Figure, scale: str | None = None) -> Figure:
+    """Write ``scale: <name>`` in the figure's bottom-right corner (once)."""
+    text = f"scale: {_scale_name(scale)}"
+    for t in fig.texts:
+        if t.get_gid() == "gensss-scale":
+            t.set_text(text)
+            return fig
+    fig.text(0.995, 0.003, text, ha="right", va="bottom", fontsize=7, color="0.45",
+             gid="gensss-scale")
+    return fig
+
+
+# --------------------------------------------------------------------------- colour
+
+
+def _finite(a: Any) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    return np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+def _hwc(image: Any) -> np.ndarray:
+    """(3, H, W) or (H, W, 3) -> (H, W, 3). A (3, H, 3) array is read as channels first."""
+    a = np.asarray(image)
+    if a.ndim != 3 or 3 not in (a.shape[0], a.shape[-1]):
+        raise ValueError(f"expected an RGB image of shape (3, H, W) or (H, W, 3), got {a.shape}")
+    return np.moveaxis(a, 0, -1) if a.shape[0] == 3 else a
+
+
+def srgb(linear: Any, exposure: float = 1.0) -> np.ndarray:
+    """Display values in [0, 1] for linear RGB: clip ``exposure * linear`` to [0, 1], then
+    encode with the sRGB transfer function of colour-science. NaN and inf become 0."""
+    import colour
+
+    x = np.clip(_finite(linear) * exposure, 0.0, 1.0)
+    return np.clip(np.asarray(colour.cctf_encoding(x, function="sRGB")), 0.0, 1.0)
+
+
+def _image_axes(ax, title):
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.grid(False)
+    for s in ax.spines.values():
+        s.set_visible(False)
+    if title:
+        ax.set_title(title)
+
+
+def albedo_image(albedo: Any, *, exposure: float | None = None, title: str | None = None,
+                 ax=None, scale: str | None = None) -> Figure:
+    """Show a linear-RGB albedo map as an sRGB image.
+
+    Parameters
+    ----------
+    albedo : ndarray of shape (3, H, W) or (H, W, 3)
+        Linear diffuse albedo, e.g. ``data.albedo()`` (sum over d of R'(x_i, d)).
+    exposure : float, optional
+        Multiplier before encoding. Default: 1 (albedo is at most 1 by construction); where
+        the map is dark (max < 0.05), it is scaled so its maximum shows at 1 and the title
+        says so, since an all-black panel tells nothing.
+    """
+    rgb = _hwc(albedo)
+    peak = float(_finite(rgb).max(initial=0.0))
+    note = ""
+    if exposure is None:
+        exposure = 1.0
+        if 0 < peak < 0.05:
+            exposure = 1.0 / peak
+            note = f" (×{exposure:.3g})"
+    fig, ax = _fig_ax(ax, width=3.6, height=3.6 * rgb.shape[0] / max(rgb.shape[1], 1) + 0.5)
+    with _style():
+        ax.imshow(srgb(rgb, exposure), interpolation="nearest")
+        _image_axes(ax, (title or "albedo (sRGB)") + note)
+    return scale_badge(fig, scale)
+
+
+def _fig_ax(ax, *, width=WIDTH, height=None):
+    if ax is not None:
+        return ax.figure, ax
+    fig, axes = figure(width=width, height=height)
+    return fig, axes[0, 0]
+
+
+# --------------------------------------------------------------------------- matrices
+
+
+def _row_sample(a: np.ndarray, max_rows: int) -> tuple[np.ndarray, int]:
+    if a.shape[0] <= max_rows:
+        return a, 1
+    step = int(np.ceil(a.shape[0] / max_rows))
+    return a[::step], step
+
+
+def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
+                 title: str | None = None, xlabel: str = "offset d (row-major index)",
+                 ylabel: str = "incident texel $x_i$", cmap: str = "magma",
+                 max_rows: int = 2048, colorbar: bool = True, ax=None,
+                 scale: str | None = None) -> Figure:
+    """One (N, D) matrix, e.g. R'(x_i, d) of one channel, as an image.
+
+    With ``log=True`` the colour scale is logarithmic from ``floor`` (default: max · 1e-6)
+    to the maximum; entries at or below the floor (zeros: x_o outside the sample) show in
+    the lowest colour. More than ``max_rows`` rows are shown as every k-th row (the label
+    says so). An all-zero or non-finite matrix gives a blank panel saying so.
+    """
+    a = _finite(matrix)
+    if a.ndim != 2:
+        raise ValueError(f"matrix_image expects an (N, D) matrix, got shape {a.shape}")
+    a, step = _row_sample(a, max_rows)
+    fig, ax = _fig_ax(ax, height=3.2)
+    with _style():
+        peak = float(np.abs(a).max(initial=0.0))
+        if peak == 0.0:
+            ax.imshow(np.zeros_like(a), cmap=cmap, aspect="auto", vmin=0, vmax=1)
+            ax.text(0.5, 0.5, "all zero", transform=ax.transAxes, ha="center", va="center")
+            norm = None
+        elif log and (a > 0).any():
+            lo = floor if floor is not None else peak * 1e-6
+            lo = max(lo, np.finfo(float).tiny)
+            norm = LogNorm(vmin=lo, vmax=max(peak, lo * 10))
+            im = ax.imshow(np.clip(a, lo, None), cmap=cmap, norm=norm, aspect="auto")
+        else:
+            norm = Normalize(vmin=float(a.min()), vmax=float(a.max()) or 1.0)
+            im = ax.imshow(a, cmap=cmap, norm=norm, aspect="auto")
+        ax.grid(False)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel + (f" (every {step}th row)" if step > 1 else ""))
+        if title:
+            ax.set_title(title)
+        if norm is not None and colorbar:
+            fig.colorbar(im, ax=ax, shrink=0.9, pad=0.01)
+    return scale_badge(fig, scale)
+
+
+def matrix_pair(before: Any, after: Any, *, titles: Sequence[str] = (
+        "measured $R'(x_i, d)$", "transformed $R''(x_i, d)$"), log: Sequence[bool] = (True, True),
+        max_rows: int = 2048, scale: str | None = None) -> Figure:
+    """Two (N, D) matrices side by side: the data before and after the transformation."""
+    fig, axes = figure(2, 1, height=3.4)
+    for ax, m, t, lg in zip(axes[0], (before, after), titles, log, strict=True):
+        matrix_image(m, log=lg, title=t, ax=ax, max_rows=max_rows, scale=scale)
+    axes[0, 1].set_ylabel("")
+    return scale_badge(fig, scale)
+
+
+# --------------------------------------------------------------------------- GA
+
+
+def _as_histories(histories) -> list[Mapping]:
+    if isinstance(histories, Mapping) and "best" in histories:
+        return [histories]
+    if isinstance(histories, Mapping):
+        return list(histories.values())
+    return list(histories)
+
+
+def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
+                   x: str = "seconds", logy: bool | None = None, title: str | None = None,
+                   ax=None, scale: str | None = None) -> Figure:
+    """Best (solid) and mean (dashed) fitness per generation, against seconds.
+
+    Parameters
+    ----------
+    histories : mapping or sequence of mappings
+        One GA history (keys ``generation``, ``best``, ``mean``, ``seconds``: arrays of one
+        entry per generation, as :attr:`gensss.ga.Result.history`) or several, e.g.
+        ``model.history`` (one per colour channel, or one for a transformation shared by the
+        channels); a mapping of name -> history uses the names as labels.
+    x : {"seconds", "generation"}
+        The horizontal axis. Seconds are what the search costs; the legend gives each
+        run's generations and total time.
+    """
+    names = list(histories.keys()) if isinstance(histories, Mapping) and "best" not in \
+        histories else None
+    hs = _as_histories(histories)
+    if labels is None:
+        labels = names or {1: ["RGB"], 3: ["R", "G", "B"]}.get(
+            len(hs), [f"run {i}" for i in range(len(hs))])
+    colours = CHANNEL_COLOURS if len(hs) == 3 else SERIES_COLOURS
+    fig, ax = _fig_ax(ax, height=3.2)
+    positive = True
+    with _style():
+        for i, (h, lab) in enumerate(zip(hs, labels, strict=True)):
+            best = np.asarray(h["best"], float)
+            mean = np.asarray(h.get("mean", np.full_like(best, np.nan)), float)
+            xs = np.asarray(h[x] if x in h else np.arange(best.size), float)
+            c = colours[i % len(colours)]
+            ok = np.isfinite(best) & np.isfinite(xs)
+            okm = np.isfinite(mean) & np.isfinite(xs)
+            positive &= bool((best[ok] > 0).all() and (mean[okm] > 0).all())
+            secs = float(np.nanmax(h["seconds"])) if "seconds" in h and len(h["seconds"]) else 0
+            ax.plot(xs[ok], best[ok], "-", color=c,
+                    label=f"{lab} best ({best.size} gen., {secs:.3g} s)")
+            if okm.any():
+                ax.plot(xs[okm], mean[okm], "--", color=c, alpha=0.7, lw=1.0,
+                        label=f"{lab} mean")
+        if (logy if logy is not None else positive) and ax.lines:
+            ax.set_yscale("log")
+        ax.set_xlabel("seconds" if x == "seconds" else x)
+        ax.set_ylabel("fitness (RMSE)")
+        ax.set_title(title or "GA convergence")
+        if ax.lines:
+            ax.legend(ncols=2 if len(hs) > 1 else 1)
+        else:
+            ax.text(0.5, 0.5, "no generations", transform=ax.transAxes, ha="center")
+    return scale_badge(fig, scale)
+
+
+# --------------------------------------------------------------------------- accuracy vs time
+
+
+def _as_sweeps(sweeps) -> dict[str, Mapping]:
+    if isinstance(sweeps, Mapping) and "K" in sweeps:
+        return {"GenSSS": sweeps}
+    return dict(sweeps)
+
+
+def accuracy_vs_k(sweeps: Any, *, logy: bool = True, time_key: str = "fit_seconds",
+                  title: str | None = None, scale: str | None = None) -> Figure:
+    """RMSE against the number of terms K (left axis) and the fit time (right axis).
+
+    Parameters
+    ----------
+    sweeps : mapping
+        One sweep ``{"K": ..., "rmse": ..., "fit_seconds": ...}`` or a mapping of
+        method name -> sweep. RMSE is drawn solid with circles, time dotted with squares,
+        one colour per method, so the reader sees what each gain in accuracy costs.
+    """
+    sw = _as_sweeps(sweeps)
+    fig, axes = figure(height=3.3)
+    ax = axes[0, 0]
+    with _style():
+        tax = ax.twinx()
+        tax.grid(False)
+        tax.spines["right"].set_visible(True)
+        any_pos = False
+        for i, (name, s) in enumerate(sw.items()):
+            c = SERIES_COLOURS[i % len(SERIES_COLOURS)]
+            K = np.asarray(s["K"], float)
+            r = np.asarray(s["rmse"], float)
+            ok = np.isfinite(K) & np.isfinite(r)
+            any_pos |= bool((r[ok] > 0).any())
+            ax.plot(K[ok], r[ok], "-o", ms=3, color=c, label=f"{name} RMSE")
+            if time_key in s:
+                t = np.asarray(s[time_key], float)
+                okt = np.isfinite(K) & np.isfinite(t)
+                tax.plot(K[okt], t[okt], ":s", ms=3, color=c, alpha=0.8,
+                         label=f"{name} fit time")
+        if logy and any_pos:
+            ax.set_yscale("log")
+        ax.set_xlabel("number of terms K")
+        ax.set_ylabel("RMSE")
+        tax.set_ylabel("fit time (s)")
+        tax.set_ylim(bottom=0)
+        ks = np.concatenate([np.asarray(s["K"], float) for s in sw.values()]) if sw else []
+        if len(ks) and np.all(np.mod(ks, 1) == 0) and np.ptp(ks) <= 25:
+            ax.set_xticks(np.unique(ks).astype(int))
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = tax.get_legend_handles_labels()
+        if h1 or h2:
+            ax.legend(h1 + h2, l1 + l2, loc="upper center", ncols=2)
+        ax.set_title(title or "accuracy and its cost against K")
+    return scale_badge(fig, scale)
+
+
+def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str = "RMSE",
+                     logx: bool = True, logy: bool = True, front: bool = True,
+                     title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+    """RMSE against seconds, one labelled point per method or setting.
+
+    Parameters
+    ----------
+    points : mapping or sequence
+        ``{label: (seconds, rmse)}`` or a sequence of mappings with keys ``label``,
+        ``seconds``, ``rmse``. With ``front=True`` the Pareto front (no point both faster
+        and more accurate) is joined by a line.
+    """
+    if isinstance(points, Mapping):
+        rows = [(str(k), float(v[0]), float(v[1])) for k, v in points.items()]
+    else:
+        rows = [(str(p["label"]), float(p["seconds"]), float(p["rmse"])) for p in points]
+    rows = [r for r in rows if np.isfinite(r[1]) and np.isfinite(r[2])]
+    fig, ax = _fig_ax(ax, height=3.4)
+    with _style():
+        for i, (lab, t, e) in enumerate(rows):
+            ax.plot([t], [e], "o", color=SERIES_COLOURS[i % len(SERIES_COLOURS)])
+            ax.annotate(lab, (t, e), xytext=(4, 3), textcoords="offset points", fontsize=8)
+        if front and len(rows) > 1:
+            pts = sorted((t, e) for _, t, e in rows)
+            pareto, best = [], np.inf
+            for t, e in pts:
+                if e < best:
+                    pareto.append((t, e))
+                    best = e
+            ax.plot(*zip(*pareto, strict=True), "-", color="0.6", lw=0.8, zorder=0,
+                    label="Pareto front")
+            ax.legend()
+        if logx and rows and all(t > 0 for _, t, _ in rows):
+            ax.set_xscale("log")
+        if logy and rows and all(e > 0 for _, _, e in rows):
+            ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title or "accuracy against time")
+        if not rows:
+            ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
+    return scale_badge(fig, scale)
+
+
+# --------------------------------------------------------------------------- differences
+
+
+def difference_image(reference: Any, test: Any, *, gain: float = 10.0, cmap: str = "inferno",
+                     title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+    """False-colour absolute difference ×``gain`` (the paper's ×10 images).
+
+    Both images are linear RGB, (3, H, W) or (H, W, 3). The panel shows
+    ``gain · max_c |reference − test|`` clipped to [0, 1] on ``cmap``.
+    """
+    ref, tst = _hwc(reference), _hwc(test)
+    if ref.shape != tst.shape:
+        raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
+    diff = np.clip(gain * np.abs(_finite(ref) - _finite(tst)).max(axis=-1), 0, 1)
+    fig, ax = _fig_ax(ax, width=4.0, height=4.0 * diff.shape[0] / max(diff.shape[1], 1) + 0.5)
+    with _style():
+        im = ax.imshow(diff, cmap=cmap, vmin=0, vmax=1)
+        _image_axes(ax, title or f"|difference| ×{gain:g}")
+        fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01, label=f"|difference| × {gain:g}")
+    return scale_badge(fig, scale)
+
+
+def delta_e_image(reference: Any, test: Any, *, vmax: float | None = None, cmap: str = "viridis",
+                  title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+    """CIEDE2000 colour difference per pixel between two linear-RGB images.
+
+    The title gives the mean and the 95th percentile; ΔE00 ≈ 1 is a just noticeable
+    difference, which makes ``vmax`` default to max(5, 95th percentile).
+    """
+    from .metrics import delta_e2000
+
+    ref, tst = _hwc(reference), _hwc(test)
+    if ref.shape != tst.shape:
+        raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
+    de = _finite(delta_e2000(np.clip(_finite(ref), 0, None), np.clip(_finite(tst), 0, None)))
+    p95 = float(np.percentile(de, 95)) if de.size else 0.0
+    vmax = vmax if vmax is not None else max(5.0, p95)
+    fig, ax = _fig_ax(ax, width=4.0, height=4.0 * de.shape[0] / max(de.shape[1], 1) + 0.5)
+    with _style():
+        im = ax.imshow(de, cmap=cmap, vmin=0, vmax=vmax)
+        _image_axes(ax, title or f"ΔE00: mean {de.mean():.2f}, 95th pct. {p95:.2f}")
+        fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01, label="ΔE00 (CIEDE2000)")
+    return scale_badge(fig, scale)

@@ -1,0 +1,518 @@
+"""The eight material recipes of ``data-synth/materials/*.toml``, their maps and the cache.
+
+A recipe is one readable TOML file (schema in ``data-synth/README.md``). :func:`recipe`
+parses and validates it (errors name the file and the key), :func:`material_maps` turns it
+into per-texel coefficient maps at a scale, :func:`build` streams the data to
+``<cache>/<scale>/<name>.npy`` + ``.json`` and :func:`load_material` builds if needed and
+memory-maps the result.
+
+Scales: ``paper`` uses the recipe's size and kernel (the paper's Table 2); ``standard``
+halves each side (rounded half up) with the same kernel and pitch (the profile looks the
+same in texels; the sample is smaller); ``smoke`` is at most 32 x 32 with k <= 11 and a
+pitch scaled by (k_paper - 1)/(k_smoke - 1), so the kernel still spans the same millimetres.
+Pattern features (squares, noise scales, vein widths) scale with the sample side.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .. import scale as _scale
+from .._io import atomic_write, sha256_file
+from ..data import ScatteringData, load_data
+from .albedo import smooth_noise
+from .dipole import JENSEN_COEFFICIENTS, MODELS, total_reflectance
+from .material import MIXINGS, Acquisition, MaterialMaps, iter_blocks
+
+__all__ = ["MATERIALS_DIR", "CACHE_DIR", "SYNTH_VERSION", "RecipeError", "Recipe",
+           "list_materials", "recipe", "parse_recipe", "scaled_geometry", "material_maps",
+           "build", "load_material", "cache_path", "albedo_from_colour"]
+
+_ROOT = Path(__file__).resolve().parents[2]
+MATERIALS_DIR = _ROOT / "data-synth" / "materials"
+CACHE_DIR = _ROOT / "data-synth" / "cache"
+#: Bump when the physics or the map generation changes: cached builds then rebuild.
+SYNTH_VERSION = 1
+#: Largest data set a build will write (bytes); the biggest paper set is 1.3 GiB in float32.
+MAX_BYTES = 64 * 2 ** 30
+
+
+class RecipeError(ValueError):
+    """A recipe file is invalid; the message names the file and the key."""
+
+
+_TOP = {"name", "description", "width", "height", "kernel", "pitch_mm", "seed", "model",
+        "mixing", "max_albedo", "pattern", "materials", "variation", "veins", "acquisition"}
+_SECTIONS = {
+    "pattern": {"type", "squares", "cells", "weights", "note"},
+    "variation": {"scale_px", "sigma_a", "sigma_s", "note"},
+    "veins": {"levels", "width_px", "scale_px", "tau_per_mm", "sigma_a_factor",
+              "sigma_s_factor", "note"},
+    "acquisition": {"photons", "mantissa_bits", "floor", "note"},
+}
+_MATERIAL_KEYS = {"source", "sigma_s", "sigma_a", "albedo_srgb", "albedo_xyY", "eta", "note"}
+_PATTERNS = ("uniform", "chessboard", "voronoi")
+
+
+@dataclass
+class Recipe:
+    """A parsed recipe: ``spec`` is the TOML dict, ``materials`` the resolved coefficients
+    (name -> dict(sigma_a=(3,), sigma_s=(3,), eta=float)), ``sha256`` the file's hash."""
+
+    name: str
+    path: Path
+    spec: dict
+    materials: dict[str, dict[str, Any]]
+    sha256: str
+
+    @property
+    def width(self) -> int:
+        return self.spec["width"]
+
+    @property
+    def height(self) -> int:
+        return self.spec["height"]
+
+    @property
+    def kernel(self) -> int:
+        return self.spec["kernel"]
+
+    @property
+    def seed(self) -> int:
+        return self.spec["seed"]
+
+
+def list_materials(materials_dir: str | os.PathLike | None = None) -> list[str]:
+    """Names of the recipes (``*.toml`` stems), sorted."""
+    d = Path(materials_dir) if materials_dir is not None else MATERIALS_DIR
+    return sorted(p.stem for p in d.glob("*.toml"))
+
+
+def recipe(name: str | os.PathLike, materials_dir: str | os.PathLike | None = None) -> Recipe:
+    """Load and validate a recipe by name (or path to a ``.toml``)."""
+    p = Path(name)
+    if p.suffix != ".toml":
+        d = Path(materials_dir) if materials_dir is not None else MATERIALS_DIR
+        p = d / f"{name}.toml"
+        if not p.exists():
+            raise RecipeError(f"no recipe {name!r} in {d} (known: "
+                              f"{', '.join(list_materials(d)) or 'none'})")
+    return parse_recipe(p)
+
+
+def _err(path: Path, key: str, msg: str) -> RecipeError:
+    return RecipeError(f"{path}: key '{key}': {msg}")
+
+
+def _num(path, key, v, *, lo=None, lo_open=False, integer=False):
+    ok_type = (int,) if integer else (int, float)
+    if isinstance(v, bool) or not isinstance(v, ok_type):
+        raise _err(path, key, f"must be {'an integer' if integer else 'a number'}, got {v!r}")
+    if not np.isfinite(v):
+        raise _err(path, key, f"must be finite, got {v!r}")
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        raise _err(path, key, f"must be {'>' if lo_open else '>='} {lo}, got {v!r}")
+    return v
+
+
+def _triple(path, key, v, *, lo=0.0, lo_open=True):
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        v = [v, v, v]
+    if not isinstance(v, list) or len(v) != 3:
+        raise _err(path, key, f"must be a number or a list of 3 (R, G, B), got {v!r}")
+    return tuple(float(_num(path, f"{key}[{c}]", x, lo=lo, lo_open=lo_open))
+                 for c, x in enumerate(v))
+
+
+def albedo_from_colour(spec: dict, path: Path | str = "<recipe>", key: str = "") -> np.ndarray:
+    """Linear-RGB diffuse albedo targets (3,) from ``albedo_srgb`` (display-encoded sRGB in
+    [0, 1], decoded with colour-science's sRGB CCTF) or ``albedo_xyY`` (CIE xyY, D65 sRGB
+    primaries, linear)."""
+    import colour
+    path = Path(path)
+    if "albedo_srgb" in spec:
+        rgb = np.asarray(_triple(path, f"{key}.albedo_srgb", spec["albedo_srgb"], lo=0.0,
+                                 lo_open=True))
+        lin = colour.cctf_decoding(rgb, function="sRGB")
+    else:
+        xyY = spec["albedo_xyY"]
+        if not isinstance(xyY, list) or len(xyY) != 3:
+            raise _err(path, f"{key}.albedo_xyY", f"must be [x, y, Y], got {xyY!r}")
+        lin = colour.XYZ_to_sRGB(colour.xyY_to_XYZ(np.asarray(xyY, dtype=float)),
+                                 apply_cctf_encoding=False)
+    lin = np.asarray(lin, dtype=float)
+    if not ((lin > 0) & (lin < 1)).all():
+        raise _err(path, key, f"albedo colour gives linear RGB {lin.round(4).tolist()}, "
+                   "outside (0, 1): choose a colour inside the sRGB gamut, not black/white")
+    return lin
+
+
+def _sigma_a_for_albedo(target: float, sigma_s: float, eta: float, model: str) -> float:
+    """sigma_a such that the dipole's total diffuse reflectance equals ``target``
+    (monotone decreasing in sigma_a; solved in log space)."""
+    f = lambda la: float(total_reflectance(np.exp(la), sigma_s, eta, model)) - target  # noqa
+    lo, hi = np.log(sigma_s * 1e-9), np.log(sigma_s * 1e4)
+    if f(lo) < 0 or f(hi) > 0:
+        raise ValueError(f"albedo {target:.4g} is not reachable with sigma_s' = {sigma_s} and "
+                         f"eta = {eta}")
+    return float(np.exp(brentq(f, lo, hi, xtol=1e-12, rtol=1e-12)))
+
+
+def _resolve_material(path: Path, key: str, m: Any, model: str) -> dict[str, Any]:
+    if not isinstance(m, dict):
+        raise _err(path, key, "must be a table")
+    for k in m:
+        if k not in _MATERIAL_KEYS:
+            raise _err(path, f"{key}.{k}", "unknown key (allowed: "
+                       f"{', '.join(sorted(_MATERIAL_KEYS))})")
+    out: dict[str, Any] = {}
+    if "source" in m:
+        src = m["source"]
+        if not isinstance(src, str) or not src.startswith("jensen:") or \
+                src[7:] not in JENSEN_COEFFICIENTS:
+            raise _err(path, f"{key}.source", f"must be 'jensen:<name>' with name in "
+                       f"{', '.join(JENSEN_COEFFICIENTS)}, got {src!r}")
+        j = JENSEN_COEFFICIENTS[src[7:]]
+        out = {"sigma_s": tuple(j["sigma_s"]), "sigma_a": tuple(j["sigma_a"]), "eta": j["eta"]}
+    if "eta" in m:
+        out["eta"] = float(_num(path, f"{key}.eta", m["eta"], lo=0, lo_open=True))
+    if "sigma_s" in m:
+        out["sigma_s"] = _triple(path, f"{key}.sigma_s", m["sigma_s"])
+    if "sigma_a" in m:
+        out["sigma_a"] = _triple(path, f"{key}.sigma_a", m["sigma_a"])
+    n_col = ("albedo_srgb" in m) + ("albedo_xyY" in m)
+    if n_col > 1 or (n_col and "sigma_a" in m):
+        raise _err(path, key, "give at most one of sigma_a, albedo_srgb, albedo_xyY")
+    out.setdefault("eta", 1.3)
+    if "sigma_s" not in out:
+        raise _err(path, f"{key}.sigma_s", "missing (give sigma_s or a jensen: source)")
+    if n_col:
+        target = albedo_from_colour(m, path, key)
+        out["albedo_target"] = tuple(target.tolist())
+        out["sigma_a"] = tuple(_sigma_a_for_albedo(t, s, out["eta"], model)
+                               for t, s in zip(target, out["sigma_s"], strict=True))
+    if "sigma_a" not in out:
+        raise _err(path, f"{key}.sigma_a", "missing (give sigma_a, an albedo colour or a "
+                   "jensen: source)")
+    out["albedo"] = tuple(float(x) for x in total_reflectance(
+        np.asarray(out["sigma_a"]), np.asarray(out["sigma_s"]), out["eta"], model))
+    return out
+
+
+def parse_recipe(path: str | os.PathLike) -> Recipe:
+    """Parse and validate one recipe file; see ``data-synth/README.md`` for the schema."""
+    path = Path(path)
+    raw = path.read_bytes()
+    try:
+        spec = tomllib.loads(raw.decode())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise RecipeError(f"{path}: not valid TOML ({e})") from None
+    for k in spec:
+        if k not in _TOP:
+            raise _err(path, k, f"unknown key (allowed: {', '.join(sorted(_TOP))})")
+    for k in ("name", "width", "height", "kernel", "pitch_mm", "seed", "materials"):
+        if k not in spec:
+            raise _err(path, k, "missing")
+    if spec["name"] != path.stem:
+        raise _err(path, "name", f"{spec['name']!r} differs from the file name {path.stem!r}")
+    for k in ("width", "height", "kernel"):
+        _num(path, k, spec[k], lo=1, integer=True)
+    if spec["kernel"] % 2 == 0:
+        raise _err(path, "kernel", f"must be odd (d = 0 is the centre texel), got "
+                   f"{spec['kernel']}")
+    _num(path, "pitch_mm", spec["pitch_mm"], lo=0, lo_open=True)
+    _num(path, "seed", spec["seed"], lo=0, integer=True)
+    spec.setdefault("model", "jensen")
+    spec.setdefault("mixing", "endpoints")
+    spec.setdefault("max_albedo", 0.99)
+    if spec["model"] not in MODELS:
+        raise _err(path, "model", f"must be one of {', '.join(MODELS)}, got {spec['model']!r}")
+    if spec["mixing"] not in MIXINGS:
+        raise _err(path, "mixing", f"must be one of {', '.join(MIXINGS)}, got "
+                   f"{spec['mixing']!r}")
+    _num(path, "max_albedo", spec["max_albedo"], lo=0, lo_open=True)
+    if spec["max_albedo"] > 1:
+        raise _err(path, "max_albedo", f"must be <= 1, got {spec['max_albedo']}")
+    for sec, keys in _SECTIONS.items():
+        if sec in spec:
+            if not isinstance(spec[sec], dict):
+                raise _err(path, sec, "must be a table")
+            for k in spec[sec]:
+                if k not in keys:
+                    raise _err(path, f"{sec}.{k}", f"unknown key (allowed: "
+                               f"{', '.join(sorted(keys))})")
+    pat = spec.setdefault("pattern", {"type": "uniform"})
+    pat.setdefault("type", "uniform")
+    if pat["type"] not in _PATTERNS:
+        raise _err(path, "pattern.type", f"must be one of {', '.join(_PATTERNS)}, got "
+                   f"{pat['type']!r}")
+    mats = spec["materials"]
+    if not isinstance(mats, dict) or not mats:
+        raise _err(path, "materials", "must be a table of at least one material")
+    resolved = {mn: _resolve_material(path, f"materials.{mn}", m, spec["model"])
+                for mn, m in mats.items()}
+    need = {"uniform": 1, "chessboard": 2, "voronoi": 2}[pat["type"]]
+    if len(resolved) < need:
+        raise _err(path, "materials", f"pattern {pat['type']!r} needs at least {need} "
+                   "materials")
+    if pat["type"] == "chessboard":
+        _num(path, "pattern.squares", pat.get("squares", 4), lo=1, integer=True)
+    if pat["type"] == "voronoi":
+        _num(path, "pattern.cells", pat.get("cells", 30), lo=1, integer=True)
+        w = pat.get("weights", [1.0] * len(resolved))
+        if not isinstance(w, list) or len(w) != len(resolved):
+            raise _err(path, "pattern.weights", f"must list one weight per material "
+                       f"({len(resolved)})")
+        for j, x in enumerate(w):
+            _num(path, f"pattern.weights[{j}]", x, lo=0, lo_open=True)
+    var = spec.get("variation", {})
+    for k in ("scale_px",):
+        if k in var:
+            _num(path, f"variation.{k}", var[k], lo=0, lo_open=True)
+    for k in ("sigma_a", "sigma_s"):
+        if k in var:
+            _num(path, f"variation.{k}", var[k], lo=0)
+    if "veins" in spec:
+        v = spec["veins"]
+        _num(path, "veins.levels", v.get("levels", 3), lo=1, integer=True)
+        _num(path, "veins.width_px", v.get("width_px", 1.5), lo=0, lo_open=True)
+        _num(path, "veins.scale_px", v.get("scale_px", 30), lo=0, lo_open=True)
+        _triple(path, "veins.tau_per_mm", v.get("tau_per_mm", 1.0), lo=0.0, lo_open=False)
+        _num(path, "veins.sigma_a_factor", v.get("sigma_a_factor", 1.0), lo=0, lo_open=True)
+        _num(path, "veins.sigma_s_factor", v.get("sigma_s_factor", 1.0), lo=0, lo_open=True)
+    if "acquisition" in spec:
+        a = spec["acquisition"]
+        if "photons" in a:
+            _num(path, "acquisition.photons", a["photons"], lo=0, lo_open=True)
+        if "mantissa_bits" in a:
+            _num(path, "acquisition.mantissa_bits", a["mantissa_bits"], lo=1, integer=True)
+        if "floor" in a:
+            _num(path, "acquisition.floor", a["floor"], lo=0)
+    return Recipe(spec["name"], path, spec, resolved, hashlib.sha256(raw).hexdigest())
+
+
+def _half_up(x: float) -> int:
+    return max(1, int(np.floor(x + 0.5)))
+
+
+def scaled_geometry(r: Recipe, scale: str | None = None) -> dict[str, Any]:
+    """Width, height, kernel, pitch and the feature-size factor at a scale."""
+    s = _scale.current(scale)
+    W, H, k, p = r.width, r.height, r.kernel, float(r.spec["pitch_mm"])
+    if s == "paper":
+        return {"width": W, "height": H, "kernel": k, "pitch_mm": p, "feature": 1.0}
+    if s == "standard":
+        w2, h2 = _half_up(W / 2), _half_up(H / 2)
+        return {"width": w2, "height": h2, "kernel": k, "pitch_mm": p,
+                "feature": max(w2, h2) / max(W, H)}
+    f = min(1.0, 32 / max(W, H))
+    ks = min(k, 11)
+    return {"width": _half_up(W * f), "height": _half_up(H * f), "kernel": ks,
+            "pitch_mm": p * (k - 1) / (ks - 1) if ks > 1 else p, "feature": f}
+
+
+def _veins(H, W, v: dict, feature: float, g) -> np.ndarray:
+    """Meandering light-blocking veins as level sets of smooth noise: texels within
+    width_px / 2 of a contour of ``levels * noise``, distance estimated by value/|grad|."""
+    n = smooth_noise(H, W, v.get("scale_px", 30) * feature, g) * v.get("levels", 3)
+    gy, gx = np.gradient(n)
+    dist = np.abs(n - np.round(n)) / np.maximum(np.hypot(gx, gy), 1e-9)
+    return (dist < max(0.5, v.get("width_px", 1.5) * max(feature, 0.5)) / 2).astype(float)
+
+
+def material_maps(r: Recipe, scale: str | None = None, rng=None) -> MaterialMaps:
+    """Per-texel coefficient maps of a recipe at a scale (random parts drawn from ``rng``,
+    by default the recipe's seed)."""
+    geo = scaled_geometry(r, scale)
+    H, W, f = geo["height"], geo["width"], geo["feature"]
+    g = np.random.default_rng(r.seed if rng is None else rng)
+    spec = r.spec
+    mats = list(r.materials.values())
+    sa0 = np.array([m["sigma_a"] for m in mats])          # (M, 3)
+    ss0 = np.array([m["sigma_s"] for m in mats])
+    eta0 = np.array([m["eta"] for m in mats])
+    pat = spec["pattern"]
+    yy, xx = np.mgrid[0:H, 0:W]
+    if pat["type"] == "uniform":
+        lab = np.zeros((H, W), dtype=int)
+    elif pat["type"] == "chessboard":
+        q = pat.get("squares", 4)
+        lab = ((yy * q // H) + (xx * q // W)) % 2
+    else:
+        n = pat.get("cells", 30)
+        w = np.asarray(pat.get("weights", [1.0] * len(mats)), dtype=float)
+        seeds = g.random((n, 2)) * [H, W]
+        cell_mat = g.choice(len(mats), size=n, p=w / w.sum())
+        d2 = (yy[..., None] - seeds[:, 0]) ** 2 + (xx[..., None] - seeds[:, 1]) ** 2
+        lab = cell_mat[np.argmin(d2, axis=-1)]
+    sa = np.moveaxis(sa0[lab], -1, 0).copy()               # (3, H, W)
+    ss = np.moveaxis(ss0[lab], -1, 0).copy()
+    eta = eta0[lab]
+    var = spec.get("variation", {})
+    sc = var.get("scale_px", 20) * f
+    if var.get("sigma_a", 0):
+        # Log-normal-like factor: pigment concentration varies smoothly, per channel a bit.
+        common = smooth_noise(H, W, sc, g) - 0.5
+        for c in range(3):
+            own = smooth_noise(H, W, sc, g) - 0.5
+            sa[c] *= np.exp(2 * var["sigma_a"] * (0.8 * common + 0.2 * own))
+    if var.get("sigma_s", 0):
+        ss *= np.exp(2 * var["sigma_s"] * (smooth_noise(H, W, sc * 0.7, g) - 0.5))[None]
+    vein = None
+    tau = np.zeros(3)
+    if "veins" in spec:
+        v = spec["veins"]
+        vein = _veins(H, W, v, f, g)
+        tau = np.asarray(_triple(r.path, "veins.tau_per_mm", v.get("tau_per_mm", 1.0),
+                                 lo=0.0, lo_open=False))
+        sa = np.where(vein[None] > 0, sa * v.get("sigma_a_factor", 1.0), sa)
+        ss = np.where(vein[None] > 0, ss * v.get("sigma_s_factor", 1.0), ss)
+    return MaterialMaps(sa, ss, eta, vein, tau)
+
+
+def cache_path(name: str, scale: str | None = None,
+               cache_dir: str | os.PathLike | None = None) -> Path:
+    """``<cache_dir>/<scale>/<name>.npy`` (cache_dir default ``data-synth/cache``)."""
+    s = _scale.current(scale)
+    return Path(cache_dir if cache_dir is not None else CACHE_DIR) / s / f"{name}.npy"
+
+
+def _up_to_date(npy: Path, meta: dict) -> bool:
+    js = npy.with_suffix(".json")
+    if not (npy.exists() and js.exists()):
+        return False
+    try:
+        head = json.loads(js.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return False
+    m = head.get("meta", {})
+    return all(m.get(k) == meta[k] for k in ("recipe_sha256", "gensss_version",
+                                              "synth_version", "scale", "seed"))
+
+
+def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | None = None, *,
+          force: bool = False, progress: bool = True, materials_dir=None,
+          threads: int | None = 1) -> Path:
+    """Build one material into the cache (skipped when up to date) and return its ``.npy``.
+
+    Streams row blocks into a temporary ``.npy`` in the cache directory (memory stays at a
+    few blocks), hashes it, writes the sidecar and renames: a build killed half way leaves
+    only a ``*.part`` file, and a stale sidecar can never match a new array (the loader
+    checks the SHA-256). float32 on disk at standard/paper scale, float64 at smoke.
+
+    Parameters
+    ----------
+    name : recipe name (see :func:`list_materials`)
+    scale : 'smoke' | 'standard' | 'paper' (default ``$GENSSS_SCALE`` or standard)
+    cache_dir : root of the cache (default ``data-synth/cache``)
+    force : rebuild even if up to date
+    progress : show a tqdm bar
+    threads : torch intra-op threads (1 is fastest for the cache-sized blocks used here)
+    """
+    from .. import __version__
+    s = _scale.current(scale)
+    r = recipe(name, materials_dir)
+    geo = scaled_geometry(r, s)
+    npy = cache_path(r.name, s, cache_dir)
+    dtype = np.dtype(np.float64 if s == "smoke" else np.float32)
+    meta = {"recipe": r.name, "recipe_file": r.path.name, "recipe_sha256": r.sha256,
+            "seed": r.seed, "scale": s, "gensss_version": __version__,
+            "synth_version": SYNTH_VERSION, "model": r.spec["model"],
+            "mixing": r.spec["mixing"], "description": r.spec.get("description", ""),
+            "materials": r.materials}
+    if not force and _up_to_date(npy, meta):
+        return npy
+    N, D = geo["width"] * geo["height"], geo["kernel"] ** 2
+    nbytes = 3 * N * D * dtype.itemsize
+    if nbytes > MAX_BYTES:
+        raise RecipeError(f"{r.path}: keys 'width', 'height', 'kernel': {geo['width']}x"
+                          f"{geo['height']}, k={geo['kernel']} at scale {s} needs "
+                          f"{nbytes / 2 ** 30:.1f} GiB, more than the {MAX_BYTES / 2 ** 30:.0f}"
+                          " GiB a build allows")
+    npy.parent.mkdir(parents=True, exist_ok=True)
+    free = shutil.disk_usage(npy.parent).free
+    if nbytes > free:
+        raise RecipeError(f"{r.path}: keys 'width', 'height', 'kernel': the {s} build needs "
+                          f"{nbytes / 2 ** 30:.2f} GiB but {npy.parent} has "
+                          f"{free / 2 ** 30:.2f} GiB free")
+    maps = material_maps(r, s)
+    acq = None
+    if "acquisition" in r.spec:
+        a = r.spec["acquisition"]
+        acq = Acquisition(a.get("photons"), a.get("mantissa_bits"), a.get("floor", 0.0))
+    fd, tmp = tempfile.mkstemp(prefix=npy.name + ".", suffix=".part", dir=npy.parent)
+    os.close(fd)
+    stats: dict = {}
+    try:
+        # open_memmap writes a valid .npy header; the rows are then written with pwrite so
+        # the written pages never count toward this process's resident memory.
+        mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(3, N, D))
+        off = mm.offset
+        del mm
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=N, desc=f"{r.name} [{s}]", unit="row", leave=False)
+        with open(tmp, "r+b") as f:
+            fno = f.fileno()
+            for a, b, blk in iter_blocks(maps, geo["kernel"], geo["pitch_mm"],
+                                         model=r.spec["model"], mixing=r.spec["mixing"],
+                                         acquisition=acq, rng=r.seed, dtype=dtype,
+                                         max_albedo=r.spec["max_albedo"], stats=stats,
+                                         threads=threads):
+                if not np.isfinite(blk).all() or blk.min(initial=0.0) < 0:
+                    raise RuntimeError(f"{r.path}: synthesis produced non-finite or negative "
+                                       f"values in rows {a}:{b}; report this recipe")
+                for c in range(3):
+                    os.pwrite(fno, np.ascontiguousarray(blk[c]).tobytes(),
+                              off + (c * N + a) * D * dtype.itemsize)
+                if bar is not None:
+                    bar.update(b - a)
+            os.fsync(fno)
+        if bar is not None:
+            bar.close()
+        meta["rows_capped"] = stats.get("rows_capped", 0)
+        meta["geometry"] = geo
+        # The header comes from ScatteringData itself (same format as .save); a zero-stride
+        # stand-in of the right shape and dtype validates the geometry without paging the
+        # written file back in (the values were checked block by block above).
+        stand_in = np.broadcast_to(np.zeros((), dtype=dtype), (3, N, D))
+        head = ScatteringData(stand_in, width=geo["width"], height=geo["height"],
+                              kernel=geo["kernel"], pitch_mm=geo["pitch_mm"], name=r.name,
+                              meta=meta).header()
+        head["sha256"] = sha256_file(tmp)
+        atomic_write(npy.with_suffix(".json"),
+                     json.dumps(head, indent=2, default=_json_default).encode())
+        os.replace(tmp, npy)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return npy
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serializable: {type(o)}")
+
+
+def load_material(name: str, scale: str | None = None,
+                  cache_dir: str | os.PathLike | None = None, **kwargs) -> ScatteringData:
+    """The material's data at a scale, memory-mapped; built first if missing or stale."""
+    return load_data(build(name, scale, cache_dir, **kwargs))
+
+

@@ -1,0 +1,148 @@
+"""The eight recipes, their scales, the cache and the build's failure modes."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+import gensss
+from gensss import load_data, storage
+from gensss.synth import recipes as R
+from gensss.synth.__main__ import main as cli
+from gensss.synth.dipole import total_reflectance
+
+# paper/NOTES.md section 2, Table 2: measured size in binary units, all doubles.
+TABLE2 = {
+    "chessboard_4x4": (277, 277, 39, "2.61 GB"),
+    "chessboard_8x8": (222, 222, 39, "1.68 GB"),
+    "marble_closeup": (128, 128, 39, "570.38 MB"),
+    "veined_marble": (213, 211, 39, "1.53 GB"),
+    "artificial_stone": (108, 108, 35, "327.08 MB"),
+    "blue_wax": (88, 232, 35, "572.43 MB"),
+    "jade": (260, 260, 35, "1.85 GB"),
+    "yellow_wax": (110, 110, 39, "421.09 MB"),
+}
+
+
+def test_eight_recipes():
+    assert R.list_materials() == sorted(TABLE2)
+
+
+@pytest.mark.parametrize("name", sorted(TABLE2))
+def test_paper_geometry_matches_table2(name):
+    r = R.recipe(name)
+    W, H, k, size = TABLE2[name]
+    g = R.scaled_geometry(r, "paper")
+    assert (g["width"], g["height"], g["kernel"]) == (W, H, k)
+    b = storage.measured_bytes(g["width"], g["height"], g["kernel"])
+    assert b == 3 * W * H * k * k * 8
+    # Table 2 prints 3 significant digits: 2.61 GB, 570 MB, ...
+    want = float(size.split()[0]) * 2 ** (30 if size.endswith("GB") else 20)
+    assert b == pytest.approx(want, rel=5e-3)
+    s = R.scaled_geometry(r, "standard")
+    assert (s["width"], s["height"], s["kernel"]) == (int(W / 2 + 0.5), int(H / 2 + 0.5), k)
+    m = R.scaled_geometry(r, "smoke")
+    assert max(m["width"], m["height"]) <= 32 and m["kernel"] <= 11 and m["kernel"] % 2
+
+
+def test_colour_albedo_reaches_its_target():
+    # sigma_a is solved (brentq, xtol 1e-12) so R_tot equals the decoded sRGB albedo.
+    r = R.recipe("yellow_wax")
+    m = r.materials["wax"]
+    got = total_reflectance(np.array(m["sigma_a"]), np.array(m["sigma_s"]), m["eta"])
+    np.testing.assert_allclose(got, m["albedo_target"], rtol=1e-8)
+
+
+def test_maps_have_boundaries_and_veins():
+    r = R.recipe("chessboard_4x4")
+    m = R.material_maps(r, "smoke")
+    assert len(np.unique(m.sigma_s[0])) == 2         # two materials, sharp squares
+    v = R.material_maps(R.recipe("veined_marble"), "smoke")
+    assert 0.02 < v.vein.mean() < 0.6 and (v.tau > 0).all()
+
+
+def test_build_load_skip_and_rebuild(tmp_path):
+    p = R.build("marble_closeup", "smoke", tmp_path, progress=False)
+    assert p == tmp_path / "smoke" / "marble_closeup.npy"
+    d = load_data(p)
+    assert d.dtype == np.float64 and d.kernel == 11 and (d.albedo() <= 1).all()
+    assert d.meta["recipe_sha256"] == R.recipe("marble_closeup").sha256
+    assert d.meta["gensss_version"] == gensss.__version__ and d.meta["seed"] == 1281
+    mtime = p.stat().st_mtime_ns
+    assert R.build("marble_closeup", "smoke", tmp_path, progress=False) == p
+    assert p.stat().st_mtime_ns == mtime                      # up to date: skipped
+    # Deterministic: a forced rebuild reproduces the file bit for bit.
+    h = json.loads(p.with_suffix(".json").read_text())["sha256"]
+    R.build("marble_closeup", "smoke", tmp_path, force=True, progress=False)
+    assert json.loads(p.with_suffix(".json").read_text())["sha256"] == h
+    # A changed recipe rebuilds.
+    mdir = tmp_path / "mats"
+    mdir.mkdir()
+    src = R.MATERIALS_DIR / "marble_closeup.toml"
+    (mdir / src.name).write_text(src.read_text().replace("seed = 1281", "seed = 7"))
+    R.build("marble_closeup", "smoke", tmp_path, progress=False, materials_dir=mdir)
+    assert load_data(p).meta["seed"] == 7
+    assert R.load_material("marble_closeup", "smoke", tmp_path, progress=False).meta[
+        "seed"] == 1281
+
+
+def test_killed_build_leaves_nothing_that_loads(tmp_path, monkeypatch):
+    real = R.iter_blocks
+
+    def dying(*a, **k):
+        for blk in real(*a, **k):
+            yield blk                   # the first block is written, then the build dies
+            raise KeyboardInterrupt
+    monkeypatch.setattr(R, "iter_blocks", dying)
+    with pytest.raises(KeyboardInterrupt):
+        R.build("jade", "smoke", tmp_path, progress=False)
+    assert list((tmp_path / "smoke").iterdir()) == []
+    with pytest.raises(FileNotFoundError):
+        load_data(tmp_path / "smoke" / "jade")
+
+
+def test_cli_build(tmp_path, capsys):
+    assert cli(["build", "yellow_wax", "--scale", "smoke", "--cache", str(tmp_path),
+                "--no-progress"]) == 0
+    assert "yellow_wax [smoke]" in capsys.readouterr().out
+    assert (tmp_path / "smoke" / "yellow_wax.json").exists()
+    assert cli(["build", "no_such", "--scale", "smoke", "--cache", str(tmp_path)]) == 2
+
+
+def _bad(tmp_path, edit, name="yellow_wax"):
+    src = (R.MATERIALS_DIR / f"{name}.toml").read_text()
+    p = tmp_path / f"{name}.toml"
+    p.write_text(edit(src))
+    return p
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda s: "colour_temperature = 5000\n" + s, "colour_temperature"),
+    (lambda s: s.replace("sigma_s = [1.5, 1.7, 1.9]", "sigma_s = [1.5, -1.7, 1.9]"),
+     "materials.wax.sigma_s[1]"),
+    (lambda s: s.replace("kernel = 39", "kernel = 38"), "kernel"),
+    (lambda s: s.replace("[variation]", "[variation]\nwobble = 2"), "variation.wobble"),
+    (lambda s: s.replace('mixing = "endpoints"', 'mixing = "max"'), "mixing"),
+])
+def test_bad_recipe_names_file_and_key(tmp_path, edit, key):
+    p = _bad(tmp_path, edit)
+    with pytest.raises(R.RecipeError) as e:
+        R.parse_recipe(p)
+    assert str(p) in str(e.value) and f"'{key}'" in str(e.value)
+
+
+def test_too_large_recipe_is_refused(tmp_path):
+    p = _bad(tmp_path, lambda s: s.replace("width = 110", "width = 2000000"))
+    with pytest.raises(R.RecipeError) as e:
+        R.build(str(p), "paper", tmp_path / "c", progress=False)
+    assert str(p) in str(e.value) and "'width'" in str(e.value)
+    assert not (tmp_path / "c" / "paper" / "yellow_wax.npy").exists()
+
+
+def test_disk_full_is_refused(tmp_path, monkeypatch):
+    p = _bad(tmp_path, lambda s: s)
+    monkeypatch.setattr(R.shutil, "disk_usage",
+                        lambda d: shutil._ntuple_diskusage(10 ** 12, 10 ** 12 - 10, 10))
+    with pytest.raises(R.RecipeError, match="GiB free"):
+        R.build(str(p), "smoke", tmp_path / "c", progress=False)

@@ -1,0 +1,134 @@
+import json
+
+import numpy as np
+import pytest
+
+import gensss as gs
+from gensss_testing import make_data
+
+
+def test_layout_and_geometry(small):
+    assert small.shape == (3, 72, 25)
+    assert small.centre == 12 and tuple(small.offsets[12]) == (0, 0)
+    assert tuple(small.offsets[0]) == (-2, -2) and tuple(small.offsets[1]) == (-2, -1)
+    np.testing.assert_allclose(small.radius[0], np.hypot(2, 2))
+    # row sums are the albedo
+    np.testing.assert_allclose(small.albedo().reshape(3, -1), small.values.sum(2))
+
+
+def test_from_full_to_full_roundtrip():
+    rng = np.random.default_rng(1)
+    W, H, k = 5, 4, 3
+    N = W * H
+    full = rng.random((3, N, N))
+    d = gs.ScatteringData.from_full(full, width=W, height=H, kernel=k)
+    # d = x_o - x_i: the texel right of x_i is offset (0, +1), column 5 of a 3x3 kernel
+    i = 1 * W + 2
+    assert d.values[0, i, 5] == full[0, i, i + 1]
+    assert d.values[0, i, 7] == full[0, i, i + W]   # (dy, dx) = (1, 0)
+    # x_o outside the sample is 0: texel (0, 0) has no left neighbour
+    assert d.values[0, 0, 3] == 0 and d.values[0, 0, 0] == 0
+    back = d.to_full()
+    # inside the kernel the full matrix is reproduced exactly, beyond it it is 0
+    ys, xs = np.divmod(np.arange(N), W)
+    near = (np.abs(ys[:, None] - ys[None]) <= 1) & (np.abs(xs[:, None] - xs[None]) <= 1)
+    np.testing.assert_array_equal(back[:, near], full[:, near])
+    assert np.all(back[:, ~near] == 0)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_save_load_roundtrip(tmp_path, dtype):
+    d = make_data(dtype=dtype)
+    d.meta["recipe"] = "test"
+    p = d.save(tmp_path / "x")
+    assert p.name == "x.npy" and (tmp_path / "x.json").exists()
+    e = gs.load_data(tmp_path / "x.npy")
+    assert e.dtype == dtype and e.name == d.name and e.meta["recipe"] == "test"
+    np.testing.assert_array_equal(np.asarray(e.values), d.values)
+    assert isinstance(e.values, np.memmap)
+    head = json.loads((tmp_path / "x.json").read_text())
+    assert len(head["sha256"]) == 64
+
+
+@pytest.mark.parametrize("bad, msg", [
+    (lambda v: v * np.nan, "NaN or Inf"),
+    (lambda v: v - 1.0, "negative"),
+    (lambda v: v[0], "ndim"),
+    (lambda v: v[:2], "3 colour channels"),
+    (lambda v: v[:, :5], "width\\*height"),
+    (lambda v: v[:, :, :7], "k\\*k"),
+])
+def test_bad_values(small, bad, msg):
+    with pytest.raises(ValueError, match=msg):
+        gs.ScatteringData(bad(small.values), width=9, height=8, kernel=5)
+
+
+def test_negative_allowed_when_asked(small):
+    d = gs.ScatteringData(small.values - 1e-6, width=9, height=8, kernel=5,
+                          allow_negative=True)
+    assert d.values.min() < 0
+
+
+@pytest.mark.parametrize("k", [4, 0, -3])
+def test_bad_kernel(k):
+    with pytest.raises(ValueError, match="odd positive"):
+        gs.ScatteringData(np.zeros((3, 4, 16)), width=2, height=2, kernel=k)
+
+
+def test_bad_dtype():
+    with pytest.raises(TypeError, match="dtype"):
+        gs.ScatteringData(np.zeros((3, 4, 9), dtype=complex), width=2, height=2, kernel=3)
+
+
+def test_missing_corrupt_newer_files(tmp_path, small):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        gs.load_data(tmp_path / "nope")
+    small.save(tmp_path / "a")
+    # truncated array
+    raw = (tmp_path / "a.npy").read_bytes()
+    (tmp_path / "a.npy").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ValueError, match="SHA-256"):
+        gs.load_data(tmp_path / "a")
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        gs.load_data(tmp_path / "a", verify=False)
+    # corrupt and newer sidecars
+    small.save(tmp_path / "b")
+    (tmp_path / "b.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        gs.load_data(tmp_path / "b")
+    small.save(tmp_path / "c")
+    h = json.loads((tmp_path / "c.json").read_text())
+    h["format_version"] = 99
+    (tmp_path / "c.json").write_text(json.dumps(h))
+    with pytest.raises(ValueError, match="newer"):
+        gs.load_data(tmp_path / "c")
+    # metadata disagreeing with the array
+    small.save(tmp_path / "m")
+    h = json.loads((tmp_path / "m.json").read_text())
+    h["width"] = 10
+    (tmp_path / "m.json").write_text(json.dumps(h))
+    with pytest.raises(ValueError, match="disagrees"):
+        gs.load_data(tmp_path / "m")
+
+
+def test_save_to_missing_dir_writes_nothing(tmp_path, small):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        small.save(tmp_path / "missing" / "x")
+    assert not (tmp_path / "missing").exists()
+
+
+def test_save_leaves_no_partial_files(tmp_path, small, monkeypatch):
+    import gensss.data as gd
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(gd, "atomic_write", boom)
+    with pytest.raises(OSError):
+        small.save(tmp_path / "x")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_k1():
+    d = gs.ScatteringData(np.full((3, 6, 1), 0.5), width=3, height=2, kernel=1)
+    assert d.centre == 0 and d.radius.tolist() == [0.0]

@@ -1,0 +1,105 @@
+import numpy as np
+import pytest
+import torch
+
+from gensss.factor import rank1_batched, rank1_terms
+
+
+def _decaying(n=120, d=49, rng=0):
+    g = np.random.default_rng(rng)
+    U, _ = np.linalg.qr(g.standard_normal((n, d)))
+    V, _ = np.linalg.qr(g.standard_normal((d, d)))
+    s = 0.5 ** np.arange(d)
+    return (U * s) @ V.T
+
+
+def test_equals_truncated_svd():
+    A = _decaying()
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    for K in (1, 3, 8):
+        F, H = rank1_terms(A, K)
+        Ak = (U[:, :K] * s[:K]) @ Vt[:K]
+        # float64: the K rounds equal the truncated SVD to round-off (1e-12 of s_1 = 1)
+        np.testing.assert_allclose(F.T @ H, Ak, atol=1e-12)
+        np.testing.assert_allclose(np.linalg.norm(H, axis=1), s[:K], rtol=1e-10)
+        np.testing.assert_allclose(np.linalg.norm(F, axis=1), 1.0, rtol=1e-12)
+
+
+def test_sign_convention_fixed():
+    A = np.abs(_decaying())
+    F, H = rank1_terms(A, 4)
+    F2, H2 = rank1_terms(-A, 4)
+    for h in H:
+        assert h[np.argmax(np.abs(h))] > 0
+    # the same H for A and -A (the sign goes into F)
+    np.testing.assert_allclose(H2, H, atol=1e-12)
+    np.testing.assert_allclose(F2, -F, atol=1e-12)
+
+
+def test_exact_rank1_recovered():
+    g = np.random.default_rng(1)
+    A = np.outer(g.random(300), g.random(81))
+    F, H = rank1_terms(A, 1)
+    assert np.abs(F.T @ H - A).max() / A.max() < 1e-12
+
+
+def test_K_above_rank_gives_zero_terms():
+    g = np.random.default_rng(2)
+    A = g.random((50, 2)) @ g.random((2, 25))
+    F, H = rank1_terms(A, 6)
+    assert np.isfinite(F).all() and np.isfinite(H).all()
+    assert np.all(F[2:] == 0) and np.all(H[2:] == 0)
+    np.testing.assert_allclose(F.T @ H, A, atol=1e-13)
+
+
+def test_float32_accumulates_well():
+    A = _decaying(2000, 81).astype(np.float32)
+    F, H = rank1_terms(A, 5)
+    assert F.dtype == np.float32
+    A64 = A.astype(np.float64)
+    U, s, Vt = np.linalg.svd(A64, full_matrices=False)
+    ref = (U[:, :5] * s[:5]) @ Vt[:5]
+    # float32 storage: agreement to ~1e-6 of s_1
+    np.testing.assert_allclose(F.T.astype(np.float64) @ H, ref, atol=2e-6)
+
+
+def test_zero_and_scaled_data():
+    F, H = rank1_terms(np.zeros((10, 9)), 3)
+    assert np.all(F == 0) and np.all(H == 0)
+    A = np.abs(_decaying())
+    F1, H1 = rank1_terms(A, 3)
+    for c in (1e-30, 1e30):
+        Fc, Hc = rank1_terms(A * c, 3)
+        np.testing.assert_allclose(Hc / c, H1, rtol=1e-9, atol=1e-12 * np.abs(H1).max())
+
+
+def test_torch_in_torch_out_and_device():
+    A = torch.from_numpy(np.abs(_decaying()))
+    F, H = rank1_terms(A, 2, device="cpu")
+    assert isinstance(F, torch.Tensor) and F.shape == (2, 120)
+
+
+@pytest.mark.parametrize("K", [0, -1, 50])
+def test_bad_K(K):
+    with pytest.raises(ValueError, match="K must be in"):
+        rank1_terms(np.ones((10, 49)), K)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="matrix"):
+        rank1_terms(np.ones(5), 1)
+    with pytest.raises(ValueError, match="NaN"):
+        rank1_terms(np.full((3, 3), np.nan), 1)
+
+
+def test_batched_matches_svd():
+    g = np.random.default_rng(3)
+    T = torch.from_numpy(np.abs(g.standard_normal((4, 60, 25))))
+    u, s, v = rank1_batched(T, tol=1e-13, max_iter=2000)
+    for b in range(4):
+        sv = np.linalg.svd(T[b].numpy(), compute_uv=False)[0]
+        np.testing.assert_allclose(float(s[b]), sv, rtol=1e-10)
+    R = (u * s[:, None]).unsqueeze(2) * v.unsqueeze(1)
+    assert torch.isfinite(R).all()
+    z = rank1_batched(torch.zeros(2, 5, 4))
+    assert all(torch.isfinite(x).all() for x in z)

@@ -1,0 +1,132 @@
+import numpy as np
+import pytest
+
+import gensss as gs
+from gensss.fit import fit
+from gensss.metrics import model_rmse
+from gensss.model import GenSSSModel
+from gensss_testing import make_data
+
+GA_FAST = {"max_generations": 30}
+
+
+def test_fit_basic(small):
+    m = fit(small, K=3, transform=14, rng=0)
+    assert isinstance(m, GenSSSModel) and m.K == 3
+    rec = m.reconstruct()
+    assert rec.shape == small.shape and np.isfinite(rec).all() and rec.min() >= 0
+    assert m.fit_seconds > 0 and m.search_seconds > 0 and len(m.history) == 3
+    assert set(m.history[0]) == {"generation", "best", "mean", "seconds"}
+    # more terms never hurt: K rounds are nested
+    e = [model_rmse(m.truncate(k), small) for k in (1, 2, 3)]
+    assert e[0] >= e[1] >= e[2]
+    assert m.storage_bytes() == gs.storage.gensss_bytes(9, 8, 5, 3)
+
+
+def test_beats_plain_svd_at_K1(small):
+    """The GA may choose the identity (alpha = 1 or range = 0 are inside the bounds), so the
+    transformed rank-1 model is never worse than plain SVD beyond the search's sampling."""
+    from gensss.factor import rank1_terms
+
+    m = fit(small, K=1, transform=14, rng=0, search_rows=None)
+    plain = np.sqrt(np.mean([(small.values[c] - np.dot(*[x.T if i == 0 else x for i, x in
+                             enumerate(rank1_terms(small.values[c], 1))])) ** 2
+                             for c in range(3)]))
+    assert model_rmse(m, small) <= plain * 1.001
+
+
+def test_same_rng_same_model(small):
+    a = fit(small, K=2, rng=7, ga_options=GA_FAST)
+    b = fit(small, K=2, rng=7, ga_options=GA_FAST)
+    assert a.genes.tobytes() == b.genes.tobytes()
+    assert a.F.tobytes() == b.F.tobytes() and a.H.tobytes() == b.H.tobytes()
+
+
+def test_truncate_equals_direct_fit(small):
+    m5 = fit(small, K=5, rng=1, ga_options=GA_FAST)
+    m2 = fit(small, K=2, genes=m5.genes)
+    np.testing.assert_allclose(m5.truncate(2).reconstruct(), m2.reconstruct(), rtol=1e-10,
+                               atol=1e-15)
+
+
+def test_search_rows_subsample_and_final_on_all_rows(small):
+    m = fit(small, K=2, rng=0, search_rows=20, ga_options=GA_FAST)
+    assert m.search_rows == 20 and m.F.shape[2] == small.n_texels
+
+
+@pytest.mark.parametrize("tid", [1, 2, 4, 5, 9, 11, 13, 15])
+def test_other_transformations(small, tid):
+    m = fit(small, K=2, transform=tid, rng=0, ga_options=GA_FAST)
+    rec = m.reconstruct()
+    assert np.isfinite(rec).all() and rec.min() >= 0
+    if not m.transform.per_channel:
+        assert len(m.history) == 1 and np.all(m.genes == m.genes[0])
+
+
+def test_save_load_roundtrip(tmp_path, small):
+    m = fit(small, K=2, rng=0, ga_options=GA_FAST, reading="log")
+    p = m.save(tmp_path / "m")
+    n = gs.load_model(p)
+    assert isinstance(n, GenSSSModel) and n.transform.reading == "log"
+    np.testing.assert_array_equal(n.reconstruct(), m.reconstruct())
+    assert n.fit_seconds == m.fit_seconds
+    np.testing.assert_array_equal(n.history[0]["best"], m.history[0]["best"])
+    np.testing.assert_array_equal(m.reconstruct(rows=[3, 5]), m.reconstruct()[:, [3, 5]])
+
+
+@pytest.mark.parametrize("K", [0, -2, 26])
+def test_bad_K(small, K):
+    with pytest.raises(ValueError, match="K must be in"):
+        fit(small, K=K)
+
+
+def test_bad_args(small):
+    with pytest.raises(ValueError, match="unknown transformation"):
+        fit(small, transform=99)
+    with pytest.raises(TypeError, match="ScatteringData"):
+        fit(np.ones((3, 4, 9)))
+    with pytest.raises(ValueError, match="genes must have shape"):
+        fit(small, genes=np.ones((3, 5)))
+    with pytest.raises(ValueError, match="outside the bounds"):
+        fit(small, genes=np.array([100.0, 1.0]))
+    with pytest.raises(ValueError, match="search_rows"):
+        fit(small, search_rows=0)
+
+
+def test_model_file_errors(tmp_path, small):
+    m = fit(small, K=1, rng=0, ga_options={"max_generations": 2})
+    p = m.save(tmp_path / "m.npz")
+    raw = p.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        gs.load_model(tmp_path / "trunc.npz")
+    (tmp_path / "junk.npz").write_bytes(b"hello")
+    with pytest.raises(ValueError, match="corrupt or truncated"):
+        gs.load_model(tmp_path / "junk.npz")
+    with pytest.raises(FileNotFoundError):
+        gs.load_model(tmp_path / "none.npz")
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        m.save(tmp_path / "nodir" / "m.npz")
+    # a newer format version
+    import io
+    import json
+    import zipfile
+
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files}
+    head = json.loads(arrays.pop("__header__").tobytes())
+    head["format_version"] = 99
+    buf = io.BytesIO()
+    np.savez(buf, __header__=np.frombuffer(json.dumps(head).encode(), np.uint8), **arrays)
+    (tmp_path / "new.npz").write_bytes(buf.getvalue())
+    with pytest.raises(ValueError, match="newer"):
+        gs.load_model(tmp_path / "new.npz")
+    assert zipfile.is_zipfile(p)
+
+
+def test_float32_vs_float64_within_1_percent():
+    d64 = make_data(12, 10, 7, rng=3)
+    d32 = gs.ScatteringData(d64.values.astype(np.float32), width=12, height=10, kernel=7)
+    e64 = model_rmse(fit(d64, K=3, rng=0), d64)
+    e32 = model_rmse(fit(d32, K=3, rng=0), d64)
+    assert abs(e32 - e64) / e64 < 0.01

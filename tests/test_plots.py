@@ -1,0 +1,202 @@
+"""gensss.plots: every helper returns a Figure that renders headless, with its scale badge."""
+
+import io
+
+import colour
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from gensss import plots
+
+
+def _render(fig: Figure) -> np.ndarray:
+    """Draw through Agg (no display) and return the RGBA pixels."""
+    assert isinstance(fig, Figure)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    assert buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())
+
+
+def _badge(fig: Figure) -> str:
+    texts = [t.get_text() for t in fig.texts if t.get_gid() == "gensss-scale"]
+    assert len(texts) == 1, texts
+    return texts[0]
+
+
+def _history(n=12, rng=0):
+    g = np.random.default_rng(rng)
+    best = np.minimum.accumulate(0.1 * np.exp(-np.arange(n) / 4) + 0.01 * g.random(n))
+    return {"generation": np.arange(n), "best": best, "mean": best * 1.5,
+            "seconds": np.cumsum(0.05 + 0.01 * g.random(n))}
+
+
+def test_srgb_uses_colour_science_encoding():
+    x = np.linspace(0, 1, 11)[:, None].repeat(3, 1)
+    np.testing.assert_allclose(plots.srgb(x), colour.cctf_encoding(x, function="sRGB"))
+    assert plots.srgb(np.array([[np.nan, np.inf, -1.0]])).tolist() == [[0.0, 0.0, 0.0]]
+    assert plots.srgb(np.full((2, 3), 4.0)).max() == pytest.approx(1.0)
+
+
+def test_albedo_image_channels_first_and_last():
+    rng = np.random.default_rng(0)
+    a = rng.random((3, 6, 9)) * 0.8
+    fig = plots.albedo_image(a, scale="smoke")
+    shown = fig.axes[0].images[0].get_array()
+    assert shown.shape == (6, 9, 3)
+    np.testing.assert_allclose(shown, colour.cctf_encoding(np.moveaxis(a, 0, -1)))
+    fig2 = plots.albedo_image(np.moveaxis(a, 0, -1), scale="smoke")
+    np.testing.assert_allclose(fig2.axes[0].images[0].get_array(), shown)
+    assert _badge(fig) == "scale: smoke"
+    _render(fig)
+
+
+@pytest.mark.parametrize("value", [0.0, np.nan])
+def test_albedo_image_degenerate(value):
+    fig = plots.albedo_image(np.full((3, 4, 4), value), scale="smoke")
+    shown = np.asarray(fig.axes[0].images[0].get_array())
+    assert np.isfinite(shown).all() and shown.max() == 0
+    _render(fig)
+
+
+def test_albedo_image_rejects_wrong_shape():
+    with pytest.raises(ValueError, match=r"\(3, H, W\)"):
+        plots.albedo_image(np.zeros((4, 4)))
+
+
+def test_scale_badge_follows_environment(monkeypatch):
+    monkeypatch.setenv("GENSSS_SCALE", "paper")
+    fig = plots.matrix_image(np.ones((5, 9)))
+    assert _badge(fig) == "scale: paper"
+    plots.scale_badge(fig, "smoke")
+    assert _badge(fig) == "scale: smoke"  # replaced, not duplicated
+
+
+def test_matrix_image_log_and_zero_entries():
+    rng = np.random.default_rng(1)
+    m = rng.random((40, 25)) ** 4
+    m[:, :3] = 0  # x_o outside the sample
+    fig = plots.matrix_image(m, scale="smoke")
+    im = fig.axes[0].images[0]
+    assert im.norm.__class__.__name__ == "LogNorm"
+    assert np.isfinite(np.asarray(im.get_array())).all()
+    _render(fig)
+
+
+def test_matrix_image_all_zero_and_nan():
+    fig = plots.matrix_image(np.zeros((10, 9)), scale="smoke")
+    assert any(t.get_text() == "all zero" for t in fig.axes[0].texts)
+    _render(fig)
+    fig = plots.matrix_image(np.full((10, 9), np.nan), scale="smoke")
+    _render(fig)
+
+
+def test_matrix_image_samples_many_rows():
+    fig = plots.matrix_image(np.ones((5000, 9)), max_rows=1000, scale="smoke")
+    assert fig.axes[0].images[0].get_array().shape == (1000, 9)
+    assert "every 5th row" in fig.axes[0].get_ylabel()
+
+
+def test_matrix_pair_two_panels():
+    rng = np.random.default_rng(2)
+    fig = plots.matrix_pair(rng.random((30, 25)), rng.random((30, 25)), scale="smoke")
+    assert sum(1 for ax in fig.axes if ax.images) == 2
+    assert _badge(fig) == "scale: smoke"
+    _render(fig)
+
+
+def test_ga_convergence_three_channels():
+    fig = plots.ga_convergence([_history(rng=i) for i in range(3)], scale="smoke")
+    ax = fig.axes[0]
+    assert len(ax.lines) == 6  # best and mean per channel
+    assert ax.get_xlabel() == "seconds" and ax.get_yscale() == "log"
+    assert any("R best" in t.get_text() for t in ax.get_legend().get_texts())
+    _render(fig)
+
+
+def test_ga_convergence_edge_cases():
+    h = _history()
+    h["mean"] = np.full_like(h["best"], np.inf)  # infeasible populations
+    fig = plots.ga_convergence({"power": h, "log": _history(rng=3)}, scale="smoke")
+    assert len(fig.axes[0].lines) == 3
+    _render(fig)
+    empty = {"generation": [], "best": [], "mean": [], "seconds": []}
+    _render(plots.ga_convergence(empty, scale="smoke"))
+
+
+def test_accuracy_vs_k_twin_axis():
+    K = np.arange(1, 21)
+    sweep = {"K": K, "rmse": 0.1 / K, "fit_seconds": 0.01 * K}
+    fig = plots.accuracy_vs_k(sweep, scale="smoke")
+    ax, tax = fig.axes[0], fig.axes[1]
+    assert ax.get_yscale() == "log" and tax.get_ylabel() == "fit time (s)"
+    np.testing.assert_allclose(ax.lines[0].get_ydata(), 0.1 / K)
+    np.testing.assert_allclose(tax.lines[0].get_ydata(), 0.01 * K)
+    _render(fig)
+    fig = plots.accuracy_vs_k({"GenSSS": sweep, "SVD": {**sweep, "rmse": 0.2 / K}},
+                              scale="smoke")
+    assert len(fig.axes[0].lines) == 2
+    _render(fig)
+
+
+def test_accuracy_vs_k_zero_rmse_stays_linear():
+    fig = plots.accuracy_vs_k({"K": [1, 2], "rmse": [0.0, 0.0], "fit_seconds": [0, 0]},
+                              scale="smoke")
+    assert fig.axes[0].get_yscale() == "linear"
+    _render(fig)
+
+
+def test_accuracy_vs_time_labels_and_front():
+    pts = {"GenSSS K=5": (2.0, 0.01), "SVD K=5": (0.5, 0.02), "NMF": (10.0, 0.03)}
+    fig = plots.accuracy_vs_time(pts, scale="smoke")
+    ax = fig.axes[0]
+    assert {t.get_text() for t in ax.texts} == set(pts)
+    front = [ln for ln in ax.lines if ln.get_label() == "Pareto front"][0]
+    assert list(front.get_xdata()) == [0.5, 2.0]  # NMF is dominated
+    _render(fig)
+    rows = [{"label": "a", "seconds": 0.0, "rmse": 0.1}, {"label": "b", "seconds": np.nan,
+                                                        "rmse": 1}]
+    fig = plots.accuracy_vs_time(rows, scale="smoke")
+    assert fig.axes[0].get_xscale() == "linear"  # a zero time cannot go on a log axis
+    _render(fig)
+    _render(plots.accuracy_vs_time({}, scale="smoke"))
+
+
+def test_difference_image_gain_and_clip():
+    ref = np.zeros((3, 4, 5))
+    tst = ref.copy()
+    tst[1, 0, 0] = 0.05
+    tst[0, 1, 1] = 1.0
+    fig = plots.difference_image(ref, tst, scale="smoke")
+    shown = np.asarray(fig.axes[0].images[0].get_array())
+    assert shown[0, 0] == pytest.approx(0.5) and shown[1, 1] == 1.0 and shown[2, 2] == 0
+    _render(fig)
+    _render(plots.difference_image(ref, ref, scale="smoke"))  # all-zero difference
+    with pytest.raises(ValueError, match="differ in shape"):
+        plots.difference_image(ref, np.zeros((3, 4, 4)))
+
+
+def test_delta_e_image():
+    rng = np.random.default_rng(4)
+    ref = rng.random((3, 5, 6))
+    fig = plots.delta_e_image(ref, ref, scale="smoke")
+    assert np.asarray(fig.axes[0].images[0].get_array()).max() == pytest.approx(0, abs=1e-9)
+    fig = plots.delta_e_image(ref, ref * 0.5, scale="smoke")
+    de = np.asarray(fig.axes[0].images[0].get_array())
+    assert np.isfinite(de).all() and de.mean() > 1
+    _render(fig)
+    _render(plots.delta_e_image(np.zeros((3, 2, 2)), np.zeros((3, 2, 2)), scale="smoke"))
+
+
+def test_figures_display_as_png_in_notebooks():
+    fig = plots.accuracy_vs_k({"K": [1, 2], "rmse": [0.2, 0.1], "fit_seconds": [0.1, 0.2]},
+                              scale="smoke")
+    assert isinstance(fig, plots.BookFigure)
+    assert fig._repr_png_()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_ga_convergence_one_shared_history():
+    fig = plots.ga_convergence([_history()], scale="smoke")
+    assert fig.axes[0].get_legend().get_texts()[0].get_text().startswith("RGB best")

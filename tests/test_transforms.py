@@ -1,0 +1,128 @@
+import numpy as np
+import pytest
+import torch
+
+import gensss as gs
+from gensss import transforms as tr
+
+K = 7
+R = gs.data.radius(K)
+
+
+def _x(rng=0, n=6):
+    g = np.random.default_rng(rng)
+    prof = np.exp(-R)
+    return (0.2 + g.random((n, 1))) * prof * 0.05
+
+
+def _mid_genes(t):
+    lo, hi = t.bounds(kernel=K)
+    return lo + 0.37 * (hi - lo)
+
+
+ALL = [tr.get(i) for i in tr.ids() if i != 14] + [tr.get(14, reading=r) for r in tr.READINGS]
+
+
+@pytest.mark.parametrize("t", ALL, ids=lambda t: f"{t.id}-{t.reading or t.op}")
+def test_inverse_undoes_forward(t):
+    x = _x()
+    g = _mid_genes(t)
+    s = x.max()
+    y = t.forward(x, g, radius=R, scale=s)
+    back = t.inverse(y, g, radius=R, scale=s)
+    # float64 round trip through exp/log/pow: a few hundred ulps of the largest value
+    np.testing.assert_allclose(back, x, rtol=1e-9, atol=1e-12 * s)
+
+
+@pytest.mark.parametrize("t", ALL, ids=lambda t: f"{t.id}-{t.reading or t.op}")
+def test_inverse_never_nan_or_negative(t):
+    g = _mid_genes(t)
+    y = np.array([[-1e3, -1.0, -1e-9, 0.0, 0.5, 1.0, 2.0, 1e3, 1e30]] * 1)
+    y = np.repeat(y, 1, 0)
+    r = np.linspace(0, R.max(), y.shape[1])
+    out = t.inverse(y, g, radius=r, scale=2.0)
+    assert np.isfinite(out).all() and (out >= 0).all()
+    if t.normalized:
+        assert out.max() <= 2.0 * (1 + 1e-12)  # never above the channel maximum
+
+
+@pytest.mark.parametrize("t", ALL, ids=lambda t: f"{t.id}-{t.reading or t.op}")
+def test_batched_matches_loop(t):
+    x = _x()
+    lo, hi = t.bounds(kernel=K)
+    # the lower 40 % of the box: higher rates saturate 1 - exp(-a x) to 1 in float64, where
+    # no inverse can recover x to 1e-9
+    pop = lo + 0.4 * np.random.default_rng(3).random((4, t.n_genes)) * (hi - lo)
+    yb = t.forward(x, pop, radius=R, scale=x.max())
+    assert yb.shape == (4,) + x.shape
+    for p in range(4):
+        np.testing.assert_allclose(yb[p], t.forward(x, pop[p], radius=R, scale=x.max()),
+                                   rtol=1e-14)
+    back = t.inverse(torch.from_numpy(yb), pop, radius=R, scale=x.max(), aligned=True)
+    np.testing.assert_allclose(back.numpy(), np.broadcast_to(x, yb.shape), rtol=1e-9,
+                               atol=1e-15)
+
+
+def test_id14_acts_only_inside_range():
+    x = _x()
+    for reading in tr.READINGS:
+        t = tr.get(14, reading=reading)
+        g = _mid_genes(t)
+        y = t.forward(x, g, radius=R, scale=x.max())
+        outside = R > g[-1]
+        np.testing.assert_allclose(y[:, outside], x[:, outside] / x.max(), rtol=1e-15)
+        assert not np.allclose(y[:, ~outside], x[:, ~outside] / x.max())
+
+
+def test_id14_readings_are_the_stated_formulas():
+    x = _x()
+    m = x.max()
+    y = tr.get(14, reading="power").forward(x, [0.5, 100.0], radius=R, scale=m)
+    np.testing.assert_allclose(y, np.sqrt(x / m), rtol=1e-14)
+    y = tr.get(14, reading="log").forward(x, [1.0, 100.0], radius=R, scale=m)
+    np.testing.assert_allclose(y, np.log1p(10.0 * x / m), rtol=1e-14)
+
+
+def test_genes_at_bounds_stay_finite():
+    x = _x()
+    for t in ALL:
+        lo, hi = t.bounds(kernel=K)
+        for g in (lo, hi):
+            y = t.forward(x, g, radius=R, scale=x.max())
+            b = t.inverse(y, g, radius=R, scale=x.max())
+            assert np.isfinite(y).all() and np.isfinite(b).all() and (b >= 0).all()
+
+
+def test_table_and_family():
+    rows = tr.table(kernel=35)
+    assert len(rows) == 16  # IDs 1..15, ID 14 twice
+    assert {r["id"] for r in rows} == set(range(1, 16))
+    assert [r["id"] for r in rows if r["seed"]] == [1, 4, 11]
+    assert all(r["normalized"] for r in rows if r["id"] >= 10)
+    assert {r["id"] for r in rows if r["ranged"]} == {14, 15}
+    assert tr.get(1).per_channel and not tr.get(2).per_channel
+    assert tr.get(14).gene_names[-1] == "range" and tr.get(14).n_stored == 3
+    t9, t13 = tr.get(9), tr.get(13)
+    assert t9.op == t13.op and not t9.normalized and t13.normalized
+
+
+@pytest.mark.parametrize("bad", [0, 16, 2.5, "14", True])
+def test_unknown_id(bad):
+    with pytest.raises(ValueError, match="unknown transformation"):
+        tr.get(bad)
+
+
+def test_bad_reading_and_args():
+    with pytest.raises(ValueError, match="reading"):
+        tr.get(14, reading="cubic")
+    with pytest.raises(ValueError, match="applies to transformation 14 only"):
+        tr.get(3, reading="log")
+    t = tr.get(14)
+    with pytest.raises(ValueError, match="radius"):
+        t.forward(_x(), [0.5, 1.0], scale=1.0)
+    with pytest.raises(ValueError, match="scale"):
+        t.forward(_x(), [0.5, 1.0], radius=R)
+    with pytest.raises(ValueError, match="genes"):
+        t.forward(_x(), [0.5], radius=R, scale=1.0)
+    with pytest.raises(ValueError, match="range gene"):
+        t.bounds()
