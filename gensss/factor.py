@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -46,8 +47,22 @@ def threads_for(n_elems: int):
 
 
 def as_tensor(a: Any, device: Any = None, dtype: torch.dtype | None = None) -> torch.Tensor:
-    """numpy or torch -> torch on ``device`` without a copy where possible."""
-    t = a if isinstance(a, torch.Tensor) else torch.from_numpy(np.ascontiguousarray(a))
+    """numpy or torch -> torch on ``device`` without a copy where possible.
+
+    Read-only arrays (memory-mapped data) are wrapped without a copy too: gensss never writes
+    into a tensor it did not allocate, so torch's warning about non-writable arrays does not
+    apply and is silenced here, and only here."""
+    if isinstance(a, torch.Tensor):
+        t = a
+    else:
+        arr = np.ascontiguousarray(a)
+        if arr.flags.writeable:
+            t = torch.from_numpy(arr)
+        else:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="The given NumPy array is not "
+                                        "writable", category=UserWarning)
+                t = torch.from_numpy(arr)
     if dtype is not None and t.dtype != dtype:
         t = t.to(dtype)
     if not t.is_floating_point():

@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from .factor import as_tensor
+
 __all__ = ["Transform", "get", "ids", "table", "READINGS", "DEFAULT_READING"]
 
 READINGS = ("power", "log")
@@ -169,7 +171,7 @@ class Transform:
     def _apply(self, x: Any, genes: Any, radius: Any, scale: Any, *, inverse: bool,
                aligned: bool = False) -> Any:
         is_np = not isinstance(x, torch.Tensor)
-        xt = torch.from_numpy(np.asarray(x)) if is_np else x
+        xt = as_tensor(x) if is_np else x
         if not xt.is_floating_point():
             xt = xt.to(torch.float64)
         g = torch.as_tensor(np.asarray(genes, dtype=np.float64) if not isinstance(

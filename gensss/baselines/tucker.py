@@ -161,7 +161,7 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
     old = tl.get_backend()
     try:
         tl.set_backend(backend)
-        T = tl.tensor((I / scale).reshape(n, k, k), dtype=tl.float64)
+        T = tl.tensor(np.ascontiguousarray((I / scale).reshape(n, k, k)))  # float64 kept
         with warnings.catch_warnings():
             # tensorly warns when a requested rank equals a mode size (nothing to truncate);
             # that is expected here for T >= k and harmless.

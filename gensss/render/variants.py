@@ -20,7 +20,32 @@ class SlowVariantWarning(UserWarning):
     """Mitsuba runs in the scalar (one ray at a time) variant, 10-100x slower than LLVM."""
 
 
+#: libLLVM 15 aborts Dr.Jit 1.x ("Cannot select: fminimum", seen here); 19 works (seen here).
+_MIN_LLVM = 16
+
+
+def _find_llvm() -> str | None:
+    """The newest libLLVM >= 16 in the usual Debian places, or None."""
+    import glob
+    import re
+
+    best, best_v = None, 0
+    for p in glob.glob("/usr/lib/x86_64-linux-gnu/libLLVM*.so*") + glob.glob(
+            "/usr/lib/aarch64-linux-gnu/libLLVM*.so*") + glob.glob(
+            "/usr/lib/llvm-*/lib/libLLVM*.so*"):
+        m = re.search(r"libLLVM[-.](?:so\.)?(\d+)", os.path.basename(p))
+        if m and int(m.group(1)) >= _MIN_LLVM and int(m.group(1)) > best_v:
+            best, best_v = p, int(m.group(1))
+    return best
+
+
 def _mi():
+    # Dr.Jit picks the first libLLVM it finds, which can be one too old to work; point it at
+    # a recent one unless the user already chose (DRJIT_LIBLLVM_PATH).
+    if "DRJIT_LIBLLVM_PATH" not in os.environ:
+        lib = _find_llvm()
+        if lib:
+            os.environ["DRJIT_LIBLLVM_PATH"] = lib
     try:
         import mitsuba as mi
     except ImportError as exc:  # pragma: no cover - depends on the install

@@ -1,0 +1,155 @@
+"""Hard cases that must stay numerically stable: finite output, reconstruction >= 0, error
+bounded. Each runs the whole GenSSS fit (GA search + K rounds)."""
+
+import numpy as np
+import pytest
+
+import gensss as gs
+from gensss.metrics import model_rmse, relative_rmse
+from gensss_testing import make_data
+
+GA = {"max_generations": 25}
+
+
+def _check(model, data, bound):
+    rec = model.reconstruct()
+    assert np.isfinite(rec).all(), "reconstruction holds NaN/Inf"
+    assert rec.min() >= 0, "negative reconstruction"
+    # the inverse's clamp keeps every reconstruction in [0, channel max]: no error can exceed
+    # the channel maximum, whatever the genes
+    for c in range(3):
+        assert np.abs(rec[c] - data.values[c]).max() <= data.values[c].max() * (1 + 1e-9)
+    e = relative_rmse(rec, data.values)
+    assert e <= bound, f"relative RMSE {e:.3g} above {bound}"
+    return e
+
+
+def test_peak_dominated():
+    d = make_data(10, 9, 7, rng=1)
+    v = d.values.copy()
+    edge = v[:, :, 0].max()
+    v[:, :, d.centre] = 1e6 * edge  # the d = 0 texel a million times the kernel edge
+    v /= v.sum(2).max()
+    p = gs.ScatteringData(v, width=10, height=9, kernel=7)
+    m = gs.fit(p, K=3, rng=0, ga_options=GA)
+    # the peak holds almost all energy: K = 3 terms fit it to < 1 % relative RMSE
+    _check(m, p, 0.01)
+
+
+def test_all_zero_rows_and_columns():
+    d = make_data(10, 9, 7, rng=2)
+    v = d.values.copy()
+    v[:, 5:20] = 0      # dark texels (no material)
+    v[:, :, 3] = 0      # an offset that never sees light
+    z = gs.ScatteringData(v, width=10, height=9, kernel=7)
+    m = gs.fit(z, K=3, rng=0, ga_options=GA)
+    _check(m, z, 0.5)
+    rec = m.reconstruct()
+    assert np.all(rec[:, 5:20] == 0)
+
+
+def test_exactly_rank1_recovered():
+    g = np.random.default_rng(3)
+    v = np.stack([np.outer(g.random(90) + 0.1, g.random(49) + 0.1) for _ in range(3)]) * 1e-3
+    d = gs.ScatteringData(v, width=10, height=9, kernel=7)
+    # ID 10 (max-normalized power): x^a of a rank-1 matrix is rank-1 for every a, so the
+    # model is exact up to float64 round-off through pow and 1/pow
+    m = gs.fit(d, K=1, transform=10, rng=0, ga_options=GA)
+    assert relative_rmse(m.reconstruct(), v) < 1e-12
+
+
+def test_K_larger_than_rank():
+    g = np.random.default_rng(4)
+    v = np.stack([g.random((90, 2)) @ g.random((2, 49)) for _ in range(3)]) * 1e-3
+    d = gs.ScatteringData(v, width=10, height=9, kernel=7)
+    m = gs.fit(d, K=6, transform=10, genes=np.ones((3, 1)))  # alpha = 1: identity
+    assert np.isfinite(m.F).all() and np.isfinite(m.H).all()
+    assert np.all(m.H[:, 2:] == 0) and np.all(m.F[:, 2:] == 0)
+    assert relative_rmse(m.reconstruct(), v) < 1e-12
+
+
+@pytest.mark.parametrize("c", [1e-30, 1e30])
+def test_results_scale_with_the_data(c):
+    d = make_data(10, 9, 7, rng=5)
+    s = gs.ScatteringData(d.values * c, width=10, height=9, kernel=7)
+    m1 = gs.fit(d, K=3, rng=0, ga_options=GA)
+    mc = gs.fit(s, K=3, rng=0, ga_options=GA)
+    # normalized transformation + relative fitness: the GA sees the same numbers up to
+    # rounding; the two models' relative errors agree to 1 %
+    e1 = relative_rmse(m1.reconstruct(), d.values)
+    ec = relative_rmse(mc.reconstruct(), s.values)
+    assert np.isfinite(ec) and abs(ec - e1) <= 0.01 * e1
+    assert mc.reconstruct().min() >= 0
+
+
+def test_float32_against_float64():
+    d = make_data(12, 10, 7, rng=6)
+    f = gs.ScatteringData(d.values.astype(np.float32), width=12, height=10, kernel=7)
+    e64 = model_rmse(gs.fit(d, K=3, rng=0, ga_options=GA), d)
+    e32 = model_rmse(gs.fit(f, K=3, rng=0, ga_options=GA), d)
+    assert abs(e32 - e64) <= 0.01 * e64
+
+
+@pytest.mark.parametrize("reading", ["power", "log"])
+@pytest.mark.parametrize("where", ["lower", "upper"])
+def test_genes_at_bounds(reading, where):
+    d = make_data(10, 9, 7, rng=7)
+    t = gs.transforms.get(14, reading=reading)
+    lo, hi = t.bounds(d)
+    g = np.tile(lo if where == "lower" else hi, (3, 1))  # alpha and range both at a bound
+    m = gs.fit(d, K=3, transform=14, reading=reading, genes=g)
+    # the worst corners (e.g. ln(1 + 1e6 R) over the whole kernel) are poor models, but
+    # bounded: every error below the channel maximum (checked in _check), and the relative
+    # RMSE below 2 (predicting 0 everywhere scores 1)
+    _check(m, d, 2.0)
+    for rng_ in (0.0, float(hi[1])):  # range -> 0 and range -> max at a middle alpha
+        g2 = np.tile([0.5 * (lo[0] + hi[0]), rng_], (3, 1))
+        _check(gs.fit(d, K=3, transform=14, reading=reading, genes=g2), d, 2.0)
+
+
+def test_negative_factorized_values_clamped():
+    """Three kinds of texel (sharp, broad and ring profiles; rank 3) fitted with K = 2: the
+    second rank-1 term has mixed signs and R'' goes below zero where a response is ~0."""
+    W, H, k = 10, 9, 7
+    r = gs.data.radius(k)
+    sharp = np.where(r == 0, 1.0, 1e-6)
+    broad = np.exp(-r / 3)
+    ring = np.exp(-((r - 2.5) ** 2) * 4) + 1e-6
+    prof = np.stack([sharp, broad, ring])[np.arange(W * H) % 3]
+    v = np.stack([prof * 0.01] * 3)
+    z = gs.ScatteringData(v, width=W, height=H, kernel=k)
+    m = gs.fit(z, K=2, transform=14, reading="power", genes=np.tile([1.0, 4.0], (3, 1)))
+    T = np.einsum("ckn,ckd->cnd", m.F, m.H)
+    assert T.min() < 0, "the case should produce negative factorized values"
+    _check(m, z, 1.0)
+
+
+def test_sharp_discontinuity_blocking_vein():
+    """Half the sample lies behind a vein that blocks light: no response crosses x = W/2."""
+    W, H, k = 12, 10, 7
+    d = make_data(W, H, k, rng=9)
+    off = d.offsets
+    xs = np.arange(W * H) % W
+    xo = xs[:, None] + off[None, :, 1]
+    crosses = (xs[:, None] < W // 2) != (xo < W // 2)
+    v = d.values * ~crosses[None]
+    vd = gs.ScatteringData(v, width=W, height=H, kernel=k)
+    m = gs.fit(vd, K=5, rng=0, ga_options=GA)
+    _check(m, vd, 0.5)
+
+
+def test_k1():
+    v = np.random.default_rng(10).random((3, 20, 1)) * 0.5
+    d = gs.ScatteringData(v, width=5, height=4, kernel=1)
+    m = gs.fit(d, K=1, rng=0, ga_options=GA)
+    # one column: rank 1, exact whatever the genes
+    assert relative_rmse(m.reconstruct(), v) < 1e-10
+
+
+def test_ties_constant_data():
+    v = np.full((3, 30, 9), 0.01)  # every chromosome is exact: all fitness values tie at ~0
+    d = gs.ScatteringData(v, width=6, height=5, kernel=3)
+    a = gs.fit(d, K=1, rng=0, ga_options=GA)
+    b = gs.fit(d, K=1, rng=0, ga_options=GA)
+    assert a.genes.tobytes() == b.genes.tobytes()
+    assert relative_rmse(a.reconstruct(), v) < 1e-6
