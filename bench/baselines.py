@@ -85,18 +85,26 @@ def run(name: str, scale: str, repeat: int, skip_gensss: bool = False) -> None:
     budget = gensss_bytes(W, H, k, 5)
     print(f"  {W}x{H}, k={k}, N*D = {data.n_texels * data.n_offsets:,} per channel; "
           f"GenSSS K=5 budget {format_size(budget)}")
-    rows = []
+    print(f"  {'method':12s} {'params':26s} {'size':>10s} {'rule':16s} {'fit s':>8s} "
+          f"{'x GenSSS':>9s} {'RMSE':>10s}  runs", flush=True)
+    t_g = None
+
+    def show(method, shown, b, rule, t, ts, e):
+        ratio = f"{t / t_g:9.3f}" if t_g else f"{'n/a':>9s}"
+        print(f"  {method:12s} {shown:26s} {format_size(b):>10s} {rule:16s} {t:8.3f} "
+              f"{ratio} {e:10.3e}  {' '.join(f'{x:.2f}' for x in ts)}", flush=True)
+
     gfit, why = gensss_fit()
     if skip_gensss:
         gfit, why = None, "GenSSS skipped (--skip-gensss); ratios are not printed"
-    t_g = None
     if gfit is not None:
         m, t_g, ts = median_fit(lambda: gfit(data, K=5, transform=14, rng=0), repeat)
-        rows.append(("gensss", "K=5", m.storage_bytes(), "-", t_g, ts, rmse(m, data)))
+        show("gensss", "K=5", m.storage_bytes(), "-", t_g, ts, rmse(m, data))
     else:
         print("  " + why)
-    plan = [("svd", {}), ("nmf", {"rng": 0}), ("subedit", {}), ("homogeneous", {}),
-            ("tucker", None)]
+    # cheapest first, so a run cut short still reports most methods
+    plan = [("homogeneous", {}), ("svd", {}), ("tucker", None), ("subedit", {}),
+            ("nmf", {"rng": 0})]
     for method, extra in plan:
         if extra is None:
             params, rule = {"rank": 20, "degree": 7}, "paper T=20 PD=7"
@@ -105,13 +113,7 @@ def run(name: str, scale: str, repeat: int, skip_gensss: bool = False) -> None:
             params, rule = {**match.params, **extra}, match.rule
         m, t, ts = median_fit(lambda: baselines.fit(method, data, **params), repeat)  # noqa: B023
         shown = ", ".join(f"{k_}={v}" for k_, v in params.items() if k_ != "rng")
-        rows.append((method, shown, m.storage_bytes(), rule, t, ts, rmse(m, data)))
-    print(f"  {'method':12s} {'params':26s} {'size':>10s} {'rule':16s} {'fit s':>8s} "
-          f"{'x GenSSS':>9s} {'RMSE':>10s}  runs")
-    for method, shown, b, rule, t, ts, e in rows:
-        ratio = f"{t / t_g:9.3f}" if t_g else f"{'n/a':>9s}"
-        print(f"  {method:12s} {shown:26s} {format_size(b):>10s} {rule:16s} {t:8.3f} "
-              f"{ratio} {e:10.3e}  {' '.join(f'{x:.2f}' for x in ts)}")
+        show(method, shown, m.storage_bytes(), rule, t, ts, rmse(m, data))
 
 
 def main(argv=None) -> None:

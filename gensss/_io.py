@@ -7,7 +7,15 @@ import os
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_write", "check_output_dir", "sha256_file"]
+__all__ = ["atomic_write", "check_output_dir", "sha256_file", "publish_mode"]
+
+
+def publish_mode(path: str | os.PathLike) -> None:
+    """Give a temporary file (mkstemp makes it 0600) the mode a plain open() would: 0666 less
+    the umask, so the renamed result is as readable as any other file the user writes."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
 
 
 def check_output_dir(path: str | os.PathLike) -> Path:
@@ -30,6 +38,7 @@ def atomic_write(path: str | os.PathLike, payload: bytes) -> Path:
             f.write(payload)
             f.flush()
             os.fsync(f.fileno())
+        publish_mode(tmp)
         os.replace(tmp, p)
     except BaseException:
         if os.path.exists(tmp):

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ._io import atomic_write, check_output_dir, sha256_file
+from ._io import atomic_write, check_output_dir, publish_mode, sha256_file
 
 __all__ = ["ScatteringData", "load_data", "offsets", "radius", "FORMAT_VERSION"]
 
@@ -317,6 +317,7 @@ def _write_npy_tmp(npy: Path, arr: np.ndarray) -> str:
     except BaseException:
         os.unlink(tmp)
         raise
+    publish_mode(tmp)
     return tmp
 
 

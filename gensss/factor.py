@@ -147,7 +147,7 @@ def _top_triplet(E: torch.Tensor, V: torch.Tensor, tol: float, max_iter: int
 
 def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
                 max_iter: int = 1000, block: int = 6, gram_start: bool = True,
-                return_info: bool = False) -> Any:
+                overwrite_a: bool = False, return_info: bool = False) -> Any:
     """K rounds of rank-1 SVD on the residual.
 
     Parameters
@@ -165,6 +165,8 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
         Block size of the subspace iteration.
     gram_start : bool
         Start each round from the eigenvectors of A^T A (D <= 4096).
+    overwrite_a : bool
+        Use a torch ``A`` as the residual's storage (it is destroyed); saves one copy of A.
 
     Returns
     -------
@@ -201,7 +203,7 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
         raise ValueError("A holds NaN or Inf")
     eps = torch.finfo(At.dtype).eps
     tol = (1e-12 if At.dtype == torch.float64 else 1e-6) if tol is None else float(tol)
-    E = At.clone()
+    E = At if (overwrite_a and At is A) else At.clone()
     F = torch.zeros((K, N), dtype=torch.float64, device=At.device)
     H = torch.zeros((K, D), dtype=torch.float64, device=At.device)
     b = max(1, min(block, N, D))
@@ -289,7 +291,8 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
     s_old = torch.zeros(B, dtype=torch.float64, device=T.device)
     for _ in range(max_iter):
         u = torch.bmm(T, v.to(T.dtype).unsqueeze(2)).squeeze(2)       # (B, n)
-        w = torch.bmm(T.transpose(1, 2), u.unsqueeze(2)).squeeze(2).to(torch.float64)
+        # u^T T rather than T^T u: the same numbers, 10x faster in this memory layout
+        w = torch.bmm(u.unsqueeze(1), T).squeeze(1).to(torch.float64)
         s2 = torch.linalg.vector_norm(w, dim=1)                        # s^2 * |v|
         ok = s2 > 0
         v = torch.where(ok[:, None], w / torch.where(ok, s2, 1.0)[:, None], v)

@@ -203,9 +203,14 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     if progress:
         from tqdm.auto import tqdm
         chan_iter = tqdm(chan_iter, desc=f"factorizing K={K}", unit="channel")
+    block = max(1, (1 << 22) // max(1, D))  # rows per block of the transformation
     for c in chan_iter:
-        A = as_tensor(np.asarray(data.values[c]), dev)
-        T = t.forward(A, genes_out[c], radius=radius, scale=scales[c])
+        # transform in row blocks straight into the residual's storage, so the peak is one
+        # transformed channel, not the transformation's temporaries over the whole channel
+        T = torch.empty((N, D), dtype=torch.from_numpy(np.empty(0, dtype)).dtype, device=dev)
+        for s in range(0, N, block):
+            A = as_tensor(np.asarray(data.values[c, s:s + block]), dev)
+            T[s:s + block] = t.forward(A, genes_out[c], radius=radius, scale=scales[c])
         del A
         with threads_for(N * D):
             Fc, Hc, info = _timed_rounds(T, K)
@@ -224,7 +229,7 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
 def _timed_rounds(T: torch.Tensor, K: int):
     """rank1_terms with the measured seconds of each round (a round depends only on those
     before it, so the first j rounds' time is the factorization time of a j-term model)."""
-    F, H, info = rank1_terms(T, K, return_info=True)
+    F, H, info = rank1_terms(T, K, overwrite_a=True, return_info=True)
     sec = np.zeros(K)
     sec[:len(info["seconds"])] = info["seconds"]
     return F, H, sec

@@ -457,3 +457,150 @@ def delta_e_image(reference: Any, test: Any, *, vmax: float | None = None, cmap:
         _image_axes(ax, title or f"ΔE00: mean {de.mean():.2f}, 95th pct. {p95:.2f}")
         fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01, label="ΔE00 (CIEDE2000)")
     return scale_badge(fig, scale)
+
+
+# --------------------------------------------------------------------------- book extras
+# Helpers of the chapters "Synthetic measured materials", "Reparameterization" and "The
+# transformation search" (appended; the helpers above are unchanged).
+
+
+def albedo_grid(maps: Mapping[str, Any], *, ncols: int = 4, scale: str | None = None) -> Figure:
+    """Several albedo maps (name -> (3, H, W) linear RGB) as sRGB images in a grid."""
+    names = list(maps)
+    nrows = max(1, int(np.ceil(len(names) / ncols)))
+    fig, axes = figure(ncols, nrows, height=1.9 * nrows + 0.3)
+    for ax, n in zip(axes.ravel(), names, strict=False):
+        albedo_image(maps[n], title=n.replace("_", " "), ax=ax, scale=scale)
+    for ax in axes.ravel()[len(names):]:
+        ax.set_visible(False)
+    return scale_badge(fig, scale)
+
+
+def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: int = 1,
+                  xlabel: str = "offset d (row-major index)", scale: str | None = None) -> Figure:
+    """R'(x_i, d) of one incident texel over every offset d, R, G, B lines, log scale (the
+    paper's Fig. 3). ``profiles``: one (3, D) array, or a mapping name -> (3, D)."""
+    prof = {"": profiles} if not isinstance(profiles, Mapping) else dict(profiles)
+    names = list(prof)
+    nrows = max(1, int(np.ceil(len(names) / ncols)))
+    fig, axes = figure(ncols, nrows, height=(2.9 if ncols == 1 else 1.7) * nrows + 0.3)
+    with _style():
+        for k, (ax, n) in enumerate(zip(axes.ravel(), names, strict=False)):
+            v = _finite(prof[n])
+            for c in range(3):
+                y = np.where(v[c] > 0, v[c], np.nan)
+                ax.plot(np.arange(v.shape[1]), y, "-", lw=0.8, color=CHANNEL_COLOURS[c],
+                        label="RGB"[c])
+            if np.isfinite(np.where(v > 0, v, np.nan)).any():
+                ax.set_yscale("log")
+            ax.set_title(titles[k] if titles else n.replace("_", " "))
+            if k % ncols == 0:
+                ax.set_ylabel("$R'(x_i, d)$")
+            if k >= len(names) - ncols:
+                ax.set_xlabel(xlabel)
+        axes.ravel()[0].legend(ncols=3)
+        for ax in axes.ravel()[len(names):]:
+            ax.set_visible(False)
+    return scale_badge(fig, scale)
+
+
+def validation_profiles(result: Mapping, *, scale: str | None = None) -> Figure:
+    """Per material of :func:`gensss.experiments.validation.dipole_vs_mc_vs_mitsuba`: the
+    dipole's R_d(r) against the Monte Carlo (±2 SE) on a log scale (left), and where Mitsuba
+    ran, the beam profile's z = (Mitsuba − MC)/SE per bin (right)."""
+    mats = result["materials"]
+    names = list(mats)
+    fig, axes = figure(2, len(names), height=2.6 * len(names) + 0.3)
+    with _style():
+        for row, n in zip(axes, names, strict=True):
+            m = mats[n]
+            p = m["profile"]
+            r = np.asarray(p["r_mm"], float)
+            for c in range(3):
+                mc, se = np.asarray(p["mc"], float)[c], np.asarray(p["mc_se"], float)[c]
+                col = CHANNEL_COLOURS[c]
+                ok = mc > 0
+                row[0].errorbar(r[ok], mc[ok], yerr=2 * se[ok], fmt="o", ms=2.5, color=col,
+                                elinewidth=0.7, label=f"MC {'RGB'[c]}")
+                row[0].plot(r, np.asarray(p["dipole"], float)[c], "-", color=col, lw=1.0,
+                            label=f"dipole {'RGB'[c]}")
+            row[0].set_yscale("log")
+            row[0].set_xlabel("r (mm)")
+            row[0].set_ylabel("$R_d(r)$ (mm$^{-2}$)")
+            row[0].set_title(f"{n}: dipole vs Monte Carlo")
+            row[0].legend(ncols=2, fontsize=6)
+            b = m.get("beam") or {}
+            if b.get("z") is not None:
+                z = np.asarray(b["z"], float)
+                rb = np.asarray(b["r_mm"], float)
+                for c in range(3):
+                    row[1].plot(rb, z[c], "o-", ms=2.5, lw=0.8, color=CHANNEL_COLOURS[c],
+                                label="RGB"[c])
+                for y in (-3, 3):
+                    row[1].axhline(y, color="0.5", lw=0.7, ls="--")
+                row[1].set_xlabel("r (mm)")
+                row[1].set_ylabel("z = (Mitsuba − MC) / SE")
+                row[1].set_title(f"{n}: Mitsuba vs Monte Carlo, beam")
+                row[1].legend(ncols=3)
+            else:
+                row[1].text(0.5, 0.5, "Mitsuba not run for this material", ha="center",
+                            va="center", transform=row[1].transAxes)
+                row[1].set_axis_off()
+    return scale_badge(fig, scale)
+
+
+def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
+                     labels: Sequence[str], *, highlight: Sequence[str] = (),
+                     scale: str | None = None) -> Figure:
+    """The paper's Fig. 4: per material (sorted by the RMSE of plain SVD), the rank-1 RMSE
+    of plain SVD (black) and with each transformation (one marker each; ``highlight``
+    labels are drawn as lines), log scale."""
+    svd = np.asarray(rmse_svd, float)
+    R = np.asarray(rmse, float)
+    order = np.argsort(np.log(svd))
+    x = np.arange(len(order))
+    fig, axes = figure(height=3.8)
+    ax = axes[0, 0]
+    with _style():
+        cmap = mpl.colormaps["tab20"]
+        for j, lab in enumerate(labels):
+            hl = lab in highlight
+            ax.plot(x, R[order, j], "-o" if hl else "o", ms=4 if hl else 2.5,
+                    lw=1.2 if hl else 0, color=cmap(j % 20), label=f"ID {lab}",
+                    zorder=3 if hl else 2)
+        ax.plot(x, svd[order], "-s", color="black", ms=4, lw=1.4, label="plain SVD", zorder=4)
+        ax.set_yscale("log")
+        ax.set_xticks(x, [materials[i].replace("_", " ") for i in order], rotation=30,
+                      ha="right")
+        ax.set_ylabel("rank-1 RMSE")
+        ax.set_title("rank-1 RMSE per material, sorted by plain SVD")
+        ax.legend(ncols=6, fontsize=6, loc="upper left")
+    return scale_badge(fig, scale)
+
+
+def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | None = None,
+                   xlabel: str = "range (texels)", ylabel: str = "alpha",
+                   title: str = "fitness over the genes (all rows)",
+                   scale: str | None = None) -> Figure:
+    """A grid of fitness values over two genes (log colours) with the optimizers' results
+    marked: ``points`` = {label: (alpha, range)}."""
+    a, r, v = np.asarray(alpha, float), np.asarray(range_, float), _finite(values)
+    fig, axes = figure(height=3.4)
+    ax = axes[0, 0]
+    with _style():
+        pos = v[v > 0]
+        norm = LogNorm(vmin=pos.min(), vmax=pos.max()) if pos.size and pos.max() > pos.min() \
+            else None
+        im = ax.pcolormesh(r, a, v, shading="nearest", cmap="viridis", norm=norm)
+        fig.colorbar(im, ax=ax, label="relative rank-1 RMSE")
+        marks = ("*", "X", "P", "D")
+        for k, (lab, (pa, pr)) in enumerate((points or {}).items()):
+            ax.plot([pr], [pa], marks[k % 4], ms=10, color="white", mec="black",
+                    label=lab)
+        ax.grid(False)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        if points:
+            ax.legend(loc="upper right")
+    return scale_badge(fig, scale)

@@ -100,8 +100,9 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
     rng : seed or Generator, optional
         Only used by ``init='random'``.
     backend : {'numpy', 'pytorch'}
-        tensorly backend. NumPy by default: on these CPUs the torch backend was not faster
-        for the mode sizes here (the work is a few dense SVDs of the unfoldings).
+        tensorly backend. NumPy by default: torch was not measurably faster (48x48 texels,
+        k = 15, T = 20, PD = 7, on the 2 shared CPU cores: NumPy 2.1 s and 22.3 s, torch
+        7.2 s and 7.5 s; the noise is larger than any difference). Same results either way.
 
     Returns
     -------

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import scale as _scale
-from .._io import atomic_write, sha256_file
+from .._io import atomic_write, publish_mode, sha256_file
 from ..data import ScatteringData, load_data
 from .albedo import smooth_noise
 from .dipole import JENSEN_COEFFICIENTS, MODELS, total_reflectance
@@ -494,6 +494,7 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
         head["sha256"] = sha256_file(tmp)
         atomic_write(npy.with_suffix(".json"),
                      json.dumps(head, indent=2, default=_json_default).encode())
+        publish_mode(tmp)
         os.replace(tmp, npy)
     except BaseException:
         if os.path.exists(tmp):

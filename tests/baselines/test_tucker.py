@@ -77,3 +77,10 @@ def test_sum_intensity_same_model_class():
 def test_bad_parameters(kw, err, match, data):
     with pytest.raises(err, match=match):
         fit_tucker(data, **kw)
+
+
+def test_pytorch_backend_same_model():
+    d = planted()
+    a = fit_tucker(d, rank=3, degree=2).reconstruct()
+    b = fit_tucker(d, rank=3, degree=2, backend="pytorch").reconstruct()
+    assert rel_max(b, a) < EXACT

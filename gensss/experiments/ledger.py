@@ -1,0 +1,205 @@
+"""Chapter "Claims ledger": each claim of the paper, its number, ours and a verdict.
+
+A claim is a function ``fn(scale) -> list[dict]`` registered with :func:`claim`; each row
+has ``claim``, ``paper``, ``ours`` (strings as printed), ``verdict`` (one of
+:data:`VERDICTS`), ``source`` (the experiment function that measured it) and optional
+``note``. Claim functions read the other experiments' results, which come from the result
+cache when those chapters ran first. Another module appends its rows by decorating a
+function with ``@ledger.claim("section")`` and importing it before :func:`ledger` runs.
+
+Example
+-------
+>>> from gensss.experiments import ledger
+>>> @ledger.claim("example", order=999)
+... def _example(scale):
+...     return [ledger.row("1 + 1 = 2", "2", str(1 + 1), ledger.REPRODUCED, "python")]
+>>> ledger.unregister("example")
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .. import scale as _scale
+
+__all__ = ["REPRODUCED", "NOT_REPRODUCED", "NOT_MEASURABLE", "VERDICTS", "CLAIMS", "claim",
+           "unregister", "row", "ledger"]
+
+REPRODUCED = "reproduced"
+NOT_REPRODUCED = "not reproduced"
+NOT_MEASURABLE = "not measurable here"
+VERDICTS = (REPRODUCED, NOT_REPRODUCED, NOT_MEASURABLE)
+
+#: section -> (order, function)
+CLAIMS: dict[str, tuple[int, Callable[[str], list[dict]]]] = {}
+
+
+def claim(section: str, order: int = 100):
+    """Register ``fn(scale) -> rows`` under ``section`` (re-registering replaces it)."""
+    def deco(fn):
+        CLAIMS[section] = (order, fn)
+        return fn
+    return deco
+
+
+def unregister(section: str) -> None:
+    CLAIMS.pop(section, None)
+
+
+def row(claim_text: str, paper: str, ours: str, verdict: str, source: str,
+        note: str = "") -> dict:
+    if verdict not in VERDICTS:
+        raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
+    return {"claim": claim_text, "paper": paper, "ours": ours, "verdict": verdict,
+            "source": source, "note": note}
+
+
+def ledger(scale: str | None = None, sections=None) -> list[dict]:
+    """Every registered claim's rows, in registration order; a claim function that fails
+    gives one ``not measurable here`` row naming the error instead of failing the chapter."""
+    sc = _scale.current(scale)
+    out = []
+    for sec, (_, fn) in sorted(CLAIMS.items(), key=lambda kv: kv[1][0]):
+        if sections is not None and sec not in sections:
+            continue
+        try:
+            rows = fn(sc)
+        except Exception as e:  # noqa: BLE001 - the ledger reports, it does not crash
+            rows = [row(sec, "", f"error: {type(e).__name__}: {e}", NOT_MEASURABLE,
+                        getattr(fn, "__qualname__", sec))]
+        for r in rows:
+            r.setdefault("section", sec)
+        out += rows
+    return out
+
+
+# --------------------------------------------------------------------------- the claims
+
+
+def _pct(x: float) -> str:
+    return f"{x:+.3f} %"
+
+
+@claim("table2-sizes", order=10)
+def _table2_sizes(scale: str) -> list[dict]:
+    from .table2 import ORDER, paper_sizes
+
+    bad_m = [n for n in ORDER if not paper_sizes(n)["measured_matches"]]
+    bad_f = [n for n in ORDER if not paper_sizes(n)["factored_matches"]]
+    bad_c = [n for n in ORDER if not paper_sizes(n)["cr_matches"]]
+    src = "gensss.experiments.table2.paper_sizes"
+    ex = paper_sizes("chessboard_4x4")
+    return [
+        row("Table 2 measured sizes (W·H·k²·3 doubles), eight materials",
+            f"{ex['paper_measured']} … (8 values)", f"{ex['measured']} … "
+            f"({8 - len(bad_m)}/8 match as printed, ±1 in the last digit)", REPRODUCED if not bad_m else
+            NOT_REPRODUCED, src, ", ".join(bad_m)),
+        row("Table 2 GenSSS sizes at K = 5 (5·3·(W·H + k²) + 9 doubles)",
+            f"{ex['paper_factored']} … (8 values)", f"{ex['factored']} … "
+            f"({8 - len(bad_f)}/8 match as printed, ±1 in the last digit)", REPRODUCED if not bad_f else
+            NOT_REPRODUCED, src, ", ".join(bad_f)),
+        row("Table 2 compression ratios at K = 5", f"1/{ex['paper_cr_inv']} …",
+            f"1/{ex['cr_inv']:.0f} … ({8 - len(bad_c)}/8 match within ±1)",
+            REPRODUCED if not bad_c else NOT_REPRODUCED, src, ", ".join(bad_c)),
+    ]
+
+
+def _verdict_pct(ours: float, paper: float, tol_pp: float = 1.0) -> str:
+    return REPRODUCED if abs(ours - paper) <= tol_pp else NOT_REPRODUCED
+
+
+@claim("transform-gains", order=20)
+def _transform_gains(scale: str) -> list[dict]:
+    from .. import transforms
+    from .search import PAPER_MEAN_CHANGE, fig4, mean_change
+
+    res = fig4(scale)
+    M = len(res["materials"])
+    src = "gensss.experiments.search.fig4"
+    note = (f"scale {scale}, {M} materials, tolerance ±1 percentage point; "
+            f"GA rows {res['settings']['search_rows']}")
+    rows = []
+    for r in transforms.READINGS:
+        ours = mean_change(res, 14, r)
+        rows.append(row(f"ID 14 ({r} reading) lowers the mean rank-1 RMSE vs plain SVD",
+                        _pct(PAPER_MEAN_CHANGE[14]), _pct(ours),
+                        _verdict_pct(ours, PAPER_MEAN_CHANGE[14]), src, note))
+    ours = mean_change(res, 15)
+    rows.append(row("ID 15 lowers the mean rank-1 RMSE vs plain SVD",
+                    _pct(PAPER_MEAN_CHANGE[15]), _pct(ours),
+                    _verdict_pct(ours, PAPER_MEAN_CHANGE[15]), src, note))
+    i1, i2 = res["labels"].index("1"), res["labels"].index("2")
+    e1, e2 = res["rmse"][:, i1], res["rmse"][:, i2]
+    better = int(np.sum(e1 < e2 * (1 - 1e-6)))
+    worse = int(np.sum(e1 > e2 * (1 + 1e-6)))
+    v = REPRODUCED if better > worse else NOT_REPRODUCED
+    rows.append(row("per-channel transformation (ID 1) fits better than shared (ID 2)",
+                    "per channel better", f"better on {better}/{M}, worse on {worse}/{M} "
+                    f"(mean change {mean_change(res, 1):+.3f} % vs {mean_change(res, 2):+.3f} %)",
+                    v, src))
+    i9, i13 = res["labels"].index("9"), res["labels"].index("13")
+    g9, g13 = res["generations"][:, i9].mean(), res["generations"][:, i13].mean()
+    capped = bool(res["capped"][:, [i9, i13]].any())
+    if capped:
+        v, nt = NOT_MEASURABLE, "GA runs hit the generation cap at this scale"
+    else:
+        v, nt = (REPRODUCED if g13 < g9 else NOT_REPRODUCED), ""
+    rows.append(row("max normalization cuts the GA's generations (ID 13 vs ID 9)",
+                    "fewer generations", f"{g13:.1f} vs {g9:.1f} mean generations", v, src, nt))
+    return rows
+
+
+@claim("ga-optimum", order=30)
+def _ga_optimum(scale: str) -> list[dict]:
+    from .search import optimizer_comparison
+
+    o = optimizer_comparison(scale)
+    g = o["grid"]["value"]
+    rows = []
+    for name, m in o["methods"].items():
+        gap = 100 * (m["value"] / g - 1)
+        v = REPRODUCED if gap <= 1.0 else NOT_REPRODUCED
+        claim_text = ("the GA finds the optimum of the transformation's genes" if name == "GA"
+                      else f"(comparison) {name} with the GA's evaluation budget")
+        rows.append(row(claim_text, "converges (no number)",
+                        f"{gap:+.2f} % from the all-rows grid optimum in {m['seconds']:.2g} s "
+                        f"({m['evaluations']} evaluations)", v,
+                        "gensss.experiments.search.optimizer_comparison",
+                        f"{o['material']}, channel {'RGB'[o['channel']]}, ID 14; tolerance 1 %"))
+    return rows
+
+
+#: NOTES.md section 7 check values (mm^-1): R_tot per channel.
+DIPOLE_CHECKS = {"marble": (0.8302, 0.7910, 0.7526), "skin1": (0.4360, 0.2273, 0.1310),
+                 "ketchup": (0.1638, 0.0063, 0.0018)}
+
+
+@claim("dipole", order=40)
+def _dipole(scale: str) -> list[dict]:
+    from ..synth import dipole
+
+    rows = []
+    for name, ref in DIPOLE_CHECKS.items():
+        m = dipole.JENSEN_COEFFICIENTS[name]
+        rt = dipole.total_reflectance(np.asarray(m["sigma_a"]), np.asarray(m["sigma_s"]),
+                                      m["eta"])
+        ok = np.allclose(np.round(rt, 4), ref, atol=1.5e-4)
+        rows.append(row(f"Jensen dipole R_tot of {name} (η = {m['eta']})",
+                        " ".join(f"{v:.4f}" for v in ref), " ".join(f"{v:.4f}" for v in rt),
+                        REPRODUCED if ok else NOT_REPRODUCED,
+                        "gensss.synth.dipole.total_reflectance"))
+    return rows
+
+
+@claim("table2-rmse", order=50)
+def _table2_rmse(scale: str) -> list[dict]:
+    from .table2 import table2
+
+    t = table2(scale)
+    ours = " ".join(f"{r['ours']['rmse']:.3g}" for r in t["rows"])
+    paper = " ".join(f"{r['paper']['paper_rmse']:.4f}" for r in t["rows"])
+    return [row("Table 2 RMSE at K = 5 (eight materials)", paper, ours, NOT_MEASURABLE,
+                "gensss.experiments.table2.table2",
+                "the paper's RMSE is on rendered images, ours in data space: different units")]
