@@ -15,6 +15,11 @@ book:
   chapters:
     - index.qmd          # Quarto wants the index beside this file; it includes book/index.md
     - book/01-method.ipynb
+    - book/02-materials.ipynb
+    - book/03-reparameterization.ipynb
+    - book/04-transformation-search.ipynb
+    - book/05-table2.ipynb
+    - book/90-claims.ipynb
 
 bibliography: book/references.bib
 

@@ -12,6 +12,7 @@ dependencies:
       - numpy>=1.26
       - scipy>=1.11
       - tqdm>=4.66
+      - threadpoolctl>=3.1
       - matplotlib>=3.8
       - colour-science>=0.4.4
       - tensorly>=0.8

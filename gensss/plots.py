@@ -36,15 +36,29 @@ __all__ = [
     "STYLE",
     "accuracy_vs_k",
     "accuracy_vs_time",
+    "albedo_grid",
     "albedo_image",
+    "albedo_points",
+    "cost_scatter",
     "delta_e_image",
     "difference_image",
+    "error_cdf",
     "figure",
     "ga_convergence",
+    "gene_landscape",
+    "grouped_bars",
+    "markdown_table",
     "matrix_image",
     "matrix_pair",
+    "method_colour",
+    "profile_lines",
+    "response_grid",
+    "rmse_by_material",
     "scale_badge",
+    "series_plot",
     "srgb",
+    "validation_profiles",
+    "value_map",
 ]
 
 #: Line colours for the R, G, B channels (muted, distinguishable in print).
@@ -603,4 +617,279 @@ def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | No
         ax.set_title(title)
         if points:
             ax.legend(loc="upper right")
+    return scale_badge(fig, scale)
+
+
+def markdown_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None) -> str:
+    """A list of records as a Markdown pipe table (the book shows tables as Markdown, so it
+    needs no pandas). Values are printed with ``str``; ``|`` in a value is escaped."""
+    rows = list(rows)
+    cols = list(columns) if columns is not None else (list(rows[0]) if rows else [])
+
+    def cell(v: Any) -> str:
+        return ("" if v is None else str(v)).replace("|", "\\|").replace("\n", " ")
+
+    out = ["| " + " | ".join(cell(c) for c in cols) + " |",
+           "|" + "|".join("---" for _ in cols) + "|"]
+    out += ["| " + " | ".join(cell(r.get(c)) for c in cols) + " |" for r in rows]
+    return "\n".join(out)
+
+
+# =========================================================================== comparisons
+# Helpers of the comparison chapters (06-11: SVD/Tucker/NMF, K sweep, responses, storage,
+# homogeneous conversion, accuracy against cost). Each returns a Figure, or draws into
+# ``ax`` when given.
+
+#: Marker per method in the comparison figures, so a method reads the same in every chapter.
+METHOD_MARKERS = {"GenSSS": "o", "SVD": "s", "Tucker": "^", "Peers et al.": "D",
+                  "SubEdit": "v", "homogeneous": "*"}
+
+
+def method_colour(name: str, i: int = 0) -> str:
+    """The colour of a method in every comparison figure (``METHOD_MARKERS`` order); a name
+    not listed there gets the ``i``-th series colour after them."""
+    order = list(METHOD_MARKERS)
+    j = order.index(name) if name in order else len(order) + i
+    return SERIES_COLOURS[j % len(SERIES_COLOURS)]
+
+
+_method_colour = method_colour
+
+
+def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
+                 ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
+                 annotate: bool = True, colors: Sequence[str] | None = None, ax=None,
+                 scale: str | None = None) -> Figure:
+    """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
+
+    Parameters
+    ----------
+    values : ndarray of shape (n_groups, n_series)
+    groups, series : sequences of str
+        Group (x axis) and series (legend) labels.
+    annotate : bool
+        Write each bar's value above it (3 significant digits).
+    colors : sequence of str, optional
+        One colour per series (default: the series colours in order).
+    """
+    v = _finite(values)
+    if v.shape != (len(groups), len(series)):
+        raise ValueError(f"grouped_bars: values has shape {v.shape}, expected "
+                         f"({len(groups)}, {len(series)}) (groups, series)")
+    if colors is not None and len(colors) != len(series):
+        raise ValueError(f"grouped_bars: {len(colors)} colors for {len(series)} series")
+    cols = list(colors) if colors is not None else [
+        SERIES_COLOURS[j % len(SERIES_COLOURS)] for j in range(len(series))]
+    fig, ax = _fig_ax(ax, height=3.2)
+    with _style():
+        x = np.arange(len(groups))
+        w = 0.8 / max(len(series), 1)
+        for j, s in enumerate(series):
+            bars = ax.bar(x + (j - (len(series) - 1) / 2) * w, v[:, j], w * 0.95, label=s,
+                          color=cols[j])
+            if annotate:
+                ax.bar_label(bars, labels=[f"{b:.3g}" for b in v[:, j]], fontsize=6,
+                             padding=1, rotation=90 if len(series) > 2 else 0)
+        ax.set_xticks(x, [g.replace("_", " ") for g in groups])
+        ax.set_ylabel(ylabel)
+        if logy and (v > 0).all():
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(0, float(v.max(initial=0)) * 1.25 or 1)
+        ax.grid(axis="x", visible=False)
+        ax.legend(loc="upper left", ncols=min(len(series), 3))
+        ax.set_title(title or "")
+    return scale_badge(fig, scale)
+
+
+def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str = "RMSE",
+                logy: bool = True, logx: bool = False, title: str | None = None,
+                integer_x: bool = True, ax=None, scale: str | None = None) -> Figure:
+    """Lines ``{label: (x, y)}``, one colour each (e.g. RMSE against K per material)."""
+    fig, ax = _fig_ax(ax, height=3.3)
+    pos = True
+    with _style():
+        for i, (lab, (xs, ys)) in enumerate(dict(series).items()):
+            xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+            ok = np.isfinite(xs) & np.isfinite(ys)
+            pos &= bool((ys[ok] > 0).all())
+            ax.plot(xs[ok], ys[ok], "-o", ms=2.5, color=SERIES_COLOURS[i % len(SERIES_COLOURS)],
+                    label=str(lab).replace("_", " "))
+        if logy and pos and ax.lines:
+            ax.set_yscale("log")
+        if logx:
+            ax.set_xscale("log")
+        elif integer_x and ax.lines:
+            xs = np.unique(np.concatenate([ln.get_xdata() for ln in ax.lines]))
+            if len(xs) <= 25 and np.all(np.mod(xs, 1) == 0):
+                ax.set_xticks(xs.astype(int))
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title or "")
+        if ax.lines:
+            ax.legend(ncols=2)
+    return scale_badge(fig, scale)
+
+
+def albedo_points(albedo: Any, points: Sequence[tuple[int, int]], *, title: str | None = None,
+                  ax=None, scale: str | None = None) -> Figure:
+    """The albedo map (sRGB) with the texels ``points`` = [(x, y), ...] marked 1, 2, ..."""
+    fig, ax = _fig_ax(ax, width=3.0, height=3.0)
+    albedo_image(albedo, title=title or "albedo", ax=ax, scale=scale)
+    with _style():
+        for i, (x, y) in enumerate(points):
+            ax.plot([x], [y], "o", ms=7, mfc="none", mec="white", mew=1.5)
+            ax.plot([x], [y], "o", ms=7, mfc="none", mec="black", mew=0.6)
+            ax.annotate(str(i + 1), (x, y), xytext=(5, 4), textcoords="offset points",
+                        color="white", fontsize=8, fontweight="bold")
+    return scale_badge(fig, scale)
+
+
+def response_grid(measured: Any, models: Mapping[str, Any], *, psnr: Mapping | None = None,
+                  gain: float = 10.0, cmap: str = "jet", quantile: float = 0.97,
+                  title: str | None = None, scale: str | None = None) -> Figure:
+    """Measured and modelled k×k responses side by side, with false-colour differences.
+
+    Parameters
+    ----------
+    measured : ndarray of shape (P, 3, k, k)
+        Linear RGB responses R'(x_i, d) of P texels.
+    models : mapping label -> ndarray of shape (P, 3, k, k)
+    psnr : mapping label -> (P,), optional
+        Written under each model panel.
+    gain : float
+        The differences are ``gain · max_c |measured − model|`` on the display scale,
+        clipped to [0, 1] (the paper's ×10).
+    quantile : float
+        Each row is exposed so the ``quantile`` of its measured response shows at 1: the
+        peak at d = 0 saturates and the diffuse tail stays visible.
+
+    Rows are texels; columns are measured, then per model its response and difference.
+    """
+    meas = _finite(measured)
+    if meas.ndim != 4 or meas.shape[1] != 3:
+        raise ValueError(f"response_grid: measured must have shape (P, 3, k, k), got {meas.shape}")
+    labels = list(models)
+    for lab in labels:
+        if np.shape(models[lab]) != meas.shape:
+            raise ValueError(f"response_grid: model {lab!r} has shape {np.shape(models[lab])}, "
+                             f"measured {meas.shape}")
+    P = meas.shape[0]
+    ncols = 1 + 2 * len(labels)
+    fig, axes = figure(ncols, P, width=min(WIDTH, 1.15 * ncols + 0.6),
+                       height=1.2 * P + 0.5)
+    with _style():
+        im = None
+        for i in range(P):
+            q = float(np.quantile(meas[i], quantile))
+            expo = 1.0 / q if q > 0 else 1.0
+            axes[i, 0].imshow(srgb(np.moveaxis(meas[i], 0, -1), expo))
+            _image_axes(axes[i, 0], "measured" if i == 0 else None)
+            axes[i, 0].set_ylabel(f"{i + 1}", rotation=0, labelpad=8)
+            for j, lab in enumerate(labels):
+                m = _finite(models[lab])[i]
+                a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]
+                a.imshow(srgb(np.moveaxis(m, 0, -1), expo))
+                _image_axes(a, lab if i == 0 else None)
+                diff = np.clip(gain * expo * np.abs(m - meas[i]).max(axis=0), 0, 1)
+                im = b.imshow(diff, cmap=cmap, vmin=0, vmax=1)
+                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None)
+                if psnr is not None and lab in psnr:
+                    a.set_xlabel(f"PSNR {float(np.asarray(psnr[lab])[i]):.1f}", fontsize=7)
+        if im is not None:
+            fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.8, pad=0.02,
+                         label=f"|difference| × {gain:g}")
+        if title:
+            fig.suptitle(title)
+    return scale_badge(fig, scale)
+
+
+def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per texel",
+              logx: bool = True, title: str | None = None, ax=None,
+              scale: str | None = None) -> Figure:
+    """Empirical CDF of per-texel errors, one line per method (the relative error
+    distribution of Figs 13 and 15); the legend gives each median."""
+    fig, ax = _fig_ax(ax, height=3.0)
+    with _style():
+        for i, (lab, e) in enumerate(errors.items()):
+            e = np.sort(np.asarray(e, float)[np.isfinite(np.asarray(e, float))])
+            if not e.size:
+                continue
+            c = _method_colour(str(lab).split(" K")[0], i)
+            ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", color=c,
+                    label=f"{lab} (median {np.median(e):.3g})")
+        if logx and ax.lines and all((ln.get_xdata() > 0).all() for ln in ax.lines):
+            ax.set_xscale("log")
+        ax.set_ylim(0, 1)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("fraction of texels")
+        ax.set_title(title or "")
+        if ax.lines:
+            ax.legend(loc="lower right")
+    return scale_badge(fig, scale)
+
+
+def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | None = None,
+                 front: bool = True, annotate: bool = True, title: str | None = None,
+                 ax=None, scale: str | None = None) -> Figure:
+    """RMSE against a cost (storage or fit seconds), one series per method.
+
+    Parameters
+    ----------
+    points : sequence of mappings
+        Keys ``method``, ``label``, ``rmse`` and ``x`` (e.g. ``bytes`` or ``seconds``).
+        Points of one method are joined in order of ``x``; with ``front=True`` the Pareto
+        front over all points (no point both cheaper and more accurate) is drawn dashed.
+    x : str
+        The cost key; ``bytes`` is shown in MiB.
+    """
+    pts = [p for p in points if np.isfinite(p[x]) and np.isfinite(p["rmse"]) and p[x] > 0]
+    div = 2 ** 20 if x == "bytes" else 1.0
+    fig, ax = _fig_ax(ax, height=3.4)
+    with _style():
+        methods = list(dict.fromkeys(p["method"] for p in pts))
+        for i, m in enumerate(methods):
+            mp = sorted((p for p in pts if p["method"] == m), key=lambda p: p[x])
+            xs = np.array([p[x] for p in mp]) / div
+            ys = np.array([p["rmse"] for p in mp])
+            ax.plot(xs, ys, "-", marker=METHOD_MARKERS.get(m, "o"), ms=4, lw=0.9,
+                    color=_method_colour(m, i), label=m)
+            if annotate and len(mp) <= 6:
+                for p, xx, yy in zip(mp, xs, ys, strict=True):
+                    ax.annotate(p["label"], (xx, yy), xytext=(3, 2),
+                                textcoords="offset points", fontsize=6, color="0.3")
+        if front and len(pts) > 1:
+            fr, best = [], np.inf
+            for p in sorted(pts, key=lambda p: (p[x], p["rmse"])):
+                if p["rmse"] < best:
+                    fr.append(p)
+                    best = p["rmse"]
+            ax.plot([p[x] / div for p in fr], [p["rmse"] for p in fr], "--", color="0.4",
+                    lw=1.0, zorder=0, label="Pareto front")
+        if pts:
+            ax.set_xscale("log")
+            if all(p["rmse"] > 0 for p in pts):
+                ax.set_yscale("log")
+        ax.set_xlabel(xlabel or ("storage (MiB)" if x == "bytes" else x))
+        ax.set_ylabel("RMSE")
+        ax.set_title(title or "")
+        if ax.lines:
+            ax.legend(ncols=2, fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
+    return scale_badge(fig, scale)
+
+
+def value_map(values: Any, *, cmap: str = "jet", label: str = "", title: str | None = None,
+              vmin: float | None = None, vmax: float | None = None, ax=None,
+              scale: str | None = None) -> Figure:
+    """A scalar (H, W) map (e.g. the relative error per texel) on a false-colour scale."""
+    a = _finite(values)
+    if a.ndim != 2:
+        raise ValueError(f"value_map expects an (H, W) array, got shape {a.shape}")
+    fig, ax = _fig_ax(ax, width=3.2, height=3.0)
+    with _style():
+        im = ax.imshow(a, cmap=cmap, vmin=vmin, vmax=vmax)
+        _image_axes(ax, title)
+        fig.colorbar(im, ax=ax, shrink=0.85, pad=0.02, label=label)
     return scale_badge(fig, scale)

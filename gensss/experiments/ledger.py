@@ -94,12 +94,12 @@ def _table2_sizes(scale: str) -> list[dict]:
     return [
         row("Table 2 measured sizes (W·H·k²·3 doubles), eight materials",
             f"{ex['paper_measured']} … (8 values)", f"{ex['measured']} … "
-            f"({8 - len(bad_m)}/8 match as printed, ±1 in the last digit)", REPRODUCED if not bad_m else
-            NOT_REPRODUCED, src, ", ".join(bad_m)),
+            f"({8 - len(bad_m)}/8 match as printed, ±1 in the last digit)",
+            REPRODUCED if not bad_m else NOT_REPRODUCED, src, ", ".join(bad_m)),
         row("Table 2 GenSSS sizes at K = 5 (5·3·(W·H + k²) + 9 doubles)",
             f"{ex['paper_factored']} … (8 values)", f"{ex['factored']} … "
-            f"({8 - len(bad_f)}/8 match as printed, ±1 in the last digit)", REPRODUCED if not bad_f else
-            NOT_REPRODUCED, src, ", ".join(bad_f)),
+            f"({8 - len(bad_f)}/8 match as printed, ±1 in the last digit)",
+            REPRODUCED if not bad_f else NOT_REPRODUCED, src, ", ".join(bad_f)),
         row("Table 2 compression ratios at K = 5", f"1/{ex['paper_cr_inv']} …",
             f"1/{ex['cr_inv']:.0f} … ({8 - len(bad_c)}/8 match within ±1)",
             REPRODUCED if not bad_c else NOT_REPRODUCED, src, ", ".join(bad_c)),

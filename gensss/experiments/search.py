@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import scale as _scale
 from .. import transforms
-from .cache import cached_json, cached_fit, data_key
+from .cache import cached_fit, cached_json, data_key
 
 __all__ = ["SIZES", "PAPER_MEAN_CHANGE", "variants", "variant_label", "fit_kwargs", "fig4",
            "fig4_cell", "svd_rank1", "reading_verdict", "optimizer_comparison", "table1"]

@@ -1,0 +1,111 @@
+"""The result cache: hits, misses, keys, corrupt files."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import gensss as gs
+from gensss.experiments import cache
+
+
+@pytest.fixture
+def tmpcache(tmp_path, monkeypatch):
+    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(tmp_path))
+    monkeypatch.delenv("GENSSS_CACHE", raising=False)
+    return tmp_path
+
+
+def _data(seed=0):
+    v = np.random.default_rng(seed).random((3, 6 * 5, 9)) * 0.01
+    return gs.ScatteringData(v, width=6, height=5, kernel=3, name="tiny")
+
+
+FAST = {"max_generations": 3}
+
+
+def test_cached_miss_then_hit(tmpcache):
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"a": np.arange(3), "b": "x"}
+
+    r1 = cache.cached_json({"k": 1}, compute, name="t")
+    r2 = cache.cached_json({"k": 1}, compute, name="t")
+    assert len(calls) == 1
+    np.testing.assert_array_equal(r1["a"], r2["a"])
+    assert r2["b"] == "x" and r2["a"].dtype == np.arange(3).dtype
+    cache.cached_json({"k": 2}, compute, name="t")
+    assert len(calls) == 2
+    assert len(list((tmpcache / "smoke" / "models").glob("t-*.json"))) == 2
+
+
+def test_key_hash_depends_on_parts_and_code():
+    assert cache.key_hash({"a": 1}) != cache.key_hash({"a": 2})
+    assert cache.key_hash({"a": 1, "b": 2}) == cache.key_hash({"b": 2, "a": 1})
+    assert len(cache.code_version()) == 16
+
+
+def test_cache_off_recomputes(tmpcache, monkeypatch):
+    calls = []
+    cache.cached_json({"k": 3}, lambda: calls.append(1) or 1, name="t")
+    monkeypatch.setenv("GENSSS_CACHE", "off")
+    cache.cached_json({"k": 3}, lambda: calls.append(1) or 1, name="t")
+    assert len(calls) == 2
+    monkeypatch.setenv("GENSSS_CACHE", "bogus")
+    with pytest.raises(ValueError, match="GENSSS_CACHE"):
+        cache.cached_json({"k": 3}, lambda: 1, name="t")
+
+
+def test_data_key_in_memory_and_on_disk(tmp_path):
+    d = _data()
+    assert cache.data_key(d) == cache.data_key(_data())
+    assert cache.data_key(d) != cache.data_key(_data(1))
+    d.save(tmp_path / "x")
+    loaded = gs.load_data(tmp_path / "x.npy")
+    k = cache.data_key(loaded)
+    assert k == cache.data_key(gs.load_data(tmp_path / "x.npy"))
+    assert k != cache.data_key(d)  # the sidecar's SHA-256, not the array hash
+
+
+def test_cached_fit_hit_key_and_corrupt(tmpcache):
+    d = _data()
+    m1 = cache.cached_fit(d, K=1, transform=1, ga_options=FAST, scale="smoke")
+    files = list((tmpcache / "smoke" / "models").glob("tiny-*.npz"))
+    assert len(files) == 1
+    m2 = cache.cached_fit(d, K=1, transform=1, ga_options=FAST, scale="smoke")
+    np.testing.assert_array_equal(m1.F, m2.F)
+    np.testing.assert_array_equal(m1.genes, m2.genes)
+    # another argument, another file
+    cache.cached_fit(d, K=2, transform=1, ga_options=FAST, scale="smoke")
+    assert len(list((tmpcache / "smoke" / "models").glob("tiny-*.npz"))) == 2
+    # a corrupt file is recomputed with a warning, and rewritten
+    files[0].write_bytes(b"not a zip")
+    with pytest.warns(cache.CacheWarning, match="could not be read"):
+        m3 = cache.cached_fit(d, K=1, transform=1, ga_options=FAST, scale="smoke")
+    np.testing.assert_allclose(m3.F, m1.F)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", cache.CacheWarning)
+        cache.cached_fit(d, K=1, transform=1, ga_options=FAST, scale="smoke")
+
+
+def test_cached_fit_rejects_generator_seed(tmpcache):
+    with pytest.raises(TypeError, match="int seed"):
+        cache.cached_fit(_data(), K=1, transform=1, rng=np.random.default_rng(0))
+
+
+def test_cached_general_representation(tmpcache):
+    from gensss.baselines.svd import SVDModel, fit_svd
+
+    d = _data()
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return fit_svd(d, K=1)
+
+    for _ in range(2):
+        m = cache.cached({"svd": cache.data_key(d)}, compute, lambda m, p: m.save(p),
+                         SVDModel.load, name="tiny-svd")
+    assert len(calls) == 1 and m.storage_bytes() > 0

@@ -1,0 +1,169 @@
+"""The plotting helpers appended for the materials, reparameterization and search chapters."""
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from gensss import plots
+
+
+def test_albedo_grid_and_profiles():
+    maps = {f"m{i}": np.full((3, 4, 5), 0.1 * i) for i in range(5)}
+    fig = plots.albedo_grid(maps, scale="smoke")
+    assert isinstance(fig, Figure) and sum(a.get_visible() for a in fig.axes) >= 5
+    v = np.abs(np.random.default_rng(0).random((3, 25))) + 1e-6
+    assert isinstance(plots.profile_lines(v, scale="smoke"), Figure)
+    assert isinstance(plots.profile_lines({"a": v, "b": v * 0}, ncols=2, scale="smoke"), Figure)
+
+
+def test_validation_profiles():
+    r = np.linspace(0.5, 5, 4)
+    prof = {"r_mm": r, "dipole": np.ones((3, 4)), "mc": np.ones((3, 4)),
+            "mc_se": np.ones((3, 4)) * .1}
+    res = {"materials": {"a": {"profile": prof, "beam": {"z": None}},
+                         "b": {"profile": prof, "beam": {"z": np.zeros((3, 4)), "r_mm": r}}}}
+    assert isinstance(plots.validation_profiles(res, scale="smoke"), Figure)
+
+
+def test_rmse_by_material_and_landscape():
+    fig = plots.rmse_by_material([3.0, 1.0, 2.0], np.ones((3, 2)), ["a", "b", "c"], ["1", "2"],
+                                 highlight=["2"], scale="smoke")
+    labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
+    assert labels == ["b", "c", "a"]
+    fig = plots.gene_landscape([0, 1], [0, 1, 2], np.arange(1, 7).reshape(2, 3),
+                               points={"grid": (0, 0)}, scale="smoke")
+    assert isinstance(fig, Figure)
+
+
+def test_markdown_table():
+    t = plots.markdown_table([{"a": 1, "b": "x|y"}, {"a": None}], ["a", "b"])
+    assert t.splitlines()[0] == "| a | b |" and "x\\|y" in t and t.splitlines()[-1] == "|  |  |"
+
+
+# --------------------------------------------------------------------------- comparison helpers
+
+
+def _png(fig):
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return buf.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _badge(fig):
+    return [t.get_text() for t in fig.texts if t.get_gid() == "gensss-scale"]
+
+
+def test_comparison_helpers_are_public():
+    for name in ("grouped_bars", "series_plot", "albedo_points", "response_grid", "error_cdf",
+                 "cost_scatter", "value_map", "markdown_table"):
+        assert name in plots.__all__, name
+
+
+def test_grouped_bars_heights_and_shape_check():
+    import pytest
+
+    v = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    fig = plots.grouped_bars(v, ["chessboard_4x4", "jade"], ["a", "b", "c"], scale="smoke")
+    ax = fig.axes[0]
+    heights = np.array([p.get_height() for p in ax.patches]).reshape(3, 2).T
+    np.testing.assert_array_equal(heights, v)
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["chessboard 4x4", "jade"]
+    assert ax.get_ylim()[1] >= 6.0 and _badge(fig) == ["scale: smoke"] and _png(fig)
+    assert plots.grouped_bars(v, ["x", "y"], ["a", "b", "c"], logy=True,
+                              scale="smoke").axes[0].get_yscale() == "log"
+    with pytest.raises(ValueError, match="expected \\(2, 2\\)"):
+        plots.grouped_bars(v, ["x", "y"], ["a", "b"])
+    # explicit colours per series (a method keeps its colour across figures)
+    fig = plots.grouped_bars(v, ["x", "y"], ["Tucker", "SVD", "GenSSS"],
+                             colors=["#000000", "#ff0000", "#00ff00"], scale="smoke")
+    from matplotlib.colors import to_hex
+    assert to_hex(fig.axes[0].patches[0].get_facecolor()) == "#000000"
+
+
+def test_series_plot_log_and_ticks():
+    fig = plots.series_plot({"m_a": ([1, 2, 3], [3.0, 2.0, 1.0]), "b": ([1, 2, 3], [1, 1, 1])},
+                            scale="smoke")
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log" and list(ax.get_xticks()) == [1, 2, 3]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["m a", "b"]
+    fig = plots.series_plot({"z": ([1, 2], [0.0, 1.0])}, scale="smoke")
+    assert fig.axes[0].get_yscale() == "linear" and _png(fig)   # a zero: no log axis
+    assert _png(plots.series_plot({}, scale="smoke"))
+
+
+def test_albedo_points_marks_each_point():
+    fig = plots.albedo_points(np.full((3, 6, 8), 0.4), [(1, 2), (5, 4)], scale="smoke")
+    ax = fig.axes[0]
+    assert len(fig.axes) == 1 and ax.images[0].get_array().shape == (6, 8, 3)
+    assert [t.get_text() for t in ax.texts] == ["1", "2"]
+    xs = sorted({tuple(np.ravel(ln.get_xydata())) for ln in ax.lines})
+    assert xs == [(1.0, 2.0), (5.0, 4.0)]
+    assert ax.get_xlim() == (-0.5, 7.5) and _badge(fig) == ["scale: smoke"]
+
+
+def test_response_grid_layout_and_difference():
+    g = np.random.default_rng(0)
+    P, k = 2, 5
+    meas = g.random((P, 3, k, k)) * 0.1
+    mod = {"A": meas * 1.01, "B": meas + 0.001}
+    fig = plots.response_grid(meas, mod, psnr={"A": [40.0, 41.0], "B": [30.0, 31.0]},
+                              scale="smoke")
+    image_axes = [a for a in fig.axes if a.images and a.get_label() != "<colorbar>"]
+    assert len(image_axes) == P * (1 + 2 * len(mod))
+    # the difference panel: gain * exposure * max_c |model - measured|, clipped to [0, 1]
+    diff_ax = image_axes[2]          # row 0: measured, A, |A - measured|
+    q = np.quantile(meas[0], 0.97)
+    want = np.clip(10 * np.abs(mod["A"][0] - meas[0]).max(axis=0) / q, 0, 1)
+    np.testing.assert_allclose(np.asarray(diff_ax.images[0].get_array()), want)
+    assert diff_ax.images[0].get_cmap().name == "jet"
+    assert image_axes[1].get_xlabel() == "PSNR 40.0" and _png(fig)
+    import pytest
+    with pytest.raises(ValueError, match="P, 3, k, k"):
+        plots.response_grid(meas[0], mod)
+    with pytest.raises(ValueError, match="shape"):
+        plots.response_grid(meas, {"A": meas[:1]})
+
+
+def test_error_cdf_reaches_one_and_names_medians():
+    e = {"GenSSS K = 5": np.array([0.1, 0.2, 0.3]), "SubEdit": np.array([0.0, 0.5]),
+         "empty": np.array([np.nan])}
+    fig = plots.error_cdf(e, scale="smoke")
+    ax = fig.axes[0]
+    assert len(ax.lines) == 2 and ax.get_xscale() == "linear"      # a zero error: linear x
+    y = ax.lines[0].get_ydata()
+    assert y[-1] == 1.0 and np.all(np.diff(y) > 0)
+    assert "median 0.2" in ax.get_legend().get_texts()[0].get_text()
+    fig = plots.error_cdf({"a": [0.1, 1.0]}, scale="smoke")
+    assert fig.axes[0].get_xscale() == "log" and _png(fig)
+
+
+def test_cost_scatter_front_matches_pareto():
+    pts = [{"method": m, "label": lab, "bytes": b * 2 ** 20, "seconds": s, "rmse": e}
+           for m, lab, b, s, e in [("GenSSS", "K=1", 1, 2.0, 0.5), ("GenSSS", "K=2", 2, 3.0, 0.2),
+                                   ("SVD", "K=1", 1, 0.1, 0.6), ("SVD", "K=2", 2, 0.2, 0.3),
+                                   ("Tucker", "T", 3, 9.0, 0.25),
+                                   ("homogeneous", "g", 0.01, 0.0, 0.9)]]
+    fig = plots.cost_scatter(pts, scale="smoke")
+    ax = fig.axes[0]
+    front = [ln for ln in ax.lines if ln.get_label() == "Pareto front"]
+    assert len(front) == 1
+    np.testing.assert_allclose(front[0].get_xdata(), [0.01, 1, 2])     # MiB
+    np.testing.assert_allclose(front[0].get_ydata(), [0.9, 0.5, 0.2])
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    fig = plots.cost_scatter(pts, x="seconds", scale="smoke")
+    front = [ln for ln in fig.axes[0].lines if ln.get_label() == "Pareto front"][0]
+    # the homogeneous model's 0 s cannot sit on a log axis: it is left out, not hidden
+    np.testing.assert_allclose(front.get_xdata(), [0.1, 0.2, 3.0])
+    assert _png(plots.cost_scatter([], scale="smoke"))
+
+
+def test_value_map():
+    a = np.arange(12.0).reshape(3, 4)
+    fig = plots.value_map(a, label="rel. error", scale="smoke")
+    im = fig.axes[0].images[0]
+    np.testing.assert_array_equal(im.get_array(), a)
+    assert im.get_cmap().name == "jet" and len(fig.axes) == 2 and _png(fig)
+    import pytest
+    with pytest.raises(ValueError, match="H, W"):
+        plots.value_map(np.zeros(3))
