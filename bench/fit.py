@@ -1,6 +1,6 @@
 """Benchmarks of the GenSSS fit (issue: foundation). Prints its figures; asserts nothing.
 
-    python bench/fit.py big         # whole fit on chessboard 4x4 at paper scale (3 x 76,729 x 1,521)
+    python bench/fit.py big         # whole fit, chessboard 4x4 at paper scale (3 x 76,729 x 1,521)
     python bench/fit.py bandwidth   # the fitness evaluation against the memory-bandwidth bound
     python bench/fit.py reference   # fast path vs gensss.reference on 16,384 x 1,521
     python bench/fit.py grid        # the GA's genes vs a dense grid over the genes
@@ -61,7 +61,8 @@ def bench_big(args) -> dict:
     print(f"big fit {out['shape']} float32: {out['seconds']:.1f} s (search "
           f"{out['search_seconds']:.1f} s, 15 rounds {out['rounds_seconds']:.1f} s), target "
           f"<= 300 s")
-    print(f"  peak RSS {out['peak_rss'] / 2**30:.2f} GiB = {out['peak_rss'] / out['data_bytes']:.2f}"
+    ratio = out["peak_rss"] / out["data_bytes"]
+    print(f"  peak RSS {out['peak_rss'] / 2**30:.2f} GiB = {ratio:.2f}"
           f" x the data ({out['data_bytes'] / 2**30:.2f} GiB), target <= 2.5x")
     print(f"  RMSE {out['rmse']:.4g}; GA generations "
           f"{[g['generations'] for g in out['ga']]}")
@@ -89,32 +90,37 @@ def bench_bandwidth(args) -> dict:
     sc = channel_max(d.values)
     lo, hi = t.bounds(d)
     pop = lo + rng.random((20, 2)) * (hi - lo)
-    fun = make_fitness(A[[1]], t, d.radius, sc[[1]])
-    fun(pop)  # warm start as in generation > 0
-    reps = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        fun(pop)
-        reps.append(time.perf_counter() - t0)
-    sec = statistics.median(reps)
+    out = {}
+    for fast in (True, False):
+        fun = make_fitness(A[[1]], t, d.radius, sc[[1]], fast=fast)
+        fun(pop)  # warm start as in generation > 0
+        reps, iters = [], []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            fun(pop)
+            reps.append(time.perf_counter() - t0)
+            iters.append(fun.state["iterations"])
+        out[fun.state["kernel"]] = (statistics.median(reps), statistics.median(iters))
+    sec, it = out["power"]
+    P = len(pop)
     n, D = A.shape[1:]
     m = n * D * 4  # one member's matrix in float32
-    # What one evaluation must move, per member, with the algorithm as it is: the transform
-    # reads A and writes T (2m), each power iteration reads T twice (bmm and its transpose),
-    # the rank-1 outer product writes R1 (m), the inverse reads R1 and writes back (2m), the
-    # difference reads back and A and writes diff (3m), the sum of squares reads diff (m).
-    iters = 3  # measured typical with the warm start (see below)
-    per_member = (2 + 2 * (iters + 1) + 1 + 2 + 3 + 1) * m
-    total = per_member * len(pop)
+    # What one evaluation must touch with the power kernel (gensss.fit._power_kernel), per
+    # member: form T (read ln Â, write T: 2m), each power iteration reads T twice and the
+    # final u once ((2 it + 1) m), and once per population the float64 Â for the error
+    # (2m in all). The kernel's own extra passes (the clamp, the in-place exp) and the
+    # vector work are not counted: they are what the fraction measures.
+    total = P * (2 + 2 * it + 1) * m + 2 * m
     rate = _copy_rate(256 * 2 ** 20)
     bound = total / rate
-    print(f"fitness of a population of 20 on {n} rows x {D}: median {sec * 1e3:.0f} ms of 5 "
-          f"runs")
-    print(f"  bytes it must move {total / 2**30:.2f} GiB (assuming {iters} power iterations); "
-          f"copy rate {rate / 2**30:.2f} GiB/s; bound {bound * 1e3:.0f} ms")
+    print(f"fitness of a population of {P} on {n} rows x {D}: median {sec * 1e3:.0f} ms of "
+          f"{args.repeats} runs ({it:.0f} power iterations; the generic elementwise path "
+          f"{out['generic'][0] * 1e3:.0f} ms)")
+    print(f"  bytes it must touch {total / 2**30:.2f} GiB; copy rate {rate / 2**30:.2f} GiB/s "
+          f"(read + write); bound {bound * 1e3:.0f} ms")
     print(f"  fraction of the bandwidth bound reached: {bound / sec:.2f} (target >= 0.5)")
-    return {"seconds": sec, "bound_seconds": bound, "fraction": bound / sec,
-            "copy_rate": rate}
+    return {"seconds": sec, "generic_seconds": out["generic"][0], "iterations": it,
+            "bound_seconds": bound, "fraction": bound / sec, "copy_rate": rate}
 
 
 def bench_reference(args) -> dict:
@@ -189,6 +195,7 @@ def main() -> None:
                     choices=["big", "bandwidth", "reference", "grid", "all"])
     ap.add_argument("--ref-evals", type=int, default=2)
     ap.add_argument("--grid", type=int, default=30)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     todo = ["bandwidth", "grid", "reference", "big"] if args.what == "all" else [args.what]
     for w in todo:

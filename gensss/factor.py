@@ -265,7 +265,8 @@ def reconstruct(F: Any, H: Any, rows: Any = None) -> Any:
 
 
 def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float = 1e-7,
-                  max_iter: int = 200) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                  max_iter: int = 200, info: dict | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Rank-1 SVD of a batch of matrices by power iteration, for the GA's fitness.
 
     Parameters
@@ -275,6 +276,8 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
         Warm start (the previous generation's best right vector); the mean row otherwise.
     tol : float
         Stop when every member's singular value changed by less than ``tol`` (relative).
+    info : dict, optional
+        ``info["iterations"]`` is increased by the power iterations run.
 
     Returns
     -------
@@ -289,8 +292,11 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
     nv = torch.linalg.vector_norm(v, dim=1, keepdim=True)
     v = torch.where(nv > 0, v / torch.where(nv > 0, nv, 1.0), torch.full_like(v, D ** -0.5))
     s_old = torch.zeros(B, dtype=torch.float64, device=T.device)
-    for _ in range(max_iter):
-        u = torch.bmm(T, v.to(T.dtype).unsqueeze(2)).squeeze(2)       # (B, n)
+    Tt = T.transpose(1, 2)
+    it = 0
+    for it in range(1, max_iter + 1):  # noqa: B007 - it is reported after the loop
+        # T v as v^T T^T: the same numbers, 2x faster than bmm(T, v) in this layout
+        u = torch.bmm(v.to(T.dtype).unsqueeze(1), Tt).squeeze(1)       # (B, n)
         # u^T T rather than T^T u: the same numbers, 10x faster in this memory layout
         w = torch.bmm(u.unsqueeze(1), T).squeeze(1).to(torch.float64)
         s2 = torch.linalg.vector_norm(w, dim=1)                        # s^2 * |v|
@@ -300,7 +306,9 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
         if bool(torch.all(torch.abs(s - s_old) <= tol * torch.clamp(s, min=1e-300))):
             break
         s_old = s
-    u = torch.bmm(T, v.to(T.dtype).unsqueeze(2)).squeeze(2).to(torch.float64)
+    if info is not None:
+        info["iterations"] = info.get("iterations", 0) + it
+    u = torch.bmm(v.to(T.dtype).unsqueeze(1), Tt).squeeze(1).to(torch.float64)
     s = torch.linalg.vector_norm(u, dim=1)
     u = u / torch.where(s > 0, s, 1.0)[:, None]
     j = torch.argmax(v.abs(), dim=1)

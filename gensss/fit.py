@@ -18,6 +18,7 @@ Fast path (what makes a day-long MATLAB run take minutes):
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -57,17 +58,25 @@ def channel_max(values: np.ndarray) -> np.ndarray:
 
 def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.ndarray,
                  scales: np.ndarray, *, chunk_elems: int = _CHUNK_ELEMS, tol: float = 1e-6,
-                 dtype: torch.dtype = torch.float32):
+                 dtype: torch.dtype = torch.float32, fast: bool = True):
     """The GA's fitness for channels ``A`` of shape (C, n, D) (C = 1 per channel, 3 shared).
 
     Returns ``fun(pop) -> (P,)``: the relative rank-1 RMSE in the original domain, over all
-    C channels together. ``fun.state`` keeps the warm-start vectors and the number of
-    individuals scored.
+    C channels together. ``fun.state`` keeps the warm-start vectors, the number of
+    individuals scored, the power iterations of the last call (``iterations``), which
+    kernel runs (``kernel``: ``"power"`` or ``"generic"``) and, for the power kernel, how
+    many columns it evaluated densely because the clip at the channel maximum could act
+    (``clip_cols``, cumulative).
 
     The search computes in float32 (``dtype``) whatever the data's dtype: the fitness only
     ranks chromosomes, float32 resolves relative RMSE differences far below the GA's 1e-6
     stall tolerance, and it halves the bytes every pass moves. Sums of squares accumulate in
     float64.
+
+    ``fast=True`` picks the specialised kernel of the normalized power transformations
+    (IDs 10 and 14 in the power reading) on non-negative data: :func:`_power_kernel`.
+    Otherwise (and with ``fast=False``, the oracle the tests compare it with) every member's
+    transform, rank-1 product and inverse are formed elementwise.
     """
     A = A.to(dtype)
     C, n, D = A.shape
@@ -75,10 +84,16 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
     ss = torch.stack([(A[c].to(torch.float64) ** 2).sum() for c in range(C)])
     denom = float(torch.sqrt(ss.sum() / (C * n * D)))
     denom = denom if denom > 0 else 1.0
-    state = {"v": [None] * C, "evaluations": 0}
+    state = {"v": [None] * C, "evaluations": 0, "iterations": 0, "kernel": "generic"}
     per = max(1, chunk_elems // max(1, n * D))
+    use_power = (fast and transform.op == "pow" and transform.normalized
+                 and transform.per_channel and bool((A >= 0).all()))
+    if use_power:
+        state["kernel"] = "power"
+        kern = [_power_kernel(A[c], transform, r, scales[c]) for c in range(C)]
 
     def fun(pop: np.ndarray) -> np.ndarray:
+        state["iterations"] = 0
         with threads_for(min(per, len(pop)) * n * D):
             return _fun(pop)
 
@@ -88,15 +103,13 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
         for c in range(C):
             for s in range(0, P, per):
                 g = pop[s:s + per]
-                T = transform.forward(A[c], g, radius=r, scale=scales[c])
-                u, sig, v = rank1_batched(T, state["v"][c], tol=tol)
-                R1 = (u * sig[:, None]).to(A.dtype).unsqueeze(2) * v.to(A.dtype).unsqueeze(1)
-                del T
-                back = transform.inverse(R1, g, radius=r, scale=scales[c], aligned=True)
-                del R1
-                diff = back - A[c]
-                sse[s:s + per] += (diff.to(torch.float64) ** 2).sum((1, 2)).cpu().numpy()
-                del back, diff
+                if use_power:
+                    part, v = kern[c](g, state["v"][c], tol, state)
+                    sse[s:s + per] += part
+                else:
+                    part, v = _generic_sse(A[c], transform, g, r, scales[c], state["v"][c],
+                                           tol, state)
+                    sse[s:s + per] += part
                 best = int(np.argmin(sse[s:s + per])) if C == 1 else 0
                 state["v"][c] = v[best].clone()
         state["evaluations"] += P
@@ -105,6 +118,113 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
 
     fun.state = state
     return fun
+
+
+def _generic_sse(A, transform, g, r, scale, v0, tol, state):
+    """Sums of squared errors of members ``g`` on one channel, formed elementwise."""
+    T = transform.forward(A, g, radius=r, scale=scale)
+    u, sig, v = rank1_batched(T, v0, tol=tol, info=state)
+    R1 = (u * sig[:, None]).to(A.dtype).unsqueeze(2) * v.to(A.dtype).unsqueeze(1)
+    del T
+    back = transform.inverse(R1, g, radius=r, scale=scale, aligned=True)
+    del R1
+    diff = back - A
+    sse = (diff.to(torch.float64) ** 2).sum((1, 2)).cpu().numpy()
+    return sse, v
+
+
+def _power_kernel(A: torch.Tensor, transform: transforms.Transform, r: torch.Tensor,
+                  scale: float):
+    """The fitness of a normalized power transformation (T = Â^α where |d| <= range, Â
+    elsewhere; Â = A / max) on one non-negative channel, in two passes per member plus the
+    power iteration.
+
+    - **Transform**: with L = ln Â computed once, Â^α = exp(α L) and Â = exp(1 · L), so the
+      whole population's T is ``exp(E * L)`` with E = α inside the range and 1 outside: one
+      broadcast multiply and one in-place exp, no ``where``. Arguments are clamped at
+      ln(1e4 tiny) (T >= 1.2e-34 in float32 instead of exact zeros: irrelevant to a rank-1
+      fit of values up to 1, and it keeps exp and the products off their slow paths for
+      underflow and denormals).
+    - **Error without forming the reconstruction**: the inverse of the rank-1 term
+      x_ij = σ u_i v_j is y_ij = min(max(x_ij, 0), 1)^(1/α) inside and min(max(x_ij, 0), 1)
+      outside. Without the clip at 1 this is separable: max(a_i b_j, 0) = Σ_k a_k,i b_k,j
+      over four parts k (inside/outside × positive/negative), with a = sign(u)(σ|u|)^(1/α),
+      b = sign(v)|v|^(1/α) inside (a = σu, b = v outside) split into positive and negative
+      parts; every column j carries one part's b. The columns where the clip can act for
+      some row (b_j · max_i a_i > 1; near the peak, few) are evaluated densely, exactly as
+      the generic path does; on all other columns every y_ij <= 1 and
+      ||Z − Â||² = ||Z||² − 2⟨Z, Â⟩ + ||Â||², with ||Z||² a product of vector norms and
+      ⟨Z, Â⟩ = Σ_k a_kᵀ(Â b_k): one float64 product of Â with the b vectors of the whole
+      population. a and b are rescaled by max a in these sums so that nothing overflows
+      (a reaches 1e200 for α = 0.02).
+
+    Float64 throughout the error (the expansion cancels ||Â||² against ⟨Z, Â⟩, about 1e3
+    times the error); equals the generic path to round-off (tests/test_fit.py).
+    """
+    s = float(scale) if float(scale) > 0 else 1.0
+    Ah = A / s
+    L = torch.log(Ah)                                      # -inf at 0: exp(E * -inf) = 0
+    A64 = Ah.to(torch.float64)
+    A64T = A64.T.contiguous()                              # (D, n): clip columns as rows
+    col2 = (A64 * A64).sum(0)                              # (D,) squared column norms
+    # exp(lo_exp) = 1e4 x tiny, not 0: exp below ln(tiny) and denormals in the products
+    # of the power iteration take a 10-40x slower path on the CPU (measured)
+    lo_exp = math.log(torch.finfo(A.dtype).tiny) + math.log(1e4)
+    tot2 = float(col2.sum())
+    ranged = transform.ranged
+    buf = {"T": None}
+
+    def kern(g: np.ndarray, v0, tol: float, state: dict):
+        P = len(g)
+        g = torch.as_tensor(np.asarray(g, dtype=np.float64), device=A.device)
+        alpha = g[:, 0]
+        if ranged:
+            inside = r.to(torch.float64)[None, :] <= g[:, 1:2]          # (P, D)
+        else:
+            inside = torch.ones((P, r.shape[-1]), dtype=torch.bool, device=A.device)
+        E = torch.where(inside, alpha[:, None], 1.0).to(A.dtype)
+        if buf["T"] is None or buf["T"].shape[0] < P:  # reused: fresh pages cost a pass
+            buf["T"] = torch.empty((P,) + tuple(L.shape), dtype=L.dtype, device=L.device)
+        T = torch.mul(L, E.unsqueeze(1), out=buf["T"][:P])             # (P, n, D)
+        T.clamp_(min=lo_exp).exp_()
+        u, sig, v = rank1_batched(T, v0, tol=tol, info=state)
+        with threads_for(0):  # vectors and one small GEMM: one thread beats two here
+            sse = _power_error(u, sig, v, alpha, inside, state)
+        return (s * s) * sse.cpu().numpy(), v
+
+    def _power_error(u, sig, v, alpha, inside, state):
+        P = len(alpha)
+        inv = (1.0 / alpha)[:, None]
+        su = sig[:, None] * u                                           # (P, n)
+        a_in = torch.sign(u) * torch.exp(torch.log(su.abs()) * inv)
+        b_in = torch.where(inside, torch.sign(v) * torch.exp(torch.log(v.abs()) * inv), 0.0)
+        b_out = torch.where(inside, 0.0, v)
+        a4 = torch.stack([torch.relu(a_in), torch.relu(-a_in), torch.relu(su),
+                          torch.relu(-su)], 1)                          # (P, 4, n)
+        b4 = torch.stack([torch.relu(b_in), torch.relu(-b_in), torch.relu(b_out),
+                          torch.relu(-b_out)], 1)                       # (P, 4, D)
+        amax = a4.amax(2, keepdim=True)                                 # (P, 4, 1)
+        amax = torch.where(amax > 0, amax, 1.0)
+        # the clip can act in column j iff its part's b_j * max_i a_i > 1
+        clip = ((b4 * amax) > 1.0).any(1)                               # (P, D)
+        an = a4 / amax                                                  # <= 1
+        bn = torch.where(clip[:, None, :], 0.0, b4 * amax)              # <= 1 off the clip
+        M = (A64 @ bn.reshape(P * 4, -1).T).T.reshape(P, 4, -1)         # (P, 4, n)
+        z2 = ((an * an).sum(2) * (bn * bn).sum(2)).sum(1)
+        za = (an * M).sum((1, 2))
+        sse = torch.clamp(z2 - 2 * za + (tot2 - (clip * col2).sum(1)), min=0.0)
+        pj = torch.nonzero(clip)                                        # (Q, 2): (p, j)
+        state["clip_cols"] = state.get("clip_cols", 0) + len(pj)
+        if len(pj):
+            p_, j_ = pj[:, 0], pj[:, 1]
+            bq = b4[p_, :, j_]                                          # (Q, 4)
+            k_ = bq.argmax(1)                                           # each column's part
+            y = a4[p_, k_] * bq.gather(1, k_[:, None])                  # (Q, n)
+            e = ((torch.clamp(y, max=1.0) - A64T[j_]) ** 2).sum(1)
+            sse.index_add_(0, p_, e)
+        return sse
+
+    return kern
 
 
 def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str | None = None,

@@ -130,3 +130,38 @@ def test_float32_vs_float64_within_1_percent():
     e64 = model_rmse(fit(d64, K=3, rng=0), d64)
     e32 = model_rmse(fit(d32, K=3, rng=0), d64)
     assert abs(e32 - e64) / e64 < 0.01
+
+
+@pytest.mark.parametrize("tid", [14, 10])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_power_kernel_equals_generic_fitness(tid, dtype):
+    """The specialised power kernel (separable error, clip columns dense) against the generic
+    elementwise path on the same members, including members whose reconstruction exceeds
+    the channel maximum (the clip columns) and genes at their bounds."""
+    import torch
+
+    from gensss import transforms
+    from gensss.fit import channel_max, make_fitness
+
+    d = make_data(11, 9, 7, rng=8, dtype=dtype)
+    t = transforms.get(tid)
+    lo, hi = t.bounds(d)
+    g = np.random.default_rng(1)
+    pop = np.vstack([lo + g.random((14, len(lo))) * (hi - lo), lo, hi,
+                     np.where(np.arange(len(lo)) == 0, lo, hi)])
+    A = torch.from_numpy(np.asarray(d.values))
+    sc = channel_max(d.values)
+    tdt = torch.float64 if dtype == np.float64 else torch.float32
+    clip_cols = 0
+    for c in range(3):
+        fast = make_fitness(A[[c]], t, d.radius, sc[[c]], dtype=tdt, tol=1e-12)
+        slow = make_fitness(A[[c]], t, d.radius, sc[[c]], dtype=tdt, tol=1e-12, fast=False)
+        assert fast.state["kernel"] == "power" and slow.state["kernel"] == "generic"
+        f, s = fast(pop), slow(pop)
+        # float64: the two differ by round-off in the expansion (cancels ||A||^2, ~1e3
+        # times the error here): 1e-9. float32: T and the generic inverse are float32, the
+        # kernel's error float64: 1e-4, far below the differences the GA ranks on.
+        np.testing.assert_allclose(f, s, rtol=1e-9 if dtype == np.float64 else 1e-4)
+        clip_cols += fast.state["clip_cols"]
+    assert clip_cols > 0  # the dense clip columns were exercised, not only the expansion
+
