@@ -27,6 +27,7 @@ import torch
 
 import gensss as gs
 from gensss import reference, transforms
+from gensss.factor import as_tensor
 from gensss.fit import DEFAULT_SEARCH_ROWS, channel_max, make_fitness
 from gensss.metrics import model_rmse
 from gensss.synth import load_material
@@ -169,7 +170,7 @@ def bench_grid(args) -> dict:
     a = np.linspace(lo[0], hi[0], args.grid)
     r = np.linspace(lo[1], hi[1], args.grid)
     grid = np.array([(x, y) for x in a for y in r])
-    A = torch.from_numpy(np.asarray(d.values, dtype=np.float32))
+    A = as_tensor(np.asarray(d.values, dtype=np.float32))
     m = gs.fit(d, K=1, rng=0)
     out = {}
     t0 = time.perf_counter()

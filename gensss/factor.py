@@ -199,7 +199,8 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
         raise TypeError(f"K must be an integer, got {K!r}")
     if K <= 0 or K > min(N, D):
         raise ValueError(f"K must be in 1..min(N, D) = {min(N, D)}, got {K}")
-    if not torch.isfinite(At).all():
+    blk = max(1, (1 << 22) // max(1, D))  # isfinite's temporaries are several N x D
+    if not all(bool(torch.isfinite(At[i:i + blk]).all()) for i in range(0, N, blk)):
         raise ValueError("A holds NaN or Inf")
     eps = torch.finfo(At.dtype).eps
     tol = (1e-12 if At.dtype == torch.float64 else 1e-6) if tol is None else float(tol)
