@@ -19,6 +19,12 @@ book:
     - book/03-reparameterization.ipynb
     - book/04-transformation-search.ipynb
     - book/05-table2.ipynb
+    - book/06-baselines.ipynb
+    - book/07-k-sweep.ipynb
+    - book/08-responses.ipynb
+    - book/09-storage.ipynb
+    - book/10-homogeneous.ipynb
+    - book/11-cost.ipynb
     - book/90-claims.ipynb
 
 bibliography: book/references.bib

@@ -26,6 +26,7 @@ from typing import Any
 
 import matplotlib as mpl
 import numpy as np
+from matplotlib import patheffects
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
@@ -656,21 +657,32 @@ def method_colour(name: str, i: int = 0) -> str:
 _method_colour = method_colour
 
 
+def _wrap(label: str, width: int = 34) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(str(label), width)) or str(label)
+
+
 def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
-                 annotate: bool = True, colors: Sequence[str] | None = None, ax=None,
-                 scale: str | None = None) -> Figure:
+                 annotate: bool = True, colors: Sequence[str] | None = None,
+                 legend: bool = True, ax=None, scale: str | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
 
     Parameters
     ----------
     values : ndarray of shape (n_groups, n_series)
     groups, series : sequences of str
-        Group (x axis) and series (legend) labels.
+        Group (x axis) and series (legend) labels; ``_`` in a group reads as a space.
+    logy : bool
+        Logarithmic axis (when every value is positive).
     annotate : bool
         Write each bar's value above it (3 significant digits).
     colors : sequence of str, optional
         One colour per series (default: the series colours in order).
+    legend : bool
+        Draw the legend: above the axes when this function makes the figure, inside the
+        axes when drawing into ``ax`` (pass False for all but one panel of a figure).
     """
     v = _finite(values)
     if v.shape != (len(groups), len(series)):
@@ -680,49 +692,79 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         raise ValueError(f"grouped_bars: {len(colors)} colors for {len(series)} series")
     cols = list(colors) if colors is not None else [
         SERIES_COLOURS[j % len(SERIES_COLOURS)] for j in range(len(series))]
-    fig, ax = _fig_ax(ax, height=3.2)
+    own = ax is None
+    fig, ax = _fig_ax(ax, height=3.4)
     with _style():
         x = np.arange(len(groups))
         w = 0.8 / max(len(series), 1)
         for j, s in enumerate(series):
-            bars = ax.bar(x + (j - (len(series) - 1) / 2) * w, v[:, j], w * 0.95, label=s,
-                          color=cols[j])
+            bars = ax.bar(x + (j - (len(series) - 1) / 2) * w, v[:, j], w * 0.95,
+                          label=_wrap(s), color=cols[j])
             if annotate:
                 ax.bar_label(bars, labels=[f"{b:.3g}" for b in v[:, j]], fontsize=6,
-                             padding=1, rotation=90 if len(series) > 2 else 0)
-        ax.set_xticks(x, [g.replace("_", " ") for g in groups])
+                             padding=1, rotation=90 if len(series) > 1 else 0)
+        labels = [str(g).replace("_", " ") for g in groups]
+        # ~0.07 in per character at the tick font size: rotate when they would touch
+        width_in = ax.get_position().width * fig.get_figwidth()
+        crowded = len(groups) * (max((len(t) for t in labels), default=0) + 2) * 0.07 > width_in
+        ax.set_xticks(x, labels, rotation=(45 if len(groups) > 5 else 35) if crowded else 0,
+                      ha="right" if crowded else "center", rotation_mode="anchor")
         ax.set_ylabel(ylabel)
-        if logy and (v > 0).all():
+        pos = v[v > 0]
+        inner_legend = legend and not own and len(series)
+        if logy and pos.size == v.size and v.size:
             ax.set_yscale("log")
+            head = (2.5 if annotate else 1.6) * (1 + 0.6 * len(series) * inner_legend)
+            ax.set_ylim(pos.min() / 1.6, pos.max() * head)
         else:
-            ax.set_ylim(0, float(v.max(initial=0)) * 1.25 or 1)
+            head = (1.3 if annotate else 1.1) + 0.12 * len(series) * inner_legend
+            ax.set_ylim(0, float(v.max(initial=0)) * head or 1)
         ax.grid(axis="x", visible=False)
-        ax.legend(loc="upper left", ncols=min(len(series), 3))
-        ax.set_title(title or "")
+        if legend and len(series):
+            if own:
+                fig.legend(loc="outside upper center", ncols=min(len(series), 3))
+            else:
+                ax.legend(loc="upper left", ncols=1, fontsize=7)
+        if title:
+            ax.set_title(title)
     return scale_badge(fig, scale)
 
 
 def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str = "RMSE",
                 logy: bool = True, logx: bool = False, title: str | None = None,
-                integer_x: bool = True, ax=None, scale: str | None = None) -> Figure:
-    """Lines ``{label: (x, y)}``, one colour each (e.g. RMSE against K per material)."""
+                integer_x: bool = True, styles: Mapping[str, Mapping] | None = None,
+                ax=None, scale: str | None = None) -> Figure:
+    """Lines ``{label: (x, y)}``, one colour each (e.g. RMSE against K per material).
+
+    ``styles`` maps a label to keyword arguments of ``Axes.plot`` that replace the default
+    look (``"-o"``, the series colour), e.g. to tell apart two series that coincide. With
+    ``integer_x`` the ticks are the integers of the data (every one where the axes are
+    wide enough, else a few).
+    """
+    from matplotlib.ticker import MaxNLocator
+
     fig, ax = _fig_ax(ax, height=3.3)
     pos = True
+    styles = dict(styles or {})
     with _style():
         for i, (lab, (xs, ys)) in enumerate(dict(series).items()):
             xs, ys = np.asarray(xs, float), np.asarray(ys, float)
             ok = np.isfinite(xs) & np.isfinite(ys)
             pos &= bool((ys[ok] > 0).all())
-            ax.plot(xs[ok], ys[ok], "-o", ms=2.5, color=SERIES_COLOURS[i % len(SERIES_COLOURS)],
-                    label=str(lab).replace("_", " "))
+            kw = {"marker": "o", "linestyle": "-", "ms": 2.5,
+                  "color": SERIES_COLOURS[i % len(SERIES_COLOURS)], **styles.get(lab, {})}
+            ax.plot(xs[ok], ys[ok], label=str(lab).replace("_", " "), **kw)
         if logy and pos and ax.lines:
             ax.set_yscale("log")
         if logx:
             ax.set_xscale("log")
         elif integer_x and ax.lines:
             xs = np.unique(np.concatenate([ln.get_xdata() for ln in ax.lines]))
-            if len(xs) <= 25 and np.all(np.mod(xs, 1) == 0):
+            wide = ax.get_position().width * fig.get_figwidth() > 4.0
+            if np.all(np.mod(xs, 1) == 0) and len(xs) <= (25 if wide else 10):
                 ax.set_xticks(xs.astype(int))
+            elif np.all(np.mod(xs, 1) == 0):
+                ax.xaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.set_title(title or "")
@@ -740,8 +782,9 @@ def albedo_points(albedo: Any, points: Sequence[tuple[int, int]], *, title: str 
         for i, (x, y) in enumerate(points):
             ax.plot([x], [y], "o", ms=7, mfc="none", mec="white", mew=1.5)
             ax.plot([x], [y], "o", ms=7, mfc="none", mec="black", mew=0.6)
-            ax.annotate(str(i + 1), (x, y), xytext=(5, 4), textcoords="offset points",
-                        color="white", fontsize=8, fontweight="bold")
+            t = ax.annotate(str(i + 1), (x, y), xytext=(5, 4), textcoords="offset points",
+                            color="white", fontsize=8, fontweight="bold")
+            t.set_path_effects([patheffects.withStroke(linewidth=2, foreground="black")])
     return scale_badge(fig, scale)
 
 
@@ -819,7 +862,10 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
             ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", color=c,
                     label=f"{lab} (median {np.median(e):.3g})")
         if logx and ax.lines and all((ln.get_xdata() > 0).all() for ln in ax.lines):
+            from matplotlib.ticker import NullFormatter
+
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())   # 2×10⁻² … labels collide
         ax.set_ylim(0, 1)
         ax.set_xlabel(xlabel)
         ax.set_ylabel("fraction of texels")
@@ -831,17 +877,21 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
 
 def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | None = None,
                  front: bool = True, annotate: bool = True, title: str | None = None,
-                 ax=None, scale: str | None = None) -> Figure:
+                 legend: bool = True, ax=None, scale: str | None = None) -> Figure:
     """RMSE against a cost (storage or fit seconds), one series per method.
 
     Parameters
     ----------
     points : sequence of mappings
         Keys ``method``, ``label``, ``rmse`` and ``x`` (e.g. ``bytes`` or ``seconds``).
-        Points of one method are joined in order of ``x``; with ``front=True`` the Pareto
-        front over all points (no point both cheaper and more accurate) is drawn dashed.
+        Points of one method are joined in the order given (their sizes, say, so that a
+        noisy fit time does not zigzag the line); with ``front=True`` the Pareto front over
+        all points (no point both cheaper and more accurate) is drawn dashed. Points whose
+        ``x`` is not positive cannot sit on the log axis and are left out.
     x : str
         The cost key; ``bytes`` is shown in MiB.
+    legend : bool
+        Draw the legend in the axes (False: the caller draws one for several panels).
     """
     pts = [p for p in points if np.isfinite(p[x]) and np.isfinite(p["rmse"]) and p[x] > 0]
     div = 2 ** 20 if x == "bytes" else 1.0
@@ -849,7 +899,7 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
     with _style():
         methods = list(dict.fromkeys(p["method"] for p in pts))
         for i, m in enumerate(methods):
-            mp = sorted((p for p in pts if p["method"] == m), key=lambda p: p[x])
+            mp = [p for p in pts if p["method"] == m]
             xs = np.array([p[x] for p in mp]) / div
             ys = np.array([p["rmse"] for p in mp])
             ax.plot(xs, ys, "-", marker=METHOD_MARKERS.get(m, "o"), ms=4, lw=0.9,
@@ -873,17 +923,19 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
         ax.set_xlabel(xlabel or ("storage (MiB)" if x == "bytes" else x))
         ax.set_ylabel("RMSE")
         ax.set_title(title or "")
-        if ax.lines:
+        if ax.lines and legend:
             ax.legend(ncols=2, fontsize=7)
-        else:
+        elif not ax.lines:
             ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
     return scale_badge(fig, scale)
 
 
 def value_map(values: Any, *, cmap: str = "jet", label: str = "", title: str | None = None,
-              vmin: float | None = None, vmax: float | None = None, ax=None,
-              scale: str | None = None) -> Figure:
-    """A scalar (H, W) map (e.g. the relative error per texel) on a false-colour scale."""
+              vmin: float | None = None, vmax: float | None = None, colorbar: bool = True,
+              ax=None, scale: str | None = None) -> Figure:
+    """A scalar (H, W) map (e.g. the relative error per texel) on a false-colour scale.
+    With ``colorbar=False`` the caller adds one (e.g. one for several maps on one scale:
+    ``fig.colorbar(ax.images[0], ax=axes)``)."""
     a = _finite(values)
     if a.ndim != 2:
         raise ValueError(f"value_map expects an (H, W) array, got shape {a.shape}")
@@ -891,5 +943,6 @@ def value_map(values: Any, *, cmap: str = "jet", label: str = "", title: str | N
     with _style():
         im = ax.imshow(a, cmap=cmap, vmin=vmin, vmax=vmax)
         _image_axes(ax, title)
-        fig.colorbar(im, ax=ax, shrink=0.85, pad=0.02, label=label)
+        if colorbar:
+            fig.colorbar(im, ax=ax, shrink=0.85, pad=0.02, label=label)
     return scale_badge(fig, scale)

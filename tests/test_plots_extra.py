@@ -87,6 +87,13 @@ def test_series_plot_log_and_ticks():
     ax = fig.axes[0]
     assert ax.get_yscale() == "log" and list(ax.get_xticks()) == [1, 2, 3]
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["m a", "b"]
+    fig = plots.series_plot({"a": ([1, 2], [1.0, 2.0]), "b": ([1, 2], [1.0, 2.0])},
+                            styles={"a": {"linestyle": "none", "mfc": "none"}}, scale="smoke")
+    la, lb = fig.axes[0].lines
+    assert la.get_linestyle() == "None" and la.get_marker() == "o" and lb.get_linestyle() == "-"
+    f2, axes = plots.figure(3, height=2.0)              # narrow panels: a few integer ticks
+    plots.series_plot({"a": (np.arange(1, 21), np.arange(1.0, 21))}, ax=axes[0, 0], scale="smoke")
+    assert len(axes[0, 0].get_xticks()) < 20
     fig = plots.series_plot({"z": ([1, 2], [0.0, 1.0])}, scale="smoke")
     assert fig.axes[0].get_yscale() == "linear" and _png(fig)   # a zero: no log axis
     assert _png(plots.series_plot({}, scale="smoke"))
@@ -164,6 +171,7 @@ def test_value_map():
     im = fig.axes[0].images[0]
     np.testing.assert_array_equal(im.get_array(), a)
     assert im.get_cmap().name == "jet" and len(fig.axes) == 2 and _png(fig)
+    assert len(plots.value_map(a, colorbar=False, scale="smoke").axes) == 1
     import pytest
     with pytest.raises(ValueError, match="H, W"):
         plots.value_map(np.zeros(3))

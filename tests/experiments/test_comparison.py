@@ -1,0 +1,320 @@
+"""Smoke scale of the comparison experiments (chapters 6-11): Figs 7-9, 13, 15, 16, Table 3.
+
+One temporary result cache is shared by the whole module, so a fit made by one test (the
+GenSSS K_max fit of blue wax, say) is reused by the next; each test still checks its own
+function's results from scratch. Materials are restricted to one or two where a function
+takes ``materials=``.
+"""
+
+from functools import partial
+
+import numpy as np
+import pytest
+
+import gensss as gs
+from gensss.baselines.budget import TOLERANCE
+from gensss.baselines.nmf import nmf_bytes
+from gensss.baselines.subedit import subedit_bytes
+from gensss.baselines.tucker import tucker_bytes
+from gensss.experiments import comparison as C
+from gensss.experiments import ledger
+from gensss.storage import gensss_bytes, homogeneous_bytes, measured_bytes
+
+SC = "smoke"
+M1 = "blue_wax"          # the smallest smoke material (12 x 32, k = 11)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def tmpcache(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as mp:
+        d = tmp_path_factory.mktemp("results")
+        mp.setenv("GENSSS_RESULT_CACHE", str(d))
+        yield d
+
+
+# --------------------------------------------------------------------------- crop
+
+
+def test_crop_zeroes_responses_that_leave_the_crop():
+    rng = np.random.default_rng(1)
+    W, H, k = 11, 9, 5
+    v = rng.random((3, W * H, k * k)) + 0.1          # no zeros, so a zero means "cut"
+    data = gs.ScatteringData(v, width=W, height=H, kernel=k, name="c")
+    c = C.crop(data, 6)
+    assert (c.width, c.height, c.kernel) == (6, 6, k) and c.values.shape == (3, 36, k * k)
+    x0, y0 = (W - 6) // 2, (H - 6) // 2
+    assert c.meta["crop"] == {"x0": x0, "y0": y0, "width": 6, "height": 6, "of": [W, H]}
+    d = gs.data.offsets(k)
+    n_cut = 0
+    for j in range(36):
+        ly, lx = divmod(j, 6)
+        i = (ly + y0) * W + (lx + x0)
+        for q, (dy, dx) in enumerate(d):
+            inside = 0 <= ly + dy < 6 and 0 <= lx + dx < 6
+            n_cut += not inside
+            expect = v[:, i, q] if inside else 0.0
+            np.testing.assert_array_equal(c.values[:, j, q], expect)
+    assert n_cut > 0
+    assert C.crop(data, None) is data and C.crop(data, 20) is data
+
+
+def test_cut_fraction_and_interior_rows():
+    W, H, k = 7, 5, 3
+    data = gs.ScatteringData(np.ones((3, W * H, k * k)), width=W, height=H, kernel=k)
+    assert C.cut_fraction(W, H, k) == pytest.approx(1 - data._valid_mask().mean())
+    rows = C.interior_rows(data)
+    ys, xs = np.divmod(rows, W)
+    assert len(rows) == (W - 2) * (H - 2) and xs.min() == 1 and ys.max() == H - 2
+    assert C.interior_rows(gs.ScatteringData(np.ones((3, 4, 25)), width=2, height=2,
+                                             kernel=5)).size == 0
+
+
+# --------------------------------------------------------------------------- Figs 7, 8
+
+
+def test_fig7_shapes_and_storage():
+    r = C.fig7(SC, materials=[M1])
+    assert r["rmse"].shape == r["bytes"].shape == r["seconds"].shape == (1, 3)
+    assert len(r["labels"]) == 3 and "SVD (K = 15)" in r["labels"][-1]
+    assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
+    assert np.all(r["seconds"] > 0)
+    d = C.comparison_data(M1, SC)
+    want = [tucker_bytes(d.width, d.height, d.kernel, T, P) for T, P in C.SETTINGS[SC]["tucker"]]
+    want.append(gensss_bytes(d.width, d.height, d.kernel, 15))
+    np.testing.assert_array_equal(r["bytes"][0], want)
+    np.testing.assert_allclose(r["rel_gap"], r["bytes"] / r["bytes"][:, -1:] - 1)
+    W, H, k = C.PAPER_GEOMETRY[M1]
+    assert r["paper_bytes"][0, -1] == gensss_bytes(W, H, k, 15)
+    # the interior RMSE is that of the texels whose kernel is inside the sample
+    m = C.fit_representation(M1, "gensss", SC, K=15)
+    rows = C.interior_rows(d)
+    want = np.sqrt(np.mean((m.reconstruct(rows) - d.values[:, rows]) ** 2))
+    assert r["rmse_interior"][0, -1] == pytest.approx(want, rel=1e-9)
+    # a second call comes from the cache and gives the same numbers
+    np.testing.assert_array_equal(C.fig7(SC, materials=[M1])["rmse"], r["rmse"])
+
+
+def test_fig8_equal_storage_rule():
+    r = C.fig8(SC, materials=[M1])
+    assert r["rmse"].shape == r["bytes"].shape == (1, 3)
+    assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
+    d = C.comparison_data(M1, SC)
+    budget = gensss_bytes(d.width, d.height, d.kernel, 5)
+    assert r["bytes"][0, 2] == budget
+    nc = C.SETTINGS[SC]["n_clusters"]
+    # the rule of budget.match_storage, at both geometries: within 2 %, else the largest
+    # rank below the budget (and then the next rank up is more than 2 % over it)
+    W, H, k = C.PAPER_GEOMETRY[M1]
+    for (w, h, kk), rank, rule, gap in (
+            ((d.width, d.height, d.kernel), r["rank"][0], r["rule"][0], r["rel_gap"][0]),
+            ((W, H, k), r["rank_paper"][0], r["rule_paper"][0], r["rel_gap_paper"][0])):
+        bud = gensss_bytes(w, h, kk, 5)
+        b = nmf_bytes(w, h, kk, int(rank), nc)
+        assert gap == pytest.approx((b - bud) / bud)
+        if rule == "within 2%":
+            assert abs(b - bud) <= TOLERANCE * bud
+        else:
+            assert rule == "nearest below" and b <= bud
+            assert nmf_bytes(w, h, kk, int(rank) + 1, nc) > bud * (1 + TOLERANCE)
+    assert r["bytes"][0, 0] == nmf_bytes(d.width, d.height, d.kernel, int(r["rank"][0]), nc)
+    assert r["bytes"][0, 1] == nmf_bytes(d.width, d.height, d.kernel, int(r["rank_paper"][0]), nc)
+    # the cluster profiles weigh more on the small sample: its rank is not larger
+    assert r["rank"][0] <= r["rank_paper"][0]
+
+
+def test_rank1_rounds_equal_truncated_svd():
+    r = C.rank1_vs_svd(SC)
+    # Tolerance: each round stops at a relative Ritz residual of 1e-12 (float64), so its
+    # singular vectors are accurate to about 1e-12 * s_1 / (gap to the next singular value).
+    # The smallest gap among the first K + 1 singular values of this data is ~1e-4 s_1, so
+    # the bound is ~1e-8 of max |A| (we see ~1e-14). A round that converged to the wrong
+    # vector or skipped one would be off by about s_K / s_1 ~ 1e-2.
+    A = np.asarray(C.comparison_data(r["material"], SC).values[r["channel"]])
+    s = np.linalg.svd(A, compute_uv=False)[:r["K"] + 1]
+    bound = 1e-12 * s[0] / np.min(-np.diff(s))
+    assert r["relative"] < max(bound, 1e-12), (r["relative"], bound)
+    np.testing.assert_allclose(r["s_rounds"], r["s_svd"], rtol=1e-8)
+    assert r["s_svd"].shape == (r["K"],) and np.all(np.diff(r["s_svd"]) <= 0)
+
+
+# --------------------------------------------------------------------------- Fig. 9
+
+
+def test_k_sweep():
+    r = C.k_sweep(SC, materials=[M1])
+    m = r["materials"][M1]
+    kmax = C.SETTINGS[SC]["kmax"]
+    np.testing.assert_array_equal(m["K"], np.arange(1, kmax + 1))
+    d = C.comparison_data(M1, SC)
+    np.testing.assert_array_equal(m["bytes"], [gensss_bytes(d.width, d.height, d.kernel, int(k))
+                                               for k in m["K"]])
+    np.testing.assert_allclose(m["cr_inv"], measured_bytes(d.width, d.height, d.kernel)
+                               / m["bytes"])
+    assert np.all(np.isfinite(m["rmse"])) and np.all(m["rmse"] >= 0)
+    assert m["rmse"][-1] < m["rmse"][0]
+    # fit seconds of a truncation = search + its first K rounds: never decreasing in K
+    assert np.all(np.diff(m["fit_seconds"]) >= 0)
+    assert 0 <= m["search_seconds"] <= m["fit_seconds"][0]
+    W, H, k = C.PAPER_GEOMETRY[M1]
+    assert m["cr_inv_paper"][4] == pytest.approx(measured_bytes(W, H, k) / gensss_bytes(W, H, k, 5))
+
+
+# --------------------------------------------------------------------------- Figs 13, 15
+
+
+def test_responses():
+    r = C.responses(SC, n_points=3, fig13=[M1], fig15=[M1])
+    assert [p["figure"] for p in r["panels"]] == ["Fig. 13", "Fig. 15"]
+    for p in r["panels"]:
+        d = C.comparison_data(p["material"], SC)
+        k, rad = d.kernel, d.kernel // 2
+        assert p["measured"].shape == (3, 3, k, k) and len(p["points"]) == 3
+        for j, (x, y) in enumerate(p["points"]):
+            assert min(rad, (d.width - 1) // 2) <= x < d.width - min(rad, (d.width - 1) // 2)
+            assert min(rad, (d.height - 1) // 2) <= y < d.height - min(rad, (d.height - 1) // 2)
+            np.testing.assert_array_equal(p["measured"][j].reshape(3, -1),
+                                          d.values[:, y * d.width + x])
+        assert len(p["models"]) == 2
+        for lab, m in p["models"].items():
+            assert m.shape == p["measured"].shape and np.all(np.isfinite(m))
+            assert p["psnr"][lab].shape == (3,) and np.all(np.isfinite(p["psnr"][lab]))
+            e = p["relative_error"][lab]
+            assert e.shape == (d.n_texels,) and np.all(e >= 0) and np.all(np.isfinite(e))
+            assert p["bytes"][lab] > 0 and p["rmse"][lab] > 0
+        g = next(lab for lab in p["models"] if lab.startswith("GenSSS"))
+        other = next(lab for lab in p["models"] if not lab.startswith("GenSSS"))
+        W, H, kp = C.PAPER_GEOMETRY[p["material"]]
+        Kg = p["params"][g]["K"]
+        assert p["bytes"][g] == gensss_bytes(d.width, d.height, k, Kg)
+        assert p["paper_bytes"][g] == gensss_bytes(W, H, kp, Kg)
+        if p["figure"] == "Fig. 13":   # the paper's K = 10 against SubEdit's 12 samples
+            assert Kg == C.SETTINGS[SC]["gensss_K_fig13"] and p["method"][other] == "subedit"
+            assert p["paper_bytes"][other] == subedit_bytes(W, H, kp, 12)
+        else:                          # NMF at GenSSS K = 5's storage at the paper's size
+            rk = C.nmf_rank_at_paper_geometry(p["material"]).params["rank"]
+            assert Kg == 5 and p["params"][other] == {"rank": rk}
+            assert p["paper_bytes"][other] == nmf_bytes(W, H, kp, rk, 8)
+    # a second call reads the cached panels: the same numbers, points as tuples
+    r2 = C.responses(SC, n_points=3, fig13=[M1], fig15=[M1])
+    assert r2["panels"][0]["points"] == r["panels"][0]["points"]
+    assert isinstance(r2["panels"][0]["points"][0], tuple)
+    np.testing.assert_array_equal(r2["panels"][1]["psnr"]["GenSSS K = 5"],
+                                  r["panels"][1]["psnr"]["GenSSS K = 5"])
+
+
+# --------------------------------------------------------------------------- Table 3
+
+
+def test_table3_comparable_accuracy_rule():
+    t = C.table3(SC, materials=[M1])
+    (row,) = t["rows"]
+    g = row["gensss"]
+    d = C.comparison_data(M1, SC)
+    assert g["bytes"] == gensss_bytes(d.width, d.height, d.kernel, 5)
+    for m, grid in (("nmf", C.SETTINGS[SC]["nmf_ranks"]),
+                    ("subedit", C.SETTINGS[SC]["subedit_samples"])):
+        c = row[m]
+        rm = {int(p): e for p, e in c["grid"].items()}
+        assert sorted(rm) == sorted(grid)
+        ok = [p for p in grid if rm[p] <= g["rmse"]]
+        if ok:
+            assert c["reached"] and c["value"] == min(ok) and c["rmse"] <= g["rmse"]
+        else:
+            assert not c["reached"] and c["value"] == max(grid)
+        assert c["ratio"] == pytest.approx(c["bytes"] / g["bytes"])
+        W, H, k = C.PAPER_GEOMETRY[M1]
+        pb = (nmf_bytes(W, H, k, c["value"], C.SETTINGS[SC]["n_clusters"]) if m == "nmf"
+              else subedit_bytes(W, H, k, c["value"]))
+        assert c["paper_geometry_bytes"] == pb
+        # the same rule on the interior texels' RMSE
+        ci = c["interior"]
+        ok_i = [p for p in grid if ci["grid"][p] <= g["rmse_interior"]]
+        assert ci["reached"] == bool(ok_i)
+        assert ci["value"] == (min(ok_i) if ok_i else max(grid))
+    assert t["mean_ratio"]["nmf"] == pytest.approx(row["nmf"]["ratio"])
+    assert t["mean_ratio_interior_paper_geometry"]["subedit"] == pytest.approx(
+        row["subedit"]["interior"]["paper_geometry_ratio"])
+    pm = C.PAPER_TABLE3[M1]
+    assert row["paper_ratio"]["subedit"] == pytest.approx(pm[1] / pm[2])
+
+
+# --------------------------------------------------------------------------- Fig. 16
+
+
+def test_homogeneous():
+    h = C.homogeneous(SC, materials=[M1])
+    v = h["materials"][M1]
+    d = C.comparison_data(M1, SC)
+    # G'(x_i, d) = g(d) has rank 1: its rank-1 SVD is exact up to round-off (eps * max g)
+    assert 0 <= v["rmse_rank1"] < 1e-12
+    assert v["bytes"] == homogeneous_bytes(d.kernel) == 3 * d.kernel ** 2 * 8
+    assert v["cr_inv"] == pytest.approx(measured_bytes(d.width, d.height, d.kernel) / v["bytes"])
+    W, H, k = C.PAPER_GEOMETRY[M1]
+    assert v["cr_inv_paper_geometry"] == pytest.approx(W * H)
+    assert v["paper_cr_inv"] == C.PAPER_FIG16_CR[M1]
+    assert 0 < v["relative_rmse_vs_data"] and v["rmse_vs_data"] > v["gensss_k5_rmse"]
+
+
+# --------------------------------------------------------------------------- cost
+
+
+def test_accuracy_cost_points():
+    r = C.accuracy_cost(SC, materials=[M1])
+    pts = r["materials"][M1]
+    s = C.SETTINGS[SC]
+    methods = [p["method"] for p in pts]
+    assert methods.count("GenSSS") == s["kmax"]
+    assert methods.count("SVD") == len(s["svd_K"])
+    assert methods.count("Tucker") == len(s["tucker"])
+    assert methods.count("Peers et al.") == len(s["nmf_ranks"])
+    assert methods.count("SubEdit") == len(s["subedit_samples"])
+    assert methods.count("homogeneous") == 1
+    for p in pts:
+        assert np.isfinite(p["rmse"]) and p["rmse"] >= 0 and p["bytes"] > 0
+        assert p["seconds"] >= 0
+    # plain SVD is the optimal rank-K approximation: its RMSE never rises with K
+    svd = [p["rmse"] for p in pts if p["method"] == "SVD"]
+    assert np.all(np.diff(svd) <= 1e-12 * svd[0])
+    front = C.pareto_front(pts)
+    assert front and all(q in pts for q in front)
+
+
+def test_cheapest():
+    pts = [{"bytes": 3, "seconds": 1.0, "rmse": 1.0}, {"bytes": 1, "seconds": 5.0, "rmse": 2.0},
+           {"bytes": 2, "seconds": 2.0, "rmse": 0.5}, {"bytes": 2, "seconds": 9.0, "rmse": 0.4}]
+    assert C.cheapest(pts, 1.0) is pts[3]                 # least storage, then lower RMSE
+    assert C.cheapest(pts, 1.0, "seconds") is pts[0]
+    assert C.cheapest(pts, 2.0) is pts[1] and C.cheapest(pts, 0.1) is None
+
+
+def test_pareto_front_hand_made():
+    pts = [{"name": n, "bytes": b, "seconds": s, "rmse": e} for n, b, s, e in [
+        ("a", 1, 5, 10.0), ("b", 2, 4, 5.0), ("c", 2, 1, 7.0), ("d", 3, 3, 5.0),
+        ("e", 4, 2, 1.0), ("f", 5, 6, 2.0), ("g", 1, 9, 12.0), ("h", 6, 0.5, np.nan)]]
+    assert [p["name"] for p in C.pareto_front(pts)] == ["a", "b", "e"]
+    assert [p["name"] for p in C.pareto_front(pts, x="seconds")] == ["c", "e"]
+    assert C.pareto_front([]) == []
+
+
+# --------------------------------------------------------------------------- ledger
+
+
+def test_claims_rows(monkeypatch):
+    """The comparison's ledger rows on restricted materials (the functions the claims call
+    are replaced by the same functions with fewer materials)."""
+    monkeypatch.setattr(C, "fig7", partial(C.fig7, materials=[M1]))
+    monkeypatch.setattr(C, "fig8", partial(C.fig8, materials=[M1]))
+    monkeypatch.setattr(C, "k_sweep", partial(C.k_sweep, materials=[M1]))
+    monkeypatch.setattr(C, "table3", partial(C.table3, materials=[M1]))
+    monkeypatch.setattr(C, "homogeneous", partial(C.homogeneous, materials=[M1]))
+    monkeypatch.setattr(C, "responses", partial(C.responses, n_points=3, fig13=[M1],
+                                                fig15=[M1]))
+    assert "comparison" in ledger.CLAIMS
+    rows = ledger.ledger(SC, sections=["comparison"])
+    assert len(rows) >= 10
+    for r in rows:
+        assert r["verdict"] in ledger.VERDICTS and r["section"] == "comparison"
+        assert not r["ours"].startswith("error:"), r
+        assert r["source"].startswith("gensss.experiments.comparison.")
+    homog = [r for r in rows if "almost exactly" in r["claim"]]
+    assert homog and homog[0]["verdict"] == ledger.REPRODUCED
