@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["rank1_terms", "rank1_batched", "reconstruct", "as_tensor", "threads_for"]
+__all__ = ["rank1_terms", "rank1_batched", "reconstruct", "as_tensor", "threads_for",
+           "limit_threads"]
 
 #: Below this many elements per operation, one thread is faster: the parallel region's
 #: start-up and barrier cost more than the work (5x on a loaded 2-core machine, measured).
@@ -33,17 +34,29 @@ SMALL_ELEMS = 1 << 20
 
 
 @contextlib.contextmanager
-def threads_for(n_elems: int):
-    """Run torch ops on one thread when each operation touches few elements."""
-    if n_elems >= SMALL_ELEMS:
+def limit_threads(n: int | None, *, blas: bool = False):
+    """Run torch (and with ``blas=True`` also numpy's BLAS, via threadpoolctl) on ``n``
+    threads inside the block; ``n=None`` leaves them as they are."""
+    if not n:
         yield
         return
     old = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(int(n))
     try:
-        yield
+        if blas:
+            from threadpoolctl import threadpool_limits
+            with threadpool_limits(int(n)):
+                yield
+        else:
+            yield
     finally:
         torch.set_num_threads(old)
+
+
+def threads_for(n_elems: int, *, blas: bool = False):
+    """Run torch ops (and BLAS with ``blas=True``) on one thread when each operation touches
+    few elements."""
+    return limit_threads(1 if n_elems < SMALL_ELEMS else None, blas=blas)
 
 
 def as_tensor(a: Any, device: Any = None, dtype: torch.dtype | None = None) -> torch.Tensor:

@@ -105,11 +105,10 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
                 g = pop[s:s + per]
                 if use_power:
                     part, v = kern[c](g, state["v"][c], tol, state)
-                    sse[s:s + per] += part
                 else:
                     part, v = _generic_sse(A[c], transform, g, r, scales[c], state["v"][c],
                                            tol, state)
-                    sse[s:s + per] += part
+                sse[s:s + per] += part
                 best = int(np.argmin(sse[s:s + per])) if C == 1 else 0
                 state["v"][c] = v[best].clone()
         state["evaluations"] += P
@@ -136,13 +135,13 @@ def _generic_sse(A, transform, g, r, scale, v0, tol, state):
 def _power_kernel(A: torch.Tensor, transform: transforms.Transform, r: torch.Tensor,
                   scale: float):
     """The fitness of a normalized power transformation (T = Â^α where |d| <= range, Â
-    elsewhere; Â = A / max) on one non-negative channel, in two passes per member plus the
-    power iteration.
+    elsewhere; Â = A / max) on one non-negative channel, in three elementwise passes per
+    member plus the power iteration.
 
     - **Transform**: with L = ln Â computed once, Â^α = exp(α L) and Â = exp(1 · L), so the
       whole population's T is ``exp(E * L)`` with E = α inside the range and 1 outside: one
-      broadcast multiply and one in-place exp, no ``where``. Arguments are clamped at
-      ln(1e4 tiny) (T >= 1.2e-34 in float32 instead of exact zeros: irrelevant to a rank-1
+      broadcast multiply, an in-place clamp and an in-place exp, no ``where``. The clamp is
+      at ln(1e4 tiny) (T >= 1.2e-34 in float32 instead of exact zeros: irrelevant to a rank-1
       fit of values up to 1, and it keeps exp and the products off their slow paths for
       underflow and denormals).
     - **Error without forming the reconstruction**: the inverse of the rank-1 term
@@ -163,7 +162,7 @@ def _power_kernel(A: torch.Tensor, transform: transforms.Transform, r: torch.Ten
     """
     s = float(scale) if float(scale) > 0 else 1.0
     Ah = A / s
-    L = torch.log(Ah)                                      # -inf at 0: exp(E * -inf) = 0
+    L = torch.log(Ah)                                      # -inf at 0, clamped below
     A64 = Ah.to(torch.float64)
     A64T = A64.T.contiguous()                              # (D, n): clip columns as rows
     col2 = (A64 * A64).sum(0)                              # (D,) squared column norms

@@ -13,29 +13,18 @@ It uses the same transformations and the same GA (:mod:`gensss.ga`), so the fast
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from . import ga as _ga
 from . import transforms
 from .data import ScatteringData
-from .factor import SMALL_ELEMS, threads_for
+from .factor import threads_for
 from .fit import channel_max
 from .model import GenSSSModel
 
 __all__ = ["fitness", "fit"]
-
-
-@contextmanager
-def _serial_if_small(n_elems: int):
-    if n_elems >= SMALL_ELEMS:
-        yield
-        return
-    with threadpool_limits(1), threads_for(n_elems):
-        yield
 
 
 def fitness(A: np.ndarray, t: transforms.Transform, genes: np.ndarray, radius: np.ndarray,
@@ -74,7 +63,7 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
             # Small matrices on one thread: on a busy 2-core machine a multithreaded LAPACK
             # call on 120 x 49 is ~80x slower than a serial one (measured); large ones get
             # every thread, the reference's best case.
-            with _serial_if_small(A.size):
+            with threads_for(A.size, blas=True):
                 return np.array([fitness(A, t, g, r, scales[c]) for g in pop])
 
         res = _ga.minimize(fun, lo, hi, rng=seeds[c], **(ga_options or {}))

@@ -244,20 +244,10 @@ def _threads(sc: str):
     oversubscription that made fits 3-7x slower whenever another process ran (measured with
     a benchmark running beside: Tucker T = 30 on a 48 x 48 crop 8.4 s on one thread against
     61 s on two; a GenSSS K = 20 fit 4.6 s against 26 s)."""
-    n = SETTINGS[sc].get("threads")
-    if not n:
-        yield
-        return
-    import torch
-    from threadpoolctl import threadpool_limits
+    from ..factor import limit_threads
 
-    old = torch.get_num_threads()
-    torch.set_num_threads(int(n))
-    try:
-        with threadpool_limits(int(n)):
-            yield
-    finally:
-        torch.set_num_threads(old)
+    with limit_threads(SETTINGS[sc].get("threads"), blas=True):
+        yield
 
 
 def _limited(sc: str, fn):

@@ -34,7 +34,6 @@ the row's peak read as 0).
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
@@ -42,6 +41,7 @@ import numpy as np
 import torch
 
 from ..data import ScatteringData, offsets
+from ..factor import limit_threads
 from .dipole import profile_params
 from .footprint import centre_integral, map_fields, texel_rules, texel_sum
 
@@ -164,17 +164,6 @@ def segment_weights(kernel: int) -> np.ndarray:
     return W
 
 
-@contextlib.contextmanager
-def _torch_threads(n: int | None):
-    old = torch.get_num_threads()
-    if n:
-        torch.set_num_threads(int(n))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
-
-
 def _windows(a: np.ndarray, h: int, mode: str = "edge", value: float = 0.0) -> np.ndarray:
     """View of shape (..., H, W, k, k): ``out[..., y, x, a, b] = a[..., y+a-h, x+b-h]``.
 
@@ -253,7 +242,7 @@ def iter_blocks(maps: MaterialMaps, kernel: int, pitch_mm: float, *, model: str 
             return 0.5 * (t[..., c0:c0 + 1] + t)
         return t @ Wseg
 
-    with _torch_threads(threads), torch.no_grad():
+    with limit_threads(threads), torch.no_grad():
         for y0 in range(0, H, block_rows):
             y1 = min(H, y0 + block_rows)
             sa, ss, eta = mix(take(win_a, y0, y1)), mix(take(win_s, y0, y1)), mix(
