@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["rmse", "relative_rmse", "psnr", "compression_ratio", "sse", "model_rmse",
-           "delta_e2000"]
+           "delta_e2000", "pareto_front"]
 
 
 def _pair(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -88,3 +88,16 @@ def delta_e2000(rgb_a: Any, rgb_b: Any) -> np.ndarray:
                                                 apply_cctf_decoding=False))
            for x in (rgb_a, rgb_b)]
     return colour.delta_E(lab[0], lab[1], method="CIE 2000")
+
+
+def pareto_front(points, x: str = "bytes", y: str = "rmse") -> list:
+    """The points (mappings) that no other point beats: none has both ``x`` <= and ``y`` <,
+    nor ``x`` < and ``y`` <= (ties keep the first); sorted by ``x``. Points with a
+    non-finite ``x`` or ``y`` are left out."""
+    front, best = [], np.inf
+    ok = [p for p in points if np.isfinite(p[x]) and np.isfinite(p[y])]
+    for p in sorted(ok, key=lambda p: (p[x], p[y])):
+        if p[y] < best:
+            front.append(p)
+            best = p[y]
+    return front

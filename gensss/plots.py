@@ -31,6 +31,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
+from .metrics import pareto_front
+
 __all__ = [
     "BookFigure",
     "CHANNEL_COLOURS",
@@ -408,14 +410,9 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
             ax.plot([t], [e], "o", color=SERIES_COLOURS[i % len(SERIES_COLOURS)])
             ax.annotate(lab, (t, e), xytext=(4, 3), textcoords="offset points", fontsize=8)
         if front and len(rows) > 1:
-            pts = sorted((t, e) for _, t, e in rows)
-            pareto, best = [], np.inf
-            for t, e in pts:
-                if e < best:
-                    pareto.append((t, e))
-                    best = e
-            ax.plot(*zip(*pareto, strict=True), "-", color="0.6", lw=0.8, zorder=0,
-                    label="Pareto front")
+            fr = pareto_front([{"t": t, "e": e} for _, t, e in rows], "t", "e")
+            ax.plot([p["t"] for p in fr], [p["e"] for p in fr], "-", color="0.6", lw=0.8,
+                    zorder=0, label="Pareto front")
             ax.legend()
         if logx and rows and all(t > 0 for _, t, _ in rows):
             ax.set_xscale("log")
@@ -909,11 +906,7 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
                     ax.annotate(p["label"], (xx, yy), xytext=(3, 2),
                                 textcoords="offset points", fontsize=6, color="0.3")
         if front and len(pts) > 1:
-            fr, best = [], np.inf
-            for p in sorted(pts, key=lambda p: (p[x], p["rmse"])):
-                if p["rmse"] < best:
-                    fr.append(p)
-                    best = p["rmse"]
+            fr = pareto_front(pts, x)
             ax.plot([p[x] / div for p in fr], [p["rmse"] for p in fr], "--", color="0.4",
                     lw=1.0, zorder=0, label="Pareto front")
         if pts:

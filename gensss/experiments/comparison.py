@@ -57,7 +57,7 @@ import numpy as np
 
 from .. import scale as _scale
 from ..data import ScatteringData
-from ..metrics import model_rmse, psnr
+from ..metrics import model_rmse, pareto_front, psnr
 from ..storage import gensss_bytes, homogeneous_bytes, measured_bytes
 from . import ledger as _ledger
 from .cache import cached, cached_fit, cached_json, data_key
@@ -818,19 +818,6 @@ def accuracy_cost(scale: str | None = None, materials=None) -> dict:
             pts.append({"method": METHOD_LABELS[method], "label": label, **e})
         out[n] = pts
     return {"scale": sc, "materials": out}
-
-
-def pareto_front(points, x: str = "bytes") -> list[dict]:
-    """The points that no other point beats: none has both ``x`` <= and RMSE <, nor ``x`` <
-    and RMSE <= (ties keep the first); sorted by ``x``. Points with a non-finite ``x`` or
-    RMSE are left out."""
-    front, best = [], np.inf
-    ok = [p for p in points if np.isfinite(p[x]) and np.isfinite(p["rmse"])]
-    for p in sorted(ok, key=lambda p: (p[x], p["rmse"])):
-        if p["rmse"] < best:
-            front.append(p)
-            best = p["rmse"]
-    return front
 
 
 def cheapest(points, target: float, x: str = "bytes") -> dict | None:
