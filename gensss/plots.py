@@ -663,8 +663,10 @@ def _wrap(label: str, width: int = 34) -> str:
 def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
                  annotate: bool = True, colors: Sequence[str] | None = None,
-                 legend: bool = True, ax=None, scale: str | None = None) -> Figure:
+                 legend: bool = True, xlabel: str | None = "material", ax=None,
+                 scale: str | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
+    ``xlabel`` (under the group names) also keeps the scale badge clear of them.
 
     Parameters
     ----------
@@ -707,6 +709,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         ax.set_xticks(x, labels, rotation=(45 if len(groups) > 5 else 35) if crowded else 0,
                       ha="right" if crowded else "center", rotation_mode="anchor")
         ax.set_ylabel(ylabel)
+        if xlabel:
+            ax.set_xlabel(xlabel)
         pos = v[v > 0]
         inner_legend = legend and not own and len(series)
         if logy and pos.size == v.size and v.size:
