@@ -27,9 +27,9 @@ import torch
 
 import gensss as gs
 from gensss import reference, transforms
-from gensss.factor import as_tensor
 from gensss.fit import DEFAULT_SEARCH_ROWS, channel_max, make_fitness
 from gensss.metrics import model_rmse
+from gensss.runtime import as_tensor
 from gensss.synth import load_material
 
 

@@ -14,12 +14,14 @@ import time
 
 import numpy as np
 
-from gensss.experiments.validation import SIZES, dipole_vs_mc_vs_mitsuba
+from gensss.experiments.settings import settings
+from gensss.experiments.validation import dipole_vs_mc_vs_mitsuba
+from gensss.scale import SCALES
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scale", default="standard", choices=tuple(SIZES))
+    ap.add_argument("--scale", default="standard", choices=SCALES)
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--no-mitsuba", action="store_true")
     a = ap.parse_args()
@@ -33,8 +35,9 @@ def main() -> None:
         mi_s.append(sum(r["seconds"].get("mitsuba", 0.0) for r in mats))
         events.append(sum(r["mc_events"] for r in mats))
         # photons: 2 profiles (+1 beam run where Mitsuba rendered) x 3 channels per material
-        photons.append(sum(3 * SIZES[a.scale]["photons"] * (3 if r["beam"]["mitsuba"] is not
-                                                            None else 2) for r in mats))
+        n = settings("validation", a.scale)["photons"]
+        photons.append(sum(3 * n * (3 if r["beam"]["mitsuba"] is not None else 2)
+                           for r in mats))
     med = statistics.median
     print(f"scale={a.scale} repeats={a.repeats} total wall {med(walls):.1f} s "
           f"(target <= 300 s at standard)")

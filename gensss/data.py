@@ -19,7 +19,8 @@ import numpy as np
 
 from ._io import atomic_write, check_output_dir, publish_mode, sha256_file
 
-__all__ = ["ScatteringData", "load_data", "offsets", "radius", "FORMAT_VERSION"]
+__all__ = ["ScatteringData", "load_data", "offsets", "radius", "exit_index", "exit_inside",
+           "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 _FLOATS = (np.float32, np.float64)
@@ -53,6 +54,41 @@ def radius(kernel: int) -> np.ndarray:
     """Euclidean length |d| in texels of every offset, shape (k*k,), float64."""
     d = offsets(kernel)
     return np.hypot(d[:, 0], d[:, 1]).astype(np.float64)
+
+
+def exit_index(width: int, height: int, kernel: int,
+               rows: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Exit texel x_o = x_i + d of each (row, offset) and whether it lies in the sample.
+
+    Parameters
+    ----------
+    width, height, kernel : int
+        Sample size in texels and the (odd) kernel size k.
+    rows : array of int, shape (n,), optional
+        Incident texels x_i as row indices y * width + x; default all W·H texels.
+
+    Returns
+    -------
+    index : ndarray of shape (n, k*k), int64
+        Row index of x_o (0 where x_o lies outside the sample).
+    inside : ndarray of shape (n, k*k), bool
+        True where x_o lies inside the sample. Outside it there is no material, so the
+        response there is zero in every data set of this package.
+    """
+    d = offsets(kernel)
+    w, h = int(width), int(height)
+    rows = np.arange(w * h) if rows is None else np.asarray(rows, dtype=np.int64)
+    ys, xs = np.divmod(rows, w)
+    oy = ys[:, None] + d[None, :, 0]
+    ox = xs[:, None] + d[None, :, 1]
+    ok = (oy >= 0) & (oy < h) & (ox >= 0) & (ox < w)
+    return np.where(ok, oy * w + ox, 0), ok
+
+
+def exit_inside(width: int, height: int, kernel: int, rows: Any = None) -> np.ndarray:
+    """(n, k*k) bool: True where the exit texel x_o = x_i + d lies inside the W × H sample
+    (all W·H rows by default); :func:`exit_index` without the indices."""
+    return exit_index(width, height, kernel, rows)[1]
 
 
 @dataclass(eq=False)
@@ -182,14 +218,6 @@ class ScatteringData:
         i = y * self.width + x
         return np.asarray(self.values[:, i]).reshape(3, self.kernel, self.kernel)
 
-    def _valid_mask(self) -> np.ndarray:
-        """(N, D) bool: True where x_o = x_i + d lies inside the sample."""
-        d = self.offsets
-        ys, xs = np.divmod(np.arange(self.n_texels), self.width)
-        oy = ys[:, None] + d[None, :, 0]
-        ox = xs[:, None] + d[None, :, 1]
-        return (oy >= 0) & (oy < self.height) & (ox >= 0) & (ox < self.width)
-
     # ---- conversion from/to the full matrix --------------------------------------------
     @classmethod
     def from_full(cls, full: np.ndarray, *, width: int, height: int, kernel: int,
@@ -205,12 +233,7 @@ class ScatteringData:
         if full.ndim != 3 or full.shape[0] != 3 or full.shape[1] != n or full.shape[2] != n:
             raise ValueError(f"full must have shape (3, N, N) with N = width*height = {n}; "
                              f"got {full.shape}")
-        d = offsets(k)
-        ys, xs = np.divmod(np.arange(n), int(width))
-        oy = ys[:, None] + d[None, :, 0]
-        ox = xs[:, None] + d[None, :, 1]
-        ok = (oy >= 0) & (oy < height) & (ox >= 0) & (ox < width)
-        o = np.where(ok, oy * width + ox, 0)
+        o, ok = exit_index(width, height, k)
         dtype = full.dtype if full.dtype in _FLOATS else np.float64
         out = np.zeros((3, n, k * k), dtype=dtype)
         rows = np.broadcast_to(np.arange(n)[:, None], o.shape)
@@ -224,10 +247,7 @@ class ScatteringData:
         if n > 20000:
             raise MemoryError(f"to_full would need a {n}x{n} matrix per channel; use it on small "
                               "data only")
-        ok = self._valid_mask()
-        d = self.offsets
-        ys, xs = np.divmod(np.arange(n), self.width)
-        o = (ys[:, None] + d[None, :, 0]) * self.width + xs[:, None] + d[None, :, 1]
+        o, ok = exit_index(self.width, self.height, self.kernel)
         full = np.zeros((3, n, n), dtype=self.dtype)
         rows = np.broadcast_to(np.arange(n)[:, None], o.shape)
         for c in range(3):

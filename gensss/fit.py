@@ -28,8 +28,9 @@ import torch
 from . import ga as _ga
 from . import transforms
 from .data import ScatteringData
-from .factor import as_tensor, rank1_batched, rank1_terms, threads_for
+from .factor import rank1_batched, rank1_terms
 from .model import GenSSSModel
+from .runtime import as_tensor, threads_for
 
 __all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS"]
 

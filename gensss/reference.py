@@ -20,9 +20,9 @@ import numpy as np
 from . import ga as _ga
 from . import transforms
 from .data import ScatteringData
-from .factor import threads_for
 from .fit import channel_max
 from .model import GenSSSModel
+from .runtime import threads_for
 
 __all__ = ["fitness", "fit"]
 

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .factor import as_tensor
+from .runtime import as_tensor
 
 __all__ = ["Transform", "get", "ids", "table", "READINGS", "DEFAULT_READING"]
 

@@ -19,6 +19,6 @@ def make_data(width=9, height=8, kernel=5, *, rng=0, dtype=np.float64, rank=None
     if rank is None:
         v = v * (1 + 0.3 * g.random((3, N, D)))
     d = gs.ScatteringData(v.astype(dtype), width=width, height=height, kernel=kernel, name=name)
-    mask = d._valid_mask()
+    mask = gs.data.exit_inside(width, height, kernel)
     return gs.ScatteringData((d.values * mask[None]).astype(dtype), width=width, height=height,
                              kernel=kernel, name=name)

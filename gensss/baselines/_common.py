@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from ..data import ScatteringData, offsets
+from ..data import ScatteringData
 
 __all__ = ["check_data", "check_int", "check_float", "values64", "truncated_svd",
-           "exit_index", "valid_mask", "seed_from"]
+           "seed_from"]
 
 
 def check_data(data: Any, who: str) -> ScatteringData:
@@ -80,22 +80,3 @@ def truncated_svd(A: np.ndarray, K: int, *, device: Any = None) -> tuple[np.ndar
         return np.asarray(F, dtype=np.float64), np.asarray(H, dtype=np.float64)
     u, s, vt = np.linalg.svd(A, full_matrices=False)
     return u[:, :K].T.copy(), s[:K, None] * vt[:K]
-
-
-def exit_index(width: int, height: int, kernel: int,
-               rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exit texel o = x_i + d of each (row, offset) and whether it lies in the sample.
-
-    Returns ``o`` (n_rows, D) int64 (0 where invalid) and ``ok`` (n_rows, D) bool.
-    """
-    d = offsets(kernel)
-    ys, xs = np.divmod(np.asarray(rows, dtype=np.int64), width)
-    oy = ys[:, None] + d[None, :, 0]
-    ox = xs[:, None] + d[None, :, 1]
-    ok = (oy >= 0) & (oy < height) & (ox >= 0) & (ox < width)
-    return np.where(ok, oy * width + ox, 0), ok
-
-
-def valid_mask(width: int, height: int, kernel: int) -> np.ndarray:
-    """(N, D) bool, True where x_o = x_i + d lies inside the sample."""
-    return exit_index(width, height, kernel, np.arange(width * height))[1]

@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from ..data import ScatteringData
+from ..data import ScatteringData, exit_inside
 from ..model import BaseRepresentation, check_rows
 from ..storage import homogeneous_bytes
-from ._common import check_data, truncated_svd, valid_mask, values64
+from ._common import check_data, truncated_svd, values64
 
 __all__ = ["homogeneous_profile", "fit_homogeneous", "homogeneous_report", "HomogeneousModel"]
 
@@ -49,7 +49,7 @@ def homogeneous_profile(data: ScatteringData, *, include_outside: bool = False) 
     v = values64(data)
     if include_outside:
         return v.mean(axis=1)
-    ok = valid_mask(data.width, data.height, data.kernel)
+    ok = exit_inside(data.width, data.height, data.kernel)
     cnt = ok.sum(axis=0)                         # >= 1 for every d inside the kernel
     return np.divide(v.sum(axis=1), cnt, out=np.zeros((3, data.n_offsets)), where=cnt > 0)
 
@@ -134,7 +134,7 @@ def homogeneous_report(data: ScatteringData, model: HomogeneousModel | None = No
         sq1 += float(((F.T @ Hm - G) ** 2).sum())
         h1err = max(h1err, float(np.abs(Hm[0] * F[0].mean() - model.g[c]).max()) / gmax)
     rec = model.reconstruct()
-    ok = valid_mask(data.width, data.height, data.kernel)
+    ok = exit_inside(data.width, data.height, data.kernel)
     err2 = (rec - v) ** 2
     rms = float(np.sqrt((v ** 2).mean())) or 1.0
     rmse = float(np.sqrt(err2.mean()))

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..data import ScatteringData, radius
+from ..data import ScatteringData, exit_index, radius
 from ..model import BaseRepresentation, check_rows
-from ._common import check_data, check_float, check_int, exit_index, values64
+from ._common import check_data, check_float, check_int, values64
 
 __all__ = ["subedit_fit", "fit_subedit", "subedit_bytes", "subedit_knots", "SubEditModel"]
 

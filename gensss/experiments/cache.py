@@ -3,8 +3,9 @@
 Everything a chapter computes that takes more than a moment goes through :func:`cached`:
 its key is a SHA-256 of JSON-encoded *key parts* (what the result depends on), and the
 file lives in ``data-synth/cache/<scale>/models/<name>-<hash>.<ext>``. The key always
-includes :func:`code_version`, a hash of the package source the results depend on, so a
-change to the fit, the GA or the transformations invalidates every stored result.
+includes :func:`code_version`, a hash of the source of every module that computes (all of
+``gensss`` and its sub-packages except plotting and the command line), so a change to any
+of them invalidates every stored result; no key carries a hand-bumped version.
 
 - :func:`cached_fit` stores :class:`gensss.model.GenSSSModel` fits (``model.save``, atomic),
   keyed by the data's SHA-256 (from its sidecar for memory-mapped data written by
@@ -36,30 +37,50 @@ from .. import scale as _scale
 from .._io import atomic_write
 
 __all__ = ["CacheWarning", "cached", "cached_fit", "cached_json", "cache_dir", "code_version",
-           "data_key", "key_hash", "MODELS_SUBDIR"]
+           "computing_sources", "data_key", "key_hash", "MODELS_SUBDIR", "PRESENTATION"]
 
 _PKG = Path(__file__).resolve().parents[1]
 _ROOT = _PKG.parent
 MODELS_SUBDIR = "models"
-#: Top-level modules whose source does not change any computed result.
-_NOT_IN_VERSION = {"plots.py", "cli.py", "__main__.py"}
+#: Parts of the package (relative to ``gensss/``) whose source changes no computed result:
+#: plotting, the command line and the entry point. Everything else is in the key.
+PRESENTATION = ("plots", "plots.py", "cli.py", "__main__.py")
 
 
 class CacheWarning(UserWarning):
     """A cache file was unreadable and its result is being recomputed."""
 
 
-@lru_cache(maxsize=1)
-def code_version() -> str:
-    """SHA-256 (16 hex digits) of the source of ``gensss/*.py`` (the modules a fit depends
-    on; plotting and the command line are left out), so editing them invalidates results."""
-    h = hashlib.sha256()
-    for p in sorted(_PKG.glob("*.py")):
-        if p.name in _NOT_IN_VERSION:
+def computing_sources(package: str | os.PathLike | None = None) -> list[Path]:
+    """Every ``.py`` file of the package (sub-packages included, recursively) whose source
+    can change a computed result: all but :data:`PRESENTATION`, sorted by relative path."""
+    root = Path(package) if package is not None else _PKG
+    out = []
+    for p in sorted(root.rglob("*.py"), key=lambda q: q.relative_to(root).as_posix()):
+        rel = p.relative_to(root)
+        if "__pycache__" in rel.parts or rel.parts[0] in PRESENTATION:
             continue
-        h.update(p.name.encode())
+        out.append(p)
+    return out
+
+
+def _source_hash(package: str | os.PathLike | None = None) -> str:
+    root = Path(package) if package is not None else _PKG
+    h = hashlib.sha256()
+    for p in computing_sources(root):
+        h.update(p.relative_to(root).as_posix().encode())
+        h.update(b"\0")
         h.update(p.read_bytes())
     return h.hexdigest()[:16]
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """SHA-256 (16 hex digits) of the source of every computing module of ``gensss``, its
+    sub-packages included (:func:`computing_sources`), so editing any of them invalidates
+    every stored result. Computed once per process: the source does not change under a
+    running kernel, and a reloaded module is a new process in the book build."""
+    return _source_hash()
 
 
 def _sidecar_sha(values: Any) -> str | None:

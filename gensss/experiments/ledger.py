@@ -113,7 +113,8 @@ def _verdict_pct(ours: float, paper: float, tol_pp: float = 1.0) -> str:
 @claim("transform-gains", order=20)
 def _transform_gains(scale: str) -> list[dict]:
     from .. import transforms
-    from .search import PAPER_MEAN_CHANGE, fig4, mean_change
+    from .paper import MEAN_CHANGE as PAPER_MEAN_CHANGE
+    from .search import fig4, mean_change
 
     res = fig4(scale)
     M = len(res["materials"])
@@ -171,7 +172,10 @@ def _ga_optimum(scale: str) -> list[dict]:
     return rows
 
 
-#: NOTES.md section 7 check values (mm^-1): R_tot per channel.
+#: Check values of the Jensen et al. (2001) dipole's total diffuse reflectance
+#: R_tot = (α'/2)(1 + exp(−(4/3) A √(3(1 − α')))) exp(−√(3(1 − α'))) per channel (R, G, B),
+#: for Jensen's measured coefficients of marble (η = 1.5), skin1 and ketchup (η = 1.3),
+#: computed independently of this package's code and rounded to four digits.
 DIPOLE_CHECKS = {"marble": (0.8302, 0.7910, 0.7526), "skin1": (0.4360, 0.2273, 0.1310),
                  "ketchup": (0.1638, 0.0063, 0.0018)}
 

@@ -9,14 +9,11 @@ import time
 
 import numpy as np
 
-from .. import scale as _scale
 from ..fit import fit
 from ..metrics import model_rmse
+from .settings import settings
 
-__all__ = ["SIZES", "run_method", "k_sweep"]
-
-#: (width, height, kernel, K_max) of the material per scale.
-SIZES = {"smoke": (24, 20, 9, 20), "standard": (96, 96, 25, 20), "paper": (128, 128, 39, 20)}
+__all__ = ["run_method", "k_sweep"]
 
 
 def k_sweep(model, data, Ks) -> dict:
@@ -51,8 +48,9 @@ def run_method(scale: str | None = None, rng: int = 0, transform: int = 14,
     """
     from ..synth import albedo_material
 
-    sc = _scale.current(scale)
-    W, H, k, kmax = SIZES[sc]
+    s = settings("method", scale)
+    sc = s["scale"]
+    W, H, k, kmax = s["width"], s["height"], s["kernel"], s["kmax"]
     t0 = time.perf_counter()
     data = albedo_material(W, H, k, rng=rng)
     model = fit(data, K=min(kmax, data.n_texels, data.n_offsets), transform=transform,

@@ -10,9 +10,9 @@
   rank-1 fitness) and CMA-ES, in accuracy and seconds.
 
 Cost: a GA run scores a population of chromosomes per generation; every score is a rank-1
-SVD of a (search_rows, D) matrix. :data:`SIZES` keeps each scale's budget; at smoke scale
-the GA is capped at a few generations (the numbers show the pipeline works, not the
-paper's results).
+SVD of a (search_rows, D) matrix. ``settings("search", scale)``
+(:mod:`gensss.experiments.settings`) keeps each scale's budget; at smoke scale the GA is
+capped at a few generations (the numbers show the pipeline works, not the paper's results).
 """
 
 from __future__ import annotations
@@ -24,25 +24,11 @@ import numpy as np
 from .. import scale as _scale
 from .. import transforms
 from .cache import cached_fit, cached_json, data_key
+from .paper import MEAN_CHANGE
+from .settings import settings
 
-__all__ = ["SIZES", "PAPER_MEAN_CHANGE", "variants", "variant_label", "fit_kwargs", "fig4",
+__all__ = ["variants", "variant_label", "fit_kwargs", "fig4",
            "fig4_cell", "svd_rank1", "reading_verdict", "optimizer_comparison", "table1"]
-
-#: Per scale: materials (None = all eight), GA rows, GA generation cap (None = MATLAB's
-#: 100 x n_genes with its stall test), the grid (alpha values x range values) and the
-#: material of the optimizer comparison.
-SIZES = {
-    "smoke": dict(materials=None, search_rows=64, max_generations=10, grid=(21, 12),
-                  compare="artificial_stone"),
-    "standard": dict(materials=None, search_rows=128, max_generations=None, grid=(41, 24),
-                     compare="artificial_stone"),
-    "paper": dict(materials=None, search_rows=1024, max_generations=None, grid=(61, 40),
-                  compare="artificial_stone"),
-}
-
-#: The paper's mean rank-1 RMSE change (Sect. 4.2), percent.
-PAPER_MEAN_CHANGE = {14: -3.835, 15: -2.875}
-
 
 def variants() -> list[tuple[int, str | None]]:
     """(ID, reading) of every transformation variant: IDs 1-15, ID 14 in both readings."""
@@ -63,7 +49,7 @@ def fit_kwargs(scale: str | None, tid: int, reading: str | None = None, rng: int
     """Fit settings of the search at ``scale``. The paper's choice (ID 14, default reading)
     is fitted with K = 5 so the Table 2 chapter reuses it; the others with K = 1 (a K = 5
     model truncated to 1 term is exactly the K = 1 fit with the same genes)."""
-    cfg = SIZES[_scale.current(scale)]
+    cfg = settings("search", scale)
     if tid == 14 and reading is None:
         reading = transforms.DEFAULT_READING
     K = 5 if (tid == 14 and reading == transforms.DEFAULT_READING) else 1
@@ -127,7 +113,7 @@ def fig4(scale: str | None = None, materials=None, which=None, rng: int = 0,
     ----------
     scale : str, optional
     materials : sequence of str, optional
-        Default: :data:`SIZES` (all eight).
+        Default: ``settings("search", scale)["materials"]`` (all eight).
     which : sequence of (ID, reading), optional
         Default: :func:`variants` (16 variants).
 
@@ -143,8 +129,8 @@ def fig4(scale: str | None = None, materials=None, which=None, rng: int = 0,
     from ..synth import list_materials
 
     t0 = time.perf_counter()
-    sc = _scale.current(scale)
-    cfg = SIZES[sc]
+    cfg = settings("search", scale)
+    sc = cfg["scale"]
     names = list(materials or cfg["materials"] or list_materials())
     vs = [(int(t), r) for t, r in (which or variants())]
     M, V = len(names), len(vs)
@@ -186,7 +172,7 @@ def mean_change(res: dict, tid: int, reading: str | None = None) -> float:
 def reading_verdict(res: dict, tol_pp: float = 1.0) -> dict:
     """Which reading of ID 14 comes closest to the paper's -3.835 %, and whether any is
     within ``tol_pp`` percentage points of it."""
-    paper = PAPER_MEAN_CHANGE[14]
+    paper = MEAN_CHANGE[14]
     ours = {r: mean_change(res, 14, r) for r in transforms.READINGS}
     best = min(ours, key=lambda r: abs(ours[r] - paper))
     return {"paper": paper, "ours": ours, "closest": best,
@@ -244,8 +230,8 @@ def optimizer_comparison(scale: str | None = None, material: str | None = None,
     ``value`` (all rows), ``value_search``, ``seconds``, ``evaluations``, ``best`` per
     generation/iteration}}.
     """
-    sc = _scale.current(scale)
-    cfg = SIZES[sc]
+    cfg = settings("search", scale)
+    sc = cfg["scale"]
     name = material or cfg["compare"]
     data = _load(name, sc)
     kw = fit_kwargs(sc, 14, None, rng)
@@ -260,7 +246,7 @@ def optimizer_comparison(scale: str | None = None, material: str | None = None,
 
 def _compare(data, channel, kw, cfg, rng) -> dict:
     from .. import ga
-    from ..factor import threads_for
+    from ..runtime import threads_for
 
     t = transforms.get(14, reading=kw["reading"])
     lo, hi = t.bounds(data)

@@ -23,23 +23,11 @@ import warnings
 
 import numpy as np
 
-from .. import scale as _scale
 from ..synth import dipole
 from ..synth.montecarlo import simulate_profile
+from .settings import settings
 
-__all__ = ["dipole_vs_mc_vs_mitsuba", "SIZES"]
-
-#: Work per scale. ``mitsuba`` lists the materials rendered with Mitsuba: marble's ~10³
-#: scattering events per path are too slow for the scalar variant below paper scale.
-SIZES = {
-    "smoke": dict(materials=("skin1",), photons=3000, n_bins=8, resolution=32, spp=8,
-                  irr_spp=1 << 12, seeds=3, mitsuba=("skin1",)),
-    "standard": dict(materials=("skin1", "marble"), photons=20_000, n_bins=20,
-                     resolution=96, spp=32, irr_spp=1 << 15, seeds=4, mitsuba=("skin1",)),
-    "paper": dict(materials=("skin1", "marble"), photons=200_000, n_bins=30, resolution=192,
-                  spp=128, irr_spp=1 << 17, seeds=8, mitsuba=("skin1", "marble")),
-}
-
+__all__ = ["dipole_vs_mc_vs_mitsuba"]
 
 def _annulus_mean(f, edges: np.ndarray, n: int = 16) -> np.ndarray:
     """Area-weighted mean of f(r) (returns (3, len(r))) over each annulus, Gauss–Legendre."""
@@ -67,7 +55,7 @@ def dipole_vs_mc_vs_mitsuba(scale: str | None = None, materials=None, *, mitsuba
     Parameters
     ----------
     scale : {"smoke", "standard", "paper"}, optional
-        Work size (:data:`SIZES`); default :func:`gensss.scale.current`.
+        Work size (``settings("validation", scale)``); default :func:`gensss.scale.current`.
     materials : sequence of str, optional
         Jensen materials (:data:`gensss.synth.dipole.JENSEN_COEFFICIENTS`); default by scale.
     mitsuba : bool
@@ -93,8 +81,8 @@ def dipole_vs_mc_vs_mitsuba(scale: str | None = None, materials=None, *, mitsuba
           ``dipole``, ``mc``, ``mc_se`` (3, B) at the material's index;
         - ``seconds``: wall time per method; ``mc_events`` for throughput.
     """
-    sc = _scale.current(scale)
-    cfg = SIZES[sc]
+    cfg = settings("validation", scale)
+    sc = cfg["scale"]
     names = tuple(materials) if materials is not None else cfg["materials"]
     notes: list[str] = []
     out = {"scale": sc, "materials": {}, "notes": notes}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..data import ScatteringData, offsets
+from ..data import ScatteringData, exit_inside
 from .dipole import JENSEN_COEFFICIENTS, profile_params
 from .footprint import texel_integrals
 
@@ -87,11 +87,7 @@ def albedo_material(width: int, height: int, kernel: int, *, pitch_mm: float = 0
     prof = texel_integrals(p, k, pitch_mm)
     prof /= prof.sum(axis=1, keepdims=True)
 
-    d = offsets(k)
-    ys, xs = np.divmod(np.arange(width * height), width)
-    oy = ys[:, None] + d[None, :, 0]
-    ox = xs[:, None] + d[None, :, 1]
-    ok = (oy >= 0) & (oy < height) & (ox >= 0) & (ox < width)
+    ok = exit_inside(width, height, k)
     vals = a.reshape(3, -1)[:, :, None] * prof[:, None, :] * ok[None]
     return ScatteringData(vals.astype(dtype), width=width, height=height, kernel=k,
                           pitch_mm=pitch_mm, name="albedo_material",

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from ..data import ScatteringData, offsets
-from ..factor import limit_threads
+from ..runtime import limit_threads
 from .dipole import profile_params
 from .footprint import centre_integral, map_fields, texel_rules, texel_sum
 

@@ -27,8 +27,7 @@ def diffuse(width: int = W, height: int = H, kernel: int = 7, *, rng: int = 0,
     mod = 1.0 + 0.3 * np.sin(0.7 * (xs[:, None] + d[None, :, 1]) + 0.4 * ys[:, None])
     v = prof * mod[None]
     v[:, :, kernel * kernel // 2] *= peak
-    ok = gs.data.ScatteringData(np.zeros((3, n, kernel * kernel)), width=width, height=height,
-                                kernel=kernel)._valid_mask()
+    ok = gs.data.exit_inside(width, height, kernel)
     if vein:
         ox = xs[:, None] + d[None, :, 1]
         cross = (xs[:, None] < width // 2) != (ox < width // 2)

@@ -17,8 +17,7 @@ from .conftest import H, W, rel_max
 def homogeneous_sample(k: int = 7) -> gs.ScatteringData:
     """A truly homogeneous finite sample: every texel g(d), 0 where x_o leaves the sample."""
     g = np.stack([np.exp(-gs.data.radius(k) / s) for s in (1.0, 1.5, 2.0)]) * 0.1
-    ok = gs.ScatteringData(np.zeros((3, W * H, k * k)), width=W, height=H,
-                           kernel=k)._valid_mask()
+    ok = gs.data.exit_inside(W, H, k)
     return gs.ScatteringData(g[:, None, :] * ok[None], width=W, height=H, kernel=k), g
 
 

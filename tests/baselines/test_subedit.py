@@ -2,7 +2,6 @@ import numpy as np
 import pytest
 
 import gensss as gs
-from gensss.baselines._common import exit_index
 from gensss.baselines.subedit import (
     SubEditModel,
     _hat_basis,
@@ -10,6 +9,7 @@ from gensss.baselines.subedit import (
     subedit_bytes,
     subedit_knots,
 )
+from gensss.data import exit_index, exit_inside
 from gensss.model import load_model
 from gensss.storage import format_size
 
@@ -57,7 +57,7 @@ def test_storage_hand_count_and_table3():
 def test_outside_is_zero_inside_positive_round_trip(tmp_path, data):
     m = fit_subedit(data)
     rec = m.reconstruct()
-    ok = data._valid_mask()
+    ok = exit_inside(data.width, data.height, data.kernel)
     assert np.all(rec[:, ~ok] == 0) and np.all(rec[:, ok] > 0) and np.isfinite(rec).all()
     assert m.storage_bytes() == subedit_bytes(W, H, 7, 12)
     m2 = load_model(m.save(tmp_path / "se"))
@@ -73,7 +73,7 @@ def test_zero_entries_floored_not_fatal():
     assert np.isfinite(rec).all() and rec.min() >= 0
     # A product of two radial profiles cannot block light at a vein: it leaks across it
     # (here ~0.8 % of the peak at worst). A limitation of the model, bounded, not a blow-up.
-    blocked = (d.values == 0) & d._valid_mask()[None]
+    blocked = (d.values == 0) & exit_inside(d.width, d.height, d.kernel)[None]
     assert rec[blocked].max() < 2e-2 * d.values.max()
 
 

@@ -16,11 +16,14 @@ from gensss.baselines.budget import TOLERANCE
 from gensss.baselines.nmf import nmf_bytes
 from gensss.baselines.subedit import subedit_bytes
 from gensss.baselines.tucker import tucker_bytes
+from gensss.data import exit_inside
 from gensss.experiments import comparison as C
-from gensss.experiments import ledger
+from gensss.experiments import ledger, paper
+from gensss.experiments.settings import settings
 from gensss.storage import gensss_bytes, homogeneous_bytes, measured_bytes
 
 SC = "smoke"
+S = settings("comparison", SC)
 M1 = "blue_wax"          # the smallest smoke material (12 x 32, k = 11)
 
 
@@ -61,7 +64,7 @@ def test_crop_zeroes_responses_that_leave_the_crop():
 def test_cut_fraction_and_interior_rows():
     W, H, k = 7, 5, 3
     data = gs.ScatteringData(np.ones((3, W * H, k * k)), width=W, height=H, kernel=k)
-    assert C.cut_fraction(W, H, k) == pytest.approx(1 - data._valid_mask().mean())
+    assert C.cut_fraction(W, H, k) == pytest.approx(1 - exit_inside(W, H, k).mean())
     rows = C.interior_rows(data)
     ys, xs = np.divmod(rows, W)
     assert len(rows) == (W - 2) * (H - 2) and xs.min() == 1 and ys.max() == H - 2
@@ -79,11 +82,11 @@ def test_fig7_shapes_and_storage():
     assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
     assert np.all(r["seconds"] > 0)
     d = C.comparison_data(M1, SC)
-    want = [tucker_bytes(d.width, d.height, d.kernel, T, P) for T, P in C.SETTINGS[SC]["tucker"]]
+    want = [tucker_bytes(d.width, d.height, d.kernel, T, P) for T, P in S["tucker"]]
     want.append(gensss_bytes(d.width, d.height, d.kernel, 15))
     np.testing.assert_array_equal(r["bytes"][0], want)
     np.testing.assert_allclose(r["rel_gap"], r["bytes"] / r["bytes"][:, -1:] - 1)
-    W, H, k = C.PAPER_GEOMETRY[M1]
+    W, H, k = paper.GEOMETRY[M1]
     assert r["paper_bytes"][0, -1] == gensss_bytes(W, H, k, 15)
     # the interior RMSE is that of the texels whose kernel is inside the sample
     m = C.fit_representation(M1, "gensss", SC, K=15)
@@ -101,10 +104,10 @@ def test_fig8_equal_storage_rule():
     d = C.comparison_data(M1, SC)
     budget = gensss_bytes(d.width, d.height, d.kernel, 5)
     assert r["bytes"][0, 2] == budget
-    nc = C.SETTINGS[SC]["n_clusters"]
+    nc = S["n_clusters"]
     # the rule of budget.match_storage, at both geometries: within 2 %, else the largest
     # rank below the budget (and then the next rank up is more than 2 % over it)
-    W, H, k = C.PAPER_GEOMETRY[M1]
+    W, H, k = paper.GEOMETRY[M1]
     for (w, h, kk), rank, rule, gap in (
             ((d.width, d.height, d.kernel), r["rank"][0], r["rule"][0], r["rel_gap"][0]),
             ((W, H, k), r["rank_paper"][0], r["rule_paper"][0], r["rel_gap_paper"][0])):
@@ -143,7 +146,7 @@ def test_rank1_rounds_equal_truncated_svd():
 def test_k_sweep():
     r = C.k_sweep(SC, materials=[M1])
     m = r["materials"][M1]
-    kmax = C.SETTINGS[SC]["kmax"]
+    kmax = S["kmax"]
     np.testing.assert_array_equal(m["K"], np.arange(1, kmax + 1))
     d = C.comparison_data(M1, SC)
     np.testing.assert_array_equal(m["bytes"], [gensss_bytes(d.width, d.height, d.kernel, int(k))
@@ -155,7 +158,7 @@ def test_k_sweep():
     # fit seconds of a truncation = search + its first K rounds: never decreasing in K
     assert np.all(np.diff(m["fit_seconds"]) >= 0)
     assert 0 <= m["search_seconds"] <= m["fit_seconds"][0]
-    W, H, k = C.PAPER_GEOMETRY[M1]
+    W, H, k = paper.GEOMETRY[M1]
     assert m["cr_inv_paper"][4] == pytest.approx(measured_bytes(W, H, k) / gensss_bytes(W, H, k, 5))
 
 
@@ -183,12 +186,12 @@ def test_responses():
             assert p["bytes"][lab] > 0 and p["rmse"][lab] > 0
         g = next(lab for lab in p["models"] if lab.startswith("GenSSS"))
         other = next(lab for lab in p["models"] if not lab.startswith("GenSSS"))
-        W, H, kp = C.PAPER_GEOMETRY[p["material"]]
+        W, H, kp = paper.GEOMETRY[p["material"]]
         Kg = p["params"][g]["K"]
         assert p["bytes"][g] == gensss_bytes(d.width, d.height, k, Kg)
         assert p["paper_bytes"][g] == gensss_bytes(W, H, kp, Kg)
         if p["figure"] == "Fig. 13":   # the paper's K = 10 against SubEdit's 12 samples
-            assert Kg == C.SETTINGS[SC]["gensss_K_fig13"] and p["method"][other] == "subedit"
+            assert Kg == S["gensss_K_fig13"] and p["method"][other] == "subedit"
             assert p["paper_bytes"][other] == subedit_bytes(W, H, kp, 12)
         else:                          # NMF at GenSSS K = 5's storage at the paper's size
             rk = C.nmf_rank_at_paper_geometry(p["material"]).params["rank"]
@@ -211,8 +214,8 @@ def test_table3_comparable_accuracy_rule():
     g = row["gensss"]
     d = C.comparison_data(M1, SC)
     assert g["bytes"] == gensss_bytes(d.width, d.height, d.kernel, 5)
-    for m, grid in (("nmf", C.SETTINGS[SC]["nmf_ranks"]),
-                    ("subedit", C.SETTINGS[SC]["subedit_samples"])):
+    for m, grid in (("nmf", S["nmf_ranks"]),
+                    ("subedit", S["subedit_samples"])):
         c = row[m]
         rm = {int(p): e for p, e in c["grid"].items()}
         assert sorted(rm) == sorted(grid)
@@ -222,8 +225,8 @@ def test_table3_comparable_accuracy_rule():
         else:
             assert not c["reached"] and c["value"] == max(grid)
         assert c["ratio"] == pytest.approx(c["bytes"] / g["bytes"])
-        W, H, k = C.PAPER_GEOMETRY[M1]
-        pb = (nmf_bytes(W, H, k, c["value"], C.SETTINGS[SC]["n_clusters"]) if m == "nmf"
+        W, H, k = paper.GEOMETRY[M1]
+        pb = (nmf_bytes(W, H, k, c["value"], S["n_clusters"]) if m == "nmf"
               else subedit_bytes(W, H, k, c["value"]))
         assert c["paper_geometry_bytes"] == pb
         # the same rule on the interior texels' RMSE
@@ -234,8 +237,10 @@ def test_table3_comparable_accuracy_rule():
     assert t["mean_ratio"]["nmf"] == pytest.approx(row["nmf"]["ratio"])
     assert t["mean_ratio_interior_paper_geometry"]["subedit"] == pytest.approx(
         row["subedit"]["interior"]["paper_geometry_ratio"])
-    pm = C.PAPER_TABLE3[M1]
-    assert row["paper_ratio"]["subedit"] == pytest.approx(pm[1] / pm[2])
+    pm = paper.TABLE3[M1]
+    assert row["paper_ratio"]["subedit"] == pytest.approx(
+        paper.parse_size(pm["subedit"]) / paper.parse_size(pm["gensss"]))
+    assert row["paper_printed"] == pm
 
 
 # --------------------------------------------------------------------------- Fig. 16
@@ -249,9 +254,9 @@ def test_homogeneous():
     assert 0 <= v["rmse_rank1"] < 1e-12
     assert v["bytes"] == homogeneous_bytes(d.kernel) == 3 * d.kernel ** 2 * 8
     assert v["cr_inv"] == pytest.approx(measured_bytes(d.width, d.height, d.kernel) / v["bytes"])
-    W, H, k = C.PAPER_GEOMETRY[M1]
+    W, H, k = paper.GEOMETRY[M1]
     assert v["cr_inv_paper_geometry"] == pytest.approx(W * H)
-    assert v["paper_cr_inv"] == C.PAPER_FIG16_CR[M1]
+    assert v["paper_cr_inv"] == paper.cr_inverse(paper.FIG16[M1][1])
     assert 0 < v["relative_rmse_vs_data"] and v["rmse_vs_data"] > v["gensss_k5_rmse"]
 
 
@@ -261,7 +266,7 @@ def test_homogeneous():
 def test_accuracy_cost_points():
     r = C.accuracy_cost(SC, materials=[M1])
     pts = r["materials"][M1]
-    s = C.SETTINGS[SC]
+    s = S
     methods = [p["method"] for p in pts]
     assert methods.count("GenSSS") == s["kmax"]
     assert methods.count("SVD") == len(s["svd_K"])
@@ -302,13 +307,14 @@ def test_pareto_front_hand_made():
 def test_claims_rows(monkeypatch):
     """The comparison's ledger rows on restricted materials (the functions the claims call
     are replaced by the same functions with fewer materials)."""
-    monkeypatch.setattr(C, "fig7", partial(C.fig7, materials=[M1]))
-    monkeypatch.setattr(C, "fig8", partial(C.fig8, materials=[M1]))
-    monkeypatch.setattr(C, "k_sweep", partial(C.k_sweep, materials=[M1]))
-    monkeypatch.setattr(C, "table3", partial(C.table3, materials=[M1]))
-    monkeypatch.setattr(C, "homogeneous", partial(C.homogeneous, materials=[M1]))
-    monkeypatch.setattr(C, "responses", partial(C.responses, n_points=3, fig13=[M1],
-                                                fig15=[M1]))
+    monkeypatch.setattr(C.ch06_baselines, "fig7", partial(C.fig7, materials=[M1]))
+    monkeypatch.setattr(C.ch06_baselines, "fig8", partial(C.fig8, materials=[M1]))
+    monkeypatch.setattr(C.ch07_ksweep, "k_sweep", partial(C.k_sweep, materials=[M1]))
+    monkeypatch.setattr(C.ch09_storage, "table3", partial(C.table3, materials=[M1]))
+    monkeypatch.setattr(C.ch10_homogeneous, "homogeneous",
+                        partial(C.homogeneous, materials=[M1]))
+    monkeypatch.setattr(C.ch08_responses, "responses",
+                        partial(C.responses, n_points=3, fig13=[M1], fig15=[M1]))
     assert "comparison" in ledger.CLAIMS
     rows = ledger.ledger(SC, sections=["comparison"])
     assert len(rows) >= 10

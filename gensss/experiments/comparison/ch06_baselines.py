@@ -1,0 +1,233 @@
+"""Chapter 6, "SVD, Tucker and NMF": GenSSS against Tucker (Fig. 7) and NMF (Peers et al.,
+Fig. 8) at equal storage, and K rounds of rank-1 SVD against the truncated SVD.
+
+- :func:`fig7` -- Tucker (T = 20, PD = 7 and T = 30, PD = 4) against SVD K = 15 + ID 14.
+- :func:`fig8` -- NMF (Peers et al.) against GenSSS at equal storage (budget.py).
+- :func:`rank1_vs_svd` -- K rounds of rank-1 SVD against numpy's truncated SVD.
+- :func:`findings` -- all three with what they show and their verdicts (the chapter and
+  the claims ledger both read it).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ... import scale as _scale
+from ...storage import gensss_bytes
+from .. import ledger as _ledger
+from ..cache import cached_json
+from ..paper import FIG7, FIG8, FIG14, GEOMETRY
+from .common import (
+    comparison_data,
+    comparison_settings,
+    dkey,
+    evaluated,
+    limited,
+    nmf_rank_at_paper_geometry,
+    verdict,
+)
+
+__all__ = ["fig7", "fig8", "rank1_vs_svd", "findings", "RANK1_TOL"]
+
+#: K rounds of rank-1 SVD equal the truncated SVD up to round-off: the largest difference
+#: of the two rank-K approximations relative to max |A| must stay below this (double
+#: precision round-off over K rounds is ~1e-15 per entry; 1e-8 leaves room for the
+#: iterative solver's own tolerance).
+RANK1_TOL = 1e-8
+
+
+def fig7(scale: str | None = None, materials=FIG7) -> dict:
+    """Fig. 7: RMSE of Tucker (T = 20, PD = 7), Tucker (T = 30, PD = 4) and SVD K = 15 +
+    ID 14 (GenSSS K = 15) per material, with their storage and fit seconds.
+
+    Returns ``{"scale", "materials", "labels", "rmse", "rmse_interior", "bytes", "seconds",
+    "rel_gap", "paper_bytes"}`` with arrays of shape (n_materials, 3) (``rmse_interior``:
+    see :func:`evaluate`); ``rel_gap`` is each method's
+    storage relative to GenSSS K = 15's, minus 1 (the paper's "nearly equal storage");
+    ``paper_bytes`` the three storages at the paper's geometry (storage formulas).
+    """
+    from ...baselines.tucker import tucker_bytes
+
+    sc = _scale.current(scale)
+    s = comparison_settings(sc)
+    labels = [f"Tucker (T = {T}, PD = {P})" for T, P in s["tucker"]] + \
+        ["SVD (K = 15) + transformation ID 14"]
+    out = {k: np.zeros((len(materials), len(labels)))
+           for k in ("rmse", "bytes", "seconds", "rmse_interior")}
+    for i, n in enumerate(materials):
+        evs = [evaluated(n, "tucker", sc, rank=T, degree=P) for T, P in s["tucker"]]
+        evs.append(evaluated(n, "gensss", sc, K=15))
+        for j, e in enumerate(evs):
+            for k in out:
+                out[k][i, j] = e[k]
+    out["rel_gap"] = out["bytes"] / out["bytes"][:, -1:] - 1.0
+    out["paper_bytes"] = np.array([
+        [tucker_bytes(*GEOMETRY[n], T, P) for T, P in s["tucker"]]
+        + [gensss_bytes(*GEOMETRY[n], 15)] for n in materials], dtype=np.int64)
+    return {"scale": sc, "materials": list(materials), "labels": labels, **out}
+
+
+def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
+    """Fig. 8: NMF (Peers et al.) against GenSSS at equal storage.
+
+    The budget is GenSSS's storage at ``K`` terms and the NMF rank is set by
+    :func:`gensss.baselines.budget.match_storage` (the closest within 2 %, else the largest
+    below), twice: at the geometry of the data fitted here, and at the paper's geometry
+    (:data:`GEOMETRY`). They differ where the data are cropped: NMF pays
+    C·3·k² doubles for its cluster profiles whatever the sample size, which weighs little
+    on the paper's samples (W·H ≫ k²) and a lot on a 48 × 48 crop with k = 39, so the rank
+    matched here is smaller than the paper's. Both ranks are fitted on the same data.
+
+    Returns ``{"scale", "materials", "labels", "rmse", "rmse_interior", "bytes", "seconds",
+    "rank", "rule", "rel_gap", "rank_paper", "rule_paper", "rel_gap_paper"}``: ``rmse``,
+    ``rmse_interior``, ``bytes`` and ``seconds`` have shape (n_materials, 3) (NMF at the
+    rank matched here, NMF at the rank matched at the paper's geometry, GenSSS);
+    ``rel_gap`` is the matched NMF's storage relative to the budget, minus 1, here;
+    ``rel_gap_paper`` the same at the paper's geometry.
+    """
+    from ...baselines.budget import match_storage
+
+    sc = _scale.current(scale)
+    s = comparison_settings(sc)
+    labels = ["Peers et al. (NMF), equal storage here",
+              "Peers et al. (NMF), equal storage at the paper's size", f"GenSSS (K = {K})"]
+    out = {k: np.zeros((len(materials), 3))
+           for k in ("rmse", "bytes", "seconds", "rmse_interior")}
+    ranks, rules, gaps, pranks, prules, pgaps = [], [], [], [], [], []
+    for i, n in enumerate(materials):
+        d = comparison_data(n, sc)
+        m = match_storage("nmf", d, gensss_bytes(d.width, d.height, d.kernel, K),
+                          n_clusters=s["n_clusters"])
+        mp = nmf_rank_at_paper_geometry(n, K, s["n_clusters"])
+        rp = min(mp.params["rank"], d.n_texels, d.n_offsets)
+        ranks.append(m.params["rank"])
+        rules.append(m.rule)
+        gaps.append(m.rel_gap)
+        pranks.append(rp)
+        prules.append(mp.rule)
+        pgaps.append(mp.rel_gap)
+        evs = (evaluated(n, "nmf", sc, rank=m.params["rank"]),
+               evaluated(n, "nmf", sc, rank=rp), evaluated(n, "gensss", sc, K=K))
+        for j, e in enumerate(evs):
+            for k in out:
+                out[k][i, j] = e[k]
+    return {"scale": sc, "materials": list(materials), "labels": labels, "K": K, **out,
+            "rank": np.array(ranks), "rule": rules, "rel_gap": np.array(gaps),
+            "rank_paper": np.array(pranks), "rule_paper": prules,
+            "rel_gap_paper": np.array(pgaps)}
+
+
+def rank1_vs_svd(scale: str | None = None, name: str = "marble_closeup", K: int = 15,
+                 channel: int = 1) -> dict:
+    """K rounds of rank-1 SVD on the residual (:func:`gensss.factor.rank1_terms`) against
+    the rank-K truncated SVD of LAPACK (numpy), on one channel of the data.
+
+    Returns ``max_abs`` (max |A_rounds − A_svd|), ``relative`` (over max |A|), the
+    singular values both ways (``s_rounds`` = ||h_j||, ``s_svd``), ``s_next`` (the
+    (K+1)-th singular value: the rank-K truncation is unique when it is below s_K) and the
+    seconds each took (cached with the result: they are those of the first run).
+    """
+    from ...factor import rank1_terms
+
+    sc = _scale.current(scale)
+
+    def compute():
+        A = np.ascontiguousarray(comparison_data(name, sc).values[channel], dtype=np.float64)
+        t = time.perf_counter()
+        F, Hm = rank1_terms(A, K)
+        t_rounds = time.perf_counter() - t
+        t = time.perf_counter()
+        u, sv, vt = np.linalg.svd(A, full_matrices=False)
+        t_svd = time.perf_counter() - t
+        Ar, As = F.T @ Hm, (u[:, :K] * sv[:K]) @ vt[:K]
+        diff = float(np.abs(Ar - As).max())
+        return {"scale": sc, "material": name, "K": K, "channel": channel, "max_abs": diff,
+                "relative": diff / float(np.abs(A).max()),
+                "s_rounds": np.linalg.norm(Hm, axis=1), "s_svd": sv[:K],
+                "s_next": float(sv[K]) if K < len(sv) else 0.0,
+                "seconds_rounds": t_rounds, "seconds_svd": t_svd}
+
+    return cached_json({"kind": "comparison.rank1-vs-svd", "data": dkey(name, sc), "K": K,
+                        "channel": channel}, limited(sc, compute), name=f"{name}-rank1-vs-svd",
+                       scale=sc)
+
+
+def findings(scale: str | None = None) -> dict:
+    """What chapter 6 shows, with its verdicts: :func:`fig7`, :func:`fig8` and
+    :func:`rank1_vs_svd`, each with the comparisons the chapter states.
+
+    Returns
+    -------
+    dict with ``scale`` and
+
+    - ``fig7``: the result of :func:`fig7` plus ``won`` / ``lost`` (materials where
+      GenSSS K = 15's RMSE is below / not below the better Tucker's), ``won_interior``
+      (the same over the interior texels), ``ratio`` (n_materials,) GenSSS RMSE over the
+      better Tucker's, ``paper_storage_gap`` (n_materials, 2) each Tucker's storage at the
+      paper's geometry relative to GenSSS's, minus 1, and ``reproduced`` (won everywhere);
+    - ``fig8``: the result of :func:`fig8` plus ``won_paper`` / ``lost_paper`` (against
+      the NMF of equal storage at the paper's size), ``n_won_here`` (against the NMF of
+      equal storage here), ``n_won_interior``, ``paper_ratio`` {material: Fig. 14's
+      rendered-image RMSE ratio NMF / GenSSS} and ``reproduced``;
+    - ``rank1``: the result of :func:`rank1_vs_svd` plus ``s_agreement`` (max |s_j
+      rounds − s_j LAPACK| / s_1), ``tol`` (:data:`RANK1_TOL`) and ``reproduced``;
+    - ``verdicts``: the chapter's rows of the claims ledger (:func:`gensss.experiments.
+      ledger.row`).
+    """
+    sc = _scale.current(scale)
+    src = "gensss.experiments.comparison."
+    r7 = fig7(sc)
+    g7, t7 = r7["rmse"][:, -1], r7["rmse"][:, :-1].min(axis=1)
+    gi, ti = r7["rmse_interior"][:, -1], r7["rmse_interior"][:, :-1].min(axis=1)
+    names7 = r7["materials"]
+    f7 = dict(r7, won=[n for n, a, b in zip(names7, g7, t7, strict=True) if a < b],
+              lost=[n for n, a, b in zip(names7, g7, t7, strict=True) if not a < b],
+              won_interior=[n for n, a, b in zip(names7, gi, ti, strict=True) if a < b],
+              ratio=g7 / t7,
+              paper_storage_gap=r7["paper_bytes"][:, :-1] / r7["paper_bytes"][:, -1:] - 1.0)
+    f7["reproduced"] = not f7["lost"]
+
+    r8 = fig8(sc)
+    names8 = r8["materials"]
+    w_paper = r8["rmse"][:, 2] < r8["rmse"][:, 1]
+    f8 = dict(r8, won_paper=[n for n, w in zip(names8, w_paper, strict=True) if w],
+              lost_paper=[n for n, w in zip(names8, w_paper, strict=True) if not w],
+              n_won_here=int(np.sum(r8["rmse"][:, 2] < r8["rmse"][:, 0])),
+              n_won_interior=int(np.sum(r8["rmse_interior"][:, 2] < r8["rmse_interior"][:, 1])),
+              paper_ratio={n: v["nmf"][1] / v["gensss"][1] for n, v in FIG14.items()})
+    f8["reproduced"] = not f8["lost_paper"]
+
+    e = rank1_vs_svd(sc)
+    s_agree = float(np.max(np.abs(np.asarray(e["s_rounds"]) - np.asarray(e["s_svd"])))
+                    / e["s_svd"][0])
+    f1 = dict(e, s_agreement=s_agree, tol=RANK1_TOL, reproduced=bool(e["relative"] < RANK1_TOL))
+
+    rows = [
+        _ledger.row(
+            "Fig. 7: SVD K = 15 + ID 14 is more accurate than Tucker (T = 20, PD = 7; T = 30, "
+            "PD = 4) at nearly equal storage", f"lower RMSE on all {len(names7)} materials shown",
+            f"lower on {len(f7['won'])}/{len(names7)} (" + ", ".join(
+                f"{n}: {g:.3g} vs {t:.3g}" for n, g, t in zip(names7, g7, t7, strict=True))
+            + ")", verdict(f7["reproduced"]), src + "fig7",
+            (f"Tucker is better on {', '.join(f7['lost'])}; " if f7["lost"] else "")
+            + f"interior texels only: GenSSS lower on {len(f7['won_interior'])}/{len(names7)}; "
+            + f"data-space RMSE; Tucker storage {100 * r7['rel_gap'][0, 0]:+.0f} % / "
+            f"{100 * r7['rel_gap'][0, 1]:+.0f} % of GenSSS's here"),
+        _ledger.row(
+            "Fig. 8: GenSSS K = 5 is more accurate than NMF (Peers et al.) at equal storage",
+            "lower RMSE", f"lower on {len(f8['won_paper'])}/{len(names8)} against the NMF rank "
+            "of equal storage at the paper's size (" + ", ".join(
+                str(int(r)) for r in r8["rank_paper"]) + f"); on {f8['n_won_here']}/"
+            f"{len(names8)} against the rank of equal storage here ("
+            + ", ".join(str(int(r)) for r in r8["rank"]) + ")", verdict(f8["reproduced"]),
+            src + "fig8", "materials of Fig. 14 (Fig. 8's are lost); data-space RMSE; interior "
+            f"texels only: GenSSS lower on {f8['n_won_interior']}/{len(names8)}"),
+        _ledger.row(
+            "K rounds of rank-1 SVD equal the rank-K truncated SVD", "equal (theory)",
+            f"max |difference| {e['relative']:.1e} of max |A| (K = {e['K']}, {e['material']})",
+            verdict(f1["reproduced"]), src + "rank1_vs_svd",
+            f"tolerance {RANK1_TOL:g} of max |A|"),
+    ]
+    return {"scale": sc, "fig7": f7, "fig8": f8, "rank1": f1, "verdicts": rows}

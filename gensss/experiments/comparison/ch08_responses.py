@@ -1,0 +1,187 @@
+"""Chapter 8, "Responses": Figs 13 and 15 in data space, measured against modelled
+responses R'(x_i, ·) at marked texels, and the relative error over the whole sample.
+
+- :func:`responses` -- SubEdit against GenSSS K = 10 (Fig. 13) and Peers et al. against
+  GenSSS K = 5 (Fig. 15), per material, cached per panel.
+- :func:`findings` -- the panels with what they show and their verdicts (the chapter and
+  the claims ledger both read it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ... import scale as _scale
+from ...data import ScatteringData
+from ...metrics import psnr
+from .. import ledger as _ledger
+from ..cache import cached_json
+from ..paper import FIG13, FIG15, GEOMETRY
+from .common import (
+    comparison_data,
+    comparison_settings,
+    dkey,
+    evaluated,
+    fit_representation,
+    gensss_kwargs,
+    limited,
+    method_kwargs,
+    nmf_rank_at_paper_geometry,
+    verdict,
+)
+
+__all__ = ["responses", "findings"]
+
+
+def _pick_texels(data: ScatteringData, n_points: int = 4) -> list[tuple[int, int]]:
+    """Texels at evenly spaced quantiles of the albedo luminance, as far inside the sample
+    as the kernel allows (a response cut by the edge says little about the model)."""
+    alb = data.albedo().mean(axis=0)                                  # (H, W)
+    H, W = alb.shape
+    r = data.kernel // 2
+    my, mx = min(r, (H - 1) // 2), min(r, (W - 1) // 2)
+    inner = alb[my:H - my, mx:W - mx]
+    order = np.argsort(inner.ravel(), kind="stable")
+    qs = np.linspace(0, len(order) - 1, n_points).round().astype(int)
+    pts = []
+    for q in qs:
+        y, x = divmod(int(order[q]), inner.shape[1])
+        pts.append((x + mx, y + my))
+    return pts
+
+
+def _relative_errors(model, data: ScatteringData) -> np.ndarray:
+    """Per texel: ||model(x_i, ·) − R'(x_i, ·)|| / ||R'(x_i, ·)|| over the three channels."""
+    out = np.empty(data.n_texels)
+    step = 4096
+    for s in range(0, data.n_texels, step):
+        rows = np.arange(s, min(s + step, data.n_texels))
+        ref = np.asarray(data.values[:, rows], dtype=np.float64)
+        e = model.reconstruct(rows) - ref
+        num = np.sqrt((e ** 2).sum(axis=(0, 2)))
+        den = np.sqrt((ref ** 2).sum(axis=(0, 2)))
+        out[rows] = num / np.where(den > 0, den, 1.0)
+    return out
+
+
+def _response_panel(fig: str, name: str, sc: str, n_points: int, meths) -> dict:
+    """One panel of Fig. 13 or 15 (see :func:`responses`), cached."""
+    from ...baselines.budget import storage_of
+
+    d = comparison_data(name, sc)
+    W, H, kp = GEOMETRY[name]
+    key = {"kind": "comparison.responses", "figure": fig, "data": dkey(name, sc),
+           "n_points": n_points, "gensss": gensss_kwargs(sc),
+           "methods": [(lab, m, method_kwargs(m, sc, prm)) for lab, m, prm in meths]}
+
+    def compute():
+        pts = _pick_texels(d, n_points)
+        rows = np.array([y * d.width + x for x, y in pts])
+        k = d.kernel
+        meas = np.asarray(d.values[:, rows], dtype=np.float64)              # (3, P, D)
+        p = {"figure": fig, "material": name, "albedo": d.albedo(), "points": pts,
+             "measured": meas.transpose(1, 0, 2).reshape(len(pts), 3, k, k),
+             "models": {}, "psnr": {}, "bytes": {}, "paper_bytes": {}, "rmse": {},
+             "relative_error": {}, "method": {}, "params": {}}
+        for label, method, params in meths:
+            model = fit_representation(name, method, sc, **params)
+            rec = model.reconstruct(rows)
+            p["models"][label] = rec.transpose(1, 0, 2).reshape(len(pts), 3, k, k)
+            p["psnr"][label] = np.array([psnr(rec[:, i], meas[:, i])
+                                         for i in range(len(pts))])
+            ev = evaluated(name, method, sc, **params)
+            p["bytes"][label], p["rmse"][label] = ev["bytes"], ev["rmse"]
+            kw = {"n_clusters": comparison_settings(sc)["n_clusters"]} if method == "nmf" else {}
+            p["paper_bytes"][label] = storage_of(method, (W, H, kp), **params, **kw)
+            p["relative_error"][label] = _relative_errors(model, d)
+            p["method"][label], p["params"][label] = method, dict(params)
+        return p
+
+    p = cached_json(key, limited(sc, compute), name=f"{name}-responses", scale=sc)
+    p["points"] = [tuple(int(c) for c in q) for q in p["points"]]
+    return p
+
+
+def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
+              fig15=FIG15) -> dict:
+    """Figs 13 and 15 in data space: measured against modelled responses at marked texels.
+
+    Fig. 13: SubEdit with ``subedit_samples[-1]`` samples (12, what Table 3's sizes imply)
+    against GenSSS with ``gensss_K_fig13`` terms (10: "We set K to 10 ... to compare both
+    ... at comparable data storage levels"), on :data:`FIG13`. Fig. 15: Peers et al. at
+    the NMF rank whose storage equals GenSSS K = 5's at the paper's geometry (as Fig. 14's
+    equal data sizes; :func:`nmf_rank_at_paper_geometry`) against GenSSS K = 5, on
+    :data:`FIG15`. ``fig13`` and ``fig15`` choose other materials. The texels are at evenly
+    spaced quantiles of the albedo (:func:`_pick_texels`).
+
+    Returns ``{"scale", "panels": [{"figure", "material", "albedo" (3, H, W), "points"
+    [(x, y)], "measured" (P, 3, k, k), "models": {label: (P, 3, k, k)}, "psnr": {label:
+    (P,)}, "bytes": {label}, "paper_bytes": {label} (the same sizes at the paper's
+    geometry), "rmse": {label}, "relative_error": {label: (N,)}, "method": {label},
+    "params": {label}}]}``. Each panel is cached.
+    """
+    sc = _scale.current(scale)
+    s = comparison_settings(sc)
+    S, K13 = s["subedit_samples"][-1], s["gensss_K_fig13"]
+    panels = [_response_panel("Fig. 13", n, sc, n_points,
+                              (("SubEdit", "subedit", {"n_samples": S}),
+                               (f"GenSSS K = {K13}", "gensss", {"K": K13})))
+              for n in fig13]
+    for n in fig15:
+        d = comparison_data(n, sc)
+        r = min(nmf_rank_at_paper_geometry(n, 5, s["n_clusters"]).params["rank"],
+                d.n_texels, d.n_offsets)
+        panels.append(_response_panel("Fig. 15", n, sc, n_points,
+                                      (("Peers et al.", "nmf", {"rank": r}),
+                                       ("GenSSS K = 5", "gensss", {"K": 5}))))
+    return {"scale": sc, "panels": panels}
+
+
+def _tally(panels) -> tuple[int, int, list[str]]:
+    """(responses where GenSSS's PSNR beats the other model's, responses, per material
+    'name w/n')."""
+    wins = tot = 0
+    per = []
+    for p in panels:
+        g = next(k for k in p["psnr"] if k.startswith("GenSSS"))
+        o = next(k for k in p["psnr"] if not k.startswith("GenSSS"))
+        w = int(np.sum(p["psnr"][g] > p["psnr"][o]))
+        wins += w
+        tot += len(p["psnr"][g])
+        per.append(f"{p['material']} {w}/{len(p['psnr'][g])}")
+    return wins, tot, per
+
+
+def findings(scale: str | None = None) -> dict:
+    """What chapter 8 shows, with its verdicts.
+
+    Returns :func:`responses`'s result plus, per figure (``"Fig. 13"``, ``"Fig. 15"``),
+    ``{"other", "wins", "total", "per_material", "reproduced"}`` under ``figures``
+    (responses where GenSSS has the higher PSNR), ``subedit_better`` (Fig. 13 materials
+    where SubEdit's whole-sample RMSE is below GenSSS's), ``median_relative_error``
+    {(figure, material): {label: median}} and ``verdicts``.
+    """
+    sc = _scale.current(scale)
+    src = "gensss.experiments.comparison."
+    rs = responses(sc)
+    figs = {}
+    rows = []
+    for fig, other in (("Fig. 13", "SubEdit"), ("Fig. 15", "Peers et al.")):
+        ps = [p for p in rs["panels"] if p["figure"] == fig]
+        wins, tot, per = _tally(ps)
+        figs[fig] = {"other": other, "wins": wins, "total": tot, "per_material": per,
+                     "reproduced": wins == tot}
+        rows.append(_ledger.row(
+            f"{fig}: GenSSS models responses more accurately than {other} at comparable size",
+            "higher PSNR on every response shown", f"higher on {wins}/{tot} responses ("
+            + ", ".join(per) + ")", verdict(wins == tot), src + "responses",
+            "data space, PSNR per response (peak = the response's maximum); texels at albedo "
+            "quantiles"))
+    sub_better = [p["material"] for p in rs["panels"] if p["figure"] == "Fig. 13"
+                  and p["rmse"]["SubEdit"] < min(v for k, v in p["rmse"].items()
+                                                 if k != "SubEdit")]
+    med = {(p["figure"], p["material"]): {lab: float(np.median(e))
+                                          for lab, e in p["relative_error"].items()}
+           for p in rs["panels"]}
+    return dict(rs, figures=figs, subedit_better=sub_better, median_relative_error=med,
+                verdicts=rows)

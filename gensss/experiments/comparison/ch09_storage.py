@@ -1,0 +1,146 @@
+"""Chapter 9, "Storage": Table 3, the storage of Peers et al., SubEdit and GenSSS K = 5 at
+comparable accuracy, on our data and at the paper's geometry.
+
+- :func:`table3` -- the comparable-accuracy rule, its sizes and ratios, beside the paper's.
+- :func:`findings` -- the table with what it shows and its verdicts (the chapter and the
+  claims ledger both read it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ... import scale as _scale
+from ...storage import gensss_bytes
+from .. import ledger as _ledger
+from ..paper import GEOMETRY, TABLE3, TABLE3_MATERIALS, TABLE3_RATIOS, parse_size
+from .common import comparison_settings, evaluated, verdict
+
+__all__ = ["table3", "findings", "RATIO_TOL"]
+
+#: Table 3's mean ratio is reproduced when ours at the paper's geometry is within this
+#: relative distance of the paper's (2.32x, 3.71x): our sizes come from a coarse grid of
+#: sizes, so each ratio can be off by a grid step.
+RATIO_TOL = 0.25
+
+
+def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse") -> dict:
+    """The smallest fitted size of ``method`` whose ``key`` (RMSE, or the interior RMSE) is
+    at most ``target``; if none reaches it, the largest fitted size (``reached`` False)."""
+    s = comparison_settings(sc)
+    pname, grid = {"nmf": ("rank", s["nmf_ranks"]),
+                   "subedit": ("n_samples", s["subedit_samples"])}[method]
+    evs = [(p, evaluated(name, method, sc, **{pname: p})) for p in grid]
+    ok = [(p, e) for p, e in evs if e[key] <= target]
+    p, e = min(ok, key=lambda pe: pe[1]["bytes"]) if ok else evs[-1]
+    return {"param": pname, "value": int(p), "reached": bool(ok), **e,
+            "grid": {int(q): ee[key] for q, ee in evs}}
+
+
+def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> dict:
+    """Table 3: storage of Peers et al., SubEdit and GenSSS K = 5 at comparable accuracy.
+
+    "Comparable accuracy" is made a rule: for each baseline, the smallest size of its grid
+    (the comparison settings' ``nmf_ranks``, ``subedit_samples``) whose data-space RMSE is
+    at most GenSSS K = 5's. Sizes are given at our geometry (measured) and, from the
+    storage formulas with the chosen parameters, at the paper's geometry; ratios are
+    baseline / GenSSS. Each baseline's entry also holds ``interior``: the same rule on the
+    RMSE over the interior texels (:func:`gensss.experiments.comparison.common.evaluate`),
+    which leaves out the responses cut by the sample's edge (many on a crop), and
+    ``mean_ratio_interior_paper_geometry`` its mean. Also the paper's fixed SubEdit (12
+    samples) at paper geometry, which reproduces the paper's SubEdit column (13 samples for
+    yellow wax: ``paper_subedit_samples``). ``paper_printed`` holds Table 3's row as
+    printed, ``paper_mb`` its sizes in MB.
+    """
+    from ...baselines.nmf import nmf_bytes
+    from ...baselines.subedit import subedit_bytes
+
+    sc = _scale.current(scale)
+    s = comparison_settings(sc)
+    rows = []
+    for n in materials:
+        g = evaluated(n, "gensss", sc, K=K)
+        W, H, k = GEOMETRY[n]
+        row = {"material": n, "gensss": g,
+               "paper_mb": {m: parse_size(TABLE3[n][m]) / 2 ** 20
+                            for m in ("nmf", "subedit", "gensss")},
+               "paper_printed": dict(TABLE3[n]),
+            "paper_geometry_bytes": {"gensss": gensss_bytes(W, H, k, K),
+                                     "subedit_12": subedit_bytes(W, H, k, 12)},
+            # SubEdit's samples per profile implied by the paper's size (12; 13 for yellow wax)
+            "paper_subedit_samples": int(round(parse_size(TABLE3[n]["subedit"])
+                                               / subedit_bytes(W, H, k, 1)))}
+        for meth in ("nmf", "subedit"):
+            c = _comparable(n, meth, sc, g["rmse"])
+            ci = _comparable(n, meth, sc, g["rmse_interior"], key="rmse_interior")
+            for cc in (c, ci):
+                cc["ratio"] = cc["bytes"] / g["bytes"]
+                pb = (nmf_bytes(W, H, k, cc["value"], s["n_clusters"]) if meth == "nmf"
+                      else subedit_bytes(W, H, k, cc["value"]))
+                cc["paper_geometry_bytes"] = pb
+                cc["paper_geometry_ratio"] = pb / gensss_bytes(W, H, k, K)
+            c["interior"] = ci
+            row[meth] = c
+        pm = row["paper_mb"]
+        row["paper_ratio"] = {"nmf": pm["nmf"] / pm["gensss"],
+                              "subedit": pm["subedit"] / pm["gensss"]}
+        rows.append(row)
+    mean = {m: float(np.mean([r[m]["ratio"] for r in rows])) for m in ("nmf", "subedit")}
+    mean_pg = {m: float(np.mean([r[m]["paper_geometry_ratio"] for r in rows]))
+               for m in ("nmf", "subedit")}
+    mean_paper = {m: float(np.mean([r["paper_ratio"][m] for r in rows]))
+                  for m in ("nmf", "subedit")}
+    mean_in = {m: float(np.mean([r[m]["interior"]["paper_geometry_ratio"] for r in rows]))
+               for m in ("nmf", "subedit")}
+    return {"scale": sc, "K": K, "rows": rows, "mean_ratio": mean,
+            "mean_ratio_paper_geometry": mean_pg, "mean_ratio_paper_table": mean_paper,
+            "mean_ratio_interior_paper_geometry": mean_in,
+            "paper_claim": dict(TABLE3_RATIOS)}
+
+
+_LABELS = {"subedit": "SubEdit", "nmf": "Peers et al."}
+
+
+def findings(scale: str | None = None) -> dict:
+    """What chapter 9 shows, with its verdicts.
+
+    Returns :func:`table3`'s result plus, per baseline (``"subedit"``, ``"nmf"``) under
+    ``methods``: ``{"label", "ours", "paper_geometry", "interior_paper_geometry", "paper",
+    "paper_table_mean", "unreached" (materials where no size of the grid reached GenSSS's
+    RMSE: the ratio there is a lower bound), "smaller" (GenSSS smaller here and at the
+    paper's geometry), "reproduced" (within :data:`RATIO_TOL` of the paper's ratio at the
+    paper's geometry)}``; ``odd_subedit`` (materials whose printed SubEdit size implies
+    other than 12 samples per profile, with that number) and ``verdicts``.
+    """
+    sc = _scale.current(scale)
+    src = "gensss.experiments.comparison."
+    t3 = table3(sc)
+    methods, rows = {}, []
+    for m in ("subedit", "nmf"):
+        lab = _LABELS[m]
+        ours, pg = t3["mean_ratio"][m], t3["mean_ratio_paper_geometry"][m]
+        paper_r = t3["paper_claim"][m]
+        unreached = [r["material"] for r in t3["rows"] if not r[m]["reached"]]
+        smaller = ours > 1.0 and pg > 1.0
+        ok = abs(pg / paper_r - 1) <= RATIO_TOL
+        inter = t3["mean_ratio_interior_paper_geometry"][m]
+        methods[m] = {"label": lab, "ours": ours, "paper_geometry": pg,
+                      "interior_paper_geometry": inter, "paper": paper_r,
+                      "paper_table_mean": t3["mean_ratio_paper_table"][m],
+                      "unreached": unreached, "smaller": smaller, "reproduced": ok}
+        note = ("comparable accuracy = smallest size of the grid with RMSE <= GenSSS K = 5's; "
+                f"the same sizes at the paper's geometry: {pg:.2f}x; the rule on the interior "
+                f"texels, at the paper's geometry: {inter:.2f}x")
+        if unreached:
+            note += f"; never reached on {', '.join(unreached)} (largest size used)"
+        note = (("GenSSS is smaller; " if smaller else "GenSSS is not smaller everywhere; ")
+                + f"the verdict asks for the paper's factor within {RATIO_TOL:.0%} at the "
+                "paper's geometry; " + note)
+        rows.append(_ledger.row(
+            f"Table 3: GenSSS K = 5 is about {paper_r:.2f}x smaller than {lab} at comparable "
+            "quality", f"{paper_r:.2f}x smaller on average",
+            f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry", verdict(ok),
+            src + "table3", note))
+    odd = [(r["material"], r["paper_subedit_samples"]) for r in t3["rows"]
+           if r["paper_subedit_samples"] != 12]
+    return dict(t3, methods=methods, odd_subedit=odd, ratio_tol=RATIO_TOL, verdicts=rows)

@@ -1,0 +1,71 @@
+"""Torch runtime helpers shared by every module that computes with torch: tensors from
+numpy without copies, and how many threads an operation runs on.
+
+Kept apart from the factorization (:mod:`gensss.factor`) so that the fit, the
+transformations, the synthetic-data builder and the experiments share one thread policy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import warnings
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["SMALL_ELEMS", "as_tensor", "limit_threads", "threads_for"]
+
+#: Below this many elements per operation, one thread is faster: the parallel region's
+#: start-up and barrier cost more than the work (5x on a loaded 2-core machine, measured).
+SMALL_ELEMS = 1 << 20
+
+
+@contextlib.contextmanager
+def limit_threads(n: int | None, *, blas: bool = False):
+    """Run torch (and with ``blas=True`` also numpy's BLAS, via threadpoolctl) on ``n``
+    threads inside the block; ``n=None`` leaves them as they are."""
+    if not n:
+        yield
+        return
+    old = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        if blas:
+            from threadpoolctl import threadpool_limits
+            with threadpool_limits(int(n)):
+                yield
+        else:
+            yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def threads_for(n_elems: int, *, blas: bool = False):
+    """Run torch ops (and BLAS with ``blas=True``) on one thread when each operation touches
+    few elements."""
+    return limit_threads(1 if n_elems < SMALL_ELEMS else None, blas=blas)
+
+
+def as_tensor(a: Any, device: Any = None, dtype: torch.dtype | None = None) -> torch.Tensor:
+    """numpy or torch -> torch on ``device`` without a copy where possible.
+
+    Read-only arrays (memory-mapped data) are wrapped without a copy too: gensss never writes
+    into a tensor it did not allocate, so torch's warning about non-writable arrays does not
+    apply and is silenced here, and only here."""
+    if isinstance(a, torch.Tensor):
+        t = a
+    else:
+        arr = np.ascontiguousarray(a)
+        if arr.flags.writeable:
+            t = torch.from_numpy(arr)
+        else:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="The given NumPy array is not "
+                                        "writable", category=UserWarning)
+                t = torch.from_numpy(arr)
+    if dtype is not None and t.dtype != dtype:
+        t = t.to(dtype)
+    if not t.is_floating_point():
+        t = t.to(torch.float64)
+    return t.to(device) if device is not None else t
