@@ -44,7 +44,7 @@ _ROOT = _PKG.parent
 MODELS_SUBDIR = "models"
 #: Parts of the package (relative to ``gensss/``) whose source changes no computed result:
 #: plotting, the command line and the entry point. Everything else is in the key.
-PRESENTATION = ("plots", "plots.py", "cli.py", "__main__.py")
+PRESENTATION = ("plots", "cli.py", "__main__.py")
 
 
 class CacheWarning(UserWarning):

@@ -1,0 +1,113 @@
+"""Bar charts: the rank-1 RMSE per material (Fig. 4) and grouped bars per material and
+method (Figs 7, 8)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+from matplotlib.figure import Figure
+
+from ._style import SERIES_COLOURS, _fig_ax, _finite, _rc, _wrap, figure, scale_badge
+
+
+def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
+                     labels: Sequence[str], *, highlight: Sequence[str] = (),
+                     scale: str | None = None) -> Figure:
+    """The paper's Fig. 4: per material (sorted by the RMSE of plain SVD), the rank-1 RMSE
+    of plain SVD (black) and with each transformation (one marker each; ``highlight``
+    labels are drawn as lines), log scale."""
+    svd = np.asarray(rmse_svd, float)
+    R = np.asarray(rmse, float)
+    order = np.argsort(np.log(svd))
+    x = np.arange(len(order))
+    fig, axes = figure(height=3.8)
+    ax = axes[0, 0]
+    with _rc():
+        cmap = mpl.colormaps["tab20"]
+        for j, lab in enumerate(labels):
+            hl = lab in highlight
+            ax.plot(x, R[order, j], "-o" if hl else "o", ms=4 if hl else 2.5,
+                    lw=1.2 if hl else 0, color=cmap(j % 20), label=f"ID {lab}",
+                    zorder=3 if hl else 2)
+        ax.plot(x, svd[order], "-s", color="black", ms=4, lw=1.4, label="plain SVD", zorder=4)
+        ax.set_yscale("log")
+        ax.set_xticks(x, [materials[i].replace("_", " ") for i in order], rotation=30,
+                      ha="right")
+        ax.set_ylabel("rank-1 RMSE")
+        ax.set_title("rank-1 RMSE per material, sorted by plain SVD")
+        ax.legend(ncols=6, fontsize=6, loc="upper left")
+    return scale_badge(fig, scale)
+
+
+def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
+                 ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
+                 annotate: bool = True, colors: Sequence[str] | None = None,
+                 legend: bool = True, xlabel: str | None = "material", ax=None,
+                 scale: str | None = None) -> Figure:
+    """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
+    ``xlabel`` (under the group names) also keeps the scale badge clear of them.
+
+    Parameters
+    ----------
+    values : ndarray of shape (n_groups, n_series)
+    groups, series : sequences of str
+        Group (x axis) and series (legend) labels; ``_`` in a group reads as a space.
+    logy : bool
+        Logarithmic axis (when every value is positive).
+    annotate : bool
+        Write each bar's value above it (3 significant digits).
+    colors : sequence of str, optional
+        One colour per series (default: the series colours in order).
+    legend : bool
+        Draw the legend: above the axes when this function makes the figure, inside the
+        axes when drawing into ``ax`` (pass False for all but one panel of a figure).
+    """
+    v = _finite(values)
+    if v.shape != (len(groups), len(series)):
+        raise ValueError(f"grouped_bars: values has shape {v.shape}, expected "
+                         f"({len(groups)}, {len(series)}) (groups, series)")
+    if colors is not None and len(colors) != len(series):
+        raise ValueError(f"grouped_bars: {len(colors)} colors for {len(series)} series")
+    cols = list(colors) if colors is not None else [
+        SERIES_COLOURS[j % len(SERIES_COLOURS)] for j in range(len(series))]
+    own = ax is None
+    fig, ax = _fig_ax(ax, height=3.4)
+    with _rc():
+        x = np.arange(len(groups))
+        w = 0.8 / max(len(series), 1)
+        for j, s in enumerate(series):
+            bars = ax.bar(x + (j - (len(series) - 1) / 2) * w, v[:, j], w * 0.95,
+                          label=_wrap(s), color=cols[j])
+            if annotate:
+                ax.bar_label(bars, labels=[f"{b:.3g}" for b in v[:, j]], fontsize=6,
+                             padding=1, rotation=90 if len(series) > 1 else 0)
+        labels = [str(g).replace("_", " ") for g in groups]
+        # ~0.07 in per character at the tick font size: rotate when they would touch
+        width_in = ax.get_position().width * fig.get_figwidth()
+        crowded = len(groups) * (max((len(t) for t in labels), default=0) + 2) * 0.07 > width_in
+        ax.set_xticks(x, labels, rotation=(45 if len(groups) > 5 else 35) if crowded else 0,
+                      ha="right" if crowded else "center", rotation_mode="anchor")
+        ax.set_ylabel(ylabel)
+        if xlabel:
+            ax.set_xlabel(xlabel)
+        pos = v[v > 0]
+        inner_legend = legend and not own and len(series)
+        if logy and pos.size == v.size and v.size:
+            ax.set_yscale("log")
+            head = (2.5 if annotate else 1.6) * (1 + 0.6 * len(series) * inner_legend)
+            ax.set_ylim(pos.min() / 1.6, pos.max() * head)
+        else:
+            head = (1.3 if annotate else 1.1) + 0.12 * len(series) * inner_legend
+            ax.set_ylim(0, float(v.max(initial=0)) * head or 1)
+        ax.grid(axis="x", visible=False)
+        if legend and len(series):
+            if own:
+                fig.legend(loc="outside upper center", ncols=min(len(series), 3))
+            else:
+                ax.legend(loc="upper left", ncols=1, fontsize=7)
+        if title:
+            ax.set_title(title)
+    return scale_badge(fig, scale)

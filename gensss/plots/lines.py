@@ -1,0 +1,279 @@
+"""Line figures: GA convergence, RMSE against K, profiles R'(x_i, d), the physics
+validation's profiles, generic series and error distributions."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ._style import (
+    CHANNEL_COLOURS,
+    SERIES_COLOURS,
+    _fig_ax,
+    _finite,
+    _rc,
+    figure,
+    method_colour,
+    scale_badge,
+)
+
+
+def _as_histories(histories) -> list[Mapping]:
+    if isinstance(histories, Mapping) and "best" in histories:
+        return [histories]
+    if isinstance(histories, Mapping):
+        return list(histories.values())
+    return list(histories)
+
+
+def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
+                   x: str = "seconds", logy: bool | None = None, title: str | None = None,
+                   ax=None, scale: str | None = None) -> Figure:
+    """Best (solid) and mean (dashed) fitness per generation, against seconds.
+
+    Parameters
+    ----------
+    histories : mapping or sequence of mappings
+        One GA history (keys ``generation``, ``best``, ``mean``, ``seconds``: arrays of one
+        entry per generation, as :attr:`gensss.ga.Result.history`) or several, e.g.
+        ``model.history`` (one per colour channel, or one for a transformation shared by the
+        channels); a mapping of name -> history uses the names as labels.
+    x : {"seconds", "generation"}
+        The horizontal axis. Seconds are what the search costs; the legend gives each
+        run's generations and total time.
+    """
+    names = list(histories.keys()) if isinstance(histories, Mapping) and "best" not in \
+        histories else None
+    hs = _as_histories(histories)
+    if labels is None:
+        labels = names or {1: ["RGB"], 3: ["R", "G", "B"]}.get(
+            len(hs), [f"run {i}" for i in range(len(hs))])
+    colours = CHANNEL_COLOURS if len(hs) == 3 else SERIES_COLOURS
+    fig, ax = _fig_ax(ax, height=3.2)
+    positive = True
+    with _rc():
+        for i, (h, lab) in enumerate(zip(hs, labels, strict=True)):
+            best = np.asarray(h["best"], float)
+            mean = np.asarray(h.get("mean", np.full_like(best, np.nan)), float)
+            xs = np.asarray(h[x] if x in h else np.arange(best.size), float)
+            c = colours[i % len(colours)]
+            ok = np.isfinite(best) & np.isfinite(xs)
+            okm = np.isfinite(mean) & np.isfinite(xs)
+            positive &= bool((best[ok] > 0).all() and (mean[okm] > 0).all())
+            secs = float(np.nanmax(h["seconds"])) if "seconds" in h and len(h["seconds"]) else 0
+            ax.plot(xs[ok], best[ok], "-", color=c,
+                    label=f"{lab} best ({best.size} gen., {secs:.3g} s)")
+            if okm.any():
+                ax.plot(xs[okm], mean[okm], "--", color=c, alpha=0.7, lw=1.0,
+                        label=f"{lab} mean")
+        if (logy if logy is not None else positive) and ax.lines:
+            ax.set_yscale("log")
+        ax.set_xlabel("seconds" if x == "seconds" else x)
+        ax.set_ylabel("fitness (RMSE)")
+        ax.set_title(title or "GA convergence")
+        if ax.lines:
+            ax.legend(ncols=2 if len(hs) > 1 else 1)
+        else:
+            ax.text(0.5, 0.5, "no generations", transform=ax.transAxes, ha="center")
+    return scale_badge(fig, scale)
+
+
+def _as_sweeps(sweeps) -> dict[str, Mapping]:
+    if isinstance(sweeps, Mapping) and "K" in sweeps:
+        return {"GenSSS": sweeps}
+    return dict(sweeps)
+
+
+def accuracy_vs_k(sweeps: Any, *, logy: bool = True, time_key: str = "fit_seconds",
+                  title: str | None = None, scale: str | None = None) -> Figure:
+    """RMSE against the number of terms K (left axis) and the fit time (right axis).
+
+    Parameters
+    ----------
+    sweeps : mapping
+        One sweep ``{"K": ..., "rmse": ..., "fit_seconds": ...}`` or a mapping of
+        method name -> sweep. RMSE is drawn solid with circles, time dotted with squares,
+        one colour per method, so the reader sees what each gain in accuracy costs.
+    """
+    sw = _as_sweeps(sweeps)
+    fig, axes = figure(height=3.3)
+    ax = axes[0, 0]
+    with _rc():
+        tax = ax.twinx()
+        tax.grid(False)
+        tax.spines["right"].set_visible(True)
+        any_pos = False
+        for i, (name, s) in enumerate(sw.items()):
+            c = SERIES_COLOURS[i % len(SERIES_COLOURS)]
+            K = np.asarray(s["K"], float)
+            r = np.asarray(s["rmse"], float)
+            ok = np.isfinite(K) & np.isfinite(r)
+            any_pos |= bool((r[ok] > 0).any())
+            ax.plot(K[ok], r[ok], "-o", ms=3, color=c, label=f"{name} RMSE")
+            if time_key in s:
+                t = np.asarray(s[time_key], float)
+                okt = np.isfinite(K) & np.isfinite(t)
+                tax.plot(K[okt], t[okt], ":s", ms=3, color=c, alpha=0.8,
+                         label=f"{name} fit time")
+        if logy and any_pos:
+            ax.set_yscale("log")
+        ax.set_xlabel("number of terms K")
+        ax.set_ylabel("RMSE")
+        tax.set_ylabel("fit time (s)")
+        tax.set_ylim(bottom=0)
+        ks = np.concatenate([np.asarray(s["K"], float) for s in sw.values()]) if sw else []
+        if len(ks) and np.all(np.mod(ks, 1) == 0) and np.ptp(ks) <= 25:
+            ax.set_xticks(np.unique(ks).astype(int))
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = tax.get_legend_handles_labels()
+        if h1 or h2:
+            ax.legend(h1 + h2, l1 + l2, loc="upper center", ncols=2)
+        ax.set_title(title or "accuracy and its cost against K")
+    return scale_badge(fig, scale)
+
+
+def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: int = 1,
+                  xlabel: str = "offset d (row-major index)", scale: str | None = None) -> Figure:
+    """R'(x_i, d) of one incident texel over every offset d, R, G, B lines, log scale (the
+    paper's Fig. 3). ``profiles``: one (3, D) array, or a mapping name -> (3, D)."""
+    prof = {"": profiles} if not isinstance(profiles, Mapping) else dict(profiles)
+    names = list(prof)
+    nrows = max(1, int(np.ceil(len(names) / ncols)))
+    fig, axes = figure(ncols, nrows, height=(2.9 if ncols == 1 else 1.7) * nrows + 0.3)
+    with _rc():
+        for k, (ax, n) in enumerate(zip(axes.ravel(), names, strict=False)):
+            v = _finite(prof[n])
+            for c in range(3):
+                y = np.where(v[c] > 0, v[c], np.nan)
+                ax.plot(np.arange(v.shape[1]), y, "-", lw=0.8, color=CHANNEL_COLOURS[c],
+                        label="RGB"[c])
+            if np.isfinite(np.where(v > 0, v, np.nan)).any():
+                ax.set_yscale("log")
+            ax.set_title(titles[k] if titles else n.replace("_", " "))
+            if k % ncols == 0:
+                ax.set_ylabel("$R'(x_i, d)$")
+            if k >= len(names) - ncols:
+                ax.set_xlabel(xlabel)
+        axes.ravel()[0].legend(ncols=3)
+        for ax in axes.ravel()[len(names):]:
+            ax.set_visible(False)
+    return scale_badge(fig, scale)
+
+
+def validation_profiles(result: Mapping, *, scale: str | None = None) -> Figure:
+    """Per material of :func:`gensss.experiments.validation.dipole_vs_mc_vs_mitsuba`: the
+    dipole's R_d(r) against the Monte Carlo (±2 SE) on a log scale (left), and where Mitsuba
+    ran, the beam profile's z = (Mitsuba − MC)/SE per bin (right)."""
+    mats = result["materials"]
+    names = list(mats)
+    fig, axes = figure(2, len(names), height=2.6 * len(names) + 0.3)
+    with _rc():
+        for row, n in zip(axes, names, strict=True):
+            m = mats[n]
+            p = m["profile"]
+            r = np.asarray(p["r_mm"], float)
+            for c in range(3):
+                mc, se = np.asarray(p["mc"], float)[c], np.asarray(p["mc_se"], float)[c]
+                col = CHANNEL_COLOURS[c]
+                ok = mc > 0
+                row[0].errorbar(r[ok], mc[ok], yerr=2 * se[ok], fmt="o", ms=2.5, color=col,
+                                elinewidth=0.7, label=f"MC {'RGB'[c]}")
+                row[0].plot(r, np.asarray(p["dipole"], float)[c], "-", color=col, lw=1.0,
+                            label=f"dipole {'RGB'[c]}")
+            row[0].set_yscale("log")
+            row[0].set_xlabel("r (mm)")
+            row[0].set_ylabel("$R_d(r)$ (mm$^{-2}$)")
+            row[0].set_title(f"{n}: dipole vs Monte Carlo")
+            row[0].legend(ncols=2, fontsize=6)
+            b = m.get("beam") or {}
+            if b.get("z") is not None:
+                z = np.asarray(b["z"], float)
+                rb = np.asarray(b["r_mm"], float)
+                for c in range(3):
+                    row[1].plot(rb, z[c], "o-", ms=2.5, lw=0.8, color=CHANNEL_COLOURS[c],
+                                label="RGB"[c])
+                for y in (-3, 3):
+                    row[1].axhline(y, color="0.5", lw=0.7, ls="--")
+                row[1].set_xlabel("r (mm)")
+                row[1].set_ylabel("z = (Mitsuba − MC) / SE")
+                row[1].set_title(f"{n}: Mitsuba vs Monte Carlo, beam")
+                row[1].legend(ncols=3)
+            else:
+                row[1].text(0.5, 0.5, "Mitsuba not run for this material", ha="center",
+                            va="center", transform=row[1].transAxes)
+                row[1].set_axis_off()
+    return scale_badge(fig, scale)
+
+
+def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str = "RMSE",
+                logy: bool = True, logx: bool = False, title: str | None = None,
+                integer_x: bool = True, styles: Mapping[str, Mapping] | None = None,
+                ax=None, scale: str | None = None) -> Figure:
+    """Lines ``{label: (x, y)}``, one colour each (e.g. RMSE against K per material).
+
+    ``styles`` maps a label to keyword arguments of ``Axes.plot`` that replace the default
+    look (``"-o"``, the series colour), e.g. to tell apart two series that coincide. With
+    ``integer_x`` the ticks are the integers of the data (every one where the axes are
+    wide enough, else a few).
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    fig, ax = _fig_ax(ax, height=3.3)
+    pos = True
+    styles = dict(styles or {})
+    with _rc():
+        for i, (lab, (xs, ys)) in enumerate(dict(series).items()):
+            xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+            ok = np.isfinite(xs) & np.isfinite(ys)
+            pos &= bool((ys[ok] > 0).all())
+            kw = {"marker": "o", "linestyle": "-", "ms": 2.5,
+                  "color": SERIES_COLOURS[i % len(SERIES_COLOURS)], **styles.get(lab, {})}
+            ax.plot(xs[ok], ys[ok], label=str(lab).replace("_", " "), **kw)
+        if logy and pos and ax.lines:
+            ax.set_yscale("log")
+        if logx:
+            ax.set_xscale("log")
+        elif integer_x and ax.lines:
+            xs = np.unique(np.concatenate([ln.get_xdata() for ln in ax.lines]))
+            wide = ax.get_position().width * fig.get_figwidth() > 4.0
+            if np.all(np.mod(xs, 1) == 0) and len(xs) <= (25 if wide else 10):
+                ax.set_xticks(xs.astype(int))
+            elif np.all(np.mod(xs, 1) == 0):
+                ax.xaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title or "")
+        if ax.lines:
+            ax.legend(ncols=2)
+    return scale_badge(fig, scale)
+
+
+def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per texel",
+              logx: bool = True, title: str | None = None, ax=None,
+              scale: str | None = None) -> Figure:
+    """Empirical CDF of per-texel errors, one line per method (the relative error
+    distribution of Figs 13 and 15); the legend gives each median."""
+    fig, ax = _fig_ax(ax, height=3.0)
+    with _rc():
+        for i, (lab, e) in enumerate(errors.items()):
+            e = np.sort(np.asarray(e, float)[np.isfinite(np.asarray(e, float))])
+            if not e.size:
+                continue
+            c = method_colour(str(lab).split(" K")[0], i)
+            ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", color=c,
+                    label=f"{lab} (median {np.median(e):.3g})")
+        if logx and ax.lines and all((ln.get_xdata() > 0).all() for ln in ax.lines):
+            from matplotlib.ticker import NullFormatter
+
+            ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())   # 2×10⁻² … labels collide
+        ax.set_ylim(0, 1)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("fraction of texels")
+        ax.set_title(title or "")
+        if ax.lines:
+            ax.legend(loc="lower right")
+    return scale_badge(fig, scale)

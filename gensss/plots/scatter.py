@@ -1,0 +1,102 @@
+"""Scatter figures: accuracy against time and against storage, with the Pareto front."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..metrics import pareto_front
+from ._style import METHOD_MARKERS, SERIES_COLOURS, _fig_ax, _rc, method_colour, scale_badge
+
+
+def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str = "RMSE",
+                     logx: bool = True, logy: bool = True, front: bool = True,
+                     title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+    """RMSE against seconds, one labelled point per method or setting.
+
+    Parameters
+    ----------
+    points : mapping or sequence
+        ``{label: (seconds, rmse)}`` or a sequence of mappings with keys ``label``,
+        ``seconds``, ``rmse``. With ``front=True`` the Pareto front (no point both faster
+        and more accurate) is joined by a line.
+    """
+    if isinstance(points, Mapping):
+        rows = [(str(k), float(v[0]), float(v[1])) for k, v in points.items()]
+    else:
+        rows = [(str(p["label"]), float(p["seconds"]), float(p["rmse"])) for p in points]
+    rows = [r for r in rows if np.isfinite(r[1]) and np.isfinite(r[2])]
+    fig, ax = _fig_ax(ax, height=3.4)
+    with _rc():
+        for i, (lab, t, e) in enumerate(rows):
+            ax.plot([t], [e], "o", color=SERIES_COLOURS[i % len(SERIES_COLOURS)])
+            ax.annotate(lab, (t, e), xytext=(4, 3), textcoords="offset points", fontsize=8)
+        if front and len(rows) > 1:
+            fr = pareto_front([{"t": t, "e": e} for _, t, e in rows], "t", "e")
+            ax.plot([p["t"] for p in fr], [p["e"] for p in fr], "-", color="0.6", lw=0.8,
+                    zorder=0, label="Pareto front")
+            ax.legend()
+        if logx and rows and all(t > 0 for _, t, _ in rows):
+            ax.set_xscale("log")
+        if logy and rows and all(e > 0 for _, _, e in rows):
+            ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title or "accuracy against time")
+        if not rows:
+            ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
+    return scale_badge(fig, scale)
+
+
+def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | None = None,
+                 front: bool = True, annotate: bool = True, title: str | None = None,
+                 legend: bool = True, ax=None, scale: str | None = None) -> Figure:
+    """RMSE against a cost (storage or fit seconds), one series per method.
+
+    Parameters
+    ----------
+    points : sequence of mappings
+        Keys ``method``, ``label``, ``rmse`` and ``x`` (e.g. ``bytes`` or ``seconds``).
+        Points of one method are joined in the order given (their sizes, say, so that a
+        noisy fit time does not zigzag the line); with ``front=True`` the Pareto front over
+        all points (no point both cheaper and more accurate) is drawn dashed. Points whose
+        ``x`` is not positive cannot sit on the log axis and are left out.
+    x : str
+        The cost key; ``bytes`` is shown in MiB.
+    legend : bool
+        Draw the legend in the axes (False: the caller draws one for several panels).
+    """
+    pts = [p for p in points if np.isfinite(p[x]) and np.isfinite(p["rmse"]) and p[x] > 0]
+    div = 2 ** 20 if x == "bytes" else 1.0
+    fig, ax = _fig_ax(ax, height=3.4)
+    with _rc():
+        methods = list(dict.fromkeys(p["method"] for p in pts))
+        for i, m in enumerate(methods):
+            mp = [p for p in pts if p["method"] == m]
+            xs = np.array([p[x] for p in mp]) / div
+            ys = np.array([p["rmse"] for p in mp])
+            ax.plot(xs, ys, "-", marker=METHOD_MARKERS.get(m, "o"), ms=4, lw=0.9,
+                    color=method_colour(m, i), label=m)
+            if annotate and len(mp) <= 6:
+                for p, xx, yy in zip(mp, xs, ys, strict=True):
+                    ax.annotate(p["label"], (xx, yy), xytext=(3, 2),
+                                textcoords="offset points", fontsize=6, color="0.3")
+        if front and len(pts) > 1:
+            fr = pareto_front(pts, x)
+            ax.plot([p[x] / div for p in fr], [p["rmse"] for p in fr], "--", color="0.4",
+                    lw=1.0, zorder=0, label="Pareto front")
+        if pts:
+            ax.set_xscale("log")
+            if all(p["rmse"] > 0 for p in pts):
+                ax.set_yscale("log")
+        ax.set_xlabel(xlabel or ("storage (MiB)" if x == "bytes" else x))
+        ax.set_ylabel("RMSE")
+        ax.set_title(title or "")
+        if ax.lines and legend:
+            ax.legend(ncols=2, fontsize=7)
+        elif not ax.lines:
+            ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
+    return scale_badge(fig, scale)
