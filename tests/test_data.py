@@ -132,3 +132,19 @@ def test_save_leaves_no_partial_files(tmp_path, small, monkeypatch):
 def test_k1():
     d = gs.ScatteringData(np.full((3, 6, 1), 0.5), width=3, height=2, kernel=1)
     assert d.centre == 0 and d.radius.tolist() == [0.0]
+
+
+def test_exit_index_and_inside_against_a_loop():
+    from gensss.data import exit_index, exit_inside, offsets
+
+    W, H, k = 5, 4, 3
+    o, ok = exit_index(W, H, k)
+    d = offsets(k)
+    for i in range(W * H):
+        y, x = divmod(i, W)
+        for j, (dy, dx) in enumerate(d):
+            inside = 0 <= y + dy < H and 0 <= x + dx < W
+            assert ok[i, j] == inside
+            assert o[i, j] == ((y + dy) * W + x + dx if inside else 0)
+    np.testing.assert_array_equal(exit_inside(W, H, k), ok)
+    np.testing.assert_array_equal(exit_inside(W, H, k, rows=[7, 0]), ok[[7, 0]])

@@ -46,7 +46,8 @@ import copy
 from .. import scale as _scale
 from . import paper
 
-__all__ = ["SECTIONS", "settings", "settings_note", "comparison_note", "search_note"]
+__all__ = ["SECTIONS", "settings", "settings_note", "comparison_note", "search_note",
+           "table2_note"]
 
 _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                nmf_ranks=(1, 2, 4), subedit_samples=(4, 8, 12), n_clusters=8, rng=0,
@@ -167,12 +168,24 @@ def comparison_note(scale: str | None = None) -> str:
                if s["scale"] == "standard" else ""))
 
 
-_NOTES = {"comparison": comparison_note, "search": search_note}
+def table2_note(scale: str | None = None) -> str:
+    """One Markdown paragraph: what the Table 2 chapter's fits are at ``scale``."""
+    s = settings("search", scale)
+    return (f"Scale **{s['scale']}**: GenSSS with K = 5 terms and transformation 14 on each "
+            "material's full data at this scale (the fits of the search chapter, reused); "
+            f"the GA searches {s['search_rows']} random rows "
+            + (f"and is capped at {s['max_generations']} generations (smoke: the numbers "
+               "check the pipeline, not the paper)" if s["max_generations"] else
+               "with MATLAB's stopping rules")
+            + "; our RMSE is over all 3·N·D entries of R'(x_i, d).")
+
+
+_NOTES = {"comparison": comparison_note, "search": search_note, "table2": table2_note}
 
 
 def settings_note(section: str, scale: str | None = None, **kw) -> str:
-    """The settings note of ``section`` at ``scale`` (Markdown): ``comparison`` or
-    ``search`` (keywords go to :func:`search_note`)."""
+    """The settings note of ``section`` at ``scale`` (Markdown): ``comparison``,
+    ``search`` (keywords go to :func:`search_note`) or ``table2``."""
     if section not in _NOTES:
         raise ValueError(f"no settings note for section {section!r}; one of "
                          f"{', '.join(_NOTES)}")

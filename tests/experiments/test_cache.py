@@ -109,3 +109,83 @@ def test_cached_general_representation(tmpcache):
         m = cache.cached({"svd": cache.data_key(d)}, compute, lambda m, p: m.save(p),
                          SVDModel.load, name="tiny-svd")
     assert len(calls) == 1 and m.storage_bytes() > 0
+
+
+# --------------------------------------------------------------------------- code version
+
+
+@pytest.fixture
+def pkg_copy(tmp_path, monkeypatch):
+    """A copy of the gensss package the cache's code version is computed from (the real
+    package is never edited)."""
+    import shutil
+
+    dst = tmp_path / "gensss"
+    shutil.copytree(cache._PKG, dst, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(cache, "_PKG", dst)
+    cache.code_version.cache_clear()
+    yield dst
+    cache.code_version.cache_clear()
+
+
+def _edit(path):
+    with open(path, "a") as f:
+        f.write("\n# an edit\n")
+    cache.code_version.cache_clear()
+
+
+#: One computing file per sub-package and the top level, and presentation files.
+COMPUTING = ["fit.py", "synth/recipes.py", "baselines/svd.py", "render/slab.py",
+             "experiments/settings.py", "experiments/comparison/ch09_storage.py"]
+PRESENTATION = ["plots/images.py", "plots/__init__.py", "cli.py", "__main__.py"]
+
+
+def test_computing_sources_cover_every_subpackage_but_presentation():
+    rel = {p.relative_to(cache._PKG).as_posix() for p in cache.computing_sources()}
+    for f in COMPUTING:
+        assert f in rel, f
+    for f in PRESENTATION:
+        assert f not in rel, f
+    assert not any(r.startswith("plots/") for r in rel)
+
+
+@pytest.mark.parametrize("rel", COMPUTING)
+def test_editing_a_computing_module_recomputes(tmpcache, pkg_copy, rel):
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"x": 1}
+
+    key = {"kind": "test", "n": 1}
+    cache.cached_json(key, compute, name="cv")
+    cache.cached_json(key, compute, name="cv")
+    assert len(calls) == 1
+    before = cache.code_version()
+    _edit(pkg_copy / rel)
+    assert cache.code_version() != before
+    cache.cached_json(key, compute, name="cv")
+    assert len(calls) == 2, f"an edit of {rel} did not invalidate the cached result"
+
+
+@pytest.mark.parametrize("rel", PRESENTATION)
+def test_editing_presentation_keeps_results(tmpcache, pkg_copy, rel):
+    calls = []
+    key = {"kind": "test", "n": 2}
+    cache.cached_json(key, lambda: calls.append(1) or {"x": 1}, name="cv")
+    before = cache.code_version()
+    _edit(pkg_copy / rel)
+    assert cache.code_version() == before
+    cache.cached_json(key, lambda: calls.append(1) or {"x": 1}, name="cv")
+    assert len(calls) == 1
+
+
+def test_no_hand_bumped_versions_in_cache_keys():
+    """The code version covers every computing module, so no key carries a "version"."""
+    import ast
+
+    for p in (cache._PKG / "experiments").rglob("*.py"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.Dict):
+                keys = [k.value for k in node.keys if isinstance(k, ast.Constant)]
+                assert "version" not in keys, f"{p}: a cache key part named 'version'"

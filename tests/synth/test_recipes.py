@@ -8,21 +8,14 @@ import pytest
 
 import gensss
 from gensss import load_data, storage
+from gensss.experiments import paper
 from gensss.synth import recipes as R
 from gensss.synth.__main__ import main as cli
 from gensss.synth.dipole import total_reflectance
 
-# paper/NOTES.md section 2, Table 2: measured size in binary units, all doubles.
-TABLE2 = {
-    "chessboard_4x4": (277, 277, 39, "2.61 GB"),
-    "chessboard_8x8": (222, 222, 39, "1.68 GB"),
-    "marble_closeup": (128, 128, 39, "570.38 MB"),
-    "veined_marble": (213, 211, 39, "1.53 GB"),
-    "artificial_stone": (108, 108, 35, "327.08 MB"),
-    "blue_wax": (88, 232, 35, "572.43 MB"),
-    "jade": (260, 260, 35, "1.85 GB"),
-    "yellow_wax": (110, 110, 39, "421.09 MB"),
-}
+# The paper's Table 2 (gensss.experiments.paper): resolution, kernel, measured size as printed
+# (binary units; every stored scalar a double: W·H·k²·3·8 bytes).
+TABLE2 = {n: (*v["resolution"], v["kernel"], v["measured"]) for n, v in paper.TABLE2.items()}
 
 
 def test_eight_recipes():
@@ -37,9 +30,9 @@ def test_paper_geometry_matches_table2(name):
     assert (g["width"], g["height"], g["kernel"]) == (W, H, k)
     b = storage.measured_bytes(g["width"], g["height"], g["kernel"])
     assert b == 3 * W * H * k * k * 8
-    # Table 2 prints 3 significant digits: 2.61 GB, 570 MB, ...
-    want = float(size.split()[0]) * 2 ** (30 if size.endswith("GB") else 20)
-    assert b == pytest.approx(want, rel=5e-3)
+    # Table 2 prints 3 significant digits (2.61 GB, 570 MB, ...): half a unit in the third
+    # digit is at most 5e-3 relative
+    assert b == pytest.approx(paper.parse_size(size), rel=5e-3)
     s = R.scaled_geometry(r, "standard")
     assert (s["width"], s["height"], s["kernel"]) == (int(W / 2 + 0.5), int(H / 2 + 0.5), k)
     m = R.scaled_geometry(r, "smoke")
