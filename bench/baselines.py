@@ -40,7 +40,7 @@ def local_material(scale: str) -> gs.ScatteringData:
     ys, xs = np.divmod(np.arange(n), W)
     mfp = 1.0 + 0.8 * np.sin(xs / 5.0)[None] * np.cos(ys / 7.0)[None] + 0.1 * g.random((3, n))
     v = np.exp(-r[None, None] / mfp[:, :, None]) / (1 + r)
-    ok = gs.ScatteringData(np.zeros((3, n, k * k)), width=W, height=H, kernel=k)._valid_mask()
+    ok = gs.data.exit_inside(W, H, k)
     v = v * ok / v.sum(axis=2, keepdims=True) * g.uniform(0.3, 0.9, (3, n, 1))
     return gs.ScatteringData(v, width=W, height=H, kernel=k, name=f"local-{scale}")
 

@@ -1,7 +1,8 @@
 """The genetic algorithm of the paper (Sect. 4.1), with MATLAB ``ga`` semantics.
 
 The paper ran MATLAB's ``ga`` with its defaults for a bound-constrained problem; this is a
-re-implementation of those semantics (``paper/NOTES.md`` section 5):
+re-implementation of those semantics, as MathWorks documents its defaults (the mutation's
+growth x4, cap 1 and shrink /4 are recalled, not documented):
 
 - population P = 10 * n_genes, the first drawn uniformly inside the bounds;
 - ``ceil(0.05 P)`` elites survive unchanged;

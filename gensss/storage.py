@@ -1,7 +1,14 @@
 """Storage as the paper counts it: every stored scalar a double (8 bytes), sizes binary.
 
-These formulas reproduce every size in the paper's Table 2 and Figs 10, 11, 16 (see
-``paper/NOTES.md`` section 2 and ``tests/test_storage.py``).
+These formulas reproduce every size in the paper's Table 2 and Figs 10, 11, 16 (the
+numbers are in :mod:`gensss.experiments.paper`; ``tests/test_storage.py`` and
+``tests/experiments/test_paper.py`` check them):
+
+- measured data: W·H · k² · 3 doubles;
+- GenSSS with K terms: K · 3 · (W·H + k²) doubles plus 9 (3 transformation parameters per
+  channel);
+- the homogeneous model (Sect. 6): 3 · k² doubles (29 KB for k = 35, 36 KB for k = 39);
+- the compression ratio CR = factored / measured, printed as 1/x (e.g. 1/298).
 """
 
 from __future__ import annotations

@@ -1,6 +1,16 @@
 """The transformation family searched by the GA (the paper's Table 1, reconstructed).
 
-Table 1 of the paper did not survive; what the text says is in ``paper/NOTES.md`` section 3.
+Table 1 of the paper did not survive. What the text says: 15 transformations, IDs 1-15, of
+which IDs 1, 4 and 11 are hand-picked seeds and the others automatic variations "close by in
+the search space"; IDs 1 and 2 differ in being applied per colour channel (per channel is
+better); IDs 10-15 first divide R'_d by its maximum, so values lie in [0, 1], which cuts the
+GA's generations (IDs 9 vs 13); IDs 14 and 15 apply the transformation only over a
+GA-chosen range of d starting at d = 0 and lower the mean rank-1 RMSE by 3.835 % and
+2.875 %. ID 14, used from then on, has the parameters max(R'_d), alpha_d and range, with
+0 < alpha_d < inf and 0 < range < max(d); alpha_d and range are the genes (N = 2, P = 20),
+the text calls it "an exponential transformation", and 9 scalars are stored in all (3 per
+channel). Non-negativity comes from constraints on the genes, not from the factorization.
+
 This module is the project's **reconstruction**: 15 transformations built from a few
 operators (power, logarithm, saturating exponential, power with offset, log of a power),
 varied along the axes the text names: per colour channel or shared (IDs 1 vs 2), with and
@@ -8,7 +18,7 @@ without division by the channel maximum (IDs 10-15; IDs 9 vs 13 differ only in t
 with and without a GA-chosen range of offsets |d| <= range where it applies (IDs 14, 15).
 Hand-picked seeds are IDs 1, 4 and 11, as in the paper.
 
-ID 14 is given in both readings the text allows (NOTES.md section 3):
+ID 14 is given in both readings the text allows:
 
 - ``"power"`` (reading A): T = R^alpha where |d| <= range, R^ = R'/max, unchanged elsewhere;
   inverse R^ = max(T, 0)^(1/alpha).

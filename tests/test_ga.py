@@ -9,7 +9,8 @@ def sphere(p):
 
 
 def test_matlab_counts():
-    # P = 20 (two genes): 1 elite, 15 crossover, 4 mutation children (NOTES.md section 5)
+    # P = 20 (two genes): ceil(0.05 P) = 1 elite, round(0.8 (P - 1)) = 15 crossover and
+    # 4 mutation children, MATLAB's defaults
     assert ga.counts(20) == (1, 15, 4)
     assert ga.counts(50) == (3, 38, 9)
 

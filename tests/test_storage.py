@@ -1,4 +1,4 @@
-"""Storage formulas against every size the paper prints (NOTES.md section 2).
+"""Storage formulas against every size the paper prints (Table 2, Figs 10, 11 and 16).
 
 The paper prints sizes rounded to 2-3 significant digits in binary units; each check allows
 half a unit of the last printed digit.

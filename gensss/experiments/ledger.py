@@ -175,7 +175,8 @@ def _ga_optimum(scale: str) -> list[dict]:
 #: Check values of the Jensen et al. (2001) dipole's total diffuse reflectance
 #: R_tot = (α'/2)(1 + exp(−(4/3) A √(3(1 − α')))) exp(−√(3(1 − α'))) per channel (R, G, B),
 #: for Jensen's measured coefficients of marble (η = 1.5), skin1 and ketchup (η = 1.3),
-#: computed independently of this package's code and rounded to four digits.
+#: to four digits, checked against the dipole of a public renderer's source (not computed
+#: with this package).
 DIPOLE_CHECKS = {"marble": (0.8302, 0.7910, 0.7526), "skin1": (0.4360, 0.2273, 0.1310),
                  "ketchup": (0.1638, 0.0063, 0.0018)}
 

@@ -1,7 +1,7 @@
 """Diffusion dipoles for a homogeneous semi-infinite medium: Jensen et al. (2001) and the
 better dipole of d'Eon (2012).
 
-All lengths are in millimetres and coefficients in mm^-1 (``paper/NOTES.md`` section 7).
+All lengths are in millimetres and coefficients in mm^-1, as in Jensen et al. (2001).
 Every function is vectorized over NumPy broadcasting and works in float64 unless the inputs
 are float32; ``torch`` tensors are accepted by :func:`profile_params` and
 :func:`eval_profile`, which the heterogeneous synthesis calls on blocks of pairs.
@@ -21,8 +21,8 @@ __all__ = ["JENSEN_COEFFICIENTS", "MODELS", "fresnel_dr", "fresnel_moment1",
 MODELS = ("jensen", "better")
 
 #: Jensen et al. 2001, Fig. 5 / Table: reduced scattering sigma_s' and absorption sigma_a
-#: (mm^-1, R G B). Keys are lower case; ``eta`` is the value Jensen used for the check values
-#: in ``paper/NOTES.md`` (1.3 for the organic materials, 1.5 for marble).
+#: (mm^-1, R G B). Keys are lower case; ``eta`` is the relative index of the check values of
+#: ``tests/synth/test_dipole.py`` (1.3 for the organic materials, 1.5 for marble).
 JENSEN_COEFFICIENTS: dict[str, dict[str, Any]] = {
     "marble": {"sigma_s": (2.19, 2.62, 3.00), "sigma_a": (0.0021, 0.0041, 0.0071), "eta": 1.5},
     "skin1": {"sigma_s": (0.74, 0.88, 1.01), "sigma_a": (0.032, 0.17, 0.48), "eta": 1.3},

@@ -1,7 +1,7 @@
 """Heterogeneous synthesis: per-texel optical coefficients -> R'(x_i, d).
 
-Model (a documented reconstruction, ``paper/NOTES.md`` section 7)
------------------------------------------------------------------
+Model (a documented reconstruction: the paper's data are measured, not simulated)
+---------------------------------------------------------------------------------
 For every pair (x_i, x_o = x_i + d) inside the kernel the response is a homogeneous dipole
 evaluated with *pair coefficients* (sigma_a, sigma_s', eta per channel) mixed from the two
 endpoints or along the segment between them, integrated over the exit texel's footprint

@@ -19,7 +19,8 @@ Two entry points:
 
 Units: lengths in mm, coefficients in mm⁻¹. Normalization: by the power that *enters*
 the material (the specular reflection at entry, ((η-1)/(η+1))² at normal incidence, is
-reported separately), which is the convention of the dipole's R_d (NOTES §7).
+reported separately), which is the convention of the dipole's R_d (Jensen et al. 2001:
+R_d is the diffuse reflectance per unit incident flux that enters the medium).
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ W, H = 12, 10
 def diffuse(width: int = W, height: int = H, kernel: int = 7, *, rng: int = 0,
             peak: float = 1.0, vein: bool = False) -> gs.ScatteringData:
     """A heterogeneous, non-separable diffuse material: per-texel albedo and mean free path,
-    an exit-point modulation (so it is *not* of the sqrt(R(x_i) R(x_o)) form, NOTES §6), an
+    an exit-point modulation (so it is *not* of the sqrt(R(x_i) R(x_o)) form, which SubEdit
+    represents exactly and would bias the comparison), an
     optional extra peak at d = 0 and an optional blocking vein (column x = width // 2) that
     zeroes every response crossing it."""
     g = np.random.default_rng(rng)

@@ -27,7 +27,7 @@ def test_smoke_layout(smoke):
         assert r["R_tot"][key].shape == (3,)
         assert np.all(np.isfinite(r["R_tot"][key]))
     assert r["beam"]["mitsuba"].shape == (3, B)
-    # Dipole check values of NOTES §7 at the material's own index.
+    # Jensen et al.'s skin1 at its own index (eta = 1.3): R_tot = 0.4360, 0.2273, 0.1310.
     np.testing.assert_allclose(r["fresnel"]["R_tot_dipole"], [0.4360, 0.2273, 0.1310],
                                atol=1e-4)
 

@@ -1,4 +1,9 @@
-"""Dipole physics against the check values of paper/NOTES.md section 7."""
+"""Dipole physics against check values of the Jensen et al. (2001) dipole.
+
+R_tot = (α'/2)(1 + exp(−(4/3) A √(3(1 − α')))) exp(−√(3(1 − α'))) with Jensen's measured
+coefficients (marble at η = 1.5, skin1 and ketchup at η = 1.3), per channel R, G, B, to four
+digits; the values were checked against the dipole of a public renderer's source, not
+computed with this package."""
 
 import numpy as np
 import pytest
@@ -12,7 +17,7 @@ from gensss.synth.dipole import (
     total_reflectance,
 )
 
-# NOTES.md quotes 4 significant digits: agreement to half a unit in the last digit.
+# The check values have 4 digits: agreement to half a unit in the last digit.
 CHECK = {
     "marble": (1.5, (0.8302, 0.7910, 0.7526)),
     "skin1": (1.3, (0.4360, 0.2273, 0.1310)),
