@@ -15,7 +15,8 @@ import pytest
 BOOK = Path(__file__).resolve().parents[1] / "book"
 CHAPTERS = sorted(BOOK.glob("[0-9][0-9]-*.ipynb"))
 #: Chapters whose first cell must show ``settings_note(section, scale)``.
-NOTE_SECTION = {"05-table2": "table2", "06-baselines": "comparison", "07-k-sweep": "comparison",
+NOTE_SECTION = {"04-transformation-search": "search", "05-table2": "table2",
+                "06-baselines": "comparison", "07-k-sweep": "comparison",
                 "08-responses": "comparison", "09-storage": "comparison",
                 "10-homogeneous": "comparison", "11-cost": "comparison"}
 #: The comparison chapters: their numbers and verdicts come from ``findings``.

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 __all__ = ["ALL", "FIG7", "FIG8", "TABLE3_MATERIALS", "FIG13", "FIG15", "TABLE2",
            "TABLE2_PSNR_RANGE", "TABLE2_PSNR_SURVIVING", "GEOMETRY", "TABLE3",
-           "TABLE3_RATIOS", "TABLE4", "TABLE4_MEAN_FASTER", "FIG9_CR_K5", "FIG10", "FIG11",
+           "TABLE3_RATIOS", "TABLE4", "TABLE4_MEAN_FASTER", "FIG10", "FIG11",
            "FIG14", "FIG16", "MEAN_CHANGE", "parse_size", "cr_inverse"]
 
 # --------------------------------------------------------------------------- material groups
@@ -111,9 +111,6 @@ TABLE4 = {
 TABLE4_MEAN_FASTER = {"subedit": 0.1, "nmf": 2.2}
 
 # --------------------------------------------------------------------------- figures
-
-#: The range of Table 2's CR at K = 5, as Fig. 9c's claim is stated in the ledger.
-FIG9_CR_K5 = ("1/222", "1/298")
 
 #: Fig. 10 (Sect. 4.4, parameter analysis): GenSSS at K = 1, 2, 5 on four materials,
 #: rendered: data size, CR, image RMSE and PSNR as printed under each image. The

@@ -324,3 +324,26 @@ def test_claims_rows(monkeypatch):
         assert r["source"].startswith("gensss.experiments.comparison.")
     homog = [r for r in rows if "almost exactly" in r["claim"]]
     assert homog and homog[0]["verdict"] == ledger.REPRODUCED
+
+
+def test_findings_agree_with_their_verdicts(monkeypatch):
+    """Each chapter's findings: its statements partition the materials and each verdict
+    row says what the matching ``reproduced`` flag says."""
+    monkeypatch.setattr(C.ch06_baselines, "fig7", partial(C.fig7, materials=[M1]))
+    monkeypatch.setattr(C.ch06_baselines, "fig8", partial(C.fig8, materials=[M1]))
+    f = C.ch06_baselines.findings(SC)
+    assert sorted(f["fig7"]["won"] + f["fig7"]["lost"]) == [M1]
+    assert sorted(f["fig8"]["won_paper"] + f["fig8"]["lost_paper"]) == [M1]
+    for row, key in zip(f["verdicts"], ("fig7", "fig8", "rank1"), strict=True):
+        assert (row["verdict"] == ledger.REPRODUCED) == f[key]["reproduced"]
+    assert f["rank1"]["reproduced"] and f["rank1"]["s_agreement"] < 1e-8
+    monkeypatch.setattr(C.ch07_ksweep, "k_sweep", partial(C.k_sweep, materials=[M1]))
+    k = C.ch07_ksweep.findings(SC)
+    assert set(k["gain"]) == {M1} and k["gain"][M1] > 1
+    assert [c[2] for c in k["checkpoints"]] == [c[3] for c in k["checkpoints"]]
+    monkeypatch.setattr(C.ch10_homogeneous, "homogeneous",
+                        partial(C.homogeneous, materials=[M1]))
+    h = C.ch10_homogeneous.findings(SC)
+    assert h["exact"] and h["sizes_ok"] and abs(h["cr_deviation"][M1]) < 0.005
+    assert all(r["verdict"] == ledger.REPRODUCED for r in h["verdicts"])
+

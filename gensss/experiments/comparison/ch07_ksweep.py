@@ -13,7 +13,7 @@ import numpy as np
 from ... import scale as _scale
 from ...storage import format_size, gensss_bytes, measured_bytes
 from .. import ledger as _ledger
-from ..paper import ALL, FIG9_CR_K5, FIG10, FIG11, GEOMETRY, TABLE2, cr_inverse
+from ..paper import ALL, FIG10, FIG11, GEOMETRY, TABLE2, cr_inverse
 from .common import comparison_settings, fit_representation, gensss_sweep, verdict
 
 __all__ = ["k_sweep", "findings", "RISE_TOL", "CR_TOL"]
@@ -81,6 +81,7 @@ def findings(scale: str | None = None) -> dict:
               ("chessboard_4x4", 10, FIG11["chessboard_4x4"]["gensss"][0])]
     checkpoints = [(n, K, format_size(gensss_bytes(*GEOMETRY[n], K)), p) for n, K, p in checks]
     nK = len(ks["K"])
+    paper_cr = [cr_inverse(t["cr"]) for t in TABLE2.values()]
     rows = [
         _ledger.row(
             f"Fig. 9a: RMSE falls as K grows (K = 1..{nK})", "decreasing in K",
@@ -92,7 +93,7 @@ def findings(scale: str | None = None) -> dict:
             f"{RISE_TOL:g} of RMSE(K=1)"),
         _ledger.row(
             "Fig. 9c: CR falls as K grows; CR at K = 5 as in Table 2",
-            f"{FIG9_CR_K5[0]} … {FIG9_CR_K5[1]} at K = 5",
+            f"1/{min(paper_cr)} … 1/{max(paper_cr)} at K = 5",
             f"1/{min(cr5.values()):.0f} … 1/{max(cr5.values()):.0f} at K = 5 "
             f"({sum(cr5_ok.values())}/{len(cr5_ok)} within ±{CR_TOL:g} of Table 2)",
             verdict(all(cr5_ok.values()) and falls), src + "k_sweep",

@@ -110,7 +110,8 @@ def findings(scale: str | None = None) -> dict:
     RMSE: the ratio there is a lower bound), "smaller" (GenSSS smaller here and at the
     paper's geometry), "reproduced" (within :data:`RATIO_TOL` of the paper's ratio at the
     paper's geometry)}``; ``odd_subedit`` (materials whose printed SubEdit size implies
-    other than 12 samples per profile, with that number) and ``verdicts``.
+    other than 12 samples per profile, with that number), ``peers_terms`` {material: Peers
+    et al.'s printed size in units of 3·(W·H + k²) doubles} and ``verdicts``.
     """
     sc = _scale.current(scale)
     src = "gensss.experiments.comparison."
@@ -143,4 +144,9 @@ def findings(scale: str | None = None) -> dict:
             src + "table3", note))
     odd = [(r["material"], r["paper_subedit_samples"]) for r in t3["rows"]
            if r["paper_subedit_samples"] != 12]
-    return dict(t3, methods=methods, odd_subedit=odd, ratio_tol=RATIO_TOL, verdicts=rows)
+    # Peers et al.'s printed sizes in units of one (W·H + k²)·3-double term: not whole
+    # numbers, so how the paper set them is unknown
+    terms = {n: parse_size(TABLE3[n]["nmf"]) / (8 * 3 * (W * H + k * k))
+             for n, (W, H, k) in ((r["material"], GEOMETRY[r["material"]]) for r in t3["rows"])}
+    return dict(t3, methods=methods, odd_subedit=odd, peers_terms=terms, ratio_tol=RATIO_TOL,
+                verdicts=rows)
