@@ -14,7 +14,7 @@ from ... import scale as _scale
 from ...storage import format_size, gensss_bytes, measured_bytes
 from .. import ledger as _ledger
 from ..paper import ALL, FIG10, FIG11, GEOMETRY, TABLE2, cr_inverse
-from .common import comparison_settings, fit_representation, gensss_sweep, verdict
+from .common import comparison_settings, fit_representation, gensss_sweep, tolerance, verdict
 
 __all__ = ["k_sweep", "findings", "RISE_TOL", "CR_TOL"]
 
@@ -90,7 +90,7 @@ def findings(scale: str | None = None) -> dict:
                else "rises somewhere on " + ", ".join(rises)),
             verdict(not rises), src + "k_sweep", "after the inverse transformation the rounds "
             "are not guaranteed to lower the data-space RMSE; tolerance "
-            f"{RISE_TOL:g} of RMSE(K=1)"),
+            f"{tolerance(RISE_TOL)} of RMSE(K=1)"),
         _ledger.row(
             "Fig. 9c: CR falls as K grows; CR at K = 5 as in Table 2",
             f"1/{min(paper_cr)} … 1/{max(paper_cr)} at K = 5",

@@ -135,7 +135,7 @@ def findings(scale: str | None = None) -> dict:
         if unreached:
             note += f"; never reached on {', '.join(unreached)} (largest size used)"
         note = (("GenSSS is smaller; " if smaller else "GenSSS is not smaller everywhere; ")
-                + f"the verdict asks for the paper's factor within {RATIO_TOL:.0%} at the "
+                + f"the verdict asks for the paper's factor within {100 * RATIO_TOL:.0f} % at the "
                 "paper's geometry; " + note)
         rows.append(_ledger.row(
             f"Table 3: GenSSS K = 5 is about {paper_r:.2f}x smaller than {lab} at comparable "

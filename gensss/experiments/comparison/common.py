@@ -26,12 +26,17 @@ from ..settings import settings
 __all__ = ["METHOD_LABELS", "comparison_settings", "crop", "cut_fraction", "interior_rows",
            "comparison_data", "geometry_here", "fit_representation", "evaluate", "evaluated",
            "gensss_sweep", "nmf_rank_at_paper_geometry", "cheapest", "pareto_front",
-           "verdict", "thread_limit"]
+           "verdict", "tolerance", "thread_limit"]
 
 
 def comparison_settings(sc: str) -> dict:
     """``settings("comparison", sc)``: the comparison chapters' settings at scale ``sc``."""
     return settings("comparison", sc)
+
+
+def tolerance(x: float) -> str:
+    """A tolerance as the ledger prints it: ``1e-08`` -> ``'1e-8'``."""
+    return f"{x:.0e}".replace("e-0", "e-").replace("e+0", "e")
 
 
 def verdict(ok: bool) -> str:
