@@ -35,6 +35,6 @@ execute:
 format:
   html:
     theme: cosmo
-    code-fold: false
+    code-fold: true
     fig-format: png
     embed-resources: false

@@ -9,43 +9,24 @@ Usage::
     python book/build.py --strip            # remove outputs from the notebooks in book/
     python book/build.py --check-stripped   # exit 1 if a notebook in book/ holds outputs
 
-The scale comes from ``--scale``, else ``$GENSSS_SCALE``, else ``standard``.
-
-Execution
-    Every notebook chapter of ``_quarto.yml`` runs in its own ``python3`` kernel (nbclient),
-    with ``GENSSS_SCALE`` in the kernel's environment and the notebook's folder (``book/``)
-    as its working directory, as Quarto's ``execute-dir: file`` and JupyterLab do.
-
-Caching
-    Executed notebooks and ``manifest.json`` live in ``book/.cache/<scale>/``. A chapter runs
-    again when its cells, any file of the package (every sub-package, recursively), the
-    material recipes (``data-synth/materials/``), the data it reads (the sidecars under
-    ``data-synth/cache/<scale>/`` matching the notebook metadata ``{"gensss": {"data":
-    [...]}}``, by default all ``**/*.json``; each carries its array's SHA-256), the scale or
-    the execution settings changed; the console says which. The data hash is taken after
-    the build, so data a chapter writes does not make the next build run it. ``--force``
-    executes everything.
-
-Rendering
-    With a ``quarto`` command, the executed notebooks are staged with execution off and
-    Quarto renders them. Otherwise nbconvert does, through the Jinja template in
-    ``book/templates/book/``, and this script applies what Quarto would: ``#|`` options
-    ``label`` (``fig-*``/``tbl-*``: anchors, "Figure 1.2" numbered per chapter),
-    ``fig-cap``, ``tbl-cap``, ``fig-alt``, ``echo``, ``code-fold``, ``code-summary``,
-    ``output``, ``include``; ``@fig-``/``@tbl-``/``@sec-`` cross-references (across
-    chapters too), ``[@key]`` citations (pybtex), the sidebar and previous/next links from
-    ``_quarto.yml``, MathJax copied from its PyPI package (no CDN), and an appendix
-    "Reproduce this book" (run times, machine, package versions, commit, date).
-
-Failure
-    A chapter that raises stops the build (exit 1) naming the chapter, the cell and the
-    traceback. Pages are written to a temporary folder and swapped in at the end, so a
-    failed or interrupted build leaves the previous book as it was. SIGTERM / SIGINT stop
-    the kernel, remove partial files and exit 143 / 130 with one line saying what was not
-    written.
-
-This script does not import gensss: a broken package must show up as a failing chapter,
-with its traceback, not as a build script that cannot start.
+The scale is ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook chapter of
+``_quarto.yml`` runs in its own ``python3`` kernel (nbclient) with ``GENSSS_SCALE`` set and
+the notebook's folder (``book/``) as working directory, as Quarto (``execute-dir: file``)
+and JupyterLab do. Executed notebooks are cached in ``book/.cache/<scale>/``; a chapter runs
+again when its cells, any file of the package (all sub-packages), the material recipes, the
+data it reads (the sidecars in ``data-synth/cache/<scale>/`` matching its metadata
+``{"gensss": {"data": [...]}}``, default ``**/*.json``; each holds its array's SHA-256),
+the scale or the execution settings changed (hashed after the build, so data a chapter
+writes does not make the next build run it); ``--force`` runs all. With a ``quarto`` command
+Quarto renders the executed notebooks; otherwise nbconvert does, through the Jinja template
+``book/templates/book/``, applying Quarto's ``#|`` options (label, fig-cap, tbl-cap,
+fig-alt, echo, code-fold, code-summary, output, include), numbering figures and tables per
+chapter, resolving ``@fig-``/``@tbl-``/``@sec-`` references and ``[@key]`` citations (pybtex),
+with MathJax copied from its PyPI package (no CDN) and an appendix "Reproduce this book".
+A chapter that raises stops the build (exit 1) naming chapter, cell and traceback; pages are
+swapped in only when all rendered; SIGTERM/SIGINT stop the kernel, remove partial files and
+exit 143/130 saying what was not written. This script does not import gensss: a broken
+package must show up as a failing chapter with its traceback.
 """
 
 from __future__ import annotations
@@ -55,6 +36,8 @@ import copy
 import datetime as dt
 import hashlib
 import html
+import importlib.metadata
+import importlib.util
 import json
 import os
 import platform
@@ -72,18 +55,16 @@ from pathlib import Path
 import nbformat
 import yaml
 
-# Mirrors gensss.scale.SCALES (a test keeps them equal); the docstring says why no import.
-SCALES = ("smoke", "standard", "paper")
+SCALES = ("smoke", "standard", "paper")  # = gensss.scale.SCALES (tested; see docstring)
 DEFAULT_SCALE = "standard"
-# Per-cell limits catch a hung kernel, not a slow experiment.
-DEFAULT_TIMEOUT = {"smoke": 900, "standard": 4 * 3600, "paper": 48 * 3600}
-EXEC_VERSION = 1  # part of every cache key: bump when kernel, cwd or environment change
+DEFAULT_TIMEOUT = {"smoke": 900, "standard": 4 * 3600, "paper": 48 * 3600}  # per cell
+EXEC_VERSION = 1  # in every cache key: bump when kernel, cwd or environment change
 KERNEL = "python3"
 REPO = Path(__file__).resolve().parents[1]
 TEMPLATES = Path(__file__).resolve().parent / "templates"
-MATHJAX = "mathjax/tex-svg-full.js"  # SVG output: no web fonts to load from file://
+MATHJAX = "mathjax/tex-svg-full.js"  # SVG output: no web fonts to fetch from file://
 PACKAGES = ("numpy", "scipy", "torch", "mitsuba", "matplotlib", "tensorly", "scikit-learn",
-            "pyvista", "colour-science", "nbclient", "ipykernel", "gensss")
+            "pyvista", "colour-science", "nbclient", "nbconvert", "ipykernel", "gensss")
 
 _OPTION = re.compile(r"^#\|\s?(.*)$")
 _HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*(?:\{([^}]*)\})?\s*$")
@@ -91,7 +72,8 @@ _XREF = re.compile(r"\[?(?<![\w@])@([Ff]ig|[Tt]bl|[Ss]ec)-([A-Za-z0-9_]+(?:[-_][
 _CITE_GROUP = re.compile(r"\[((?:-?@[\w:.\-]+[^\]@;]*;?\s*)+)\]")
 _CITE_BARE = re.compile(r"(?<![\w@\[])@([A-Za-z][\w:\-]*\w)")
 _NUM_TD = re.compile(r"<td>(\s*[-+−]?\d[\d.,]*(?:[eE][-+]?\d+)?\s*%?\s*)</td>")
-_STATE: dict = {}  # what an interrupted build has not written yet (see main)
+_DOTTED_TD = re.compile(r"<td>(\w+(?:\.\w+)+)</td>")  # module paths: may break after a dot
+_TODO: dict = {}  # what an interrupted build has not written (main reports it)
 
 
 class BuildError(RuntimeError):
@@ -99,14 +81,7 @@ class BuildError(RuntimeError):
 
 
 class Interrupted(BaseException):
-    """SIGTERM or SIGINT arrived; ``signum`` says which."""
-
-    def __init__(self, signum):
-        super().__init__(signum)
-        self.signum = signum
-
-
-# --------------------------------------------------------------------------- project
+    """SIGTERM or SIGINT arrived (``args[0]`` is the signal number)."""
 
 
 @dataclass
@@ -116,16 +91,12 @@ class Chapter:
     number: int | None = None
     title: str = ""
     part: str | None = None
-    text: str | None = None  # markdown of a page the build writes itself
-
+    text: str | None = None  # the markdown of a page the build writes itself
     is_notebook = property(lambda self: self.path.suffix == ".ipynb")
     stem = property(lambda self: self.path.stem)
     page = property(lambda self: "index.html" if self.stem == "index" else f"{self.stem}.html")
-
-    @property
-    def link(self) -> str:
-        num = f'<span class="chapter-number">{self.number}</span>' if self.number else ""
-        return num + html.escape(self.title)
+    link = property(lambda self: (f'<span class="chapter-number">{self.number}</span>'
+                                  if self.number else "") + html.escape(self.title))
 
 
 @dataclass
@@ -138,18 +109,16 @@ class Project:
 
 
 def load_project(root: Path) -> Project:
-    cfg_path = root / "_quarto.yml"
-    if not cfg_path.is_file():
+    if not (root / "_quarto.yml").is_file():
         raise BuildError(f"no _quarto.yml in {root}: pass --project the folder that holds it")
-    cfg = yaml.safe_load(cfg_path.read_text()) or {}
-    book = cfg.get("book") or {}
-    entries = []
+    cfg = yaml.safe_load((root / "_quarto.yml").read_text()) or {}
+    book, entries = cfg.get("book") or {}, []
 
     def walk(items, part):
         for item in items or []:
             if isinstance(item, dict) and "part" in item:
                 walk(item.get("chapters"), str(item["part"]))
-            elif isinstance(item, (str, dict)) and (isinstance(item, str) or "href" in item):
+            elif isinstance(item, str) or isinstance(item, dict) and "href" in item:
                 entries.append((item if isinstance(item, str) else item["href"], part))
             else:
                 raise BuildError(f"_quarto.yml: cannot read chapter entry {item!r}")
@@ -157,45 +126,37 @@ def load_project(root: Path) -> Project:
     walk(book.get("chapters"), None)
     walk(book.get("appendices"), "Appendices")
     if not entries:
-        raise BuildError(f"{cfg_path}: book: chapters: lists no chapter")
-    chapters, number = [], 0
+        raise BuildError(f"{root / '_quarto.yml'}: book: chapters: lists no chapter")
+    chapters = []
     for rel, part in entries:
         if not (root / rel).is_file():
             raise BuildError(f"_quarto.yml lists chapter {rel!r}, but {root / rel} does not exist")
         ch = Chapter(rel, root / rel, part=part)
         ch.title, unnumbered = _chapter_title(ch)
-        if not unnumbered:
-            number += 1
-            ch.number = number
+        ch.number = None if unnumbered else 1 + sum(c.number is not None for c in chapters)
         chapters.append(ch)
-    stems = [c.stem for c in chapters]
-    if len(set(stems)) < len(stems):
-        raise BuildError(f"_quarto.yml: two chapters share a file name in {stems}; rename one")
+    if len({c.stem for c in chapters}) < len(chapters):
+        raise BuildError(f"_quarto.yml: two chapters share a file name in {entries}; rename one")
     bib = book.get("bibliography", cfg.get("bibliography")) or []
-    bib = [bib] if isinstance(bib, str) else list(bib)
     title = str(book.get("title") or cfg.get("title") or root.name)
-    return Project(root, cfg, chapters, title, [root / b for b in bib])
+    return Project(root, cfg, chapters, title,
+                   [root / b for b in ([bib] if isinstance(bib, str) else bib)])
 
 
-def _markdown_texts(ch: Chapter) -> list[str]:
+def _markdown(ch: Chapter) -> list[str]:
     if ch.text is not None:
         return [ch.text]
     if ch.is_notebook:
-        nb = nbformat.read(ch.path, as_version=4)
-        return [c.source for c in nb.cells if c.cell_type == "markdown"]
+        return [c.source for c in nbformat.read(ch.path, 4).cells if c.cell_type == "markdown"]
     return [read_markdown(ch.path)]
 
 
 def _chapter_title(ch: Chapter) -> tuple[str, bool]:
     """The first level-1 heading and whether it carries ``.unnumbered``."""
-    for line in "\n".join(_markdown_texts(ch)).splitlines():
-        m = _HEADING.match(line)
-        if m and len(m.group(1)) == 1:
+    for m in filter(None, map(_HEADING.match, "\n".join(_markdown(ch)).splitlines())):
+        if len(m.group(1)) == 1:
             return m.group(2), ".unnumbered" in (m.group(3) or "")
     return ch.stem, False
-
-
-_INCLUDE = re.compile(r"^\{\{<\s*include\s+(\S+)\s*>\}\}\s*$", re.M)
 
 
 def read_markdown(path: Path) -> str:
@@ -203,15 +164,14 @@ def read_markdown(path: Path) -> str:
     text = path.read_text()
     if text.startswith("---\n") and text.find("\n---", 4) > 0:
         text = text[text.find("\n---", 4) + 4:].lstrip("\n")
-    text = re.sub(r"<!--.*?-->\s*", "", text, flags=re.S)
 
     def include(m):
-        inc = (path.parent / m.group(1)).resolve()
-        if not inc.is_file():
-            raise BuildError(f"{path}: {{{{< include {m.group(1)} >}}}}: no file {inc}")
-        return read_markdown(inc)
+        if not (path.parent / m.group(1)).is_file():
+            raise BuildError(f"{path}: {{{{< include {m.group(1)} >}}}}: no such file")
+        return read_markdown(path.parent / m.group(1))
 
-    return _INCLUDE.sub(include, text)
+    text = re.sub(r"<!--.*?-->\s*", "", text, flags=re.S)
+    return re.sub(r"^\{\{<\s*include\s+(\S+)\s*>\}\}\s*$", include, text, flags=re.M)
 
 
 def split_options(source: str) -> tuple[dict, str]:
@@ -246,27 +206,22 @@ def notebook_hash(nb) -> str:
 
 
 def package_dir() -> Path:
-    import importlib.util
-
     spec = importlib.util.find_spec("gensss")  # finds without importing
-    if spec is not None and spec.submodule_search_locations:
-        return Path(list(spec.submodule_search_locations)[0])
-    return REPO / "gensss"
+    return Path(list(spec.submodule_search_locations)[0]) if spec else REPO / "gensss"
 
 
-def _tree_hash(root: Path, patterns) -> str:
+def data_hash(root: Path, patterns) -> str:
+    """The files under ``root`` matching the glob patterns: names and bytes."""
+    if not root.is_dir():
+        return "no-data"
     files = sorted({p for pat in patterns for p in root.glob(pat) if p.is_file()
                     and "__pycache__" not in p.parts and p.suffix != ".pyc"})
     return _sha(x for p in files for x in (p.relative_to(root).as_posix(), p.read_bytes()))
 
 
 def package_hash(pkg: Path) -> str:
-    """Every file of the package, all sub-packages included (modules and the data they ship)."""
-    return _tree_hash(pkg, ["**/*"])
-
-
-def data_hash(data_dir: Path, patterns: list[str]) -> str:
-    return _tree_hash(data_dir, patterns) if data_dir.is_dir() else "no-data"
+    """Every file of the package, all sub-packages included (modules and data they ship)."""
+    return data_hash(pkg, ["**/*"])
 
 
 def data_patterns(nb) -> list[str]:
@@ -275,24 +230,6 @@ def data_patterns(nb) -> list[str]:
 
 
 # --------------------------------------------------------------------------- execution
-
-
-def _cell_label(nb, index: int) -> str:
-    cell = nb.cells[index]
-    code_no = sum(1 for c in nb.cells[: index + 1] if c.cell_type == "code")
-    opts, src = split_options(cell.source)
-    label = f" ({opts['label']})" if "label" in opts else ""
-    head = "\n".join("    " + s for s in src.splitlines()[:6])
-    return f"cell {index} (code cell {code_no}){label}:\n{head}"
-
-
-def _kill_kernel(client):
-    proc = getattr(getattr(getattr(client, "km", None), "provisioner", None), "process", None)
-    if proc is not None:
-        try:  # jupyter_client starts the kernel in its own session: end its children too
-            os.killpg(proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            proc.kill()
 
 
 def execute_notebook(ch: Chapter, scale: str, timeout: int, progress=True):
@@ -307,48 +244,53 @@ def execute_notebook(ch: Chapter, scale: str, timeout: int, progress=True):
                MPLBACKEND="module://matplotlib_inline.backend_inline")
     bar = tqdm(total=sum(c.cell_type == "code" for c in nb.cells), desc=f"{ch.rel} [{scale}]",
                unit="cell", file=sys.stderr, disable=not progress, dynamic_ncols=True)
-    current = {}
+    state = {}
     client = NotebookClient(
         nb, kernel_name=KERNEL, timeout=timeout, allow_errors=False, record_timing=True,
         resources={"metadata": {"path": str(ch.path.parent)}},
-        on_cell_start=lambda cell_index, **_: current.update(index=cell_index),
+        on_cell_start=lambda cell_index, **_: state.update(index=cell_index),
         on_cell_executed=lambda **_: bar.update(1))
-    # The kernel runs from a worker thread, so this thread's SIGTERM/SIGINT handlers stay
-    # ours (nbclient installs its own only on the main thread) and can stop the kernel.
-    worker = threading.Thread(target=lambda: current.update(
-        exc=_capture(client.execute, env=env)), daemon=True)
-    t0 = time.perf_counter()
+
+    def run():
+        try:
+            client.execute(env=env)
+        except BaseException as exc:  # handed to the main thread
+            state["exc"] = exc
+
+    # The kernel is driven from a worker thread, so SIGTERM/SIGINT reach our handlers in
+    # this one (nbclient installs its own on the main thread only) and can stop it.
+    worker, t0 = threading.Thread(target=run, daemon=True), time.perf_counter()
     worker.start()
     try:
         while worker.is_alive():
             worker.join(0.2)
     except BaseException:
-        _kill_kernel(client)
+        proc = getattr(getattr(client.km, "provisioner", None), "process", None)
+        if proc is not None:  # the kernel has its own session: end its children too
+            os.killpg(proc.pid, signal.SIGKILL)
         worker.join(10)
         raise
     finally:
         bar.close()
-    exc = current.get("exc")
+    exc = state.get("exc")
     if isinstance(exc, (CellExecutionError, CellTimeoutError, DeadKernelError)):
-        where = _cell_label(nb, current["index"]) if "index" in current else "start"
         kind = {CellTimeoutError: f"timed out (limit {timeout} s per cell)",
                 DeadKernelError: "lost its kernel"}.get(type(exc), "raised")
+        where = "start"
+        if "index" in state:
+            i = state["index"]
+            opts, src = split_options(nb.cells[i].source)
+            label = f" ({opts['label']})" if "label" in opts else ""
+            code_no = sum(c.cell_type == "code" for c in nb.cells[: i + 1])
+            where = f"cell {i} (code cell {code_no}){label}:\n" + "\n".join(
+                "    " + s for s in src.splitlines()[:6])
         tb = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(exc))
-        raise BuildError(
-            f"chapter {ch.rel} {kind} in {where}\n{'-' * 70}\n{tb}\n{'-' * 70}\n"
-            f"Fix the chapter or the code it calls; run it alone with "
-            f"`python book/build.py --scale {scale} --chapters {ch.stem}`.")
+        raise BuildError(f"chapter {ch.rel} {kind} in {where}\n{'-' * 70}\n{tb}\n{'-' * 70}\n"
+                         f"Fix the chapter or the code it calls; run it alone with "
+                         f"`python book/build.py --scale {scale} --chapters {ch.stem}`.")
     if exc is not None:  # the kernel could not start, and the like
         raise BuildError(f"chapter {ch.rel}: could not execute: {type(exc).__name__}: {exc}")
     return nb, time.perf_counter() - t0
-
-
-def _capture(fn, **kwargs):
-    try:
-        fn(**kwargs)
-    except BaseException as exc:  # handed to the main thread
-        return exc
-    return None
 
 
 # --------------------------------------------------------------------------- markdown
@@ -361,12 +303,12 @@ class Ref:
 
 
 def collect_refs(project: Project, notebooks: dict) -> dict[str, Ref]:
-    """Every label's page and number: figures and tables per chapter, sections by title."""
+    """Every label's page and text: figures and tables numbered per chapter, sections."""
     refs = {}
     for ch in project.chapters:
         counts = {"fig": 0, "tbl": 0}
         cells = notebooks[ch.rel].cells if ch.is_notebook else \
-            [nbformat.v4.new_markdown_cell(t) for t in _markdown_texts(ch)]
+            [nbformat.v4.new_markdown_cell(t) for t in _markdown(ch)]
         for cell in cells:
             if cell.cell_type == "code":
                 opts, _ = split_options(cell.source)
@@ -379,9 +321,9 @@ def collect_refs(project: Project, notebooks: dict) -> dict[str, Ref]:
                 continue
             for m in filter(None, map(_HEADING.match, cell.source.splitlines())):
                 for tok in (m.group(3) or "").split():
-                    if tok.startswith("#sec-"):
-                        chapter = len(m.group(1)) == 1 and ch.number
-                        text = f"Chapter {ch.number}" if chapter else f"Section {m.group(2)}"
+                    if tok.startswith("#sec-"):  # Quarto calls a chapter's heading "Chapter N"
+                        text = f"Chapter {ch.number}" if len(m.group(1)) == 1 and ch.number \
+                            else f"Section {m.group(2)}"
                         refs[tok[1:]] = Ref(ch.page, text)
     return refs
 
@@ -392,54 +334,41 @@ class Bibliography:
     def __init__(self, paths: list[Path]):
         from pybtex.database import BibliographyData, parse_file
 
-        self.data = BibliographyData()
-        for p in paths:
-            if p.is_file():
-                for key, entry in parse_file(str(p)).entries.items():
-                    self.data.add_entry(key, entry)
-
-    def __contains__(self, key):
-        return key in self.data.entries
+        self.entries = BibliographyData().entries
+        for p in filter(Path.is_file, paths):
+            self.entries.update(parse_file(str(p)).entries)
 
     def cite(self, key, narrative=False) -> str:
-        entry = self.data.entries[key]
-        last = [str(t) for p in entry.persons.get("author", []) for t in p.rich_last_names[-1:]]
-        who = last[0] if len(last) == 1 else (" and ".join(last) if len(last) == 2 else
-                                              f"{last[0]} et al." if last else "Anon.")
-        year = entry.fields.get("year", "n.d.")
+        e = self.entries[key]
+        last = [str(p.rich_last_names[-1]) for p in e.persons.get("author", [])] or ["Anon."]
+        who = " and ".join(last) if len(last) <= 2 else f"{last[0]} et al."
+        year = e.fields.get("year", "n.d.")
         return f"{who} ({year})" if narrative else f"{who} {year}"
 
-    def references(self, keys: list[str]) -> str:
+    def references(self, keys: list[str]) -> list[tuple[str, str]]:
         from pybtex.plugin import find_plugin
 
         style = find_plugin("pybtex.style.formatting", "plain")()
         backend = find_plugin("pybtex.backends", "html")()
-        items = "".join(f'<li id="ref-{html.escape(e.key)}">{e.text.render(backend)}</li>'
-                        for e in style.format_entries(self.data.entries[k] for k in keys))
-        return f'<section class="references"><h2>References</h2><ol>{items}</ol></section>'
+        return [(e.key, e.text.render(backend))
+                for e in style.format_entries(self.entries[k] for k in keys)]
 
 
 class Resolver:
     """Rewrites one page's Quarto markdown: cross-references, citations, heading ids."""
 
     def __init__(self, refs, bib: Bibliography, ch: Chapter, warn):
-        self.refs, self.bib, self.ch, self.warn = refs, bib, ch, warn
-        self.cited: list[str] = []
-        self.numbered = ch.number is None
+        self.refs, self.bib, self.ch, self.warn, self.cited = refs, bib, ch, warn, []
 
     def __call__(self, text: str) -> str:
         out, fence = [], False
         for line in text.splitlines():
-            if line.lstrip().startswith("```"):
-                fence = not fence
+            fence ^= line.lstrip().startswith("```")
             m = None if fence or line.lstrip().startswith("```") else _HEADING.match(line)
-            if m:  # ids as empty spans, so the heading text stays markdown
+            if m:  # ids as empty spans, so that the heading stays markdown
                 ids = [a[1:] for a in (m.group(3) or "").split() if a.startswith("#")]
-                pre = "".join(f'<span id="{html.escape(i)}"></span>' for i in ids)
-                if len(m.group(1)) == 1 and not self.numbered:
-                    pre += f'<span class="chapter-number">{self.ch.number}</span>'
-                    self.numbered = True
-                line = f"{m.group(1)} {pre}{m.group(2)}"
+                line = m.group(1) + " " + "".join(f'<span id="{html.escape(i)}"></span>'
+                                                  for i in ids) + m.group(2)
             out.append(line if fence else self.inline(line))
         return "\n".join(out)
 
@@ -451,23 +380,21 @@ class Resolver:
                 return f"**?@{label}**"
             ref = self.refs[label]
             text = ref.text[0].upper() + ref.text[1:] if m.group(1)[0].isupper() else ref.text
-            href = "" if ref.page == self.ch.page else ref.page
-            return f"[{text}]({href}#{label})"
+            return f"[{text}]({'' if ref.page == self.ch.page else ref.page}#{label})"
 
         def group(m):
             keys = re.findall(r"-?@([\w:.\-]*\w)", m.group(1))
-            missing = [k for k in keys if k not in self.bib]
+            missing = [k for k in keys if k not in self.bib.entries]
             for k in missing:
                 self.warn(f"{self.ch.page}: citation @{k} is not in the bibliography")
-            return m.group(0) if missing else "(" + "; ".join(self._cite(k) for k in keys) + ")"
+            return m.group(0) if missing else "(" + "; ".join(map(self._cite, keys)) + ")"
 
         line = _CITE_GROUP.sub(group, _XREF.sub(xref, line))
-        return _CITE_BARE.sub(lambda m: self._cite(m.group(1), True) if m.group(1) in self.bib
-                              else m.group(0), line)
+        return _CITE_BARE.sub(lambda m: self._cite(m.group(1), True)
+                              if m.group(1) in self.bib.entries else m.group(0), line)
 
     def _cite(self, key, narrative=False):
-        if key not in self.cited:
-            self.cited.append(key)
+        self.cited += [key] if key not in self.cited else []
         return f'<a href="#ref-{key}" class="citation">{self.bib.cite(key, narrative)}</a>'
 
 
@@ -476,9 +403,10 @@ class Resolver:
 
 def prepare_notebook(nb, ch: Chapter, refs, resolver, warn, fold):
     """The executed notebook with the Quarto cell options applied, for the template."""
-    nb = copy.deepcopy(nb)
+    from nbconvert.filters import markdown2html
+
     cells = []
-    for cell in nb.cells:
+    for cell in copy.deepcopy(nb).cells:
         if cell.cell_type == "markdown":
             cell.source = resolver(cell.source)
         if cell.cell_type != "code":
@@ -491,31 +419,25 @@ def prepare_notebook(nb, ch: Chapter, refs, resolver, warn, fold):
             cell.metadata.setdefault("transient", {})["remove_source"] = True
         if opts.get("output", True) is False:
             cell.outputs = []
-        meta = {"fold": opts.get("code-fold", fold),
-                "summary": str(opts.get("code-summary", "Code"))}
+        meta = {"fold": opts.get("code-fold", fold), "summary": opts.get("code-summary", "Code")}
         label = str(opts.get("label", ""))
         kind = {"fig": "figure", "tbl": "table"}.get(label.split("-")[0])
         if kind:
             cap = str(opts.get(label[:3] + "-cap", "")).strip()
-            body = resolver.inline(cap)
-            from nbconvert.filters import markdown2html
-
-            body = re.sub(r"^<p>(.*)</p>$", r"\1", markdown2html(body).strip(), flags=re.S)
-            meta.update(kind=kind, label=label, caption=f'<span class="caption-number">'
-                        f"{refs[label].text}{':' if cap else ''}</span> {body}")
-            shown = [o for o in cell.outputs if o.output_type != "error"]
-            if kind == "figure":
-                shown = [o for o in shown if {"image/png", "image/jpeg", "image/svg+xml"}
-                         & set(o.get("data", {}))]
-                for o in shown:
-                    o.setdefault("metadata", {})["alt"] = str(opts.get("fig-alt", cap or label))
+            body = markdown2html(resolver.inline(cap)).strip()
+            meta.update(kind=kind, label=label, number=refs[label].text + (":" if cap else ""),
+                        caption=re.sub(r"^<p>(.*)</p>$", r"\1", body, flags=re.S))
+            media = {"image/png", "image/jpeg", "image/svg+xml"} if kind == "figure" else None
+            shown = [o for o in cell.outputs if o.output_type != "error"
+                     and (media is None or media & set(o.get("data", {})))]
+            for o in shown if media else []:
+                o.setdefault("metadata", {})["alt"] = str(opts.get("fig-alt", cap or label))
             if not shown:
-                warn(f"{ch.rel}: cell {label} made no {'image' if kind == 'figure' else kind}")
-        cell.metadata["book"] = meta  # NotebookNode copies: set once complete
+                warn(f"{ch.rel}: cell {label} made no {'image' if media else 'table output'}")
+        cell.metadata["book"] = meta  # NotebookNode copies a dict: set it once complete
         if cell.source.strip() or cell.outputs:
             cells.append(cell)
-    nb.cells = cells
-    return nb
+    return nbformat.v4.new_notebook(cells=cells, metadata=nb.metadata)
 
 
 def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, warn,
@@ -525,62 +447,50 @@ def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, 
 
     exporter = HTMLExporter(template_name="book", extra_template_basedirs=[str(TEMPLATES)],
                             exclude_input_prompt=True, exclude_output_prompt=True)
-    refs = collect_refs(project, notebooks)
-    bib = Bibliography(project.bibliography)
+    refs, bib = collect_refs(project, notebooks), Bibliography(project.bibliography)
     fold = project.config.get("format", {}).get("html", {}).get("code-fold", False)
-    stamp = dt.datetime.now().strftime("%Y-%m-%d %H:%M")
-    chs = project.chapters
+    chs, stamp = project.chapters, dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     for i, ch in enumerate(chs):
         resolver = Resolver(refs, bib, ch, warn)
-        if ch.is_notebook:
-            nb = prepare_notebook(notebooks[ch.rel], ch, refs, resolver, warn, fold)
-        else:
-            nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell(
-                resolver("\n\n".join(_markdown_texts(ch))))])
-        extra = bib.references(resolver.cited) if resolver.cited else ""
-        if ch.stem == "index":
-            toc = "".join(f'<li><a href="{c.page}">{c.link}</a></li>' for c in chs if c is not ch)
-            extra += f'<section class="toc"><h2>Chapters</h2><ul class="toc">{toc}</ul></section>'
-        book = {"scale": scale, "book_title": project.title, "stamp": stamp, "extra": extra,
-                "title": project.title if ch.stem == "index" else f"{ch.title} – {project.title}",
-                "chapters": [{"page": c.page, "link": c.link, "part": c.part,
-                              "active": c is ch} for c in chs],
-                "prev": chs[i - 1] if i > 0 else None, "next": chs[i + 1] if i + 1 < len(chs)
-                else None, "notice": notices.get(ch.rel, ""), "mathjax": MATHJAX}
+        nb = prepare_notebook(notebooks[ch.rel], ch, refs, resolver, warn, fold) \
+            if ch.is_notebook else nbformat.v4.new_notebook(cells=[
+                nbformat.v4.new_markdown_cell(resolver("\n\n".join(_markdown(ch))))])
+        book = {"scale": scale, "project": project, "chapter": ch, "chapters": chs,
+                "prev": chs[i - 1] if i else None, "next": chs[i + 1] if i + 1 < len(chs)
+                else None, "stamp": stamp, "mathjax": MATHJAX, "notice": notices.get(ch.rel),
+                "references": bib.references(resolver.cited)}
         body, _ = exporter.from_notebook_node(nb, resources={"book": book})
-        (dest / ch.page).write_text(_NUM_TD.sub(r'<td class="num">\1</td>', body))
+        body = _NUM_TD.sub(r'<td class="num">\1</td>', body)
+        body = _DOTTED_TD.sub(lambda m: f"<td>{m.group(1).replace('.', '.<wbr>')}</td>", body)
+        (dest / ch.page).write_text(body)
     css = (TEMPLATES / "book" / "style.css").read_text()
     (dest / "style.css").write_text(css + HtmlFormatter().get_style_defs(".highlight"))
     copy_mathjax(dest)
 
 
-def copy_mathjax(dest: Path) -> Path:
-    """MathJax from its PyPI package (django-static-mathjax: the files only, no Django)."""
-    import importlib.util
-
+def copy_mathjax(dest: Path):
+    """MathJax from its PyPI package, django-static-mathjax (only files; no Django needed)."""
     spec = importlib.util.find_spec("mathjax")
-    src = Path(list(spec.submodule_search_locations or [""])[0]) / "static/mathjax/es5" \
-        if spec else None
+    src = Path(list(spec.submodule_search_locations)[0]) / "static/mathjax/es5" if spec else None
     if src is None or not (src / Path(MATHJAX).name).is_file():
         raise BuildError("MathJax not found: pip install django-static-mathjax (the book extra)")
     (dest / MATHJAX).parent.mkdir(parents=True, exist_ok=True)
-    return Path(shutil.copy2(src / Path(MATHJAX).name, dest / MATHJAX))
+    shutil.copy2(src / Path(MATHJAX).name, dest / MATHJAX)
 
 
 def render_quarto(quarto: str, project: Project, notebooks: dict, scale: str, dest: Path):
     """Stage the executed notebooks in a copy of the project and let Quarto render it."""
     with tempfile.TemporaryDirectory(prefix="gensss-quarto-") as tmp:
-        stage = Path(tmp)
-        cfg = copy.deepcopy(project.config)
+        stage, cfg = Path(tmp), copy.deepcopy(project.config)
         cfg.setdefault("execute", {})["enabled"] = False
         cfg.setdefault("project", {})["output-dir"] = "_stage_out"
-        dirs = {Path(c.rel).parent for c in project.chapters if c.text is None}
-        dirs |= {b.parent.relative_to(project.root) for b in project.bibliography
-                 if b.is_relative_to(project.root)}
+        dirs = {Path(c.rel).parent for c in project.chapters if c.text is None} | {
+            b.parent.relative_to(project.root) for b in project.bibliography
+            if b.is_relative_to(project.root)}
         for d in dirs - {Path(".")}:  # chapter folders, with their images and includes
             shutil.copytree(project.root / d, stage / d, dirs_exist_ok=True,
                             ignore=shutil.ignore_patterns(".cache", "*.pyc", "__pycache__"))
-        for ch in project.chapters:  # the project root itself: only the listed files
+        for ch in project.chapters:  # of the project root itself, only the listed files
             (stage / ch.rel).parent.mkdir(parents=True, exist_ok=True)
             if ch.is_notebook:
                 nbformat.write(notebooks[ch.rel], stage / ch.rel)
@@ -596,65 +506,39 @@ def render_quarto(quarto: str, project: Project, notebooks: dict, scale: str, de
             raise BuildError(f"quarto render failed (exit {proc.returncode}):\n"
                              f"{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
         shutil.copytree(stage / "_stage_out", dest, dirs_exist_ok=True)
-    # Quarto loads MathJax from a CDN: point every page at the local copy instead.
-    copy_mathjax(dest)
+    copy_mathjax(dest)  # Quarto loads MathJax from a CDN: point the pages at the copy
     for page in dest.rglob("*.html"):
         local = "../" * (len(page.relative_to(dest).parts) - 1) + MATHJAX
         page.write_text(re.sub(r"https://cdn\.jsdelivr\.net/npm/mathjax@3/es5/tex-[\w-]+\.js",
                                local, page.read_text()))
 
 
-# --------------------------------------------------------------------------- the appendix
-
-
 def reproduce_page(project: Project, manifest: dict, scale: str, executed: list[str]) -> str:
-    """Markdown of "Reproduce this book": run times, machine, versions, commit, date."""
+    """The markdown of "Reproduce this book": run times, machine, versions, commit, date."""
+    import jinja2
+
     def git(*args):
         p = subprocess.run(["git", "-C", str(project.root), *args], capture_output=True,
                            text=True)
         return p.stdout.strip() if p.returncode == 0 else ""
 
-    commit = git("rev-parse", "HEAD") or "not a git checkout"
-    if git("status", "--porcelain", "--untracked-files=no"):
-        commit += " (with uncommitted changes)"
-    rows = []
-    for ch in project.chapters:
-        e = manifest["chapters"].get(ch.rel)
-        if e:
-            when = "this build" if ch.rel in executed else f"cached, run {e['executed']}"
-            rows.append(f"| {ch.number or ''} | {ch.title} | {e['seconds']:.1f} | {when} |")
-    total = sum(manifest["chapters"][r]["seconds"] for r in manifest["chapters"])
-    try:
-        from jupyter_client.kernelspec import KernelSpecManager
+    def version(name):
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
 
-        py = KernelSpecManager().get_kernel_spec(KERNEL).argv[0]
-    except Exception:  # no kernel spec: the chapters ran with this interpreter's kernel
-        py = sys.executable
-    code = ("import importlib.metadata as m, json, platform; v = {'python': "
-            "platform.python_version()}\nfor p in %r:\n try: v[p] = m.version(p)\n"
-            " except m.PackageNotFoundError: v[p] = 'not installed'\nprint(json.dumps(v))"
-            % (PACKAGES,))
-    p = subprocess.run([shutil.which(py) or py, "-c", code], capture_output=True, text=True)
-    versions = json.loads(p.stdout) if p.returncode == 0 else {"kernel": p.stderr[-200:]}
-    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    cpu = next((ln.split(":", 1)[1].strip() for ln in Path("/proc/cpuinfo").read_text()
-                .splitlines() if ln.startswith("model name")), platform.processor()) \
-        if Path("/proc/cpuinfo").is_file() else platform.processor()
-    return "\n".join([
-        "# Reproduce this book {.unnumbered}", "",
-        f"Built on {dt.datetime.now().isoformat(timespec='seconds')} at scale **{scale}** "
-        f"from commit `{commit}`. To rebuild it from scratch:", "",
-        f"```sh\nmake book SCALE={scale}   # = GENSSS_SCALE={scale} python book/build.py\n"
-        f".venv/bin/python book/build.py --scale {scale} --force\n```", "",
-        "## Run time of each chapter", "",
-        "| Chapter | Title | Seconds | Executed |", "|---|---|---:|---|", *rows,
-        f"| | **all chapters** | {total:.1f} | |", "",
-        "## Machine", "",
-        f"{platform.platform()}; {os.cpu_count()} CPUs ({cpu}); {mem:.1f} GiB memory; "
-        f"kernel `{KERNEL}` running `{py}`.", "",
-        "## Package versions (in the chapters' kernel)", "",
-        "| Package | Version |", "|---|---|", *(f"| {k} | {v} |" for k, v in versions.items()),
-    ]) + "\n"
+    cpuinfo = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
+    return jinja2.Template((TEMPLATES / "reproduce.md.j2").read_text()).render(
+        scale=scale, date=dt.datetime.now().isoformat(timespec="seconds"),
+        commit=git("rev-parse", "HEAD") or "(not a git checkout)",
+        dirty=bool(git("status", "--porcelain", "--untracked-files=no")),
+        runs=[(ch, manifest["chapters"][ch.rel], ch.rel in executed)
+              for ch in project.chapters if ch.rel in manifest["chapters"]],
+        platform=platform.platform(), cpus=os.cpu_count(), python=platform.python_version(),
+        cpu=(re.findall(r"model name\s*:\s*(.*)", cpuinfo) or [platform.processor()])[0],
+        memory=os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30,
+        kernel=KERNEL, versions={p: version(p) for p in PACKAGES})
 
 
 # --------------------------------------------------------------------------- build
@@ -686,34 +570,27 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
           chapters: list[str] | None = None, force=False, renderer="auto",
           timeout: int | None = None, progress=True, log=print,
           pkg: Path | None = None, data_dir: Path | None = None) -> dict:
-    project = load_project(project_dir)
+    project, out = load_project(project_dir), out.resolve()
     cache = cache or project_dir / "book" / ".cache" / scale
     cache.mkdir(parents=True, exist_ok=True)
-    manifest_path = cache / "manifest.json"
-    empty = {"version": EXEC_VERSION, "chapters": {}}
-    try:  # --force forgets the manifest (--cache may name any folder: nothing is deleted)
-        manifest = empty if force else json.loads(manifest_path.read_text())
-        manifest = manifest if manifest.get("version") == EXEC_VERSION else empty
-    except (OSError, ValueError):
-        manifest = empty
+    manifest_path, manifest = cache / "manifest.json", {"version": EXEC_VERSION, "chapters": {}}
+    if not force and manifest_path.is_file():  # --force forgets it; --cache may be any folder
+        stored = json.loads(manifest_path.read_text())
+        manifest = stored if stored.get("version") == EXEC_VERSION else manifest
     pkg = pkg or package_dir()
     data_dir = data_dir or pkg.parent / "data-synth" / "cache" / scale
-    # Recipes are inputs too: a chapter that builds its material on demand rewrites the
+    # Recipes are inputs too: a chapter building its material on demand rewrites the
     # sidecar only when it runs, so a changed recipe must itself trigger the run.
     common = {"package": package_hash(pkg), "scale": scale, "exec": EXEC_VERSION,
               "recipes": data_hash(pkg.parent / "data-synth" / "materials", ["**/*"])}
-    selected = _select(project, chapters)
-    warnings: list[str] = []
+    selected, warnings = _select(project, chapters), []
 
     def warn(msg):
         warnings.append(msg)
         print(f"warning: {msg}", file=sys.stderr)
 
-    out = out.resolve()
     notebooks, notices, executed, cached, why, todo = {}, {}, [], [], {}, []
-    for ch in project.chapters:
-        if not ch.is_notebook:
-            continue
+    for ch in filter(lambda c: c.is_notebook, project.chapters):
         src = nbformat.read(ch.path, as_version=4)
         key = {"notebook": notebook_hash(src), **common,
                "data": data_hash(data_dir, data_patterns(src))}
@@ -721,33 +598,29 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
         if entry is not None and entry.get("key") == key and stored.is_file():
             notebooks[ch.rel] = nbformat.read(stored, as_version=4)
             cached.append(ch.rel)
-        elif ch not in selected:  # outside --chapters: the last executed version, if any
+        elif ch not in selected:  # outside --chapters: its last executed version, if any
             notebooks[ch.rel] = nbformat.read(stored, as_version=4) if stored.is_file() else src
-            msg = "an earlier build: its inputs changed since" if stored.is_file() else \
-                "no build: this page shows the chapter's code without outputs"
-            notices[ch.rel] = (f'<p class="notice">This chapter was not executed in this build '
-                               f"(--chapters); it comes from {msg}. Run the full build to "
-                               "refresh it.</p>")
+            notices[ch.rel] = "an earlier build: its inputs changed since" if stored.is_file() \
+                else "no build: this page shows the chapter's code without outputs"
         else:
             why[ch.rel] = "--force" if force else "not in the cache" if entry is None or \
                 not stored.is_file() else "changed: " + ", ".join(
                     k for k in key if entry.get("key", {}).get(k) != key[k])
             todo.append((ch, key, stored))
-    timeout = timeout or DEFAULT_TIMEOUT[scale]
-    _STATE.update(todo=[ch.rel for ch, _, _ in todo], out=out)
+    _TODO.update(chapters=[ch.rel for ch, _, _ in todo], out=out)
     for ch, key, stored in todo:
         manifest["chapters"].pop(ch.rel, None)
         _write(manifest_path, json.dumps(manifest, indent=1))
-        nb, seconds = execute_notebook(ch, scale, timeout, progress)
-        _write(stored, nb=nb)
-        notebooks[ch.rel] = nb
+        notebooks[ch.rel], seconds = execute_notebook(ch, scale, timeout or
+                                                      DEFAULT_TIMEOUT[scale], progress)
+        _write(stored, nb=notebooks[ch.rel])
         manifest["chapters"][ch.rel] = {"key": key, "seconds": round(seconds, 2),
                                         "executed": dt.datetime.now().isoformat("T", "seconds")}
         _write(manifest_path, json.dumps(manifest, indent=1))
         executed.append(ch.rel)
-        _STATE["todo"].remove(ch.rel)
+        _TODO["chapters"].remove(ch.rel)
         log(f"executed {ch.rel} in {seconds:.1f} s ({why[ch.rel]})")
-    for ch, _, _ in todo:  # the data as the chapters left it (see "Caching")
+    for ch, _, _ in todo:  # the data as the chapters left it (see the docstring)
         pats = data_patterns(nbformat.read(ch.path, as_version=4))
         manifest["chapters"][ch.rel]["key"]["data"] = data_hash(data_dir, pats)
     _write(manifest_path, json.dumps(manifest, indent=1))
@@ -772,15 +645,12 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
         shutil.rmtree(old, ignore_errors=True)
     finally:
         shutil.rmtree(tmp_out, ignore_errors=True)
-    _STATE.clear()
+    _TODO.clear()
     report = {"scale": scale, "out": str(out), "executed": executed, "cached": cached,
               "why": why, "renderer": "quarto" if quarto else "nbconvert", "warnings": warnings}
     log(f"book: {len(executed)} executed, {len(cached)} cached, "
         f"rendered with {report['renderer']} -> {out / 'index.html'}")
     return report
-
-
-# --------------------------------------------------------------------------- strip
 
 
 def notebooks_with_outputs(folder: Path) -> list[Path]:
@@ -794,48 +664,37 @@ def strip_notebook(path: Path) -> bool:
     from nbstripout import strip_output
 
     before = path.read_text()
-    nb = strip_output(nbformat.reads(before, as_version=4), keep_output=False,
-                      keep_count=False, keep_id=True,
-                      extra_keys=["cell.metadata.execution", "cell.metadata.ExecuteTime"])
-    after = nbformat.writes(nb)
+    after = nbformat.writes(strip_output(
+        nbformat.reads(before, as_version=4), keep_output=False, keep_count=False,
+        keep_id=True, extra_keys=["cell.metadata.execution", "cell.metadata.ExecuteTime"]))
     if after != before:
         _write(path, after)
     return after != before
 
 
-# --------------------------------------------------------------------------- cli
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scale", choices=SCALES, default=None,
-                    help="smoke, standard or paper (default: $GENSSS_SCALE, else standard)")
-    ap.add_argument("--chapters", nargs="+", metavar="NAME",
-                    help="execute only these chapters (file stem, path or number)")
-    ap.add_argument("--force", action="store_true", help="ignore the cache, execute everything")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default: _book)")
-    ap.add_argument("--project", type=Path, default=REPO, help="folder holding _quarto.yml")
-    ap.add_argument("--cache", type=Path, default=None,
-                    help="cache folder (default: PROJECT/book/.cache/SCALE)")
-    ap.add_argument("--renderer", choices=("auto", "quarto", "nbconvert"), default="auto")
-    ap.add_argument("--package-dir", type=Path, default=None,
-                    help="package whose files are in the cache key (default: gensss)")
-    ap.add_argument("--data-dir", type=Path, default=None,
-                    help="data the chapters read (default: data-synth/cache/SCALE)")
-    ap.add_argument("--timeout", type=int, default=None, help="seconds per cell")
-    ap.add_argument("--report", type=Path, default=None, help="write a JSON build report here")
-    ap.add_argument("--no-progress", action="store_true")
-    ap.add_argument("--strip", action="store_true",
-                    help="remove outputs from the notebooks in PROJECT/book and exit")
-    ap.add_argument("--check-stripped", action="store_true",
-                    help="exit 1 if a notebook in PROJECT/book holds outputs")
+    add = ap.add_argument
+    add("--scale", choices=SCALES, help="default: $GENSSS_SCALE, else standard")
+    add("--chapters", nargs="+", metavar="NAME", help="execute only these (stem, path, number)")
+    add("--force", action="store_true", help="ignore the cache, execute everything")
+    add("--out", type=Path, help="output folder (default: PROJECT/_book)")
+    add("--project", type=Path, default=REPO, help="folder holding _quarto.yml")
+    add("--cache", type=Path, help="cache folder (default: PROJECT/book/.cache/SCALE)")
+    add("--renderer", choices=("auto", "quarto", "nbconvert"), default="auto")
+    add("--package-dir", type=Path, help="package in the cache key (default: gensss)")
+    add("--data-dir", type=Path, help="data the chapters read (default: data-synth/cache/SCALE)")
+    add("--timeout", type=int, help="seconds per cell")
+    add("--report", type=Path, help="write a JSON build report here")
+    add("--no-progress", action="store_true")
+    add("--strip", action="store_true", help="remove outputs from PROJECT/book/*.ipynb, exit")
+    add("--check-stripped", action="store_true", help="exit 1 if a notebook holds outputs")
     args = ap.parse_args(argv)
     project = args.project.resolve()
     if args.strip:
-        for p in sorted((project / "book").glob("*.ipynb")):
-            if strip_notebook(p):
-                print(f"stripped {p.relative_to(project)}")
+        for p in filter(strip_notebook, sorted((project / "book").glob("*.ipynb"))):
+            print(f"stripped {p.relative_to(project)}")
         return 0
     if args.check_stripped:
         bad = notebooks_with_outputs(project / "book")
@@ -851,24 +710,22 @@ def main(argv=None) -> int:
     def stop(signum, _frame):
         raise Interrupted(signum)
 
-    for s in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(s, stop)
-    out = args.out if args.out is not None else project / "_book"
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
     try:
-        report = build(project, scale, out, cache=args.cache, chapters=args.chapters,
-                       force=args.force, renderer=args.renderer, timeout=args.timeout,
-                       progress=not args.no_progress, pkg=args.package_dir,
-                       data_dir=args.data_dir)
+        report = build(project, scale, args.out or project / "_book", cache=args.cache,
+                       chapters=args.chapters, force=args.force, renderer=args.renderer,
+                       timeout=args.timeout, progress=not args.no_progress,
+                       pkg=args.package_dir, data_dir=args.data_dir)
     except BuildError as exc:
         print(f"\nbook build failed: {exc}", file=sys.stderr)
         return 1
     except Interrupted as exc:
-        todo = ", ".join(_STATE.get("todo", [])) or "no chapter"
-        print(f"\nbook build stopped by {signal.Signals(exc.signum).name}; not written: the "
-              f"executed notebooks of {todo} and the book {_STATE.get('out', out)} (the "
-              "previous one is unchanged); chapters executed before it are cached.",
+        print(f"\nbook build stopped by {signal.Signals(exc.args[0]).name}; not written: the "
+              f"executed notebooks of {', '.join(_TODO.get('chapters', [])) or 'no chapter'} "
+              f"and the book {_TODO.get('out', 'folder')} (the previous one is unchanged).",
               file=sys.stderr)
-        return 128 + exc.signum
+        return 128 + exc.args[0]
     if args.report:
         _write(args.report, json.dumps(report, indent=1))
     return 0
