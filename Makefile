@@ -5,8 +5,13 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SCALE ?= standard
+# What a chapter's kernel sees, in `make book` and `make lab` alike: the scale, this
+# checkout's package first, the inline plots. (Both run the kernel spec `python3` installed
+# below, in the notebook's own folder book/.)
+KERNEL_ENV := GENSSS_SCALE=$(SCALE) PYTHONPATH=$(CURDIR)$${PYTHONPATH:+:$$PYTHONPATH} \
+	MPLBACKEND=module://matplotlib_inline.backend_inline
 
-.PHONY: test book bench data llvm clean clean-book lint
+.PHONY: test book check-book lab bench data llvm clean clean-book lint
 
 $(STAMP): pyproject.toml
 	@command -v $(PY) >/dev/null || { echo "error: $(PY) not found; set PY=python3.x (>= 3.10)"; exit 1; }
@@ -26,7 +31,24 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 book: $(STAMP)
-	GENSSS_SCALE=$(SCALE) $(BIN)/python book/build.py
+	$(KERNEL_ENV) $(BIN)/python book/build.py
+
+# Every page of _book/ in headless Chromium (Debian's package; installed here when root).
+check-book: $(STAMP)
+	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && \
+		{ apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }; } || \
+		{ echo "error: no chromium; as root: apt-get install -y chromium"; exit 1; }
+	test -f _book/index.html || $(MAKE) book
+	$(BIN)/python book/check.py _book
+
+# The chapters in JupyterLab (its own extra, so `make test` stays lean). A chapter run
+# there gives the build's figures: same kernel, working directory book/, scale and backend.
+$(VENV)/.lab-installed: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[lab]'
+	touch $@
+
+lab: $(VENV)/.lab-installed
+	$(KERNEL_ENV) $(BIN)/jupyter lab --ServerApp.root_dir=book
 
 data: $(STAMP)
 	$(BIN)/python -m gensss.synth build all --scale $(SCALE)

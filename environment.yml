@@ -25,5 +25,10 @@ dependencies:
       - nbformat>=5.10
       - ipykernel>=6.29
       - pyyaml>=6
+      - pybtex>=0.24
+      - nbstripout>=0.7
+      - django-static-mathjax>=3.2
+      - playwright>=1.40
+      - jupyterlab>=4
       - pytest>=8
       - ruff>=0.5

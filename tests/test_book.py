@@ -12,8 +12,10 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import nbformat
@@ -22,19 +24,21 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD = ROOT / "book" / "build.py"
+CHECK = ROOT / "book" / "check.py"
 
 pytestmark = pytest.mark.book
 
 
-def _load_build():
-    spec = importlib.util.spec_from_file_location("gensss_book_build", BUILD)
+def _load(path, name):
+    spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod
 
 
-build_mod = _load_build()
+build_mod = _load(BUILD, "gensss_book_build")
+check_mod = _load(CHECK, "gensss_book_check")
 
 
 def run_build(*args, env=None, check=True):
@@ -90,10 +94,12 @@ def _make_tiny(root: Path) -> Path:
     cfg = {"project": {"type": "book", "output-dir": "_book"},
            "book": {"title": "Tiny book", "chapters": ["index.qmd", "book/01-a.ipynb",
                                                       "book/02-b.ipynb"]},
-           "bibliography": "book/references.bib", "execute": {"enabled": True}}
+           "bibliography": "book/references.bib", "execute": {"enabled": True},
+           "format": {"html": {"code-fold": True}}}
     (proj / "_quarto.yml").write_text(yaml.safe_dump(cfg))
     (proj / "book" / "index.md").write_text(
-        "# Preface {.unnumbered}\n\nThe tiny book [@kurt2021]; see @fig-line.\n")
+        "# Preface {.unnumbered}\n\nThe tiny book [@kurt2021]; see @fig-line. "
+        "Maths: $R'(x_i, d) = \\sum_j f_j(x_i)\\,h_j(d)$.\n")
     (proj / "index.qmd").write_text("<!-- shim -->\n{{< include book/index.md >}}\n")
     (proj / "book" / "references.bib").write_text(
         "@article{kurt2021, author = {Kurt, Murat}, title = {{GenSSS}}, "
@@ -105,6 +111,8 @@ def _make_tiny(root: Path) -> Path:
         ("code", TBL_CELL),
         ("code", "#| include: false\nprint('INCLUDE-FALSE-MARK')"),
         ("code", "#| output: false\nprint('OUTPUT-FALSE-MARK')"),
+        ("code", "#| code-fold: false\nprint('UNFOLDED-MARK')"),
+        ("code", "#| code-fold: show\n#| code-summary: Show me\nprint('SHOWN-MARK')"),
     ])
     _notebook(proj / "book" / "02-b.ipynb", [
         ("md", "# Beta\n\nBack to @fig-line."),
@@ -184,6 +192,53 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     assert 'class="prev" href="index.html"' in a and 'class="next" href="02-b.html"' in a
     assert 'class="prev" href="01-a.html"' in b
     assert (out / "style.css").is_file()
+    # numbers right-aligned in tables, text left (the stylesheet's default)
+    assert '<td class="num">0.3</td>' in a and "text-align: left" in (out / "style.css").read_text()
+
+
+def _cell_html(page: str, mark: str) -> str:
+    """The HTML of the code cell whose source holds ``mark``."""
+    cells = page.split('<div class="cell border-box-sizing code_cell')
+    return next(c for c in cells if mark in c)
+
+
+def test_code_folded_as_quarto_does(built):
+    """code-fold: true folds every shown cell; #| code-fold / code-summary / echo per cell."""
+    a = (built[0] / "out" / "_book" / "01-a.html").read_text()
+    folded = _cell_html(a, "print</span><span class=\"p\">(</span><span class=\"s1\">'scale'")
+    assert re.search(r'<details class="code-fold"><summary>Code</summary>', folded)
+    assert "<details" not in _cell_html(a, "UNFOLDED-MARK")
+    assert re.search(r'<details class="code-fold" open(="")?><summary>Show me</summary>',
+                     _cell_html(a, "SHOWN-MARK"))
+    fig = _cell_html(a, 'id="fig-line"')
+    assert "<details" not in fig and "accuracy_vs_k" not in fig  # echo: false: no source
+
+
+def test_maths_offline_no_cdn(built):
+    out = built[0] / "out" / "_book"
+    assert (out / "mathjax" / "tex-svg-full.js").stat().st_size > 1_000_000
+    for page in out.glob("*.html"):
+        text = page.read_text()
+        assert '<script defer="" src="mathjax/tex-svg-full.js"></script>' in text, page.name
+        assert not re.search(r'(src|href)="(https?:)?//', text), f"{page.name} loads from the web"
+    # TeX reaches the page intact for MathJax (markdown must not eat the underscores)
+    assert "$R'(x_i, d) = \\sum_j f_j(x_i)\\,h_j(d)$" in (out / "index.html").read_text()
+
+
+def test_reproduce_appendix(built):
+    out = built[0] / "out" / "_book"
+    page = (out / "reproduce.html").read_text()
+    manifest = json.loads((built[0] / "cache" / "manifest.json").read_text())
+    for rel, title in (("book/01-a.ipynb", "Alpha"), ("book/02-b.ipynb", "Beta")):
+        secs = manifest["chapters"][rel]["seconds"]
+        assert re.search(rf"<td>{title}</td>\s*<td[^>]*>{secs:.1f}</td>", page), title
+    assert f"{os.cpu_count()} CPUs" in page and "GiB of memory" in page
+    for pkg in ("numpy", "torch", "mitsuba", "nbclient"):
+        assert re.search(rf"<td>{pkg}</td>\s*<td[^>]*>[^<]+</td>", page), pkg
+    assert "not a git checkout" in page  # the tiny project is no repository
+    assert re.search(r"built on\s+\d{4}-\d\d-\d\dT\d\d:\d\d", page)
+    for p in out.glob("*.html"):  # in every page's navigation
+        assert '<a href="reproduce.html">Reproduce this book</a>' in p.read_text()
 
 
 def test_cache_reexecutes_only_what_changed(rebuilt, tmp_path):
@@ -203,8 +258,9 @@ def test_cache_reexecutes_only_what_changed(rebuilt, tmp_path):
     _, rep = run_build(*args)
     assert rep["executed"] == ["book/02-b.ipynb"] and rep["cached"] == ["book/01-a.ipynb"]
     assert rep["why"] == {"book/02-b.ipynb": "changed: notebook"}
-    # package code and data sidecars are in the key too
-    (tmp_path / "pkg" / "new.py").write_text("z = 1\n")
+    # package code (any sub-package, however deep) and data sidecars are in the key too
+    (tmp_path / "pkg" / "sub" / "deeper").mkdir(parents=True)
+    (tmp_path / "pkg" / "sub" / "deeper" / "new.py").write_text("z = 1\n")
     _, rep = run_build(*args)
     assert len(rep["executed"]) == 2 and set(rep["why"].values()) == {"changed: package"}
     (tmp_path / "data").mkdir()
@@ -237,6 +293,61 @@ def test_cache_key_covers_package_and_data(tiny, tmp_path, monkeypatch):
     (data / "jade.json").write_text('{"sha256": "bb"}')
     assert b.data_hash(data, ["**/*.json"]) != d0
     assert b.data_hash(data, ["marble*.json"]) == b.data_hash(data, ["none*.json"])
+
+
+def test_package_hash_sees_every_subpackage_of_gensss(tmp_path):
+    """An edit in any sub-package of the real gensss changes the key of every chapter."""
+    pkg = shutil.copytree(build_mod.package_dir(), tmp_path / "gensss",
+                          ignore=shutil.ignore_patterns("__pycache__"))
+    subs = sorted({p.parent for p in pkg.rglob("*.py")})  # namespace packages too
+    assert {"synth", "experiments", "baselines", "render"} <= {s.name for s in subs}
+    seen = {build_mod.package_hash(pkg)}
+    for sub in subs:
+        module = sorted(sub.glob("*.py"))[-1]
+        module.write_text(module.read_text() + "\n# edited\n")
+        seen.add(build_mod.package_hash(pkg))
+    assert len(seen) == len(subs) + 1
+
+
+def _alive(pid: int) -> bool:
+    status = Path(f"/proc/{pid}/status")
+    return status.is_file() and "\tZ" not in status.read_text().split("State:")[1][:4]
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads kernel states from /proc")
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_stops_build_cleanly(rebuilt, tmp_path, sig):
+    """SIGTERM/SIGINT mid-chapter: the kernel ends, nothing partial stays, exit 128+signum."""
+    tiny, pidfile = rebuilt, tmp_path / "kernel.pid"
+    _notebook(tiny / "book" / "02-b.ipynb", [("md", "# Beta"), (
+        "code", f"import os, pathlib, time\npathlib.Path({str(pidfile)!r}).write_text("
+                "str(os.getpid()))\ntime.sleep(600)")])
+    out = tmp_path / "out" / "_book"
+    before = (out / "02-b.html").read_text()
+    proc = subprocess.Popen([sys.executable, str(BUILD), "--no-progress", *_args(tiny, tmp_path)],
+                            env=dict(os.environ, GENSSS_SCALE="smoke"), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    while not pidfile.is_file() or not pidfile.read_text():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < 300, "the chapter never started"
+        time.sleep(0.2)
+    kernel = int(pidfile.read_text())
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + sig
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"book build stopped by {sig.name}; not written:"), err
+    assert "book/02-b.ipynb" in last and str(out) in last
+    t0 = time.monotonic()
+    while _alive(kernel) and time.monotonic() - t0 < 10:
+        time.sleep(0.2)
+    assert not _alive(kernel), "the kernel outlived the build"
+    assert (out / "02-b.html").read_text() == before
+    assert not [p.name for p in out.parent.iterdir() if p.name.startswith(".")]  # temp books
+    assert not list((tmp_path / "cache").glob("*.tmp")) and not list(out.rglob("*.tmp"))
+    manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
+    assert list(manifest["chapters"]) == ["book/01-a.ipynb"]  # 02-b is not cached
 
 
 def test_failing_chapter_reports_chapter_cell_traceback(rebuilt, tmp_path):
@@ -322,25 +433,128 @@ def test_quarto_yml_lists_existing_notebooks_in_order():
     assert all(b.is_file() for b in project.bibliography)
 
 
-@pytest.mark.skipif(not (ROOT / "gensss" / "experiments" / "method.py").is_file(),
-                    reason="gensss.experiments.method (chapter 1's computation) not written yet")
-def test_real_book_smoke(tmp_path):
-    """Every chapter of _quarto.yml at smoke scale: figures, captions, no warnings."""
-    project = build_mod.load_project(ROOT)
-    _, rep = run_build("--project", str(ROOT), "--out", str(tmp_path / "_book"),
-                       "--cache", str(tmp_path / "cache"), "--renderer", "nbconvert")
+def test_quarto_yml_chapters_are_the_notebooks_and_refs_have_labels():
+    """Read as Quarto reads it (no builder): chapters = index + every notebook in book/."""
+    cfg = yaml.safe_load((ROOT / "_quarto.yml").read_text())
+    chapters = cfg["book"]["chapters"] + cfg["book"].get("appendices", [])
+    assert chapters == ["index.qmd"] + sorted(
+        f"book/{p.name}" for p in (ROOT / "book").glob("*.ipynb"))
+    assert cfg["format"]["html"]["code-fold"] is True
+    assert cfg["project"]["execute-dir"] == "file"  # the kernel's cwd is book/, as in the build
+    labels, texts = set(), [(ROOT / "book" / "index.md").read_text()]
+    for path in sorted((ROOT / "book").glob("*.ipynb")):
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type == "code":
+                opts, _ = build_mod.split_options(cell.source)
+                if "label" in opts:
+                    assert opts["label"] not in labels, f"{path.name}: label used twice"
+                    labels.add(opts["label"])
+                texts += [str(opts.get("fig-cap", "")), str(opts.get("tbl-cap", ""))]
+            else:
+                texts.append(cell.source)
+                labels |= set(re.findall(r"\{#(sec-[\w-]+)", cell.source))
+    refs = {m.group(1) for t in texts for m in re.finditer(r"(?<![\w@])@((?:fig|tbl|sec)-[\w-]*\w)",
+                                                            t)}
+    assert refs, "the notebooks cross-reference no figure or table: the regex is wrong"
+    assert refs <= labels, f"references without a label: {sorted(refs - labels)}"
+
+
+@pytest.fixture(scope="module")
+def smoke_book(tmp_path_factory):
+    """The real book at smoke scale, built once: (project, folder)."""
+    if not (ROOT / "gensss" / "experiments" / "method.py").is_file():
+        pytest.skip("gensss.experiments.method (chapter 1's computation) not written yet")
+    tmp = tmp_path_factory.mktemp("smoke")
+    _, rep = run_build("--project", str(ROOT), "--out", str(tmp / "_book"),
+                       "--cache", str(tmp / "cache"), "--renderer", "nbconvert")
     assert rep["warnings"] == []
-    assert (tmp_path / "_book" / "index.html").is_file()
+    return build_mod.load_project(ROOT), tmp / "_book"
+
+
+def test_real_book_smoke(smoke_book):
+    """Every chapter of _quarto.yml at smoke scale: figures, captions, no warnings."""
+    project, out = smoke_book
+    assert (out / "index.html").is_file() and (out / "reproduce.html").is_file()
     for ch in project.chapters:
         if not ch.is_notebook:
             continue
-        page = (tmp_path / "_book" / ch.page).read_text()
+        page = (out / ch.page).read_text()
         n_fig = sum(1 for c in nbformat.read(ch.path, as_version=4).cells
                     if c.cell_type == "code" and "#| label: fig-" in c.source)
         assert len(re.findall(r'<img[^>]+src="data:image/png;base64,', page)) >= n_fig
         for k in range(1, n_fig + 1):
             assert f"Figure {ch.number}.{k}:" in page
         assert "scale: <b>smoke</b>" in page
+
+
+def _chromium():
+    if importlib.util.find_spec("playwright") is None:
+        pytest.skip("the playwright package is not installed (pip install -e '.[book]')")
+    chromium = check_mod.find_chromium()
+    if chromium is None:
+        pytest.skip("no chromium on PATH (Debian: apt-get install -y chromium; .ci/run does)")
+    return chromium
+
+
+def test_browser_check_passes_on_smoke_book(smoke_book):
+    """make check-book on the smoke book: every page loads clean, with a screenshot each."""
+    chromium = _chromium()
+    _, out = smoke_book
+    problems, n = check_mod.check_site(out, chromium)
+    assert problems == []
+    pages = sorted(p.name for p in out.glob("*.html"))
+    assert n == len(pages) >= 14
+    assert sorted(p.name for p in (out / "_check").glob("*.png")) == [f"{p}.png" for p in pages]
+
+
+def test_browser_check_finds_each_problem(tmp_path):
+    chromium = _chromium()
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "other.html").write_text('<html><body><main><p id="ok">fine</p></main></body></html>')
+    (site / "index.html").write_text(
+        "<html><head><style>main { width: 600px; padding: 10px }</style></head><body><main>"
+        "<p>Raw maths $x^2$.</p><img src='missing.png'><p>See ?@fig-lost.</p>"
+        "<a href='other.html#nope'>a</a><a href='gone.html'>b</a><a href='other.html#ok'>c</a>"
+        "<div style='width: 900px'>wide block</div>"
+        "<div style='overflow-x: auto'><div style='width: 900px'>scrolls</div></div>"
+        "<script>console.error('boom')</script><script src='https://cdn.example/x.js'></script>"
+        "</main></body></html>")
+    problems, n = check_mod.check_site(site, chromium, screenshots=False)
+    text = "\n".join(problems)
+    assert n == 2 and all(p.startswith("index.html: ") for p in problems), text
+    for expected in ("requests https://cdn.example/x.js", "console error: boom",
+                     "image does not load: missing.png", "unresolved cross-reference ?@fig-lost",
+                     "maths left untypeset: '$x^2$'", "wider than its column: <div",
+                     "other.html#nope (no id 'nope' there)", "gone.html (no file"):
+        assert expected in text, f"{expected!r} not reported:\n{text}"
+    assert "scrolls" not in text and "#ok" not in text
+
+
+def test_make_lab_runs_chapters_as_the_build_does():
+    """make lab: the lab extra, the notebooks' folder as root, the same kernel and scale."""
+    dry = subprocess.run(["make", "-n", "lab", "SCALE=smoke"], cwd=ROOT, capture_output=True,
+                         text=True, check=True).stdout
+    assert "pip install --quiet -e '.[lab]'" in dry
+    launch = next(line for line in dry.splitlines() if "jupyter lab" in line)
+    for part in ("GENSSS_SCALE=smoke", f"PYTHONPATH={ROOT}", "--ServerApp.root_dir=book",
+                 "MPLBACKEND=module://matplotlib_inline.backend_inline"):
+        assert part in launch, launch
+    book_line = next(line for line in subprocess.run(
+        ["make", "-n", "book", "SCALE=smoke"], cwd=ROOT, capture_output=True, text=True,
+        check=True).stdout.splitlines() if "book/build.py" in line)
+    assert "GENSSS_SCALE=smoke" in book_line and f"PYTHONPATH={ROOT}" in book_line
+    tomllib = pytest.importorskip("tomllib")
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"]
+    assert any(r.startswith("jupyterlab") for r in extras["lab"])
+    assert not any(r.startswith("jupyterlab") for r in extras["book"] + extras["test"])
+    # Lab and the build start the kernel "python3" from the same spec: this environment's
+    from jupyter_client.kernelspec import KernelSpecManager
+
+    argv = KernelSpecManager().get_kernel_spec(build_mod.KERNEL).argv
+    exe = Path(shutil.which(argv[0]) or argv[0])
+    assert exe.parent.parent.resolve() == Path(sys.prefix).resolve(), argv
 
 
 def test_quarto_renderer_gets_executed_notebooks(rebuilt, tmp_path):
