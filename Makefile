@@ -48,7 +48,8 @@ $(VENV)/.lab-installed: $(STAMP)
 	touch $@
 
 lab: $(VENV)/.lab-installed
-	$(KERNEL_ENV) $(BIN)/jupyter lab --ServerApp.root_dir=book
+	$(KERNEL_ENV) $(BIN)/jupyter lab --ServerApp.root_dir=book \
+		$$([ "$$(id -u)" = 0 ] && echo --allow-root)
 
 data: $(STAMP)
 	$(BIN)/python -m gensss.synth build all --scale $(SCALE)
