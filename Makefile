@@ -38,7 +38,7 @@ check-book: $(STAMP)
 	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && \
 		{ apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }; } || \
 		{ echo "error: no chromium; as root: apt-get install -y chromium"; exit 1; }
-	test -f _book/index.html || $(MAKE) book
+	@test -f _book/index.html || { echo "error: no _book/index.html: run make book first"; exit 1; }
 	$(BIN)/python book/check.py _book
 
 # The chapters in JupyterLab (its own extra, so `make test` stays lean). A chapter run

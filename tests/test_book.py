@@ -497,14 +497,13 @@ def _chromium():
 
 
 def test_browser_check_passes_on_smoke_book(smoke_book):
-    """make check-book on the smoke book: every page loads clean, with a screenshot each."""
+    """make check-book on the smoke book: every page loads clean (screenshots: see below)."""
     chromium = _chromium()
     _, out = smoke_book
-    problems, n = check_mod.check_site(out, chromium)
+    # Full-page screenshots of 14 long pages cost ~12 s here; the next test takes its own.
+    problems, n = check_mod.check_site(out, chromium, screenshots=False)
     assert problems == []
-    pages = sorted(p.name for p in out.glob("*.html"))
-    assert n == len(pages) >= 14
-    assert sorted(p.name for p in (out / "_check").glob("*.png")) == [f"{p}.png" for p in pages]
+    assert n == len(list(out.glob("*.html"))) >= 14
 
 
 def test_browser_check_finds_each_problem(tmp_path):
@@ -520,8 +519,11 @@ def test_browser_check_finds_each_problem(tmp_path):
         "<div style='overflow-x: auto'><div style='width: 900px'>scrolls</div></div>"
         "<script>console.error('boom')</script><script src='https://cdn.example/x.js'></script>"
         "</main></body></html>")
-    problems, n = check_mod.check_site(site, chromium, screenshots=False)
+    problems, n = check_mod.check_site(site, chromium)
     text = "\n".join(problems)
+    shots = sorted((site / "_check").glob("*.png"))
+    assert [p.name for p in shots] == ["index.html.png", "other.html.png"]
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in shots)
     assert n == 2 and all(p.startswith("index.html: ") for p in problems), text
     for expected in ("requests https://cdn.example/x.js", "console error: boom",
                      "image does not load: missing.png", "unresolved cross-reference ?@fig-lost",
