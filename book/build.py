@@ -9,24 +9,22 @@ Usage::
     python book/build.py --strip            # remove outputs from the notebooks in book/
     python book/build.py --check-stripped   # exit 1 if a notebook in book/ holds outputs
 
-The scale is ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook chapter of
-``_quarto.yml`` runs in its own ``python3`` kernel (nbclient) with ``GENSSS_SCALE`` set and
-the notebook's folder (``book/``) as working directory, as Quarto (``execute-dir: file``)
-and JupyterLab do. Executed notebooks are cached in ``book/.cache/<scale>/``; a chapter runs
-again when its cells, any file of the package (all sub-packages), the material recipes, the
-data it reads (the sidecars in ``data-synth/cache/<scale>/`` matching its metadata
-``{"gensss": {"data": [...]}}``, default ``**/*.json``; each holds its array's SHA-256),
-the scale or the execution settings changed (hashed after the build, so data a chapter
-writes does not make the next build run it); ``--force`` runs all. With a ``quarto`` command
-Quarto renders the executed notebooks; otherwise nbconvert does, through the Jinja template
-``book/templates/book/``, applying Quarto's ``#|`` options (label, fig-cap, tbl-cap,
-fig-alt, echo, code-fold, code-summary, output, include), numbering figures and tables per
-chapter, resolving ``@fig-``/``@tbl-``/``@sec-`` references and ``[@key]`` citations (pybtex),
-with MathJax copied from its PyPI package (no CDN) and an appendix "Reproduce this book".
-A chapter that raises stops the build (exit 1) naming chapter, cell and traceback; pages are
-swapped in only when all rendered; SIGTERM/SIGINT stop the kernel, remove partial files and
-exit 143/130 saying what was not written. This script does not import gensss: a broken
-package must show up as a failing chapter with its traceback.
+Scale: ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook of ``_quarto.yml``
+runs in its own ``python3`` kernel (nbclient) with ``GENSSS_SCALE`` set, in the notebook's
+folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do). Executed notebooks are
+cached in ``book/.cache/<scale>/`` and run again when their cells, any file of the package
+(all sub-packages), the recipes, the data they read (the sidecars in ``data-synth/cache/
+<scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default ``**/*.json``; each
+holds its array's SHA-256, hashed after the build so that data a chapter writes does not
+re-run it), the scale or the execution settings changed. Rendering: Quarto where a ``quarto``
+command exists, else nbconvert with the template ``book/templates/book/``, applying the ``#|``
+options (label, fig-cap, tbl-cap, fig-alt, echo, code-fold, code-summary, output, include),
+per-chapter figure/table numbers, ``@fig-``/``@tbl-``/``@sec-`` references, ``[@key]``
+citations (pybtex), MathJax from PyPI (no CDN) and the appendix "Reproduce this book". A
+chapter that raises stops the build (exit 1) naming chapter, cell and traceback; pages are
+swapped in only when all rendered; SIGTERM/SIGINT end the kernel, remove partial files and
+exit 143/130 saying what was not written. No gensss import: a broken package must show up as
+a failing chapter, with its traceback.
 """
 
 from __future__ import annotations
