@@ -69,7 +69,7 @@ _HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*(?:\{([^}]*)\})?\s*$")
 _XREF = re.compile(r"\[?(?<![\w@])@([Ff]ig|[Tt]bl|[Ss]ec)-([A-Za-z0-9_]+(?:[-_][A-Za-z0-9]+)*)\]?")
 _CITE_GROUP = re.compile(r"\[((?:-?@[\w:.\-]+[^\]@;]*;?\s*)+)\]")
 _CITE_BARE = re.compile(r"(?<![\w@\[])@([A-Za-z][\w:\-]*\w)")
-_NUM_TD = re.compile(r"<td>(\s*[-+−]?\d[\d.,]*(?:[eE][-+]?\d+)?\s*%?\s*)</td>")
+_NUM_TD = re.compile(r"<td>(\s*[-+−]?\d[\d.,]*(?:[eE][-+]?\d+)?\s*(?:%|×|[A-Za-zµ]{1,3})?\s*)</td>")
 _DOTTED_TD = re.compile(r"<td>(\w+(?:\.\w+)+)</td>")  # module paths: may break after a dot
 _TODO: dict = {}  # what an interrupted build has not written (main reports it)
 
