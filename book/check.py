@@ -47,7 +47,7 @@ PROBE = r"""async () => {
     if (r.width && r.right > right && !clipped(el) && !wide.some(w => w.el.contains(el)))
       wide.push({el, text: `<${el.tagName.toLowerCase()} class="${el.className}"> ` +
                  `${Math.round(r.right - right)} px past the column: ` +
-                 el.textContent.trim().slice(0, 60)});
+                 el.textContent.replace(/\s+/g, ' ').trim().slice(0, 60)});
   }
   const tex = [];
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
