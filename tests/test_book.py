@@ -453,8 +453,8 @@ def test_quarto_yml_chapters_are_the_notebooks_and_refs_have_labels():
             else:
                 texts.append(cell.source)
                 labels |= set(re.findall(r"\{#(sec-[\w-]+)", cell.source))
-    refs = {m.group(1) for t in texts for m in re.finditer(r"(?<![\w@])@((?:fig|tbl|sec)-[\w-]*\w)",
-                                                            t)}
+    xref = re.compile(r"(?<![\w@])@((?:fig|tbl|sec)-[\w-]*\w)", re.IGNORECASE)  # @Fig-x too
+    refs = {m.group(1)[0].lower() + m.group(1)[1:] for t in texts for m in xref.finditer(t)}
     assert refs, "the notebooks cross-reference no figure or table: the regex is wrong"
     assert refs <= labels, f"references without a label: {sorted(refs - labels)}"
 
@@ -535,7 +535,7 @@ def test_browser_check_finds_each_problem(tmp_path):
 
 def test_make_lab_runs_chapters_as_the_build_does():
     """make lab: the lab extra, the notebooks' folder as root, the same kernel and scale."""
-    dry = subprocess.run(["make", "-n", "lab", "SCALE=smoke"], cwd=ROOT, capture_output=True,
+    dry = subprocess.run(["make", "-n", "-B", "lab", "SCALE=smoke"], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout
     assert "pip install --quiet -e '.[lab]'" in dry
     launch = next(line for line in dry.splitlines() if "jupyter lab" in line)
@@ -543,7 +543,7 @@ def test_make_lab_runs_chapters_as_the_build_does():
                  "MPLBACKEND=module://matplotlib_inline.backend_inline"):
         assert part in launch, launch
     book_line = next(line for line in subprocess.run(
-        ["make", "-n", "book", "SCALE=smoke"], cwd=ROOT, capture_output=True, text=True,
+        ["make", "-n", "-B", "book", "SCALE=smoke"], cwd=ROOT, capture_output=True, text=True,
         check=True).stdout.splitlines() if "book/build.py" in line)
     assert "GENSSS_SCALE=smoke" in book_line and f"PYTHONPATH={ROOT}" in book_line
     tomllib = pytest.importorskip("tomllib")
