@@ -264,8 +264,10 @@ def execute_notebook(ch: Chapter, scale: str, timeout: int, progress=True):
             worker.join(0.2)
     except BaseException:
         proc = getattr(getattr(client.km, "provisioner", None), "process", None)
-        if proc is not None:  # the kernel has its own session: end its children too
-            os.killpg(proc.pid, signal.SIGKILL)
+        try:  # jupyter_client gives the kernel its own session: end its children too
+            os.killpg(proc.pid, signal.SIGKILL) if proc is not None else None
+        except ProcessLookupError:  # already gone, or not a group leader
+            proc.kill()
         worker.join(10)
         raise
     finally:
