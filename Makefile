@@ -58,7 +58,7 @@ bench: $(STAMP)
 	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done
 
 lint: $(STAMP)
-	$(BIN)/python -m ruff check gensss tests bench book/build.py
+	$(BIN)/python -m ruff check gensss tests bench book/build.py book/check.py
 
 clean-book:
 	rm -rf _book book/.cache
