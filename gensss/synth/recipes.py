@@ -7,9 +7,13 @@ into per-texel coefficient maps at a scale, :func:`build` streams the data to
 memory-maps the result.
 
 Scales: ``paper`` uses the recipe's size and kernel (the paper's Table 2); ``standard``
-halves each side (rounded half up) with the same kernel and pitch (the profile looks the
-same in texels; the sample is smaller); ``smoke`` is at most 32 x 32 with k <= 11 and a
-pitch scaled by (k_paper - 1)/(k_smoke - 1), so the kernel still spans the same millimetres.
+halves each side (rounded half up) and the kernel's half-width (rounded down: k = 35 -> 17,
+39 -> 19) with the pitch scaled by (k_paper - 1)/(k_standard - 1), so the kernel spans the
+same millimetres and the sample about 6 % more (half the texels at 2.11-2.13 times the
+pitch): the whole sample at about half the resolution, and the fraction of entries whose
+exit texel leaves the sample within 3 percentage points of the paper's
+(tests/synth/test_recipes.py); ``smoke`` is at most 32 x 32 with k <= 11 and the pitch
+scaled the same way.
 Pattern features (squares, noise scales, vein widths) scale with the sample side.
 """
 
@@ -43,7 +47,7 @@ _ROOT = Path(__file__).resolve().parents[2]
 MATERIALS_DIR = _ROOT / "data-synth" / "materials"
 CACHE_DIR = _ROOT / "data-synth" / "cache"
 #: Bump when the physics or the map generation changes: cached builds then rebuild.
-SYNTH_VERSION = 1
+SYNTH_VERSION = 2
 #: Largest data set a build will write (bytes); the biggest paper set is 1.3 GiB in float32.
 MAX_BYTES = 64 * 2 ** 30
 
@@ -313,8 +317,14 @@ def scaled_geometry(r: Recipe, scale: str | None = None) -> dict[str, Any]:
     if s == "paper":
         return {"width": W, "height": H, "kernel": k, "pitch_mm": p, "feature": 1.0}
     if s == "standard":
+        # The kernel shrinks with the sample (its half-width halved, rounded down) and the
+        # pitch grows so it spans the same millimetres: the fraction of entries whose exit
+        # texel leaves the sample then stays within 3 points of the paper's (it doubles with
+        # the kernel kept), and the profile is the same function of millimetres.
         w2, h2 = _half_up(W / 2), _half_up(H / 2)
-        return {"width": w2, "height": h2, "kernel": k, "pitch_mm": p,
+        ks = 2 * max(1, (k // 2) // 2) + 1 if k > 1 else k
+        return {"width": w2, "height": h2, "kernel": ks,
+                "pitch_mm": p * (k - 1) / (ks - 1) if ks > 1 else p,
                 "feature": max(w2, h2) / max(W, H)}
     f = min(1.0, 32 / max(W, H))
     ks = min(k, 11)

@@ -41,7 +41,10 @@ def test_paper_geometry_matches_table2(name):
     want = float(size.split()[0]) * 2 ** (30 if size.endswith("GB") else 20)
     assert b == pytest.approx(want, rel=5e-3)
     s = R.scaled_geometry(r, "standard")
-    assert (s["width"], s["height"], s["kernel"]) == (int(W / 2 + 0.5), int(H / 2 + 0.5), k)
+    assert (s["width"], s["height"]) == (int(W / 2 + 0.5), int(H / 2 + 0.5))
+    assert s["kernel"] == {35: 17, 39: 19}[k]
+    # The kernel spans the same millimetres at every scale.
+    assert (s["kernel"] - 1) * s["pitch_mm"] == pytest.approx((k - 1) * g["pitch_mm"])
     m = R.scaled_geometry(r, "smoke")
     assert max(m["width"], m["height"]) <= 32 and m["kernel"] <= 11 and m["kernel"] % 2
 
@@ -146,3 +149,30 @@ def test_disk_full_is_refused(tmp_path, monkeypatch):
                         lambda d: shutil._ntuple_diskusage(10 ** 12, 10 ** 12 - 10, 10))
     with pytest.raises(R.RecipeError, match="GiB free"):
         R.build(str(p), "smoke", tmp_path / "c", progress=False)
+
+
+def _cut_fraction_by_count(W, H, k):
+    """Fraction of the W*H*k^2 entries whose exit texel x_i + d lies outside the W x H
+    sample, by counting the mask (independent of any closed form)."""
+    h = k // 2
+    y, x = np.mgrid[0:H, 0:W]
+    dy, dx = np.mgrid[-h:h + 1, -h:h + 1]
+    oy = y.ravel()[:, None] + dy.ravel()[None, :]
+    ox = x.ravel()[:, None] + dx.ravel()[None, :]
+    inside = (oy >= 0) & (oy < H) & (ox >= 0) & (ox < W)
+    return 1.0 - inside.mean()
+
+
+@pytest.mark.parametrize("name", sorted(TABLE2))
+def test_standard_scale_cuts_like_the_paper(name):
+    # Issue 8: whole samples at the default scale, with the fraction of entries leaving the
+    # sample within 3 percentage points of the paper's geometry (with the paper's kernel on
+    # the halved sample it would double: 13-32 % against 7-17 %).
+    r = R.recipe(name)
+    p, s = R.scaled_geometry(r, "paper"), R.scaled_geometry(r, "standard")
+    fp = _cut_fraction_by_count(p["width"], p["height"], p["kernel"])
+    fs = _cut_fraction_by_count(s["width"], s["height"], s["kernel"])
+    assert abs(fs - fp) < 0.03, (fs, fp)
+    assert 0.05 < fp < 0.2        # the paper's 7-17 %: the count is not trivially 0
+    # and the shrunk kernel matters: the paper's kernel on the halved sample is far off
+    assert _cut_fraction_by_count(s["width"], s["height"], p["kernel"]) - fp > 0.05
