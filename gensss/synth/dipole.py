@@ -16,7 +16,7 @@ import numpy as np
 
 __all__ = ["JENSEN_COEFFICIENTS", "MODELS", "fresnel_dr", "fresnel_moment1",
            "fresnel_moment2", "boundary_A", "diffuse_reflectance", "total_reflectance",
-           "profile_params", "eval_profile", "DipoleParams"]
+           "profile_params", "eval_profile", "DipoleParams", "tensor_reflectance"]
 
 MODELS = ("jensen", "better")
 
@@ -203,3 +203,77 @@ def total_reflectance(sigma_a, sigma_s, eta=1.3, model: str = "jensen") -> np.nd
     if model == "better":
         out = out + 2 * np.pi * p.scale_phi * (er - ev) / p.sigma_tr
     return out
+
+
+def tensor_reflectance(x, y, sigma_a, sigma_s, eta=1.3, *, D1=None, D2=None, theta=0.0,
+                       Dz=None) -> np.ndarray:
+    """Jensen's dipole with a diffusion tensor, in closed form (mm^-2).
+
+    Parameters
+    ----------
+    x, y : array_like
+        Offset from the point of incidence (mm): x along the columns, y along the rows.
+    sigma_a, sigma_s : array_like
+        Absorption and reduced scattering (mm^-1).
+    eta : array_like
+        Relative index (sets A and so z_b).
+    D1, D2 : array_like, optional
+        In-plane diffusion coefficients (mm) along and across the fibre angle ``theta``;
+        default the isotropic D = 1/(3 sigma_t').
+    theta : array_like
+        Fibre angle (radians) from the x axis towards y.
+    Dz : array_like, optional
+        Diffusion coefficient along the normal (mm); default D.
+
+    Returns
+    -------
+    ndarray, the broadcast shape of the inputs
+
+    Notes
+    -----
+    With D = blockdiag(R_theta diag(D1, D2) R_theta^T, Dz) and the substitution
+    u = D^{-1/2} x the diffusion equation becomes isotropic, the boundary (no x-z coupling)
+    stays a plane, and the image sources move to z_r = 3 Dz, z_v = z_r + 2 z_b with
+    z_b = 2 A Dz. For d = (x, y):
+
+        q = (x cos theta + y sin theta)^2 / D1 + (-x sin theta + y cos theta)^2 / D2,
+        rho_j = sqrt(q + z_j^2 / Dz), kappa = sqrt(sigma_a),
+        R_d = alpha' / (4 pi sqrt(D1 D2 Dz)) sum_j z_j (1 + kappa rho_j) e^{-kappa rho_j}
+              / rho_j^3.
+
+    D1 = D2 = Dz = D gives :func:`diffuse_reflectance` (Jensen); with Dz = D it is the
+    stretched Jensen profile (D / sqrt(D1 D2)) R_J(|diag(sqrt(D/D1), sqrt(D/D2))
+    R_theta^T d|).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gensss.synth.dipole import diffuse_reflectance, tensor_reflectance
+    >>> bool(np.isclose(tensor_reflectance(0.6, 0.8, 0.0021, 2.19, 1.5),
+    ...                 diffuse_reflectance(1.0, 0.0021, 2.19, 1.5)))
+    True
+    """
+    x, y = _asf(x), _asf(y)
+    sa, ss, eta = _asf(sigma_a), _asf(sigma_s), _asf(eta)
+    st = sa + ss
+    alpha = ss / st
+    D = 1.0 / (3.0 * st)
+    D1 = D if D1 is None else _asf(D1)
+    D2 = D if D2 is None else _asf(D2)
+    Dz = D if Dz is None else _asf(Dz)
+    if np.any(np.asarray(D1) <= 0) or np.any(np.asarray(D2) <= 0) or np.any(
+            np.asarray(Dz) <= 0):
+        raise ValueError("D1, D2 and Dz must be > 0 (mm)")
+    th = _asf(theta)
+    u = x * np.cos(th) + y * np.sin(th)
+    v = -x * np.sin(th) + y * np.cos(th)
+    q = u * u / D1 + v * v / D2
+    A = boundary_A(eta, "jensen")
+    z_r = 3.0 * Dz
+    z_v = z_r + 4.0 * A * Dz
+    kappa = np.sqrt(sa)
+    out = 0.0
+    for z in (z_r, z_v):
+        rho = np.sqrt(q + z * z / Dz)
+        out = out + z * (1.0 + kappa * rho) * np.exp(-kappa * rho) / rho ** 3
+    return alpha / (4.0 * np.pi * np.sqrt(D1 * D2 * Dz)) * out

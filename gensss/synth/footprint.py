@@ -15,6 +15,13 @@ texel. So:
   1e-3, tests/synth/test_footprint.py).
 
 Everything is in millimetres; ``pitch_mm`` is the texel side.
+
+Elliptical (anisotropic) profiles R(d) = R_iso(|A^{-1} d|) (:mod:`gensss.synth.anisotropy`,
+det A = 1): the same nodes, with the squared distance r^2 replaced by |A^{-1} d|^2 at each
+node; the centre texel maps under u = A^{-1} x to a parallelogram P centred at 0, and
+int_P R_iso(|u|) du = (1/2 pi) int_0^{2 pi} F(r_P(phi)) dphi with F(a) = int_0^a 2 pi r R(r) dr
+in closed form (the disc integral): only a smooth 1-D rule along P's four edges is needed
+(:func:`centre_integral_stretched`; equal to :func:`centre_integral` to 1e-10 for A = I).
 """
 
 from __future__ import annotations
@@ -27,7 +34,7 @@ from ..data import offsets
 from .dipole import DipoleParams, eval_profile, model_has_phi
 
 __all__ = ["QuadGroup", "texel_rules", "quad_order", "centre_integral", "texel_integrals",
-           "map_fields"]
+           "map_fields", "centre_integral_stretched"]
 
 
 def quad_order(rho: int) -> int:
@@ -55,11 +62,14 @@ class QuadGroup:
     cols : ndarray of shape (D_g,), int -- columns (offset indices) of the group
     r2 : ndarray of shape (D_g, Q_g) -- squared distance (mm^2) of each node from x_i
     w : ndarray of shape (Q_g,) -- weights (mm^2), summing to pitch^2
+    dx, dy : ndarray of shape (D_g, Q_g) -- the node's offset (mm) along columns and rows
     """
 
     cols: np.ndarray
     r2: np.ndarray
     w: np.ndarray
+    dx: np.ndarray | None = None
+    dy: np.ndarray | None = None
 
 
 def _gl01(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +94,7 @@ def texel_rules(kernel: int, pitch_mm: float) -> list[QuadGroup]:
         ww = np.outer(w, w).ravel() * pitch_mm ** 2
         dy = (d[cols, 0][:, None] + py.ravel()[None, :]) * pitch_mm
         dx = (d[cols, 1][:, None] + px.ravel()[None, :]) * pitch_mm
-        groups.append(QuadGroup(cols, dy * dy + dx * dx, ww))
+        groups.append(QuadGroup(cols, dy * dy + dx * dx, ww, dx, dy))
     return groups
 
 
@@ -144,6 +154,51 @@ def centre_integral(p: DipoleParams, pitch_mm: float):
     return _disc_integral(p, pitch_mm / 2, xp) + corner
 
 
+def centre_integral_stretched(p: DipoleParams, pitch_mm: float, c, s, n: int = 16):
+    """Integral over the centre texel of the stretched profile R_iso(|A^{-1} x|) (det A = 1).
+
+    Parameters
+    ----------
+    p : DipoleParams with fields broadcasting against ``c`` (NumPy arrays or torch tensors)
+    pitch_mm : texel side (mm)
+    c, s : arrays of the log-stretch (:func:`gensss.synth.anisotropy.log_stretch`)
+    n : Gauss-Legendre nodes per edge of the parallelogram
+
+    Notes
+    -----
+    Under u = A^{-1} x the texel [-a, a]^2 (a = pitch/2) becomes the parallelogram with
+    vertices v = A^{-1}(+-a, +-a), star-shaped about 0, and dA is preserved. In polar
+    coordinates about 0, int_P R du = (1/2 pi) int F(r_P(phi)) dphi with the closed-form disc
+    integral F. Along an edge p(t) = v_a + t (v_b - v_a), dphi = (v_a x v_b) / |p(t)|^2 dt,
+    smooth on each edge (the origin is at least the inradius away); the parallelogram's
+    central symmetry halves the work (two edges, counted twice).
+    """
+    from .anisotropy import stretch_matrix
+    from .dipole import _xp
+    xp = _xp(c)
+    mxx, mxy, myy = stretch_matrix(c, s, -0.5)
+    a = 0.5 * float(pitch_mm)
+    # vertices A^{-1}(a, a), A^{-1}(-a, a) and -A^{-1}(a, a)
+    v1 = (a * (mxx + mxy), a * (mxy + myy))
+    v2 = (a * (mxy - mxx), a * (myy - mxy))
+    v3 = (-v1[0], -v1[1])
+    x, w = np.polynomial.legendre.leggauss(int(n))
+    t, wt = 0.5 * (x + 1), 0.5 * w
+    if xp is not np:
+        t = xp.as_tensor(t, dtype=c.dtype)
+        wt = xp.as_tensor(wt, dtype=c.dtype)
+    pe = map_fields(p, lambda v: v[..., None])
+    out = 0.0
+    for va, vb in ((v1, v2), (v2, v3)):
+        cross = va[0] * vb[1] - va[1] * vb[0]
+        px = va[0][..., None] + t * (vb[0] - va[0])[..., None]
+        py = va[1][..., None] + t * (vb[1] - va[1])[..., None]
+        rr = px * px + py * py
+        F = _disc_integral(pe, xp.sqrt(rr), xp)
+        out = out + ((F / rr) * wt).sum(-1) * xp.abs(cross)
+    return 2.0 * out / (2.0 * np.pi)
+
+
 def texel_sum(p: DipoleParams, r2, w):
     """``sum_q w_q R(r2[..., q])`` for torch fields of shape (..., D_g, 1) and nodes ``r2`` of
     shape (D_g, Q_g); returns (..., D_g).
@@ -184,13 +239,16 @@ def _fields(p: DipoleParams):
     return (p.sigma_tr, p.z_r, p.z_v, p.scale_E, p.scale_phi)
 
 
-def texel_integrals(p: DipoleParams, kernel: int, pitch_mm: float) -> np.ndarray:
+def texel_integrals(p: DipoleParams, kernel: int, pitch_mm: float,
+                    stretch: tuple[float, float] | None = None) -> np.ndarray:
     """Homogeneous kernel of texel integrals for scalar-per-channel parameters.
 
     Parameters
     ----------
     p : DipoleParams with fields of shape (C,) (NumPy)
     kernel, pitch_mm : kernel size and texel side (mm)
+    stretch : (c, s) or None -- the log-stretch of an elliptical profile
+        (:mod:`gensss.synth.anisotropy`); None for the radial profile
 
     Returns
     -------
@@ -202,6 +260,14 @@ def texel_integrals(p: DipoleParams, kernel: int, pitch_mm: float) -> np.ndarray
     p = map_fields(p, lambda v: np.broadcast_to(v, (C,)))
     out = np.zeros((C, kernel * kernel))
     for g in texel_rules(kernel, pitch_mm):
-        out[:, g.cols] = eval_profile(map_fields(p, lambda v: v[:, None, None]), g.r2[None]) @ g.w
-    out[:, kernel * kernel // 2] = centre_integral(p, pitch_mm)
+        r2 = g.r2
+        if stretch is not None:
+            from .anisotropy import stretched_r2
+            r2 = stretched_r2(float(stretch[0]), float(stretch[1]), g.dx, g.dy)
+        out[:, g.cols] = eval_profile(map_fields(p, lambda v: v[:, None, None]), r2[None]) @ g.w
+    if stretch is None:
+        out[:, kernel * kernel // 2] = centre_integral(p, pitch_mm)
+    else:
+        cs = np.full(C, float(stretch[0])), np.full(C, float(stretch[1]))
+        out[:, kernel * kernel // 2] = centre_integral_stretched(p, pitch_mm, *cs)
     return out

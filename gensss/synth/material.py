@@ -17,6 +17,12 @@ endpoints or along the segment between them, integrated over the exit texel's fo
   rounding, the mean and therefore R are exactly symmetric.
 - ``L_vein`` is |d| * pitch times the fraction of those segment points inside the vein
   mask: the length of vein crossed (mm), on the same symmetric point set.
+- Orientation (optional ``stretch`` map, :mod:`gensss.synth.anisotropy`): each texel has an
+  in-plane diffusion tensor D (A A^T), det(A A^T) = 1, stored as its matrix logarithm
+  (c, s). The pair's tensor is the log-Euclidean mean under the same rule as the
+  coefficients (the two endpoints, or along the segment), and the profile becomes the
+  elliptical R_d(|A^{-1}(x - x_i)|) of the tensor dipole with Dz = D: tensors are mixed,
+  never angles.
 
 Both mixings are symmetric under swapping x_i and x_o, so the noise-free data are
 reciprocal: R(x_i, x_o) = R(x_o, x_i) up to floating-point summation order. The data are
@@ -42,8 +48,15 @@ import torch
 
 from ..data import ScatteringData, offsets
 from ..factor import limit_threads
+from .anisotropy import sinhc
 from .dipole import profile_params
-from .footprint import centre_integral, map_fields, texel_rules, texel_sum
+from .footprint import (
+    centre_integral,
+    centre_integral_stretched,
+    map_fields,
+    texel_rules,
+    texel_sum,
+)
 
 __all__ = ["MaterialMaps", "Acquisition", "segment_weights", "iter_blocks", "synthesize",
            "MIXINGS"]
@@ -96,6 +109,9 @@ class MaterialMaps:
         Vein mask in [0, 1] (1: light-blocking vein).
     tau : ndarray of shape (3,)
         Attenuation per mm of vein crossed, mm^-1.
+    stretch : ndarray of shape (2, H, W) or None
+        Log-stretch (c, s) of the in-plane diffusion tensor per texel
+        (:func:`gensss.synth.anisotropy.log_stretch`); None: isotropic.
     """
 
     sigma_a: np.ndarray
@@ -103,6 +119,7 @@ class MaterialMaps:
     eta: np.ndarray
     vein: np.ndarray | None = None
     tau: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    stretch: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.sigma_a = np.asarray(self.sigma_a, dtype=np.float64)
@@ -119,6 +136,13 @@ class MaterialMaps:
             if self.vein.shape != (H, W):
                 raise ValueError(f"vein mask shape {self.vein.shape} is not (H, W) = {(H, W)}")
         self.tau = np.broadcast_to(np.asarray(self.tau, dtype=np.float64), (3,)).copy()
+        if self.stretch is not None:
+            self.stretch = np.asarray(self.stretch, dtype=np.float64)
+            if self.stretch.shape != (2, H, W):
+                raise ValueError(f"stretch map shape {self.stretch.shape} is not (2, H, W) = "
+                                 f"{(2, H, W)}")
+            if not np.isfinite(self.stretch).all():
+                raise ValueError("stretch holds NaN or Inf")
         for nm in ("sigma_a", "sigma_s", "eta", "tau"):
             a = getattr(self, nm)
             if not np.isfinite(a).all():
@@ -231,6 +255,14 @@ def iter_blocks(maps: MaterialMaps, kernel: int, pitch_mm: float, *, model: str 
     win_v = None if maps.vein is None or not maps.vein.any() else _windows(maps.vein, h,
                                                                             mode="constant")
     tau = torch.as_tensor(maps.tau, dtype=tdt)[:, None, None]
+    aniso = maps.stretch is not None and bool(np.any(maps.stretch != 0))
+    if aniso:
+        win_c = _windows(maps.stretch[0], h)
+        win_sn = _windows(maps.stretch[1], h)
+        # Node offsets in the group order, for |A^{-1} d|^2 = cosh(mu)|d|^2 - sinh(mu)/mu
+        # (c (dx^2 - dy^2) + 2 s dx dy), all channel independent.
+        gnodes = [(torch.as_tensor(gr.dx * gr.dx - gr.dy * gr.dy, dtype=tdt),
+                   torch.as_tensor(2 * gr.dx * gr.dy, dtype=tdt)) for gr in rules]
     capped = 0
 
     def take(win, y0, y1):
@@ -252,18 +284,32 @@ def iter_blocks(maps: MaterialMaps, kernel: int, pitch_mm: float, *, model: str 
             B = sa.shape[1]
             # One gather puts the columns in group order, so every group is a view.
             pg = map_fields(p, lambda v: v[..., perm])
+            if aniso:
+                lc, ls = mix(take(win_c, y0, y1)), mix(take(win_sn, y0, y1))   # (B, D)
+                mu = torch.sqrt(lc * lc + ls * ls)
+                sm = sinhc(mu)
+                kch, kc, ks = (t[:, perm] for t in (torch.cosh(mu), sm * lc, sm * ls))
             outg = torch.empty((3, B, perm.numel()), dtype=tdt)
-            for a0, a1, r2, w in groups:
+            for gi, (a0, a1, r2, w) in enumerate(groups):
                 # Chunk rows so the (3, b, D_g, Q_g) node tensor stays near 256k elements
                 # (cache sized: the loop is memory bound otherwise).
                 step = max(1, (1 << 18) // (3 * r2.numel()))
                 for b0 in range(0, B, step):
                     sub = map_fields(pg, lambda v, b0=b0, step=step, a0=a0, a1=a1:
                                      v[:, b0:b0 + step, a0:a1, None])
-                    outg[:, b0:b0 + step, a0:a1] = texel_sum(sub, r2, w)
+                    q = r2
+                    if aniso:
+                        e2, f2 = gnodes[gi]
+                        sl = (slice(b0, b0 + step), slice(a0, a1), None)
+                        q = kch[sl] * r2 - kc[sl] * e2 - ks[sl] * f2
+                    outg[:, b0:b0 + step, a0:a1] = texel_sum(sub, q, w)
             out = torch.empty((3, B, D), dtype=tdt)
             out[:, :, perm] = outg
-            out[:, :, c0] = centre_integral(map_fields(p, lambda v: v[..., c0]), pitch_mm)
+            pc = map_fields(p, lambda v: v[..., c0])
+            if aniso:
+                out[:, :, c0] = centre_integral_stretched(pc, pitch_mm, lc[:, c0], ls[:, c0])
+            else:
+                out[:, :, c0] = centre_integral(pc, pitch_mm)
             if win_v is not None:
                 L = (take(win_v, y0, y1) @ Wseg) * dlen
                 out *= torch.exp(-tau * L[None])
@@ -322,4 +368,5 @@ def synthesize(maps: MaterialMaps, kernel: int, pitch_mm: float, *, name: str = 
                           pitch_mm=pitch_mm, name=name,
                           meta={"rows_capped": stats.get("rows_capped", 0),
                                 "model": kwargs.get("model", "jensen"),
-                                "mixing": kwargs.get("mixing", "endpoints")})
+                                "mixing": kwargs.get("mixing", "endpoints"),
+                                "anisotropic": maps.stretch is not None})

@@ -36,6 +36,7 @@ from .. import scale as _scale
 from .._io import atomic_write, publish_mode, sha256_file
 from ..data import ScatteringData, load_data
 from .albedo import smooth_noise
+from .anisotropy import log_stretch
 from .dipole import JENSEN_COEFFICIENTS, MODELS, total_reflectance
 from .material import MIXINGS, Acquisition, MaterialMaps, iter_blocks
 
@@ -57,16 +58,22 @@ class RecipeError(ValueError):
 
 
 _TOP = {"name", "description", "width", "height", "kernel", "pitch_mm", "seed", "model",
-        "mixing", "max_albedo", "pattern", "materials", "variation", "veins", "acquisition"}
+        "mixing", "max_albedo", "pattern", "materials", "variation", "veins", "acquisition",
+        "anisotropy", "structure"}
 _SECTIONS = {
     "pattern": {"type", "squares", "cells", "weights", "note"},
     "variation": {"scale_px", "sigma_a", "sigma_s", "note"},
     "veins": {"levels", "width_px", "scale_px", "tau_per_mm", "sigma_a_factor",
               "sigma_s_factor", "note"},
     "acquisition": {"photons", "mantissa_bits", "floor", "note"},
+    "anisotropy": {"field", "theta_deg", "theta_variation_deg", "ratio_variation", "scale_px",
+                   "note"},
 }
-_MATERIAL_KEYS = {"source", "sigma_s", "sigma_a", "albedo_srgb", "albedo_xyY", "eta", "note"}
+_MATERIAL_KEYS = {"source", "sigma_s", "sigma_a", "albedo_srgb", "albedo_xyY", "eta", "note",
+                  "anisotropy"}
 _PATTERNS = ("uniform", "chessboard", "voronoi")
+#: Orientation fields of ``[anisotropy] field`` (see :func:`_orientation`).
+_FIELDS = ("fixed", "noise", "veins", "cells")
 
 
 @dataclass
@@ -191,6 +198,7 @@ def _resolve_material(path: Path, key: str, m: Any, model: str) -> dict[str, Any
         out = {"sigma_s": tuple(j["sigma_s"]), "sigma_a": tuple(j["sigma_a"]), "eta": j["eta"]}
     if "eta" in m:
         out["eta"] = float(_num(path, f"{key}.eta", m["eta"], lo=0, lo_open=True))
+    out["anisotropy"] = float(_num(path, f"{key}.anisotropy", m.get("anisotropy", 1.0), lo=1))
     if "sigma_s" in m:
         out["sigma_s"] = _triple(path, f"{key}.sigma_s", m["sigma_s"])
     if "sigma_a" in m:
@@ -295,6 +303,33 @@ def parse_recipe(path: str | os.PathLike) -> Recipe:
         _triple(path, "veins.tau_per_mm", v.get("tau_per_mm", 1.0), lo=0.0, lo_open=False)
         _num(path, "veins.sigma_a_factor", v.get("sigma_a_factor", 1.0), lo=0, lo_open=True)
         _num(path, "veins.sigma_s_factor", v.get("sigma_s_factor", 1.0), lo=0, lo_open=True)
+    if "structure" in spec and not (isinstance(spec["structure"], list) and all(
+            isinstance(x, str) for x in spec["structure"])):
+        raise _err(path, "structure", "must be a list of strings (the structures the sample "
+                   "has and why)")
+    aniso_mats = [mn for mn, m in resolved.items() if m["anisotropy"] > 1]
+    if aniso_mats and "anisotropy" not in spec:
+        raise _err(path, "anisotropy", f"missing: materials {', '.join(aniso_mats)} are "
+                   "anisotropic, so the recipe needs an [anisotropy] table (the fibre field)")
+    if "anisotropy" in spec:
+        an = spec["anisotropy"]
+        if not aniso_mats:
+            raise _err(path, "anisotropy", "no material has anisotropy > 1: remove the table "
+                       "or give a material an 'anisotropy' ratio")
+        fld = an.get("field", "fixed")
+        if fld not in _FIELDS:
+            raise _err(path, "anisotropy.field", f"must be one of {', '.join(_FIELDS)}, got "
+                       f"{fld!r}")
+        if fld == "veins" and "veins" not in spec:
+            raise _err(path, "anisotropy.field", "'veins' orients the fibres along the veins "
+                       "and needs a [veins] table")
+        if fld == "cells" and pat["type"] == "uniform":
+            raise _err(path, "anisotropy.field", "'cells' gives each chessboard square or "
+                       "Voronoi cell its own angle and needs such a pattern")
+        _num(path, "anisotropy.theta_deg", an.get("theta_deg", 0.0))
+        _num(path, "anisotropy.theta_variation_deg", an.get("theta_variation_deg", 0.0), lo=0)
+        _num(path, "anisotropy.ratio_variation", an.get("ratio_variation", 0.0), lo=0)
+        _num(path, "anisotropy.scale_px", an.get("scale_px", 30), lo=0, lo_open=True)
     if "acquisition" in spec:
         a = spec["acquisition"]
         if "photons" in a:
@@ -332,13 +367,39 @@ def scaled_geometry(r: Recipe, scale: str | None = None) -> dict[str, Any]:
             "pitch_mm": p * (k - 1) / (ks - 1) if ks > 1 else p, "feature": f}
 
 
-def _veins(H, W, v: dict, feature: float, g) -> np.ndarray:
+def _veins(H, W, v: dict, feature: float, g) -> tuple[np.ndarray, np.ndarray]:
     """Meandering light-blocking veins as level sets of smooth noise: texels within
-    width_px / 2 of a contour of ``levels * noise``, distance estimated by value/|grad|."""
+    width_px / 2 of a contour of ``levels * noise``, distance estimated by value/|grad|.
+    Returns the mask and the noise (its level lines are the veins' direction)."""
     n = smooth_noise(H, W, v.get("scale_px", 30) * feature, g) * v.get("levels", 3)
     gy, gx = np.gradient(n)
     dist = np.abs(n - np.round(n)) / np.maximum(np.hypot(gx, gy), 1e-9)
-    return (dist < max(0.5, v.get("width_px", 1.5) * max(feature, 0.5)) / 2).astype(float)
+    return (dist < max(0.5, v.get("width_px", 1.5) * max(feature, 0.5)) / 2).astype(float), n
+
+
+def _orientation(an: dict, H: int, W: int, feature: float, g, vein_noise, cell) -> np.ndarray:
+    """Fibre angle theta(x) (radians, from the x axis towards y) of ``[anisotropy]``.
+
+    - ``fixed``: theta_deg everywhere;
+    - ``noise``: theta_deg plus a smooth field of amplitude theta_variation_deg (fibres that
+      meander, as in a felted stone);
+    - ``veins``: along the level lines of the vein noise, i.e. parallel to the veins (the
+      foliation of a metamorphic stone carries both), plus the smooth variation;
+    - ``cells``: theta_deg plus an angle drawn uniformly in [0, 180) per chessboard square or
+      Voronoi cell (each tile or grain cut with its own grain), plus the smooth variation.
+    """
+    fld = an.get("field", "fixed")
+    th = np.full((H, W), np.radians(an.get("theta_deg", 0.0)))
+    if fld == "veins":
+        gy, gx = np.gradient(vein_noise)
+        # the tangent of a level line is perpendicular to the gradient (gx, gy)
+        th = th + np.arctan2(gx, -gy)
+    elif fld == "cells":
+        th = th + np.pi * g.random(int(cell.max()) + 1)[cell]
+    var = np.radians(an.get("theta_variation_deg", 0.0))
+    if var > 0:
+        th = th + 2 * var * (smooth_noise(H, W, an.get("scale_px", 30) * feature, g) - 0.5)
+    return th
 
 
 def material_maps(r: Recipe, scale: str | None = None, rng=None) -> MaterialMaps:
@@ -356,16 +417,19 @@ def material_maps(r: Recipe, scale: str | None = None, rng=None) -> MaterialMaps
     yy, xx = np.mgrid[0:H, 0:W]
     if pat["type"] == "uniform":
         lab = np.zeros((H, W), dtype=int)
+        cell = lab
     elif pat["type"] == "chessboard":
         q = pat.get("squares", 4)
         lab = ((yy * q // H) + (xx * q // W)) % 2
+        cell = (yy * q // H) * q + (xx * q // W)
     else:
         n = pat.get("cells", 30)
         w = np.asarray(pat.get("weights", [1.0] * len(mats)), dtype=float)
         seeds = g.random((n, 2)) * [H, W]
         cell_mat = g.choice(len(mats), size=n, p=w / w.sum())
         d2 = (yy[..., None] - seeds[:, 0]) ** 2 + (xx[..., None] - seeds[:, 1]) ** 2
-        lab = cell_mat[np.argmin(d2, axis=-1)]
+        cell = np.argmin(d2, axis=-1)
+        lab = cell_mat[cell]
     sa = np.moveaxis(sa0[lab], -1, 0).copy()               # (3, H, W)
     ss = np.moveaxis(ss0[lab], -1, 0).copy()
     eta = eta0[lab]
@@ -379,16 +443,28 @@ def material_maps(r: Recipe, scale: str | None = None, rng=None) -> MaterialMaps
             sa[c] *= np.exp(2 * var["sigma_a"] * (0.8 * common + 0.2 * own))
     if var.get("sigma_s", 0):
         ss *= np.exp(2 * var["sigma_s"] * (smooth_noise(H, W, sc * 0.7, g) - 0.5))[None]
-    vein = None
+    vein = vein_noise = None
     tau = np.zeros(3)
     if "veins" in spec:
         v = spec["veins"]
-        vein = _veins(H, W, v, f, g)
+        vein, vein_noise = _veins(H, W, v, f, g)
         tau = np.asarray(_triple(r.path, "veins.tau_per_mm", v.get("tau_per_mm", 1.0),
                                  lo=0.0, lo_open=False))
         sa = np.where(vein[None] > 0, sa * v.get("sigma_a_factor", 1.0), sa)
         ss = np.where(vein[None] > 0, ss * v.get("sigma_s_factor", 1.0), ss)
-    return MaterialMaps(sa, ss, eta, vein, tau)
+    stretch = None
+    if "anisotropy" in spec:
+        # Drawn after everything else, so the isotropic parts of a recipe are the same maps
+        # with or without its anisotropy.
+        an = spec["anisotropy"]
+        log_ratio = np.log(np.array([m["anisotropy"] for m in mats]))[lab]
+        th = _orientation(an, H, W, f, g, vein_noise, cell)
+        rv = an.get("ratio_variation", 0.0)
+        if rv > 0:
+            log_ratio = log_ratio * np.exp(2 * rv * (smooth_noise(
+                H, W, an.get("scale_px", 30) * f, g) - 0.5))
+        stretch = np.stack(log_stretch(np.exp(log_ratio), th))
+    return MaterialMaps(sa, ss, eta, vein, tau, stretch)
 
 
 def cache_path(name: str, scale: str | None = None,
