@@ -17,6 +17,15 @@ Two entry points:
   :class:`gensss.ScatteringData` (fraction of the entering power leaving through each
   texel of the k x k kernel).
 
+Oriented media (``stretch``): the *stretched walk*. The isotropic walk is run and each
+step's in-plane displacement is mapped by A = R_θ diag(a1, a2) R_θᵀ (z untouched, so the
+albedo, the depth transport and the boundary are those of the isotropic medium). In a
+homogeneous medium the exits are then exactly A times the isotropic walk's (same random
+stream: the z trajectory, hence every event, is unchanged), so the exit density is
+R_iso(A⁻¹d)/(a1 a2): the exact counterpart of the tensor dipole with D1 = a1² D,
+D2 = a2² D, Dz = D (:mod:`gensss.synth.anisotropy`, which uses a1 a2 = 1, a1/a2 = √ratio).
+In a heterogeneous medium A is looked up at the voxel where each step starts.
+
 Units: lengths in mm, coefficients in mm⁻¹. Normalization: by the power that *enters*
 the material (the specular reflection at entry, ((η-1)/(η+1))² at normal incidence, is
 reported separately), which is the convention of the dipole's R_d (NOTES §7).
@@ -33,8 +42,8 @@ import torch
 
 from ..data import ScatteringData, offsets
 
-__all__ = ["Profile", "simulate_profile", "simulate_data", "fresnel_dielectric",
-           "halfspace_albedo_isotropic", "walk"]
+__all__ = ["Profile", "simulate_profile", "simulate_data", "simulate_exits",
+           "fresnel_dielectric", "halfspace_albedo_isotropic", "walk", "stretch_components"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -181,6 +190,24 @@ def _medium(sigma_a, sigma_s, g, *, pitch, dz, thickness, eta, device) -> _Mediu
                    float(eta))
 
 
+def stretch_components(stretch: Any, H: int = 1, W: int = 1) -> np.ndarray | None:
+    """The in-plane step map A = (A Aᵀ)^{1/2} as components (a_xx, a_xy, a_yy), shape
+    (3, H, W), from a log-stretch: a pair (c, s) of floats or a (2, H, W) map
+    (:func:`gensss.synth.anisotropy.log_stretch`); None stays None."""
+    if stretch is None:
+        return None
+    from .anisotropy import stretch_matrix
+    a = np.asarray(stretch, dtype=np.float64)
+    if a.shape == (2,):
+        a = np.broadcast_to(a[:, None, None], (2, H, W))
+    if a.ndim != 3 or a.shape[0] != 2 or a.shape[1:] not in ((1, 1), (H, W)):
+        raise ValueError(f"stretch must be a log-stretch (c, s) or a (2, H, W) = (2, {H}, {W}) "
+                         f"map; got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError("stretch must be finite")
+    return np.stack(stretch_matrix(a[0], a[1], 0.5))
+
+
 @dataclass
 class _Exits:
     """Photons that left through the top surface."""
@@ -203,7 +230,8 @@ class WalkResult:
 
 
 def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium,
-         gen: torch.Generator, *, max_events: int = 1_000_000) -> WalkResult:
+         gen: torch.Generator, *, max_events: int = 1_000_000,
+         stretch: torch.Tensor | None = None) -> WalkResult:
     """Track photons entering at (x0, y0, 0) along +z until they end; vectorized.
 
     Parameters
@@ -217,6 +245,9 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     gen : torch.Generator
     max_events : int
         Tentative collisions per photon after which a photon still alive is counted lost.
+    stretch : Tensor of shape (3, H, W) or (3, 1, 1), optional
+        In-plane step map A as (a_xx, a_xy, a_yy) per texel (:func:`stretch_components`),
+        looked up where each step starts; None: isotropic.
     """
     dev = x0.device
     P = x0.shape[0]
@@ -238,12 +269,31 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
         # (0, 1]: -log never sees 0.
         return 1.0 - torch.rand(n, generator=gen, dtype=torch.float64, device=dev)
 
+    if stretch is not None:
+        sH, sW = stretch.shape[1:]
+        a_f = stretch.reshape(3, -1)
+
+    def advance(t):
+        disp = t[:, None] * d
+        if stretch is None:
+            return pos + disp
+        if sH * sW == 1:
+            axx, axy, ayy = a_f[0, 0], a_f[1, 0], a_f[2, 0]
+        else:
+            jx = torch.clamp(torch.floor(pos[:, 0] / med.pitch), 0, sW - 1).long()
+            jy = torch.clamp(torch.floor(pos[:, 1] / med.pitch), 0, sH - 1).long()
+            j = jy * sW + jx
+            axx, axy, ayy = a_f[0, j], a_f[1, j], a_f[2, j]
+        mx = axx * disp[:, 0] + axy * disp[:, 1]
+        my = axy * disp[:, 0] + ayy * disp[:, 1]
+        return pos + torch.stack([mx, my, disp[:, 2]], dim=1)
+
     while idx.numel() > 0 and step < max_events:
         n = idx.numel()
         events += n
         step += 1
         s = -torch.log(u01(n)) / med.majorant[ch]
-        new = pos + s[:, None] * d
+        new = advance(s)
         up = new[:, 2] < 0.0
         down = (new[:, 2] > med.thickness) if finite else torch.zeros_like(up)
         hit = up | down
@@ -252,7 +302,7 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
         if bool(hit.any()):
             zb = torch.where(up, torch.zeros_like(s), torch.full_like(s, med.thickness))
             tb = (zb - pos[:, 2]) / torch.where(hit, d[:, 2], torch.ones_like(s))
-            new = torch.where(hit[:, None], pos + tb[:, None] * d, new)
+            new = torch.where(hit[:, None], advance(tb), new)
             cos_i = d[:, 2].abs()
             fr = fresnel_dielectric(cos_i, med.eta)
             reflect = hit & (u01(n) <= fr)
@@ -349,7 +399,7 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
                      thickness: float | None = None, photons: int = 100_000,
                      r_edges=None, r_max: float | None = None, n_bins: int = 40,
                      normal_cone_deg: float = 15.0, beam_radius: float = 0.0,
-                     batch: int = 1 << 18,
+                     batch: int = 1 << 18, stretch=None,
                      max_events: int = 1_000_000, device: str | torch.device = "cpu",
                      rng=None) -> Profile:
     """Monte Carlo radial profile and total diffuse reflectance of a homogeneous slab.
@@ -377,6 +427,11 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         the beam a renderer's spot light makes (see :mod:`gensss.render.slab`).
     batch : int
         Photons tracked together (memory: about 200 bytes each).
+    stretch : (c, s), optional
+        Log-stretch of an oriented medium (:func:`gensss.synth.anisotropy.log_stretch`): the
+        stretched walk (module notes), tallied by the elliptical radius |A⁻¹ x|, so that
+        ``R_d`` is the density at points of that radius (det A = 1: the annuli keep their
+        area). The same seed gives the isotropic walk's profile.
     device : str or torch.device
     rng : int, None, numpy or torch Generator
         Seed; the only source of randomness.
@@ -404,6 +459,11 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     if med.sigma_t.shape[1:] != (1, 1, 1):
         raise ValueError("simulate_profile is for homogeneous slabs: give sigma_a, sigma_s, g "
                          "as scalars or (3,) per channel")
+    A = stretch_components(stretch)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    if A is not None:
+        from .anisotropy import stretch_matrix
+        Ai = [float(v) for v in stretch_matrix(*np.asarray(stretch, float), -0.5)]
     if r_edges is None:
         sa = np.broadcast_to(np.asarray(sigma_a, float), (3,))
         ss = np.broadcast_to(np.asarray(sigma_s, float), (3,))
@@ -438,9 +498,13 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         else:
             x0 = torch.zeros(m, dtype=torch.float64, device=dev)
             y0 = torch.zeros_like(x0)
-        res = walk(x0, y0, ch, med, gen, max_events=max_events)
+        res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t)
         e = res.exits
-        rr = torch.sqrt(e.x * e.x + e.y * e.y)
+        if A is None:
+            rr = torch.sqrt(e.x * e.x + e.y * e.y)
+        else:
+            ux, uy = Ai[0] * e.x + Ai[1] * e.y, Ai[1] * e.x + Ai[2] * e.y
+            rr = torch.sqrt(ux * ux + uy * uy)
         b = torch.bucketize(rr, edges_t, right=True) - 1
         ok = (b >= 0) & (b < B)
         flat = e.channel[ok] * B + b[ok]
@@ -469,12 +533,61 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         normal_cone_deg=float(normal_cone_deg))
 
 
+def simulate_exits(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
+                   thickness: float | None = None, photons: int = 100_000, stretch=None,
+                   batch: int = 1 << 18, max_events: int = 1_000_000,
+                   device: str | torch.device = "cpu", rng=None) -> dict:
+    """Exit points of a homogeneous slab lit by a pencil beam at the origin, for any tally.
+
+    Parameters
+    ----------
+    sigma_a, sigma_s, g, eta, thickness, photons, batch, max_events, device, rng
+        As in :func:`simulate_profile`.
+    stretch : (c, s), optional
+        Log-stretch of an oriented medium (the stretched walk).
+
+    Returns
+    -------
+    dict
+        ``x, y`` (E,) exit positions (mm), ``mu`` (E,) exit cosines outside, ``channel``
+        (E,) int, ``n_photons`` per channel (int) and ``n_events``. A region's exit
+        fraction is its count over ``n_photons`` (binomial: SE sqrt(p (1 - p) / n)).
+    """
+    if int(photons) <= 0:
+        raise ValueError(f"photons must be positive, got {photons!r}")
+    photons = int(photons)
+    dev = torch.device(device)
+    gen = _generator(rng, dev)
+    med = _medium(sigma_a, sigma_s, g, pitch=1.0, dz=1.0, thickness=thickness, eta=eta,
+                  device=dev)
+    if med.sigma_t.shape[1:] != (1, 1, 1):
+        raise ValueError("simulate_exits is for homogeneous slabs: give sigma_a, sigma_s, g "
+                         "as scalars or (3,) per channel")
+    A = stretch_components(stretch)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    xs, ys, mus, chs = [], [], [], []
+    events, done, total = 0, 0, 3 * photons
+    while done < total:
+        m = min(batch, total - done)
+        ch = (torch.arange(done, done + m, device=dev) // photons).long()
+        z = torch.zeros(m, dtype=torch.float64, device=dev)
+        res = walk(z, z.clone(), ch, med, gen, max_events=max_events, stretch=A_t)
+        xs.append(res.exits.x.cpu().numpy())
+        ys.append(res.exits.y.cpu().numpy())
+        mus.append(res.exits.mu.cpu().numpy())
+        chs.append(res.exits.channel.cpu().numpy())
+        events += res.n_events
+        done += m
+    return {"x": np.concatenate(xs), "y": np.concatenate(ys), "mu": np.concatenate(mus),
+            "channel": np.concatenate(chs), "n_photons": photons, "n_events": int(events)}
+
+
 def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: int,
                   pitch_mm: float = 0.5, dz_mm: float | None = None, eta: float = 1.0,
                   thickness: float | None = None, photons_per_texel: int = 1000,
                   batch: int = 1 << 18, max_events: int = 1_000_000,
                   device: str | torch.device = "cpu", rng=None, name: str = "mc",
-                  ) -> ScatteringData:
+                  stretch=None) -> ScatteringData:
     """Monte Carlo scattering data of a heterogeneous slab, lit texel by texel.
 
     Parameters
@@ -502,6 +615,9 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         As in :func:`simulate_profile`.
     name : str
         Label of the returned data.
+    stretch : (c, s) or ndarray of shape (2, H, W), optional
+        Log-stretch of an oriented medium per texel (as ``MaterialMaps.stretch``): the
+        stretched walk, with A looked up where each step starts.
 
     Returns
     -------
@@ -526,6 +642,8 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         raise ValueError(f"coefficient maps have (H, W) = ({gh}, {gw}) but the sample is "
                          f"height={H}, width={W}")
     N, D, h = H * W, k * k, k // 2
+    A = stretch_components(stretch, H, W)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
     tally = torch.zeros(3 * N * D, dtype=torch.float64, device=dev)
     total = 3 * N * n_pt
     done = 0
@@ -539,7 +657,7 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         uy = torch.rand(m, generator=gen, dtype=torch.float64, device=dev)
         x0 = (tx.double() + ux) * pitch_mm
         y0 = (ty.double() + uy) * pitch_mm
-        res = walk(x0, y0, ch, med, gen, max_events=max_events)
+        res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t)
         e = res.exits
         src = e.source - done  # position in this batch
         ox = torch.floor(e.x / pitch_mm).long()

@@ -140,3 +140,87 @@ def test_input_errors_name_the_input():
         mc.simulate_data(np.ones((3, 2, 2)), 1.0, width=4, height=4, kernel=3)
     with pytest.raises(TypeError, match="rng"):
         mc.simulate_profile(0.1, 1.0, rng="x")
+
+
+# --- the stretched walk (oriented media) ---------------------------------------------------
+
+def test_stretched_walk_is_exactly_the_mapped_isotropic_walk():
+    # Same seed: the z trajectory and every event are unchanged, and each in-plane step is
+    # mapped by A, so the exits are A times the isotropic walk's (float64 round-off).
+    from gensss.synth import anisotropy as an
+    st = an.log_stretch(4.0, 0.5)
+    a = mc.simulate_exits(0.05, 1.0, 0.3, eta=1.4, photons=2000, rng=1)
+    b = mc.simulate_exits(0.05, 1.0, 0.3, eta=1.4, photons=2000, rng=1, stretch=st)
+    A = np.stack(an.stretch_matrix(*st, 0.5))
+    assert a["n_events"] == b["n_events"] and len(a["x"]) == len(b["x"]) > 1000
+    np.testing.assert_allclose(b["x"], A[0] * a["x"] + A[1] * a["y"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(b["y"], A[1] * a["x"] + A[2] * a["y"], rtol=0, atol=1e-11)
+    np.testing.assert_array_equal(a["mu"], b["mu"])
+    # The profile tallied by the elliptical radius |A^-1 x| is the isotropic profile (det A
+    # = 1), up to photons that round across a bin edge.
+    p = mc.simulate_profile(0.05, 1.0, 0.3, eta=1.4, photons=2000, rng=1, n_bins=6)
+    q = mc.simulate_profile(0.05, 1.0, 0.3, eta=1.4, photons=2000, rng=1, n_bins=6,
+                            stretch=st)
+    assert np.abs(p.R_d - q.R_d).max() * np.pi * np.diff(p.r_edges ** 2).max() * 2000 < 1.5
+    np.testing.assert_array_equal(p.R_tot, q.R_tot)
+
+
+@pytest.fixture(scope="module")
+def oriented_far_field():
+    """Stretched walk (ratio 4 at 0.5 rad), sigma_a = 0.01, sigma_s' = 1, matched index:
+    exits pooled over the three (identical) channels, tallied in real-space sectors of
+    +-20 deg about the fibre axis and across it, at elliptical radii |A^-1 x| of 5-14 mean
+    free paths, beside the closed-form tensor dipole integrated over the same sectors."""
+    from gensss.synth import anisotropy as an
+    from gensss.synth.dipole import tensor_reflectance
+    sa, ss, ratio, th, n = 0.01, 1.0, 4.0, 0.5, 12_000
+    e = mc.simulate_exits(sa, ss, 0.0, photons=n, rng=5, stretch=an.log_stretch(ratio, th))
+    N = 3 * n
+    r, ang = np.hypot(e["x"], e["y"]), np.arctan2(e["y"], e["x"])
+    half = np.radians(20)
+    D = 1 / (3 * (sa + ss))
+    a1 = ratio ** 0.25
+    uedges = np.array([5.0, 7.0, 10.0, 14.0])
+    xg, wg = np.polynomial.legendre.leggauss(24)
+    out = {}
+    for axis, a0, sc in (("along", th, a1), ("across", th + np.pi / 2, 1 / a1)):
+        edges = uedges * sc
+        dang = np.angle(np.exp(1j * (ang - a0)))
+        sec = (np.abs(dang) < half) | (np.abs(np.abs(dang) - np.pi) < half)
+        p = np.histogram(r[sec], edges)[0] / N
+        dip, iso = [], []
+        for r0, r1 in zip(edges[:-1], edges[1:], strict=True):
+            rr, wr = r0 + (xg + 1) / 2 * (r1 - r0), wg / 2 * (r1 - r0)
+            R_, P_ = np.meshgrid(rr, a0 + xg * half, indexing="ij")
+            wt = R_ * np.outer(wr, wg * half)
+            x_, y_ = R_ * np.cos(P_), R_ * np.sin(P_)
+            f = tensor_reflectance(x_, y_, sa, ss, 1.0, D1=D * np.sqrt(ratio),
+                                   D2=D / np.sqrt(ratio), theta=th)
+            dip.append(2 * (f * wt).sum())
+            iso.append(2 * (tensor_reflectance(x_, y_, sa, ss, 1.0) * wt).sum())
+        out[axis] = (p, np.sqrt(p * (1 - p) / N), np.array(dip), np.array(iso))
+    return out
+
+
+def test_stretched_walk_matches_the_tensor_dipole_far_from_the_source(oriented_far_field):
+    # Diffusion is an approximation: at 5-14 transport mean free paths Jensen's dipole (the
+    # isotropic one as much as the tensor one) lies 3-15 % above the exact transport
+    # (measured: -12 %, -7 %, -3 % along the fibre at u = 5-7, 7-10, 10-14 mm). Stated
+    # error: 15 % model error plus 3 binomial standard errors.
+    for axis, (p, se, dip, _) in oriented_far_field.items():
+        assert np.all(np.abs(p - dip) < 0.15 * dip + 3 * se), (axis, p / dip - 1, se / p)
+
+
+def test_stretched_walk_has_the_tensor_dipoles_ellipse(oriented_far_field):
+    # The shape: the density along the fibre over the density across it at the same
+    # elliptical radius. The diffusion error is common to both sectors (they see the same
+    # u), so MC and dipole must agree within noise: |z| < 4 (the delta-method standard error
+    # of a ratio of two independent binomial fractions).
+    pa, sa_, da, ia = oriented_far_field["along"]
+    pc, sc_, dc, ic = oriented_far_field["across"]
+    got, want = pa / pc, da / dc
+    se = got * np.hypot(sa_ / pa, sc_ / pc)
+    assert np.all(np.abs(got - want) < 4 * se), (got, want, se)
+    # Not vacuous: a circular profile over the same sectors gives a ratio more than 5 standard
+    # errors away (the sectors along the fibre lie twice as far out in real space).
+    assert np.all(np.abs(ia / ic - want) > 5 * se), (ia / ic, want, se)
