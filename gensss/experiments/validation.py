@@ -14,6 +14,30 @@ Three comparisons per material, all on a homogeneous slab with reduced coefficie
    normal from Mitsuba and from the Monte Carlo (same beam), and R_tot from all three.
 3. *Boundary*, the material's own index η (Fresnel at the top): R_tot and R_d(r) from the
    dipole and the Monte Carlo (Mitsuba's null boundary cannot do this).
+
+How Mitsuba and the Monte Carlo are compared (comparison 2). Both estimate the exit radiance
+exactly along the normal, L(x, μ = 1), and both must be reduced to radial bins by the same
+functional of it. Mitsuba's image is averaged over the pixels whose *centres* fall in each
+annulus (:func:`gensss.render.slab.radial_average`); the Monte Carlo is tallied on the same
+pixel grid (``pixel_grid``), by *forced detection*: every scattering event at depth z scores
+p(→ up) e^{−σ_t z}, the radiance it sends straight up (:func:`simulate_profile`,
+``forced_detection``). Two earlier shortcuts made the two disagree by up to 15 standard
+errors although the physics agrees: (i) the Monte Carlo counted exits inside a 10° cone,
+which sees ~3 % of the photons, so far bins held 0-3 photons and their binomial standard
+error sqrt(p̂(1 − p̂)/n) was 0 or far too small (every |z| > 5 was such a bin); (ii) the
+Monte Carlo binned exact radii while the image bins pixel centres, which moves the bin that
+holds the beam's edge by about 5 % (pixels straddling a kink in the profile). With the same
+footprint and forced detection they agree within noise (``tests/render/test_slab.py``).
+Mitsuba's standard error is the spread over ``seeds`` independent renders, so the scales
+use many seeds of few samples (a t distribution with >= 11 degrees of freedom is close to
+normal). Mitsuba renders each channel with grey coefficients (``per_channel``): in an RGB
+variant volpath draws each free flight with one channel's sigma_t and weights the others by
+transmittance over that pdf, which for skin (sigma_t 0.77-1.49 per mm) makes the red
+channel's estimates heavy-tailed (measured at standard scale on skin1: max |z| 7.1 and 10 %
+of bins beyond 3 with RGB media, 4.0 and 6 % with per-channel renders). What remains is
+Mitsuba's own rare-event noise in the far bins (a camera path must wander into the 1 mm
+beam to be lit), whose spread over seeds understates its error a little (mean z -0.4);
+R_tot agrees within 2 standard errors.
 """
 
 from __future__ import annotations
@@ -32,12 +56,12 @@ __all__ = ["dipole_vs_mc_vs_mitsuba", "SIZES"]
 #: Work per scale. ``mitsuba`` lists the materials rendered with Mitsuba: marble's ~10³
 #: scattering events per path are too slow for the scalar variant below paper scale.
 SIZES = {
-    "smoke": dict(materials=("skin1",), photons=3000, n_bins=8, resolution=32, spp=8,
-                  irr_spp=1 << 12, seeds=3, mitsuba=("skin1",)),
+    "smoke": dict(materials=("skin1",), photons=3000, n_bins=8, resolution=32, spp=4,
+                  irr_spp=1 << 11, seeds=8, mitsuba=("skin1",)),
     "standard": dict(materials=("skin1", "marble"), photons=20_000, n_bins=20,
-                     resolution=96, spp=32, irr_spp=1 << 15, seeds=4, mitsuba=("skin1",)),
+                     resolution=96, spp=8, irr_spp=1 << 13, seeds=16, mitsuba=("skin1",)),
     "paper": dict(materials=("skin1", "marble"), photons=200_000, n_bins=30, resolution=192,
-                  spp=128, irr_spp=1 << 17, seeds=8, mitsuba=("skin1", "marble")),
+                  spp=32, irr_spp=1 << 15, seeds=32, mitsuba=("skin1", "marble")),
 }
 
 
@@ -88,7 +112,9 @@ def dipole_vs_mc_vs_mitsuba(scale: str | None = None, materials=None, *, mitsuba
         - ``R_tot``: ``dipole``, ``mc``, ``mc_se``, ``mitsuba``, ``mitsuba_se`` (3,) (η = 1;
           Mitsuba entries None when not rendered);
         - ``beam``: ``radius_mm``, ``r_mm``, ``mc``, ``mc_se``, ``mitsuba``, ``mitsuba_se``
-          (3, B) normal exit radiance (mm⁻² sr⁻¹) and ``z`` = (mitsuba − mc)/combined SE;
+          (3, B) normal exit radiance (mm⁻² sr⁻¹; the Monte Carlo by forced detection on the
+          image's pixel grid), ``z`` = (mitsuba − mc)/combined SE, and ``mc_cone``,
+          ``mc_cone_se`` the older 10° cone count with its binomial SE;
         - ``fresnel``: ``eta``, ``R_tot_dipole``, ``R_tot_mc``, ``R_tot_mc_se`` (3,),
           ``dipole``, ``mc``, ``mc_se`` (3, B) at the material's index;
         - ``seconds``: wall time per method; ``mc_events`` for throughput.
@@ -144,20 +170,25 @@ def dipole_vs_mc_vs_mitsuba(scale: str | None = None, materials=None, *, mitsuba
             t = time.perf_counter()
             m = render.render_slab(sa, ss, 0.0, r_edges=edges, resolution=cfg["resolution"],
                                    spp=cfg["spp"], irr_spp=cfg["irr_spp"], seeds=cfg["seeds"],
-                                   beam_radius=beam_radius, variant=variant, rng=seed)
+                                   beam_radius=beam_radius, variant=variant, rng=seed,
+                                   per_channel=True)
             res["seconds"]["mitsuba"] = time.perf_counter() - t
             t = time.perf_counter()
             pb = simulate_profile(sa, ss, 0.0, eta=1.0, photons=n, r_edges=edges,
                                   thickness=m.settings["depth_mm"], beam_radius=beam_radius,
-                                  normal_cone_deg=10.0, rng=seed + 2)
+                                  normal_cone_deg=10.0, forced_detection=True,
+                                  pixel_grid=(m.settings["resolution"],
+                                              m.settings["half_extent_mm"]), rng=seed + 2)
             res["seconds"]["mc"] += time.perf_counter() - t
             events += pb.n_events
-            se = np.hypot(m.L_normal_se, pb.L_normal_se)
+            se = np.hypot(m.L_normal_se, pb.L_fd_se)
             with np.errstate(divide="ignore", invalid="ignore"):
-                z = np.where(se > 0, (m.L_normal - pb.L_normal) / se, np.nan)
-            beam.update(r_mm=m.r, mc=pb.L_normal, mc_se=pb.L_normal_se, mitsuba=m.L_normal,
+                z = np.where(se > 0, (m.L_normal - pb.L_fd) / se, np.nan)
+            beam.update(r_mm=m.r, mc=pb.L_fd, mc_se=pb.L_fd_se, mitsuba=m.L_normal,
                         mitsuba_se=m.L_normal_se, z=z, variant=m.variant,
-                        pixel_mm=m.settings["pixel_mm"])
+                        pixel_mm=m.settings["pixel_mm"], seeds=m.settings["seeds"],
+                        mc_cone=pb.L_normal, mc_cone_se=pb.L_normal_se,
+                        estimator="forced detection on the camera's pixel grid")
             res["R_tot"]["mitsuba"] = m.R_tot
             res["R_tot"]["mitsuba_se"] = m.R_tot_se
             res["R_tot"]["mc_finite_slab"] = pb.R_tot

@@ -22,7 +22,14 @@ Scene (world z up, lengths in mm, the slab's top face at z = 0):
   image times π is the power that arrived.
 
 Independent seeds give independent renders; the standard errors are the spread of the
-per-seed estimates divided by √(seeds).
+per-seed estimates divided by √(seeds): use many seeds of few samples (>= 12) so that this
+estimate has enough degrees of freedom to be trusted at 3-5 standard errors.
+
+Comparing with the Monte Carlo: a pixel holds the mean of L(x, μ = 1) over its square and
+:func:`radial_average` assigns it to the annulus of its centre, so the Monte Carlo must be
+tallied the same way (``simulate_profile(..., forced_detection=True, pixel_grid=(resolution,
+half_extent_mm))``); an exact-radius tally differs by ~5 % in the bin holding the beam's edge
+(``tests/render/test_slab.py``).
 """
 
 from __future__ import annotations
@@ -145,9 +152,9 @@ def _slab(mi, sigma_a, sigma_s, g, half_width: float, depth: float) -> dict:
 
 def render_slab(sigma_a, sigma_s, g: float = 0.0, *, r_edges=None, r_max: float | None = None,
                 n_bins: int = 20, depth: float | None = None, half_width: float | None = None,
-                resolution: int = 128, spp: int = 64, irr_spp: int = 1 << 16, seeds: int = 4,
+                resolution: int = 128, spp: int = 16, irr_spp: int = 1 << 14, seeds: int = 16,
                 beam_radius: float = 1.0, light_distance: float = 200.0, max_depth: int = -1,
-                variant: str | None = None, rng=None) -> SlabRender:
+                variant: str | None = None, rng=None, per_channel: bool = False) -> SlabRender:
     """Render a homogeneous, index-matched slab with ``volpath``; profile and R_tot.
 
     Parameters
@@ -180,11 +187,43 @@ def render_slab(sigma_a, sigma_s, g: float = 0.0, *, r_edges=None, r_max: float 
         Mitsuba variant; default :func:`gensss.render.choose`.
     rng : int, optional
         Base seed; seed ``rng + s`` renders the s-th estimate.
+    per_channel : bool
+        Render each colour channel separately with grey coefficients (3 renders). In an RGB
+        variant ``volpath`` samples each free flight with the sigma_t of one channel drawn
+        at random and weights the others by their transmittance over that pdf; where the
+        channels' sigma_t differ (skin: 0.77 to 1.49 per mm) those weights grow
+        exponentially along long paths, so the per-pixel estimates of the least dense
+        channel are heavy-tailed: still unbiased, but a mean and spread over a few seeds
+        then sit below the truth by several of their own standard errors. Grey media have
+        weight 1 exactly.
 
     Returns
     -------
     SlabRender
     """
+    if per_channel:
+        sa3 = np.broadcast_to(np.asarray(sigma_a, float), (3,))
+        ss3 = np.broadcast_to(np.asarray(sigma_s, float), (3,))
+        sp3 = ss3 * (1 - g)
+        mfp3 = 1.0 / float(np.min(sa3 + sp3))
+        tr3 = np.sqrt(3 * sa3 * (sa3 + sp3))
+        big3 = max(30.0 * mfp3, 20.0 / float(np.min(tr3)) if np.all(tr3 > 0) else math.inf)
+        if r_edges is None:
+            r_edges = np.linspace(0.0, 10.0 * mfp3 if r_max is None else float(r_max),
+                                  int(n_bins) + 1)
+        kw = dict(r_edges=r_edges, depth=big3 if depth is None else depth,
+                  half_width=big3 if half_width is None else half_width,
+                  resolution=resolution, spp=spp, irr_spp=irr_spp, seeds=seeds,
+                  beam_radius=beam_radius, light_distance=light_distance,
+                  max_depth=max_depth, variant=variant)
+        parts = [render_slab(float(sa3[c]), float(ss3[c]), g, rng=None if rng is None else
+                             int(rng) + 7919 * c, **kw) for c in range(3)]
+        pick = lambda nm: np.stack([getattr(q, nm)[c] for c, q in enumerate(parts)])  # noqa
+        st = dict(parts[0].settings, per_channel=True)
+        return SlabRender(r_edges=parts[0].r_edges, r=parts[0].r, L_normal=pick("L_normal"),
+                          L_normal_se=pick("L_normal_se"), R_tot=pick("R_tot"),
+                          R_tot_se=pick("R_tot_se"), power_in=pick("power_in"),
+                          variant=parts[0].variant, settings=st)
     if int(seeds) < 2:
         raise ValueError(f"seeds must be at least 2 to estimate a standard error, got {seeds!r}")
     if not (beam_radius > 0 and light_distance > 10 * beam_radius):
@@ -261,4 +300,4 @@ def render_slab(sigma_a, sigma_s, g: float = 0.0, *, r_edges=None, r_max: float 
         settings={"depth_mm": depth, "half_width_mm": half_width, "resolution": resolution,
                   "spp": spp, "irr_spp": irr_spp, "seeds": int(seeds), "g": float(g),
                   "beam_radius_mm": float(beam_radius), "light_distance_mm": float(light_distance),
-                  "pixel_mm": 2 * r_max / resolution})
+                  "pixel_mm": 2 * r_max / resolution, "half_extent_mm": r_max})

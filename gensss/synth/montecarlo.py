@@ -227,11 +227,12 @@ class WalkResult:
     n_lost: torch.Tensor         # (3,) still alive after max_events
     n_photons: torch.Tensor      # (3,)
     n_events: int                # total tentative collisions (null ones included)
+    detect: _Exits | None = None  # forced detection along the normal: x, y, mu = weight
 
 
 def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium,
          gen: torch.Generator, *, max_events: int = 1_000_000,
-         stretch: torch.Tensor | None = None) -> WalkResult:
+         stretch: torch.Tensor | None = None, detect_normal: bool = False) -> WalkResult:
     """Track photons entering at (x0, y0, 0) along +z until they end; vectorized.
 
     Parameters
@@ -248,6 +249,12 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     stretch : Tensor of shape (3, H, W) or (3, 1, 1), optional
         In-plane step map A as (a_xx, a_xy, a_yy) per texel (:func:`stretch_components`),
         looked up where each step starts; None: isotropic.
+    detect_normal : bool
+        Also score, at every scattering event at (x, y, z), the expected radiance it sends
+        straight up out of the surface: p_HG(-d_z) exp(-sigma_t z) (homogeneous media only),
+        returned in ``detect`` (``mu`` holds the weight). This *forced detection* estimates
+        the exit radiance along the normal from every scattering, where counting the exits
+        inside a cone sees a few per cent of them.
     """
     dev = x0.device
     P = x0.shape[0]
@@ -259,6 +266,9 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     idx = torch.arange(P, device=dev)
     ch = channel.clone()
     out_x, out_y, out_mu, out_src, out_ch = [], [], [], [], []
+    det_x, det_y, det_w, det_src, det_ch = [], [], [], [], []
+    if detect_normal and med.sigma_t[0].numel() != 1:
+        raise ValueError("detect_normal needs a homogeneous medium")
     n_abs = torch.zeros(3, dtype=torch.int64, device=dev)
     n_tr = torch.zeros(3, dtype=torch.int64, device=dev)
     events = 0
@@ -336,6 +346,15 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
         if bool(absorbed.any()):
             n_abs += torch.bincount(ch[absorbed], minlength=3)
         scat = real & ~absorbed
+        if detect_normal and bool(scat.any()):
+            gs = g_f[flat[scat]]
+            cu = -d[scat, 2]                 # cosine between the flight and straight up
+            ph = (1 - gs * gs) / (4 * math.pi * (1 + gs * gs - 2 * gs * cu) ** 1.5)
+            det_x.append(new[scat, 0])
+            det_y.append(new[scat, 1])
+            det_w.append(ph * torch.exp(-st[scat] * new[scat, 2]))
+            det_src.append(idx[scat])
+            det_ch.append(ch[scat])
         if bool(scat.any()):
             ns = int(scat.sum())
             cos_t = _sample_hg(g_f[flat[scat]], u01(ns))
@@ -348,7 +367,12 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     f64, i64 = torch.float64, torch.int64
     exits = _Exits(cat(out_x, f64), cat(out_y, f64), cat(out_mu, f64), cat(out_src, i64),
                    cat(out_ch, i64))
-    return WalkResult(exits, n_abs, n_tr, n_lost, torch.bincount(channel, minlength=3), events)
+    det = None
+    if detect_normal:
+        det = _Exits(cat(det_x, f64), cat(det_y, f64), cat(det_w, f64), cat(det_src, i64),
+                     cat(det_ch, i64))
+    return WalkResult(exits, n_abs, n_tr, n_lost, torch.bincount(channel, minlength=3), events,
+                      det)
 
 
 @dataclass
@@ -366,6 +390,9 @@ class Profile:
     L_normal, L_normal_se : ndarray of shape (3, B)
         Exit radiance within ``normal_cone_deg`` of the normal (per mm² per sr per unit
         entering power), what an orthographic camera looking straight down sees.
+    L_fd, L_fd_se : ndarray of shape (3, B) or None
+        The exit radiance exactly along the normal by forced detection (``forced_detection``
+        = True): the annulus mean of L(r, mu = 1), with the standard error over photons.
     R_tot, R_tot_se : ndarray of shape (3,)
         Total diffuse reflectance (all radii) and its standard error.
     A, T, lost : ndarray of shape (3,)
@@ -393,13 +420,16 @@ class Profile:
     n_photons: int
     n_events: int
     normal_cone_deg: float
+    L_fd: np.ndarray | None = None
+    L_fd_se: np.ndarray | None = None
 
 
 def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
                      thickness: float | None = None, photons: int = 100_000,
                      r_edges=None, r_max: float | None = None, n_bins: int = 40,
                      normal_cone_deg: float = 15.0, beam_radius: float = 0.0,
-                     batch: int = 1 << 18, stretch=None,
+                     batch: int = 1 << 18, stretch=None, forced_detection: bool = False,
+                     pixel_grid: tuple[int, float] | None = None,
                      max_events: int = 1_000_000, device: str | torch.device = "cpu",
                      rng=None) -> Profile:
     """Monte Carlo radial profile and total diffuse reflectance of a homogeneous slab.
@@ -432,6 +462,19 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         stretched walk (module notes), tallied by the elliptical radius |A⁻¹ x|, so that
         ``R_d`` is the density at points of that radius (det A = 1: the annuli keep their
         area). The same seed gives the isotropic walk's profile.
+    forced_detection : bool
+        Also estimate the normal exit radiance by forced detection (``L_fd``): unbiased for
+        the exact normal direction, with far less noise than the cone count. Homogeneous
+        slab; at an index mismatch the inside radiance is carried out by the Fresnel
+        transmittance at normal incidence and divided by eta² (radiance over n² is
+        conserved across the boundary).
+    pixel_grid : (n, half_extent), optional
+        Bin ``L_fd`` as a camera's image is binned: the surface is cut into n x n square
+        pixels over [-half_extent, half_extent]² mm, a pixel belongs to the annulus of its
+        *centre*, and a bin's value is the mean of its pixels
+        (:func:`gensss.render.slab.radial_average`). Comparing this with a rendered image's
+        radial average removes the pixel footprint from the comparison: both are the same
+        functional of L(x, y, mu = 1).
     device : str or torch.device
     rng : int, None, numpy or torch Generator
         Seed; the only source of randomness.
@@ -483,7 +526,19 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     n_tr = np.zeros(3)
     n_lost = np.zeros(3)
     events = 0
+    fd_sum = np.zeros((3, B))
+    fd_sq = np.zeros((3, B))
     edges_t = torch.as_tensor(r_edges, device=dev)
+    fd_area = math.pi * (r_edges[1:] ** 2 - r_edges[:-1] ** 2)
+    if pixel_grid is not None:
+        n_px, half = int(pixel_grid[0]), float(pixel_grid[1])
+        if n_px < 1 or not half > 0:
+            raise ValueError(f"pixel_grid must be (n >= 1, half_extent > 0), got {pixel_grid!r}")
+        cpx = (np.arange(n_px) + 0.5) / n_px * 2 * half - half
+        pb = np.searchsorted(r_edges, np.hypot(cpx[:, None], cpx[None, :]), side="right") - 1
+        pb = np.where((pb >= 0) & (pb < B), pb, -1)
+        fd_area = np.bincount(pb[pb >= 0], minlength=B) * (2 * half / n_px) ** 2
+        pix_bin = torch.as_tensor(pb.ravel(), device=dev)
     total = 3 * photons
     done = 0
     # Photons are independent, so splitting into batches changes nothing but memory.
@@ -498,7 +553,30 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         else:
             x0 = torch.zeros(m, dtype=torch.float64, device=dev)
             y0 = torch.zeros_like(x0)
-        res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t)
+        res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t,
+                   detect_normal=forced_detection)
+        if forced_detection:
+            # Per photon and bin sums, so the standard error is that of i.i.d. photons.
+            f = res.detect
+            fx, fy = f.x, f.y
+            if A is not None:
+                fx, fy = Ai[0] * f.x + Ai[1] * f.y, Ai[1] * f.x + Ai[2] * f.y
+            if pixel_grid is None:
+                fb = torch.bucketize(torch.sqrt(fx * fx + fy * fy), edges_t, right=True) - 1
+            else:
+                # pixel (row from y, column from x), then the annulus of its centre
+                px_ = torch.floor((fx + half) / (2 * half) * n_px).long()
+                py_ = torch.floor((fy + half) / (2 * half) * n_px).long()
+                inside = (px_ >= 0) & (px_ < n_px) & (py_ >= 0) & (py_ < n_px)
+                fb = torch.where(inside, pix_bin[(py_.clamp(0, n_px - 1) * n_px
+                                                  + px_.clamp(0, n_px - 1))], -1)
+            okf = (fb >= 0) & (fb < B)
+            key = f.source[okf] * B + fb[okf]
+            per = torch.bincount(key, weights=f.mu[okf], minlength=m * B).reshape(m, B)
+            for c in range(3):
+                sel = ch == c
+                fd_sum[c] += per[sel].sum(0).cpu().numpy()
+                fd_sq[c] += (per[sel] ** 2).sum(0).cpu().numpy()
         e = res.exits
         if A is None:
             rr = torch.sqrt(e.x * e.x + e.y * e.y)
@@ -523,6 +601,14 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     pn = counts_n / photons
     omega = math.pi * (1.0 - mu0 * mu0)
     pr = n_ref / photons
+    L_fd = L_fd_se = None
+    if forced_detection:
+        t_out = (1.0 - ((eta - 1.0) / (eta + 1.0)) ** 2) / (eta * eta)
+        mean = fd_sum / photons
+        var = np.maximum(fd_sq / photons - mean * mean, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            L_fd = t_out * mean / fd_area
+            L_fd_se = t_out * np.sqrt(var / photons) / fd_area
     return Profile(
         r_edges=r_edges, r=0.5 * (r_edges[1:] + r_edges[:-1]),
         R_d=p / area, R_d_se=np.sqrt(p * (1 - p) / photons) / area,
@@ -530,7 +616,7 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         R_tot=pr, R_tot_se=np.sqrt(pr * (1 - pr) / photons),
         A=n_abs / photons, T=n_tr / photons, lost=n_lost / photons,
         specular=((eta - 1.0) / (eta + 1.0)) ** 2, n_photons=photons, n_events=int(events),
-        normal_cone_deg=float(normal_cone_deg))
+        normal_cone_deg=float(normal_cone_deg), L_fd=L_fd, L_fd_se=L_fd_se)
 
 
 def simulate_exits(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
@@ -659,7 +745,7 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         y0 = (ty.double() + uy) * pitch_mm
         res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t)
         e = res.exits
-        src = e.source - done  # position in this batch
+        src = e.source  # position in this batch (walk numbers photons from 0)
         ox = torch.floor(e.x / pitch_mm).long()
         oy = torch.floor(e.y / pitch_mm).long()
         sx, sy = tx[src], ty[src]
