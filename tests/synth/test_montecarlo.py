@@ -224,3 +224,17 @@ def test_stretched_walk_has_the_tensor_dipoles_ellipse(oriented_far_field):
     # Not vacuous: a circular profile over the same sectors gives a ratio more than 5 standard
     # errors away (the sectors along the fibre lie twice as far out in real space).
     assert np.all(np.abs(ia / ic - want) > 5 * se), (ia / ic, want, se)
+
+
+def test_simulate_data_is_the_same_in_small_batches():
+    # Photons tracked in many batches must be tallied to their own texel (the walk numbers a
+    # batch's photons from 0): the per-texel albedo with 999-photon batches agrees with one
+    # batch within binomial noise (|z| < Z on the difference of two independent estimates).
+    H, W, k, n = 4, 6, 3, 400
+    sa = np.full((3, H, W), 0.05)
+    sa[:, :, : W // 2] = 2.0
+    kw = dict(width=W, height=H, kernel=k, pitch_mm=0.5, photons_per_texel=n)
+    a = mc.simulate_data(sa, 1.0, 0.0, rng=0, **kw).values.sum(2)
+    b = mc.simulate_data(sa, 1.0, 0.0, rng=1, batch=999, **kw).values.sum(2)
+    se = np.sqrt((a * (1 - a) + b * (1 - b)) / n)
+    assert np.all(np.abs(a - b) < Z * se + 1e-12), np.max(np.abs(a - b) / (se + 1e-12))
