@@ -204,9 +204,10 @@ def oriented_far_field():
 
 def test_stretched_walk_matches_the_tensor_dipole_far_from_the_source(oriented_far_field):
     # Diffusion is an approximation: at 5-14 transport mean free paths Jensen's dipole (the
-    # isotropic one as much as the tensor one) lies 3-15 % above the exact transport
-    # (measured: -12 %, -7 %, -3 % along the fibre at u = 5-7, 7-10, 10-14 mm). Stated
-    # error: 15 % model error plus 3 binomial standard errors.
+    # isotropic one as much as the tensor one) differs from the exact transport by up to
+    # ~13 % here (measured MC/dipole - 1: -13 %, +1 %, +3 % along the fibre at u = 5-7, 7-10,
+    # 10-14 mm; -12 %, -7 %, -12 % across, standard errors 4-12 %). Stated error: 15 % model
+    # error plus 3 binomial standard errors.
     for axis, (p, se, dip, _) in oriented_far_field.items():
         assert np.all(np.abs(p - dip) < 0.15 * dip + 3 * se), (axis, p / dip - 1, se / p)
 
