@@ -58,7 +58,9 @@ def main() -> None:
                   R["mc_finite_slab_se"])
             z = r["beam"]["z"]
             print("  profile z (Mitsuba - MC)/se: max |z| per channel",
-                  np.nanmax(np.abs(z), axis=1))
+                  np.nanmax(np.abs(z), axis=1), f"; {np.mean(np.abs(z[np.isfinite(z)]) > 3):.0%}"
+                  f" of bins beyond 3 (MC: {r['beam'].get('estimator', 'cone count')}; "
+                  f"Mitsuba: {r['beam'].get('seeds')} seeds)")
         rel = r["profile"]["rel_err_dipole"]
         print("  dipole/MC - 1 per radius bin (R channel):", rel[0])
         f = r["fresnel"]
