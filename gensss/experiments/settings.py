@@ -76,13 +76,15 @@ SECTIONS: dict[str, dict[str, dict]] = {
     # marble's ~10^3 scattering events per path are too slow for the scalar variant below
     # paper scale.
     "validation": {
-        "smoke": dict(materials=("skin1",), photons=3000, n_bins=8, resolution=32, spp=8,
-                      irr_spp=1 << 12, seeds=3, mitsuba=("skin1",)),
+        # Mitsuba: many seeds of few samples (its standard error is their spread), each
+        # channel rendered grey (validation.py explains both).
+        "smoke": dict(materials=("skin1",), photons=3000, n_bins=8, resolution=32, spp=4,
+                      irr_spp=1 << 11, seeds=8, mitsuba=("skin1",)),
         "standard": dict(materials=("skin1", "marble"), photons=20_000, n_bins=20,
-                         resolution=96, spp=32, irr_spp=1 << 15, seeds=4,
+                         resolution=96, spp=8, irr_spp=1 << 13, seeds=16,
                          mitsuba=("skin1",)),
         "paper": dict(materials=("skin1", "marble"), photons=200_000, n_bins=30,
-                      resolution=192, spp=128, irr_spp=1 << 17, seeds=8,
+                      resolution=192, spp=32, irr_spp=1 << 15, seeds=32,
                       mitsuba=("skin1", "marble")),
     },
     # Chapters 6-11 (see the module docstring for what the standard settings cost).

@@ -17,6 +17,15 @@ Two entry points:
   :class:`gensss.ScatteringData` (fraction of the entering power leaving through each
   texel of the k x k kernel).
 
+Oriented media (``stretch``): the *stretched walk*. The isotropic walk is run and each
+step's in-plane displacement is mapped by A = R_θ diag(a1, a2) R_θᵀ (z untouched, so the
+albedo, the depth transport and the boundary are those of the isotropic medium). In a
+homogeneous medium the exits are then exactly A times the isotropic walk's (same random
+stream: the z trajectory, hence every event, is unchanged), so the exit density is
+R_iso(A⁻¹d)/(a1 a2): the exact counterpart of the tensor dipole with D1 = a1² D,
+D2 = a2² D, Dz = D (:mod:`gensss.synth.anisotropy`, which uses a1 a2 = 1, a1/a2 = √ratio).
+In a heterogeneous medium A is looked up at the voxel where each step starts.
+
 Units: lengths in mm, coefficients in mm⁻¹. Normalization: by the power that *enters*
 the material (the specular reflection at entry, ((η-1)/(η+1))² at normal incidence, is
 reported separately), which is the convention of the dipole's R_d (Jensen et al. 2001:
@@ -34,8 +43,8 @@ import torch
 
 from ..data import ScatteringData, offsets
 
-__all__ = ["Profile", "simulate_profile", "simulate_data", "fresnel_dielectric",
-           "halfspace_albedo_isotropic", "walk"]
+__all__ = ["Profile", "simulate_profile", "simulate_data", "simulate_exits",
+           "fresnel_dielectric", "halfspace_albedo_isotropic", "walk", "stretch_components"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -182,6 +191,24 @@ def _medium(sigma_a, sigma_s, g, *, pitch, dz, thickness, eta, device) -> _Mediu
                    float(eta))
 
 
+def stretch_components(stretch: Any, H: int = 1, W: int = 1) -> np.ndarray | None:
+    """The in-plane step map A = (A Aᵀ)^{1/2} as components (a_xx, a_xy, a_yy), shape
+    (3, H, W), from a log-stretch: a pair (c, s) of floats or a (2, H, W) map
+    (:func:`gensss.synth.anisotropy.log_stretch`); None stays None."""
+    if stretch is None:
+        return None
+    from .anisotropy import stretch_matrix
+    a = np.asarray(stretch, dtype=np.float64)
+    if a.shape == (2,):
+        a = np.broadcast_to(a[:, None, None], (2, H, W))
+    if a.ndim != 3 or a.shape[0] != 2 or a.shape[1:] not in ((1, 1), (H, W)):
+        raise ValueError(f"stretch must be a log-stretch (c, s) or a (2, H, W) = (2, {H}, {W}) "
+                         f"map; got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError("stretch must be finite")
+    return np.stack(stretch_matrix(a[0], a[1], 0.5))
+
+
 @dataclass
 class _Exits:
     """Photons that left through the top surface."""
@@ -201,10 +228,12 @@ class WalkResult:
     n_lost: torch.Tensor         # (3,) still alive after max_events
     n_photons: torch.Tensor      # (3,)
     n_events: int                # total tentative collisions (null ones included)
+    detect: _Exits | None = None  # forced detection along the normal: x, y, mu = weight
 
 
 def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium,
-         gen: torch.Generator, *, max_events: int = 1_000_000) -> WalkResult:
+         gen: torch.Generator, *, max_events: int = 1_000_000,
+         stretch: torch.Tensor | None = None, detect_normal: bool = False) -> WalkResult:
     """Track photons entering at (x0, y0, 0) along +z until they end; vectorized.
 
     Parameters
@@ -218,6 +247,15 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     gen : torch.Generator
     max_events : int
         Tentative collisions per photon after which a photon still alive is counted lost.
+    stretch : Tensor of shape (3, H, W) or (3, 1, 1), optional
+        In-plane step map A as (a_xx, a_xy, a_yy) per texel (:func:`stretch_components`),
+        looked up where each step starts; None: isotropic.
+    detect_normal : bool
+        Also score, at every scattering event at (x, y, z), the expected radiance it sends
+        straight up out of the surface: p_HG(-d_z) exp(-sigma_t z) (homogeneous media only),
+        returned in ``detect`` (``mu`` holds the weight). This *forced detection* estimates
+        the exit radiance along the normal from every scattering, where counting the exits
+        inside a cone sees a few per cent of them.
     """
     dev = x0.device
     P = x0.shape[0]
@@ -229,6 +267,9 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     idx = torch.arange(P, device=dev)
     ch = channel.clone()
     out_x, out_y, out_mu, out_src, out_ch = [], [], [], [], []
+    det_x, det_y, det_w, det_src, det_ch = [], [], [], [], []
+    if detect_normal and med.sigma_t[0].numel() != 1:
+        raise ValueError("detect_normal needs a homogeneous medium")
     n_abs = torch.zeros(3, dtype=torch.int64, device=dev)
     n_tr = torch.zeros(3, dtype=torch.int64, device=dev)
     events = 0
@@ -239,12 +280,31 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
         # (0, 1]: -log never sees 0.
         return 1.0 - torch.rand(n, generator=gen, dtype=torch.float64, device=dev)
 
+    if stretch is not None:
+        sH, sW = stretch.shape[1:]
+        a_f = stretch.reshape(3, -1)
+
+    def advance(t):
+        disp = t[:, None] * d
+        if stretch is None:
+            return pos + disp
+        if sH * sW == 1:
+            axx, axy, ayy = a_f[0, 0], a_f[1, 0], a_f[2, 0]
+        else:
+            jx = torch.clamp(torch.floor(pos[:, 0] / med.pitch), 0, sW - 1).long()
+            jy = torch.clamp(torch.floor(pos[:, 1] / med.pitch), 0, sH - 1).long()
+            j = jy * sW + jx
+            axx, axy, ayy = a_f[0, j], a_f[1, j], a_f[2, j]
+        mx = axx * disp[:, 0] + axy * disp[:, 1]
+        my = axy * disp[:, 0] + ayy * disp[:, 1]
+        return pos + torch.stack([mx, my, disp[:, 2]], dim=1)
+
     while idx.numel() > 0 and step < max_events:
         n = idx.numel()
         events += n
         step += 1
         s = -torch.log(u01(n)) / med.majorant[ch]
-        new = pos + s[:, None] * d
+        new = advance(s)
         up = new[:, 2] < 0.0
         down = (new[:, 2] > med.thickness) if finite else torch.zeros_like(up)
         hit = up | down
@@ -253,7 +313,7 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
         if bool(hit.any()):
             zb = torch.where(up, torch.zeros_like(s), torch.full_like(s, med.thickness))
             tb = (zb - pos[:, 2]) / torch.where(hit, d[:, 2], torch.ones_like(s))
-            new = torch.where(hit[:, None], pos + tb[:, None] * d, new)
+            new = torch.where(hit[:, None], advance(tb), new)
             cos_i = d[:, 2].abs()
             fr = fresnel_dielectric(cos_i, med.eta)
             reflect = hit & (u01(n) <= fr)
@@ -287,6 +347,15 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
         if bool(absorbed.any()):
             n_abs += torch.bincount(ch[absorbed], minlength=3)
         scat = real & ~absorbed
+        if detect_normal and bool(scat.any()):
+            gs = g_f[flat[scat]]
+            cu = -d[scat, 2]                 # cosine between the flight and straight up
+            ph = (1 - gs * gs) / (4 * math.pi * (1 + gs * gs - 2 * gs * cu) ** 1.5)
+            det_x.append(new[scat, 0])
+            det_y.append(new[scat, 1])
+            det_w.append(ph * torch.exp(-st[scat] * new[scat, 2]))
+            det_src.append(idx[scat])
+            det_ch.append(ch[scat])
         if bool(scat.any()):
             ns = int(scat.sum())
             cos_t = _sample_hg(g_f[flat[scat]], u01(ns))
@@ -299,7 +368,12 @@ def walk(x0: torch.Tensor, y0: torch.Tensor, channel: torch.Tensor, med: _Medium
     f64, i64 = torch.float64, torch.int64
     exits = _Exits(cat(out_x, f64), cat(out_y, f64), cat(out_mu, f64), cat(out_src, i64),
                    cat(out_ch, i64))
-    return WalkResult(exits, n_abs, n_tr, n_lost, torch.bincount(channel, minlength=3), events)
+    det = None
+    if detect_normal:
+        det = _Exits(cat(det_x, f64), cat(det_y, f64), cat(det_w, f64), cat(det_src, i64),
+                     cat(det_ch, i64))
+    return WalkResult(exits, n_abs, n_tr, n_lost, torch.bincount(channel, minlength=3), events,
+                      det)
 
 
 @dataclass
@@ -317,6 +391,9 @@ class Profile:
     L_normal, L_normal_se : ndarray of shape (3, B)
         Exit radiance within ``normal_cone_deg`` of the normal (per mm² per sr per unit
         entering power), what an orthographic camera looking straight down sees.
+    L_fd, L_fd_se : ndarray of shape (3, B) or None
+        The exit radiance exactly along the normal by forced detection (``forced_detection``
+        = True): the annulus mean of L(r, mu = 1), with the standard error over photons.
     R_tot, R_tot_se : ndarray of shape (3,)
         Total diffuse reflectance (all radii) and its standard error.
     A, T, lost : ndarray of shape (3,)
@@ -344,13 +421,16 @@ class Profile:
     n_photons: int
     n_events: int
     normal_cone_deg: float
+    L_fd: np.ndarray | None = None
+    L_fd_se: np.ndarray | None = None
 
 
 def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
                      thickness: float | None = None, photons: int = 100_000,
                      r_edges=None, r_max: float | None = None, n_bins: int = 40,
                      normal_cone_deg: float = 15.0, beam_radius: float = 0.0,
-                     batch: int = 1 << 18,
+                     batch: int = 1 << 18, stretch=None, forced_detection: bool = False,
+                     pixel_grid: tuple[int, float] | None = None,
                      max_events: int = 1_000_000, device: str | torch.device = "cpu",
                      rng=None) -> Profile:
     """Monte Carlo radial profile and total diffuse reflectance of a homogeneous slab.
@@ -378,6 +458,24 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         the beam a renderer's spot light makes (see :mod:`gensss.render.slab`).
     batch : int
         Photons tracked together (memory: about 200 bytes each).
+    stretch : (c, s), optional
+        Log-stretch of an oriented medium (:func:`gensss.synth.anisotropy.log_stretch`): the
+        stretched walk (module notes), tallied by the elliptical radius |A⁻¹ x|, so that
+        ``R_d`` is the density at points of that radius (det A = 1: the annuli keep their
+        area). The same seed gives the isotropic walk's profile.
+    forced_detection : bool
+        Also estimate the normal exit radiance by forced detection (``L_fd``): unbiased for
+        the exact normal direction, with far less noise than the cone count. Homogeneous
+        slab; at an index mismatch the inside radiance is carried out by the Fresnel
+        transmittance at normal incidence and divided by eta² (radiance over n² is
+        conserved across the boundary).
+    pixel_grid : (n, half_extent), optional
+        Bin ``L_fd`` as a camera's image is binned: the surface is cut into n x n square
+        pixels over [-half_extent, half_extent]² mm, a pixel belongs to the annulus of its
+        *centre*, and a bin's value is the mean of its pixels
+        (:func:`gensss.render.slab.radial_average`). Comparing this with a rendered image's
+        radial average removes the pixel footprint from the comparison: both are the same
+        functional of L(x, y, mu = 1).
     device : str or torch.device
     rng : int, None, numpy or torch Generator
         Seed; the only source of randomness.
@@ -405,6 +503,11 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     if med.sigma_t.shape[1:] != (1, 1, 1):
         raise ValueError("simulate_profile is for homogeneous slabs: give sigma_a, sigma_s, g "
                          "as scalars or (3,) per channel")
+    A = stretch_components(stretch)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    if A is not None:
+        from .anisotropy import stretch_matrix
+        Ai = [float(v) for v in stretch_matrix(*np.asarray(stretch, float), -0.5)]
     if r_edges is None:
         sa = np.broadcast_to(np.asarray(sigma_a, float), (3,))
         ss = np.broadcast_to(np.asarray(sigma_s, float), (3,))
@@ -424,7 +527,19 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     n_tr = np.zeros(3)
     n_lost = np.zeros(3)
     events = 0
+    fd_sum = np.zeros((3, B))
+    fd_sq = np.zeros((3, B))
     edges_t = torch.as_tensor(r_edges, device=dev)
+    fd_area = math.pi * (r_edges[1:] ** 2 - r_edges[:-1] ** 2)
+    if pixel_grid is not None:
+        n_px, half = int(pixel_grid[0]), float(pixel_grid[1])
+        if n_px < 1 or not half > 0:
+            raise ValueError(f"pixel_grid must be (n >= 1, half_extent > 0), got {pixel_grid!r}")
+        cpx = (np.arange(n_px) + 0.5) / n_px * 2 * half - half
+        pb = np.searchsorted(r_edges, np.hypot(cpx[:, None], cpx[None, :]), side="right") - 1
+        pb = np.where((pb >= 0) & (pb < B), pb, -1)
+        fd_area = np.bincount(pb[pb >= 0], minlength=B) * (2 * half / n_px) ** 2
+        pix_bin = torch.as_tensor(pb.ravel(), device=dev)
     total = 3 * photons
     done = 0
     # Photons are independent, so splitting into batches changes nothing but memory.
@@ -439,9 +554,36 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         else:
             x0 = torch.zeros(m, dtype=torch.float64, device=dev)
             y0 = torch.zeros_like(x0)
-        res = walk(x0, y0, ch, med, gen, max_events=max_events)
+        res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t,
+                   detect_normal=forced_detection)
+        if forced_detection:
+            # Per photon and bin sums, so the standard error is that of i.i.d. photons.
+            f = res.detect
+            fx, fy = f.x, f.y
+            if A is not None:
+                fx, fy = Ai[0] * f.x + Ai[1] * f.y, Ai[1] * f.x + Ai[2] * f.y
+            if pixel_grid is None:
+                fb = torch.bucketize(torch.sqrt(fx * fx + fy * fy), edges_t, right=True) - 1
+            else:
+                # pixel (row from y, column from x), then the annulus of its centre
+                px_ = torch.floor((fx + half) / (2 * half) * n_px).long()
+                py_ = torch.floor((fy + half) / (2 * half) * n_px).long()
+                inside = (px_ >= 0) & (px_ < n_px) & (py_ >= 0) & (py_ < n_px)
+                fb = torch.where(inside, pix_bin[(py_.clamp(0, n_px - 1) * n_px
+                                                  + px_.clamp(0, n_px - 1))], -1)
+            okf = (fb >= 0) & (fb < B)
+            key = f.source[okf] * B + fb[okf]
+            per = torch.bincount(key, weights=f.mu[okf], minlength=m * B).reshape(m, B)
+            for c in range(3):
+                sel = ch == c
+                fd_sum[c] += per[sel].sum(0).cpu().numpy()
+                fd_sq[c] += (per[sel] ** 2).sum(0).cpu().numpy()
         e = res.exits
-        rr = torch.sqrt(e.x * e.x + e.y * e.y)
+        if A is None:
+            rr = torch.sqrt(e.x * e.x + e.y * e.y)
+        else:
+            ux, uy = Ai[0] * e.x + Ai[1] * e.y, Ai[1] * e.x + Ai[2] * e.y
+            rr = torch.sqrt(ux * ux + uy * uy)
         b = torch.bucketize(rr, edges_t, right=True) - 1
         ok = (b >= 0) & (b < B)
         flat = e.channel[ok] * B + b[ok]
@@ -460,6 +602,14 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     pn = counts_n / photons
     omega = math.pi * (1.0 - mu0 * mu0)
     pr = n_ref / photons
+    L_fd = L_fd_se = None
+    if forced_detection:
+        t_out = (1.0 - ((eta - 1.0) / (eta + 1.0)) ** 2) / (eta * eta)
+        mean = fd_sum / photons
+        var = np.maximum(fd_sq / photons - mean * mean, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            L_fd = t_out * mean / fd_area
+            L_fd_se = t_out * np.sqrt(var / photons) / fd_area
     return Profile(
         r_edges=r_edges, r=0.5 * (r_edges[1:] + r_edges[:-1]),
         R_d=p / area, R_d_se=np.sqrt(p * (1 - p) / photons) / area,
@@ -467,7 +617,56 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         R_tot=pr, R_tot_se=np.sqrt(pr * (1 - pr) / photons),
         A=n_abs / photons, T=n_tr / photons, lost=n_lost / photons,
         specular=((eta - 1.0) / (eta + 1.0)) ** 2, n_photons=photons, n_events=int(events),
-        normal_cone_deg=float(normal_cone_deg))
+        normal_cone_deg=float(normal_cone_deg), L_fd=L_fd, L_fd_se=L_fd_se)
+
+
+def simulate_exits(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
+                   thickness: float | None = None, photons: int = 100_000, stretch=None,
+                   batch: int = 1 << 18, max_events: int = 1_000_000,
+                   device: str | torch.device = "cpu", rng=None) -> dict:
+    """Exit points of a homogeneous slab lit by a pencil beam at the origin, for any tally.
+
+    Parameters
+    ----------
+    sigma_a, sigma_s, g, eta, thickness, photons, batch, max_events, device, rng
+        As in :func:`simulate_profile`.
+    stretch : (c, s), optional
+        Log-stretch of an oriented medium (the stretched walk).
+
+    Returns
+    -------
+    dict
+        ``x, y`` (E,) exit positions (mm), ``mu`` (E,) exit cosines outside, ``channel``
+        (E,) int, ``n_photons`` per channel (int) and ``n_events``. A region's exit
+        fraction is its count over ``n_photons`` (binomial: SE sqrt(p (1 - p) / n)).
+    """
+    if int(photons) <= 0:
+        raise ValueError(f"photons must be positive, got {photons!r}")
+    photons = int(photons)
+    dev = torch.device(device)
+    gen = _generator(rng, dev)
+    med = _medium(sigma_a, sigma_s, g, pitch=1.0, dz=1.0, thickness=thickness, eta=eta,
+                  device=dev)
+    if med.sigma_t.shape[1:] != (1, 1, 1):
+        raise ValueError("simulate_exits is for homogeneous slabs: give sigma_a, sigma_s, g "
+                         "as scalars or (3,) per channel")
+    A = stretch_components(stretch)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    xs, ys, mus, chs = [], [], [], []
+    events, done, total = 0, 0, 3 * photons
+    while done < total:
+        m = min(batch, total - done)
+        ch = (torch.arange(done, done + m, device=dev) // photons).long()
+        z = torch.zeros(m, dtype=torch.float64, device=dev)
+        res = walk(z, z.clone(), ch, med, gen, max_events=max_events, stretch=A_t)
+        xs.append(res.exits.x.cpu().numpy())
+        ys.append(res.exits.y.cpu().numpy())
+        mus.append(res.exits.mu.cpu().numpy())
+        chs.append(res.exits.channel.cpu().numpy())
+        events += res.n_events
+        done += m
+    return {"x": np.concatenate(xs), "y": np.concatenate(ys), "mu": np.concatenate(mus),
+            "channel": np.concatenate(chs), "n_photons": photons, "n_events": int(events)}
 
 
 def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: int,
@@ -475,7 +674,7 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
                   thickness: float | None = None, photons_per_texel: int = 1000,
                   batch: int = 1 << 18, max_events: int = 1_000_000,
                   device: str | torch.device = "cpu", rng=None, name: str = "mc",
-                  ) -> ScatteringData:
+                  stretch=None) -> ScatteringData:
     """Monte Carlo scattering data of a heterogeneous slab, lit texel by texel.
 
     Parameters
@@ -503,6 +702,9 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         As in :func:`simulate_profile`.
     name : str
         Label of the returned data.
+    stretch : (c, s) or ndarray of shape (2, H, W), optional
+        Log-stretch of an oriented medium per texel (as ``MaterialMaps.stretch``): the
+        stretched walk, with A looked up where each step starts.
 
     Returns
     -------
@@ -527,6 +729,8 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         raise ValueError(f"coefficient maps have (H, W) = ({gh}, {gw}) but the sample is "
                          f"height={H}, width={W}")
     N, D, h = H * W, k * k, k // 2
+    A = stretch_components(stretch, H, W)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
     tally = torch.zeros(3 * N * D, dtype=torch.float64, device=dev)
     total = 3 * N * n_pt
     done = 0
@@ -540,9 +744,9 @@ def simulate_data(sigma_a, sigma_s, g=0.0, *, width: int, height: int, kernel: i
         uy = torch.rand(m, generator=gen, dtype=torch.float64, device=dev)
         x0 = (tx.double() + ux) * pitch_mm
         y0 = (ty.double() + uy) * pitch_mm
-        res = walk(x0, y0, ch, med, gen, max_events=max_events)
+        res = walk(x0, y0, ch, med, gen, max_events=max_events, stretch=A_t)
         e = res.exits
-        src = e.source - done  # position in this batch
+        src = e.source  # position in this batch (walk numbers photons from 0)
         ox = torch.floor(e.x / pitch_mm).long()
         oy = torch.floor(e.y / pitch_mm).long()
         sx, sy = tx[src], ty[src]
