@@ -9,17 +9,21 @@ with one row per incident texel and one column per offset.
 from __future__ import annotations
 
 import json
+import math
 import os
-import tempfile
+import re
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from . import _io
 from ._io import atomic_write, check_output_dir, publish_mode, sha256_file
 
-__all__ = ["ScatteringData", "load_data", "offsets", "radius", "FORMAT_VERSION"]
+__all__ = ["ScatteringData", "load_data", "offsets", "radius", "FORMAT_VERSION",
+           "write_data_file", "check_header"]
 
 FORMAT_VERSION = 1
 _FLOATS = (np.float32, np.float64)
@@ -254,24 +258,16 @@ class ScatteringData:
         }
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write ``<path>.npy`` and its JSON sidecar ``<path>.json`` atomically.
+        """Write ``<path>.npy`` and its JSON sidecar ``<path>.json`` atomically as a pair.
 
-        Returns the path of the ``.npy`` file.
+        Through :func:`write_data_file`: a kill at any instant leaves the previous pair (if
+        there was one) or the new one, and :func:`load_data` loads whichever it is. Returns
+        the path of the ``.npy`` file.
         """
-        npy, js = _paths(path)
-        check_output_dir(npy)
-        tmp = _write_npy_tmp(npy, np.asarray(self.values))
-        try:
-            digest = sha256_file(tmp)
-            head = self.header()
-            head["sha256"] = digest
-            atomic_write(js, json.dumps(head, indent=2, default=_json_default).encode())
-            os.replace(tmp, npy)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return npy
+        v = self.values
+        step = max(1, (1 << 24) // max(1, v.shape[2]))
+        blocks = ((s, np.asarray(v[:, s:s + step])) for s in range(0, v.shape[1], step))
+        return write_data_file(path, self.header(), blocks, shape=self.shape, dtype=self.dtype)
 
 
 def _json_default(o: Any) -> Any:
@@ -309,16 +305,175 @@ def _paths(path: str | os.PathLike) -> tuple[Path, Path]:
     return p.with_name(p.name + ".npy"), p.with_name(p.name + ".json")
 
 
-def _write_npy_tmp(npy: Path, arr: np.ndarray) -> str:
-    fd, tmp = tempfile.mkstemp(prefix=npy.name + ".", suffix=".part", dir=npy.parent)
+def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
+                    shape: tuple[int, int, int], dtype: Any) -> Path:
+    """The one writer of data files (:meth:`ScatteringData.save` and ``gensss.synth build``).
+
+    Parameters
+    ----------
+    path : the ``.npy``, the ``.json`` or their common stem.
+    header : dict
+        The sidecar (:meth:`ScatteringData.header`) without ``sha256``, which is added here.
+    blocks : iterable of (int, ndarray of shape (3, n, D))
+        Row blocks ``(first row, values)``, in any order, covering all N rows once; they are
+        written as they come (a block is never held longer than its write).
+    shape : (3, N, D); dtype : float32 or float64.
+
+    Returns
+    -------
+    Path of the ``.npy``.
+
+    Notes
+    -----
+    The pair is replaced atomically although it is two files. In order, with a kill allowed
+    between any two steps:
+
+    1. the array is streamed into ``<name>.npy.<pid>.<random>.part`` beside it, fsynced and
+       hashed (SHA-256);
+    2. the sidecar is replaced (atomically, through its own ``.part``) by a *staged* one:
+       the new header and hash, plus the previous sidecar under ``"replaces"``;
+    3. the array ``.part`` is renamed onto ``<name>.npy``;
+    4. the sidecar is replaced by the final one (the new header and hash only).
+
+    A staged sidecar describes both the old array and the new one; :func:`load_data` then
+    always hashes the array and takes the header whose SHA-256 it matches. So before step 3
+    the old pair loads and from step 3 on the new one does. A ``.part`` left by a kill is
+    removed by the next writer in that directory (:func:`gensss._io.sweep_stale_parts`).
+    """
+    npy, js = _paths(path)
+    check_output_dir(npy)
+    check_output_dir(js)
+    dtype = np.dtype(dtype)
+    if dtype not in _FLOATS:
+        raise TypeError(f"{npy}: dtype {dtype} is not supported; use float32 or float64")
+    shape = tuple(int(x) for x in shape)
+    n_rows, D = shape[1], shape[2]
+    with _io.temp_file(npy) as tmp:
+        # open_memmap writes a valid .npy header; the rows then go in with pwrite so the
+        # written pages never count toward this process's resident memory
+        mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=shape)
+        off = mm.offset
+        del mm
+        _io.fault_point("array: header written")
+        with open(tmp, "r+b") as f:
+            fno = f.fileno()
+            for a, blk in blocks:
+                blk = np.asarray(blk, dtype=dtype)
+                if blk.ndim != 3 or blk.shape[0] != 3 or blk.shape[2] != D or a < 0 or (
+                        a + blk.shape[1] > n_rows):
+                    raise ValueError(f"{npy}: block of shape {blk.shape} at row {a} does not "
+                                     f"fit the array {shape}")
+                for c in range(3):
+                    os.pwrite(fno, np.ascontiguousarray(blk[c]).tobytes(),
+                              off + (c * n_rows + a) * D * dtype.itemsize)
+                _io.fault_point("array: block written")
+            os.fsync(fno)
+        publish_mode(tmp)
+        head = dict(header)
+        head["sha256"] = sha256_file(tmp)
+        _io.fault_point("array: hashed")
+        old = _read_json(js) if js.exists() else None
+        staged = dict(head)
+        if isinstance(old, dict) and isinstance(old.get("sha256"), str):
+            old.pop("replaces", None)  # an interrupted swap before: the array is one of the two
+            staged["replaces"] = old
+        atomic_write(js, _dumps(staged))
+        try:
+            os.replace(tmp, npy)
+        except BaseException:
+            if isinstance(old, dict):  # put the old sidecar back (it loaded before)
+                atomic_write(js, _dumps(old))
+            raise
+    _io.fsync_dir(npy.parent)
+    _io.fault_point("array: renamed")
+    atomic_write(js, _dumps(head))
+    return npy
+
+
+def _dumps(head: dict) -> bytes:
+    return json.dumps(head, indent=2, default=_json_default).encode()
+
+
+def _read_json(js: Path) -> Any:
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.lib.format.write_array(f, np.ascontiguousarray(arr), allow_pickle=False)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    publish_mode(tmp)
-    return tmp
+        return json.loads(js.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+
+
+def _type_error(js: Path, key: str, want: str, got: Any) -> ValueError:
+    return ValueError(f"{js}: field {key!r} must be {want}, got {got!r} "
+                      f"({type(got).__name__}); the sidecar was edited or written by another "
+                      "program: rewrite it with ScatteringData.save")
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def check_header(head: Any, js: Path) -> dict:
+    """Validate the types of a data sidecar's fields; errors name the file and the field."""
+    if not isinstance(head, dict):
+        raise ValueError(f"{js}: the sidecar must be a JSON object, got "
+                         f"{type(head).__name__}; it is not a gensss data sidecar")
+    if head.get("format") != "gensss.ScatteringData":
+        raise ValueError(f"{js}: not a gensss data sidecar (format={head.get('format')!r})")
+    ver = head.get("format_version")
+    if not _is_int(ver):
+        raise _type_error(js, "format_version", "an integer", ver)
+    if ver > FORMAT_VERSION:
+        raise ValueError(f"{js}: format_version {ver!r} is newer than this gensss reads "
+                         f"({FORMAT_VERSION}); upgrade gensss")
+    for k in ("width", "height", "kernel"):
+        if k not in head:
+            raise ValueError(f"{js}: the sidecar lacks the field {k!r}; it is truncated or "
+                             "was edited")
+        if not _is_int(head[k]) or head[k] <= 0:
+            raise _type_error(js, k, "a positive integer", head[k])
+    checks = {
+        "pitch_mm": (lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)
+                     and math.isfinite(x) and x > 0, "a positive number"),
+        "name": (lambda x: isinstance(x, str), "a string"),
+        "allow_negative": (lambda x: isinstance(x, bool), "true or false"),
+        "meta": (lambda x: isinstance(x, dict), "a JSON object"),
+        "dtype": (lambda x: x in ("float32", "float64"), "'float32' or 'float64'"),
+        "shape": (lambda x: isinstance(x, list) and len(x) == 3 and all(map(_is_int, x)),
+                  "a list of 3 integers"),
+        "sha256": (lambda x: isinstance(x, str) and re.fullmatch("[0-9a-f]{64}", x),
+                   "a hex SHA-256"),
+    }
+    for k, (ok, want) in checks.items():
+        if k in head and not ok(head[k]):
+            raise _type_error(js, k, want, head[k])
+    for k in ("dtype", "shape"):
+        if k not in head:
+            raise ValueError(f"{js}: the sidecar lacks the field {k!r}; it is truncated or "
+                             "was edited")
+    if "replaces" in head and not isinstance(head["replaces"], dict):
+        raise _type_error(js, "replaces", "a JSON object", head["replaces"])
+    return head
+
+
+def _read_sidecar(npy: Path, js: Path, verify: bool) -> dict:
+    """The sidecar that describes ``npy``: the file's, or for a staged sidecar (a swap that
+    was interrupted, :func:`write_data_file`) the one of the two whose hash the array has."""
+    try:
+        head = json.loads(js.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{js}: the sidecar is not valid JSON ({e}); the file is corrupt or "
+                         "truncated: rewrite it with ScatteringData.save or rebuild it") from None
+    head = check_header(head, js)
+    prev = head.pop("replaces", None)
+    if prev is None and not verify:
+        return head
+    digest = sha256_file(npy)
+    if digest == head.get("sha256"):
+        return head
+    if prev is not None and digest == prev.get("sha256"):
+        return check_header(prev, js)
+    raise ValueError(f"{npy}: SHA-256 {digest[:12]}... does not match the sidecar's "
+                     f"{str(head.get('sha256'))[:12]}...; the array is corrupt, truncated "
+                     "or was changed after saving: rebuild or re-save it")
 
 
 def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True) -> ScatteringData:
@@ -328,43 +483,81 @@ def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True
     ----------
     path : path to the ``.npy``, the ``.json`` or their common stem.
     mmap : memory-map the array (read-only) instead of reading it.
-    verify : check the SHA-256 in the sidecar against the array file.
+    verify : check the SHA-256 in the sidecar against the array file (always done when the
+        sidecar is a staged one of an interrupted write; see :func:`write_data_file`).
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError
+        A file of the pair is missing, or the path is a directory.
+    ValueError
+        Anything wrong with the files (message names the file): corrupt or truncated, a hash
+        mismatch, a sidecar field of the wrong type, an array that is not real float32 or
+        float64, holds NaN/Inf (or negative values without ``allow_negative``), or disagrees
+        with the sidecar's geometry (including width and height swapped).
     """
+    _io.refuse_part(path)
+    if Path(path).is_dir():
+        raise IsADirectoryError(f"{path} is a directory; name a data set's .npy, its .json "
+                                "sidecar or their common stem")
     npy, js = _paths(path)
     for p in (npy, js):
+        if p.is_dir():
+            raise IsADirectoryError(f"{p} is a directory, not a file of a data set")
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such file (a data set is a .npy plus its .json "
                                     "sidecar)")
-    try:
-        head = json.loads(js.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{js}: the sidecar is not valid JSON ({e}); the file is corrupt or "
-                         "truncated") from None
-    if head.get("format") != "gensss.ScatteringData":
-        raise ValueError(f"{js}: not a gensss data sidecar (format={head.get('format')!r})")
-    ver = head.get("format_version")
-    if not isinstance(ver, int) or ver > FORMAT_VERSION:
-        raise ValueError(f"{js}: format_version {ver!r} is newer than this gensss reads "
-                         f"({FORMAT_VERSION}); upgrade gensss")
-    if verify:
-        digest = sha256_file(npy)
-        if digest != head.get("sha256"):
-            raise ValueError(f"{npy}: SHA-256 {digest[:12]}... does not match the sidecar's "
-                             f"{str(head.get('sha256'))[:12]}...; the array is corrupt, truncated "
-                             "or was changed after saving")
+    head = _read_sidecar(npy, js, verify)
     try:
         arr = np.load(npy, mmap_mode="r" if mmap else None, allow_pickle=False)
     except (ValueError, OSError, EOFError) as e:
         raise ValueError(f"{npy}: cannot read the array ({e}); the file is corrupt or "
                          "truncated") from None
-    if list(arr.shape) != list(head.get("shape", [])) or str(arr.dtype) != head.get("dtype"):
+    if arr.dtype not in _FLOATS:
+        raise ValueError(f"{npy}: the array is {arr.dtype}, not float32 or float64 (real "
+                         "values); convert it and save it with ScatteringData.save")
+    if list(arr.shape) != head["shape"] or str(arr.dtype) != head["dtype"]:
         raise ValueError(f"{npy}: array shape {arr.shape}/{arr.dtype} disagrees with the sidecar "
                          f"({head.get('shape')}/{head.get('dtype')})")
     try:
-        return ScatteringData(arr, width=head["width"], height=head["height"],
-                              kernel=head["kernel"], pitch_mm=head.get("pitch_mm", 1.0),
-                              name=head.get("name", ""),
-                              allow_negative=head.get("allow_negative", False),
-                              meta=head.get("meta", {}))
+        d = ScatteringData(arr, width=head["width"], height=head["height"],
+                           kernel=head["kernel"], pitch_mm=head.get("pitch_mm", 1.0),
+                           name=head.get("name", ""),
+                           allow_negative=head.get("allow_negative", False),
+                           meta=head.get("meta", {}))
     except (ValueError, TypeError, KeyError) as e:
-        raise ValueError(f"{js}: metadata disagrees with the array: {e}") from None
+        raise ValueError(f"{js}: metadata disagrees with the array {npy.name}: {e}") from None
+    if d.width != d.height:
+        here, swapped = _outside_energy(d)
+        if here > 0 and swapped == 0:
+            raise ValueError(f"{js}: width {d.width} and height {d.height} look swapped: the "
+                             "array is zero exactly where exit texels fall outside a "
+                             f"{d.height}x{d.width} sample, not a {d.width}x{d.height} one; "
+                             "fix the sidecar")
+    return d
+
+
+def _outside_energy(d: ScatteringData) -> tuple[float, float]:
+    """Sums of |values| where x_o = x_i + d falls outside the width x height sample, and
+    outside a height x width one (both 0 outside the sample for data that follow the
+    convention). Reads only the rows near a border of either geometry."""
+    off = offsets(d.kernel)
+    h = d.kernel // 2
+    geos = ((d.width, d.height), (d.height, d.width))
+    near = np.zeros(d.n_texels, dtype=bool)
+    for w, hh in geos:
+        ys, xs = np.divmod(np.arange(d.n_texels), w)
+        near |= (ys < h) | (ys >= hh - h) | (xs < h) | (xs >= w - h)
+    rows = np.flatnonzero(near)
+    step = max(1, (1 << 22) // d.n_offsets)
+    tot = [0.0, 0.0]
+    for s in range(0, len(rows), step):
+        r = rows[s:s + step]
+        blk = np.abs(np.asarray(d.values[:, r]))
+        for j, (w, hh) in enumerate(geos):
+            ys, xs = np.divmod(r, w)
+            oy = ys[:, None] + off[None, :, 0]
+            ox = xs[:, None] + off[None, :, 1]
+            out = (oy < 0) | (oy >= hh) | (ox < 0) | (ox >= w)
+            tot[j] += float(blk[:, out].sum())
+    return tot[0], tot[1]

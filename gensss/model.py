@@ -17,6 +17,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from . import _io
 from ._io import atomic_write, check_output_dir
 
 __all__ = ["Representation", "BaseRepresentation", "GenSSSModel", "load_model", "REGISTRY",
@@ -157,6 +158,7 @@ def _json_default(o: Any) -> Any:
 
 def load_model(path: str | os.PathLike) -> BaseRepresentation:
     """Load any representation saved with ``save``; errors say what is wrong with the file."""
+    _io.refuse_part(path)
     p = Path(path)
     if not p.exists() and p.suffix != ".npz" and p.with_name(p.name + ".npz").exists():
         p = p.with_name(p.name + ".npz")

@@ -16,10 +16,8 @@ Pattern features (squares, noise scales, vein widths) scale with the sample side
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
-import tempfile
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,8 +27,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import scale as _scale
-from .._io import atomic_write, publish_mode, sha256_file
-from ..data import ScatteringData, load_data
+from ..data import ScatteringData, _read_sidecar, load_data, write_data_file
 from .albedo import smooth_noise
 from .dipole import JENSEN_COEFFICIENTS, MODELS, total_reflectance
 from .material import MIXINGS, Acquisition, MaterialMaps, iter_blocks
@@ -389,16 +386,31 @@ def cache_path(name: str, scale: str | None = None,
 
 
 def _up_to_date(npy: Path, meta: dict) -> bool:
+    """True when the cached pair loads and was built from the same recipe, seed, scale and
+    versions: the sidecar's provenance matches and the array's SHA-256 is the sidecar's (a
+    sidecar alone, or one beside another array, is never "up to date")."""
     js = npy.with_suffix(".json")
-    if not (npy.exists() and js.exists()):
+    if not (npy.is_file() and js.is_file()):
         return False
     try:
-        head = json.loads(js.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        head = _read_sidecar(npy, js, verify=True)
+    except (OSError, ValueError):
         return False
     m = head.get("meta", {})
     return all(m.get(k) == meta[k] for k in ("recipe_sha256", "gensss_version",
                                               "synth_version", "scale", "seed"))
+
+
+def _make_cache_dir(d: Path) -> None:
+    for p in reversed((d, *d.parents)):
+        if p.exists() and not p.is_dir():
+            raise NotADirectoryError(f"cache location {p} is a file, not a directory; name a "
+                                     "directory for the cache (--cache DIR) or remove the file")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OSError(e.errno, f"cannot create the cache directory {d} ({e.strerror}); name "
+                      "a writable directory for the cache (--cache DIR)") from None
 
 
 def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | None = None, *,
@@ -406,10 +418,13 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
           threads: int | None = 1) -> Path:
     """Build one material into the cache (skipped when up to date) and return its ``.npy``.
 
-    Streams row blocks into a temporary ``.npy`` in the cache directory (memory stays at a
-    few blocks), hashes it, writes the sidecar and renames: a build killed half way leaves
-    only a ``*.part`` file, and a stale sidecar can never match a new array (the loader
-    checks the SHA-256). float32 on disk at standard/paper scale, float64 at smoke.
+    Streams row blocks through :func:`gensss.data.write_data_file`, the writer of
+    :meth:`ScatteringData.save` (memory stays at a few blocks): the ``.npy`` + ``.json`` pair
+    is replaced atomically as a pair, so a build killed at any instant leaves the previous
+    build (if any) or the new one, loadable, plus at most a ``*.part`` file that the next
+    write in that directory sweeps. "Up to date" means the provenance in the sidecar matches
+    *and* the array's SHA-256 is the sidecar's. float32 on disk at standard/paper scale,
+    float64 at smoke.
 
     Parameters
     ----------
@@ -440,7 +455,7 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
                           f"{geo['height']}, k={geo['kernel']} at scale {s} needs "
                           f"{nbytes / 2 ** 30:.1f} GiB, more than the {MAX_BYTES / 2 ** 30:.0f}"
                           " GiB a build allows")
-    npy.parent.mkdir(parents=True, exist_ok=True)
+    _make_cache_dir(npy.parent)
     free = shutil.disk_usage(npy.parent).free
     if nbytes > free:
         raise RecipeError(f"{r.path}: keys 'width', 'height', 'kernel': the {s} build needs "
@@ -451,64 +466,42 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
     if "acquisition" in r.spec:
         a = r.spec["acquisition"]
         acq = Acquisition(a.get("photons"), a.get("mantissa_bits"), a.get("floor", 0.0))
-    fd, tmp = tempfile.mkstemp(prefix=npy.name + ".", suffix=".part", dir=npy.parent)
-    os.close(fd)
     stats: dict = {}
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=N, desc=f"{r.name} [{s}]", unit="row", leave=False)
+
+    def blocks():
+        for a, b, blk in iter_blocks(maps, geo["kernel"], geo["pitch_mm"],
+                                     model=r.spec["model"], mixing=r.spec["mixing"],
+                                     acquisition=acq, rng=r.seed, dtype=dtype,
+                                     max_albedo=r.spec["max_albedo"], stats=stats,
+                                     threads=threads):
+            if not np.isfinite(blk).all() or blk.min(initial=0.0) < 0:
+                raise RuntimeError(f"{r.path}: synthesis produced non-finite or negative "
+                                   f"values in rows {a}:{b}; report this recipe")
+            yield a, blk
+            if bar is not None:
+                bar.update(b - a)
+        # known only once every row is synthesized; the sidecar is written after this
+        meta["rows_capped"] = stats.get("rows_capped", 0)
+
+    meta["geometry"] = geo
+    # The header comes from ScatteringData itself (same format as .save); a zero-stride
+    # stand-in of the right shape and dtype validates the geometry without paging the
+    # written file back in (the values are checked block by block above). meta is the same
+    # dict object, so rows_capped set at the end of the blocks reaches the sidecar.
+    stand_in = np.broadcast_to(np.zeros((), dtype=dtype), (3, N, D))
+    head = ScatteringData(stand_in, width=geo["width"], height=geo["height"],
+                          kernel=geo["kernel"], pitch_mm=geo["pitch_mm"], name=r.name,
+                          meta=meta).header()
     try:
-        # open_memmap writes a valid .npy header; the rows are then written with pwrite so
-        # the written pages never count toward this process's resident memory.
-        mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(3, N, D))
-        off = mm.offset
-        del mm
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=N, desc=f"{r.name} [{s}]", unit="row", leave=False)
-        with open(tmp, "r+b") as f:
-            fno = f.fileno()
-            for a, b, blk in iter_blocks(maps, geo["kernel"], geo["pitch_mm"],
-                                         model=r.spec["model"], mixing=r.spec["mixing"],
-                                         acquisition=acq, rng=r.seed, dtype=dtype,
-                                         max_albedo=r.spec["max_albedo"], stats=stats,
-                                         threads=threads):
-                if not np.isfinite(blk).all() or blk.min(initial=0.0) < 0:
-                    raise RuntimeError(f"{r.path}: synthesis produced non-finite or negative "
-                                       f"values in rows {a}:{b}; report this recipe")
-                for c in range(3):
-                    os.pwrite(fno, np.ascontiguousarray(blk[c]).tobytes(),
-                              off + (c * N + a) * D * dtype.itemsize)
-                if bar is not None:
-                    bar.update(b - a)
-            os.fsync(fno)
+        write_data_file(npy, head, blocks(), shape=(3, N, D), dtype=dtype)
+    finally:
         if bar is not None:
             bar.close()
-        meta["rows_capped"] = stats.get("rows_capped", 0)
-        meta["geometry"] = geo
-        # The header comes from ScatteringData itself (same format as .save); a zero-stride
-        # stand-in of the right shape and dtype validates the geometry without paging the
-        # written file back in (the values were checked block by block above).
-        stand_in = np.broadcast_to(np.zeros((), dtype=dtype), (3, N, D))
-        head = ScatteringData(stand_in, width=geo["width"], height=geo["height"],
-                              kernel=geo["kernel"], pitch_mm=geo["pitch_mm"], name=r.name,
-                              meta=meta).header()
-        head["sha256"] = sha256_file(tmp)
-        atomic_write(npy.with_suffix(".json"),
-                     json.dumps(head, indent=2, default=_json_default).encode())
-        publish_mode(tmp)
-        os.replace(tmp, npy)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return npy
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o)}")
 
 
 def load_material(name: str, scale: str | None = None,
