@@ -132,6 +132,10 @@ class ScatteringData:
         if not (np.isfinite(self.pitch_mm) and self.pitch_mm > 0):
             raise ValueError(f"pitch_mm must be a positive finite number, got {self.pitch_mm!r}")
         self.pitch_mm = float(self.pitch_mm)
+        if not isinstance(self.allow_negative, (bool, np.bool_)):
+            raise TypeError(f"allow_negative must be True or False, got "
+                            f"{self.allow_negative!r}")
+        self.allow_negative = bool(self.allow_negative)
         _check_values(v, self.allow_negative, "values")
         self.values = v
 

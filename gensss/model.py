@@ -176,23 +176,64 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
         header = json.loads(arrays.pop("__header__").tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ValueError(f"{p}: the header is corrupt ({e})") from None
+    if not isinstance(header, dict):
+        raise ValueError(f"{p}: the header must be a JSON object, got "
+                         f"{type(header).__name__}; not a gensss model file")
     kind = header.get("kind")
-    if header.get("format") != "gensss.model" or kind not in REGISTRY:
+    if header.get("format") != "gensss.model" or not isinstance(kind, str) or (
+            kind not in REGISTRY):
         known = ", ".join(sorted(REGISTRY))
         raise ValueError(f"{p}: unknown model kind {kind!r} (known: {known}); import the "
                          "module that defines it")
     cls = REGISTRY[kind]
     ver = header.get("format_version")
-    if not isinstance(ver, int) or ver > cls.format_version:
+    if not _is_int(ver) or ver > cls.format_version:
         raise ValueError(f"{p}: format_version {ver!r} of {kind!r} is newer than this gensss "
                          f"reads ({cls.format_version}); upgrade gensss")
+    _check_model_header(p, header)
+    for k, a in arrays.items():
+        if a.dtype.kind not in "fiub":
+            raise ValueError(f"{p}: array {k!r} is {a.dtype}, not real numbers; the file is "
+                             "corrupt or was not written by gensss")
+        if a.dtype.kind == "f" and np.isnan(a).any():
+            raise ValueError(f"{p}: array {k!r} holds NaN; the file is corrupt or the fit "
+                             "that wrote it failed: refit")
     try:
         m = cls._from_file(header, arrays)
     except KeyError as e:
         raise ValueError(f"{p}: the {kind!r} model lacks the array or field {e}") from None
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{p}: not a valid {kind!r} model: {e}") from None
     m.fit_seconds = float(header.get("fit_seconds", 0.0))
     m.name = header.get("name", "")
     return m
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _check_model_header(p: Path, header: dict) -> None:
+    """Types of the header fields every model has; errors name the file and the field."""
+    def bad(key, want):
+        got = header[key]
+        return ValueError(f"{p}: header field {key!r} must be {want}, got {got!r} "
+                          f"({type(got).__name__}); the file was edited or not written by "
+                          "gensss")
+    for k in ("width", "height", "kernel"):
+        if k not in header:
+            raise ValueError(f"{p}: the header lacks the field {k!r}; not a gensss model file")
+        if not _is_int(header[k]) or header[k] <= 0:
+            raise bad(k, "a positive integer")
+    if header["kernel"] % 2 == 0:
+        raise bad("kernel", "an odd positive integer")
+    if "name" in header and not isinstance(header["name"], str):
+        raise bad("name", "a string")
+    fs = header.get("fit_seconds", 0.0)
+    if isinstance(fs, bool) or not isinstance(fs, (int, float)) or not np.isfinite(fs):
+        raise bad("fit_seconds", "a finite number")
+    if "params" in header and not isinstance(header["params"], dict):
+        raise bad("params", "a JSON object")
 
 
 class GenSSSModel(BaseRepresentation):
@@ -299,6 +340,32 @@ class GenSSSModel(BaseRepresentation):
     @classmethod
     def _from_file(cls, header, arrays):
         p = header["params"]
+        for k in ("F", "H", "genes", "scale", "round_seconds"):
+            a = arrays.get(k)
+            if a is None:
+                continue
+            if a.dtype not in (np.float32, np.float64):
+                raise ValueError(f"array {k!r} is {a.dtype}, not float32 or float64")
+            if not np.isfinite(a).all():
+                raise ValueError(f"array {k!r} holds NaN or Inf")
+        if arrays["F"].dtype != arrays["H"].dtype:
+            raise ValueError(f"F ({arrays['F'].dtype}) and H ({arrays['H'].dtype}) differ in "
+                             "dtype")
+        for k, want, ok in (
+                ("K", "a positive integer", lambda x: _is_int(x) and x > 0),
+                ("transform_id", "an integer", _is_int),
+                ("reading", "null, 'power' or 'log'", lambda x: x in (None, "power", "log")),
+                ("search_rows", "null or an integer", lambda x: x is None or _is_int(x)),
+                ("search_seconds", "a number",
+                 lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)),
+                ("ga", "a list", lambda x: x is None or isinstance(x, list)),
+                ("history", "a list of objects",
+                 lambda x: isinstance(x, list) and all(isinstance(h, dict) for h in x))):
+            if k in p and not ok(p[k]):
+                raise ValueError(f"header field 'params.{k}' must be {want}, got {p[k]!r}")
+        F = arrays["F"]
+        if "K" in p and F.ndim == 3 and p["K"] != F.shape[1]:
+            raise ValueError(f"header says K = {p['K']} but F has shape {arrays['F'].shape}")
         hist = [{k: np.asarray(v) for k, v in h.items()} for h in p.get("history", [])]
         return cls(F=arrays["F"], H=arrays["H"], genes=arrays["genes"], scale=arrays["scale"],
                    transform_id=p["transform_id"], reading=p.get("reading"),
