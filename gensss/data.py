@@ -510,7 +510,7 @@ def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True
             raise IsADirectoryError(f"{p} is a directory, not a file of a data set")
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such file (a data set is a .npy plus its .json "
-                                    "sidecar)")
+                                    "sidecar); check the path")
     head = _read_sidecar(npy, js, verify)
     try:
         arr = np.load(npy, mmap_mode="r" if mmap else None, allow_pickle=False)

@@ -31,7 +31,7 @@ from .data import ScatteringData
 from .factor import as_tensor, rank1_batched, rank1_terms, threads_for
 from .model import GenSSSModel
 
-__all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS"]
+__all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS", "check_device"]
 
 DEFAULT_SEARCH_ROWS = 1024
 _CHUNK_ELEMS = 1 << 25  # elements of one (members, rows, D) tensor in the batched fitness
@@ -42,6 +42,40 @@ def _check_data(data: Any) -> ScatteringData:
         raise TypeError(f"data must be a gensss.ScatteringData, got {type(data).__name__}; "
                         "wrap arrays with gs.ScatteringData(values, width=, height=, kernel=)")
     return data
+
+
+def check_device(device: Any) -> torch.device:
+    """The torch device ``device`` names (None: the CPU), checked before any work is done.
+
+    Raises ``ValueError`` with a sentence for a name torch does not know, and for a CUDA or
+    MPS device this torch build or machine does not have (a CPU-only torch, a GPU index past
+    the number of GPUs).
+    """
+    if device is None:
+        return torch.device("cpu")
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ValueError(f"device {device!r} is not a torch device name; use cpu, cuda, "
+                         "cuda:N or mps") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            build = ("a CPU-only build" if torch.version.cuda is None
+                     else f"built for CUDA {torch.version.cuda}, but no GPU is visible")
+            raise ValueError(f"device {str(device)!r}: this torch {torch.__version__} is "
+                             f"{build}; use the CPU (leave the device out) or install a "
+                             "CUDA build of torch")
+        n = torch.cuda.device_count()
+        if dev.index is not None and dev.index >= n:
+            raise ValueError(f"device {str(device)!r}: this machine has {n} CUDA device(s), "
+                             f"cuda:0..cuda:{n - 1}")
+    elif dev.type == "mps":
+        if not (hasattr(torch.backends, "mps") and torch.backends.mps.is_available()):
+            raise ValueError(f"device {str(device)!r}: MPS is not available here; use the CPU")
+    elif dev.type != "cpu":
+        raise ValueError(f"device {str(device)!r}: gensss runs on cpu, cuda or mps, not "
+                         f"{dev.type}")
+    return dev
 
 
 def channel_max(values: np.ndarray) -> np.ndarray:
@@ -259,6 +293,7 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     GenSSSModel
     """
     t_start = time.perf_counter()
+    dev = check_device(device)
     data = _check_data(data)
     t = transforms.get(transform, reading=reading)
     N, D = data.n_texels, data.n_offsets
@@ -272,7 +307,6 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     rng = np.random.default_rng(rng)
     radius = data.radius
     scales = channel_max(data.values)
-    dev = torch.device(device) if device is not None else torch.device("cpu")
     ga_kw = dict(ga_options or {})
     lo, hi = t.bounds(data)
 

@@ -163,7 +163,8 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
     if not p.exists() and p.suffix != ".npz" and p.with_name(p.name + ".npz").exists():
         p = p.with_name(p.name + ".npz")
     if not p.exists():
-        raise FileNotFoundError(f"{p}: no such model file")
+        raise FileNotFoundError(f"{p}: no such model file; check the path (models are "
+                                "written by model.save or python -m gensss fit)")
     try:
         with np.load(p, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}

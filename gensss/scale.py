@@ -17,7 +17,8 @@ DEFAULT = "standard"
 
 def check(scale: str) -> str:
     if scale not in SCALES:
-        raise ValueError(f"scale {scale!r} is not one of {', '.join(SCALES)}")
+        raise ValueError(f"scale {scale!r} is not one of {', '.join(SCALES)}; pass one of "
+                         "them")
     return scale
 
 
@@ -26,6 +27,8 @@ def current(scale: str | None = None) -> str:
     if scale is None:
         env = os.environ.get("GENSSS_SCALE", "").strip()
         if env and env not in SCALES:
-            raise ValueError(f"GENSSS_SCALE={env!r} is not one of {', '.join(SCALES)}")
+            raise ValueError(f"the environment variable GENSSS_SCALE={env!r} is not one of "
+                             f"{', '.join(SCALES)}; set it to one of them or unset it "
+                             f"(default {DEFAULT})")
         scale = env or DEFAULT
     return check(scale)

@@ -1,16 +1,46 @@
+"""The command lines: results, and every error as one line (no traceback, non-zero exit)."""
+
+import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
+import gensss
+from gensss import _io
 from gensss.cli import main
+from gensss.synth.__main__ import main as synth
 from gensss_testing import make_data
 
+ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), OMP_NUM_THREADS="1")
 
-def test_fit_and_info(tmp_path, capsys):
-    d = make_data()
-    d.save(tmp_path / "d")
-    rc = main(["fit", str(tmp_path / "d.npy"), "--K", "2", "-o", str(tmp_path / "m"), "-q",
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, f"not one line: {err!r}"
+    assert "Traceback" not in err
+    return lines[0]
+
+
+@pytest.fixture
+def saved(tmp_path):
+    make_data().save(tmp_path / "d")
+    return tmp_path / "d.npy"
+
+
+@pytest.fixture
+def no_fit(monkeypatch):
+    """The checks must fail before the fit starts: a fit that runs fails the test."""
+    def boom(*a, **k):
+        raise AssertionError("the fit ran although the command should have been refused")
+    monkeypatch.setattr(gensss, "fit", boom)
+
+
+def test_fit_and_info(tmp_path, saved, capsys):
+    rc = main(["fit", str(saved), "--K", "2", "-o", str(tmp_path / "m"), "-q",
                "--max-generations", "5"])
     out = capsys.readouterr().out
     assert rc == 0 and (tmp_path / "m.npz").exists()
@@ -18,33 +48,200 @@ def test_fit_and_info(tmp_path, capsys):
         assert word in out
     assert main(["info", str(tmp_path / "m.npz")]) == 0
     assert "K = 2" in capsys.readouterr().out
-    assert main(["info", str(tmp_path / "d.npy")]) == 0
+    assert main(["info", str(saved)]) == 0
     assert "albedo" in capsys.readouterr().out
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".part")] == []
+
+
+def _err(capsys, rc, code, msg):
+    line = _one_line(capsys.readouterr().err)
+    assert rc == code, line
+    assert msg in line, line
+    return line
 
 
 @pytest.mark.parametrize("args, msg", [
-    (["fit", "MISSING.npy", "-o", "x"], "no such file"),
+    (["fit", "MISSING.npy", "-o", "OUT/x"], "no such file"),
     (["info", "MISSING.npz"], "no such"),
+    (["fit", "MISSING.npy", "-o", "OUT/x", "--device", "cuda:0"], "device 'cuda:0'"),
+    (["fit", "MISSING.npy", "-o", "OUT/x", "--device", "gpu"], "not a torch device"),
+    (["fit", "MISSING.npy", "-o", "OUT/x", "--max-generations", "-1"],
+     "--max-generations: must be >= 0"),
+    (["fit", "MISSING.npy", "-o", "OUT/x", "--K", "0"], "--K: must be >= 1"),
+    (["fit", "MISSING.npy", "-o", "OUT/x", "--search-rows", "-5"], "must be >= 0"),
+    (["fit", "MISSING.npy", "-o", "OUT/x", "--transform", "99"], "unknown transformation"),
+    (["fit", "MISSING.npy", "-o", "OUT/no/x"], "does not exist"),
+    (["fit", "MISSING.npy", "-o", "OUT/dir.npz"], "is an existing directory"),
+    (["fit", "OUT", "-o", "OUT/x"], "is a directory"),
+    (["info", "OUT"], "is a directory"),
+    (["fit", "MISSING.npy", "-o", "/sys/m"], "/sys is not writable"),
 ])
-def test_errors_are_clear(tmp_path, capsys, args, msg):
-    assert main([a.replace("MISSING", str(tmp_path / "none")) for a in args]) == 2
-    assert msg in capsys.readouterr().err
-
-
-def test_missing_output_dir(tmp_path, capsys):
-    make_data().save(tmp_path / "d")
-    rc = main(["fit", str(tmp_path / "d.npy"), "-o", str(tmp_path / "no" / "m"), "-q"])
-    assert rc == 2 and "does not exist" in capsys.readouterr().err
+def test_errors_are_one_line(tmp_path, capsys, no_fit, args, msg):
+    if "/sys/m" in args and (not os.path.isdir("/sys") or os.access("/sys", os.W_OK)
+                             and _sys_writable()):
+        pytest.skip("no read-only directory to try")
+    (tmp_path / "dir.npz").mkdir()
+    a = [x.replace("MISSING", str(tmp_path / "none")).replace("OUT", str(tmp_path))
+         for x in args]
+    if "cuda" in " ".join(args) and __import__("torch").cuda.is_available():
+        pytest.skip("this torch has CUDA")
+    _err(capsys, main(a), 2, msg)
     assert not (tmp_path / "no").exists()
 
 
-def test_bad_K(tmp_path, capsys):
-    make_data().save(tmp_path / "d")
-    assert main(["fit", str(tmp_path / "d.npy"), "--K", "0", "-o", str(tmp_path / "m")]) == 2
-    assert "K must be in" in capsys.readouterr().err
+def _sys_writable():
+    try:
+        with _io.temp_file("/sys/probe"):
+            return True
+    except OSError:
+        return False
+
+
+def test_device_checked_before_anything_runs(tmp_path, capsys, no_fit, monkeypatch):
+    calls = []
+    monkeypatch.setattr(gensss, "load_data", lambda *a, **k: calls.append(a))
+    rc = main(["fit", str(tmp_path / "d.npy"), "-o", str(tmp_path / "m"), "--device", "mps"])
+    line = _err(capsys, rc, 2, "device 'mps'")
+    assert calls == [] and "use the CPU" in line
+
+
+def test_bad_K_for_the_data(saved, tmp_path, capsys, no_fit):
+    _err(capsys, main(["fit", str(saved), "--K", "1000", "-o", str(tmp_path / "m")]), 2,
+         "K must be in 1..25")
+
+
+def test_output_full_or_read_only_found_before_the_fit(saved, tmp_path, capsys, no_fit,
+                                                        monkeypatch):
+    real = _io.shutil.disk_usage
+    monkeypatch.setattr(_io.shutil, "disk_usage",
+                        lambda d: real(d)._replace(free=100))
+    _err(capsys, main(["fit", str(saved), "-o", str(tmp_path / "m")]), 2, "bytes free")
+    monkeypatch.setattr(_io.shutil, "disk_usage", real)
+
+    def denied(**k):
+        raise PermissionError(13, "Permission denied")
+    monkeypatch.setattr(_io.tempfile, "mkstemp", denied)
+    _err(capsys, main(["fit", str(saved), "-o", str(tmp_path / "m")]), 2, "is not writable")
+    assert not (tmp_path / "m.npz").exists()
+
+
+@pytest.mark.parametrize("edit, msg", [
+    (lambda h: [h], "must be a JSON object"),
+    (lambda h: {**h, "allow_negative": "no"}, "'allow_negative' must be true or false"),
+    (lambda h: {**h, "width": "9"}, "'width' must be a positive integer"),
+])
+def test_bad_sidecar_is_one_line(saved, capsys, edit, msg):
+    js = saved.with_suffix(".json")
+    js.write_text(json.dumps(edit(json.loads(js.read_text()))))
+    line = _err(capsys, main(["info", str(saved)]), 2, msg)
+    assert str(js) in line
+
+
+def test_bad_model_header_is_one_line(saved, tmp_path, capsys):
+    m = gensss.fit(gensss.load_data(saved), K=1, genes=np.ones((3, 2)))
+    p = m.save(tmp_path / "m")
+    with np.load(p) as z:
+        a = {k: z[k] for k in z.files}
+    a["__header__"] = np.frombuffer(b'["not", "an", "object"]', dtype=np.uint8)
+    np.savez(p, **a)
+    line = _err(capsys, main(["info", str(p)]), 2, "must be a JSON object")
+    assert str(p) in line
+
+
+def test_unexpected_error_and_debug(saved, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(gensss, "load_data", lambda *a, **k: 1 / 0)
+    _err(capsys, main(["info", str(saved)]), 1, "unexpected ZeroDivisionError")
+    with pytest.raises(ZeroDivisionError):
+        main(["info", str(saved), "--debug"])
+    with pytest.raises(ZeroDivisionError):
+        main(["--debug", "info", str(saved)])
+
+
+def test_synth_errors(tmp_path, capsys, monkeypatch):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    _err(capsys, synth(["build", "jade", "--scale", "smoke", "--cache", str(f)]), 2,
+         "is a file, not a directory")
+    _err(capsys, synth(["build", "jade", "--scale", "smoke", "--cache", str(f / "sub")]), 2,
+         "is a file, not a directory")
+    monkeypatch.setenv("GENSSS_SCALE", "huge")
+    line = _err(capsys, synth(["build", "jade", "--cache", str(tmp_path)]), 2,
+                "GENSSS_SCALE='huge'")
+    assert "unset it" in line
+    monkeypatch.setenv("GENSSS_SCALE", "smoke")
+    _err(capsys, synth(["build", "no_such", "--cache", str(tmp_path)]), 2, "no_such")
+    _err(capsys, synth(["build", "--scale", "tiny"]), 2, "invalid choice")
+    if os.path.isdir("/sys") and not _sys_writable():
+        _err(capsys, synth(["build", "jade", "--scale", "smoke", "--cache", "/sys"]), 2,
+             "/sys")
 
 
 def test_module_entry_point():
     r = subprocess.run([sys.executable, "-m", "gensss", "--help"], capture_output=True,
-                       text=True, check=False)
+                       text=True, check=False, env=ENV)
     assert r.returncode == 0 and "fit" in r.stdout
+
+
+def test_closed_pipe_is_quiet(saved):
+    # the reader closes its end before the command writes: `info ... | head -c 0`
+    r_fd, w_fd = os.pipe()
+    os.close(r_fd)
+    p = subprocess.run([sys.executable, "-m", "gensss", "info", str(saved)], stdout=w_fd,
+                       stderr=subprocess.PIPE, text=True, check=False, env=ENV)
+    os.close(w_fd)
+    assert p.returncode == 141 and p.stderr == "", p.stderr
+
+
+# A signal sent to the command while it works (from inside, at a known point, so the test
+# does not race): the fitness's third call for a fit, the first block written for a build.
+_SIGNAL_FIT = """
+import os, signal, sys
+import gensss
+F = sys.modules["gensss.fit"]
+real = F.make_fitness
+def make(*a, **k):
+    fun = real(*a, **k); n = [0]
+    def wrapped(pop):
+        n[0] += 1
+        if n[0] == 3:
+            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+        return fun(pop)
+    wrapped.state = fun.state
+    return wrapped
+F.make_fitness = make
+from gensss.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+_SIGNAL_BUILD = """
+import os, signal, sys
+import gensss._io as io
+def fp(step):
+    if step == "array: block written":
+        os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+io.fault_point = fp
+from gensss.synth.__main__ import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_signal_ends_a_fit_cleanly(saved, tmp_path, sig, code):
+    out = tmp_path / "m.npz"
+    r = subprocess.run([sys.executable, "-c", _SIGNAL_FIT, sig, "fit", str(saved), "-o",
+                        str(out), "-q"], capture_output=True, text=True, check=False, env=ENV,
+                       timeout=120)
+    line = _one_line(r.stderr)
+    assert r.returncode == code, r.stderr
+    assert line == f"interrupted by {sig}: {out} was not written"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json", "d.npy"]
+
+
+@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_signal_ends_a_build_cleanly(tmp_path, sig, code):
+    r = subprocess.run([sys.executable, "-c", _SIGNAL_BUILD, sig, "build", "jade", "--scale",
+                        "smoke", "--cache", str(tmp_path), "--no-progress"],
+                       capture_output=True, text=True, check=False, env=ENV, timeout=120)
+    assert r.returncode == code, r.stderr
+    assert _one_line(r.stderr) == f"interrupted by {sig}: jade [smoke] was not written"
+    assert list(Path(tmp_path, "smoke").iterdir()) == []

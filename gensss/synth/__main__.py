@@ -1,42 +1,55 @@
-"""``python -m gensss.synth build [NAME|all] --scale smoke|standard|paper [--cache DIR]``."""
+"""``python -m gensss.synth build [NAME|all] --scale smoke|standard|paper [--cache DIR]``.
+
+Errors are one line naming the input, the problem and what to do (``--debug`` shows the
+traceback); SIGINT and SIGTERM end a build cleanly with status 130 or 143: the material
+being built is not written (its previous build, if any, stays loadable) and the line says
+so; materials built before it are kept.
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
 from .. import scale as _scale
-from .recipes import RecipeError, build, list_materials
+from ..cli import Parser, debug_parent, parse, run
+from .recipes import build, list_materials
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gensss.synth",
-                                 description="Build the synthetic materials into the cache.")
+    ap = Parser(prog="python -m gensss.synth", parents=[debug_parent(True)],
+                description="Build the synthetic materials into the cache.")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    b = sub.add_parser("build", help="build one material or all (skips what is up to date)")
+    dbg = debug_parent()
+    b = sub.add_parser("build", parents=[dbg],
+                       help="build one material or all (skips what is up to date)")
     b.add_argument("name", nargs="?", default="all", help="recipe name or 'all'")
     b.add_argument("--scale", choices=_scale.SCALES, default=None,
                    help="default: $GENSSS_SCALE or standard")
     b.add_argument("--cache", default=None, help="cache root (default data-synth/cache)")
     b.add_argument("--force", action="store_true", help="rebuild even if up to date")
     b.add_argument("--no-progress", action="store_true")
-    sub.add_parser("list", help="list the recipes")
-    a = ap.parse_args(argv)
-    if a.cmd == "list":
-        print("\n".join(list_materials()))
-        return 0
-    names = list_materials() if a.name == "all" else [a.name]
-    s = _scale.current(a.scale)
-    for n in names:
-        t = time.perf_counter()
-        try:
+    sub.add_parser("list", parents=[dbg], help="list the recipes")
+    a = parse(ap, argv)
+    if isinstance(a, int):
+        return a
+    state = {"pending": None}
+
+    def body() -> int:
+        if a.cmd == "list":
+            print("\n".join(list_materials()))
+            return 0
+        s = _scale.current(a.scale)
+        names = list_materials() if a.name == "all" else [a.name]
+        for n in names:
+            t = time.perf_counter()
+            state["pending"] = f"{n} [{s}]"
             p = build(n, s, a.cache, force=a.force, progress=not a.no_progress)
-        except RecipeError as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        print(f"{n} [{s}] -> {p} ({time.perf_counter() - t:.1f} s)")
-    return 0
+            state["pending"] = None
+            print(f"{n} [{s}] -> {p} ({time.perf_counter() - t:.1f} s)")
+        return 0
+
+    return run(body, debug=a.debug, pending=lambda: state["pending"])
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import scale as _scale
+from .._io import check_output_file
 from ..data import ScatteringData, _read_sidecar, load_data, write_data_file
 from .albedo import smooth_noise
 from .dipole import JENSEN_COEFFICIENTS, MODELS, total_reflectance
@@ -456,6 +457,7 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
                           f"{nbytes / 2 ** 30:.1f} GiB, more than the {MAX_BYTES / 2 ** 30:.0f}"
                           " GiB a build allows")
     _make_cache_dir(npy.parent)
+    check_output_file(npy)  # a read-only cache fails here, before the synthesis
     free = shutil.disk_usage(npy.parent).free
     if nbytes > free:
         raise RecipeError(f"{r.path}: keys 'width', 'height', 'kernel': the {s} build needs "
