@@ -12,8 +12,12 @@ Fast path (what makes a day-long MATLAB run take minutes):
   the previous generation's best right vector;
 - the search runs on a random subsample of rows (``search_rows``); the final fit always
   uses every row;
-- the fitness is the RMSE divided by the RMS of the channel (a relative RMSE), so the GA's
-  stall test (an absolute change for values below 1) means the same at every data scale.
+- the fitness is the RMSE divided by the RMS of the channel (a relative RMSE), so it means
+  the same at every data scale; the GA's stall test is relative to the fitness's own scale
+  (:mod:`gensss.ga`), so data the rank-1 term fits almost exactly (fitness 1e-7) are
+  searched as carefully as any other;
+- the search computes in float32 unless the data leave float32's normal range
+  (:func:`search_dtype`); a search that never finds a finite fitness warns.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ from .factor import rank1_batched, rank1_terms
 from .model import GenSSSModel
 from .runtime import as_tensor, threads_for
 
-__all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS", "check_device"]
+__all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS", "check_device",
+           "search_dtype"]
 
 DEFAULT_SEARCH_ROWS = 1024
 _CHUNK_ELEMS = 1 << 25  # elements of one (members, rows, D) tensor in the batched fitness
@@ -79,6 +84,47 @@ def check_device(device: Any) -> torch.device:
     return dev
 
 
+_GA_OPTIONS = ("population_size", "elite_count", "crossover_fraction", "max_generations",
+               "max_stall_generations", "function_tolerance", "initial_population")
+
+
+def _check_ga_options(opts: Any) -> dict:
+    if opts is None:
+        return {}
+    if not isinstance(opts, dict):
+        raise TypeError(f"ga_options must be a dict of gensss.ga.minimize options, got "
+                        f"{type(opts).__name__}")
+    bad = sorted(set(opts) - set(_GA_OPTIONS))
+    if bad:
+        raise ValueError(f"ga_options: unknown option(s) {', '.join(map(repr, bad))}; the "
+                         f"options are {', '.join(_GA_OPTIONS)}")
+    return dict(opts)
+
+
+def search_dtype(values: np.ndarray, scales: np.ndarray | None = None) -> torch.dtype:
+    """float32, the search's default, unless the values it would see leave float32's normal
+    range; then float64.
+
+    ``values`` (C, n, D) are the search rows of the C channels searched together; with
+    ``scales`` (C,) (max-normalized transformations) the search sees ``values / scale`` per
+    channel. float32 is used when every non-zero magnitude lies in
+    [finfo(float32).tiny, sqrt(finfo(float32).max)] (about 1.2e-38 .. 1.8e19): below it
+    values become subnormal or 0 (and ``R^alpha`` of them, large for small alpha, is lost);
+    above it the sums of squares of the rank-1 power iteration overflow to inf and every
+    candidate scores inf.
+    """
+    f32 = np.finfo(np.float32)
+    top = math.sqrt(float(f32.max))
+    for c in range(values.shape[0]):
+        a = np.abs(np.asarray(values[c], dtype=np.float64))
+        if scales is not None and float(scales[c]) > 0:
+            a = a / float(scales[c])
+        nz = a[a > 0]
+        if nz.size and (nz.min() < f32.tiny or nz.max() > top):
+            return torch.float64
+    return torch.float32
+
+
 def channel_max(values: np.ndarray) -> np.ndarray:
     """Per-channel maximum, (3,), read in row blocks (memory-mapped data stays on disk)."""
     out = np.zeros(3)
@@ -103,10 +149,11 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
     many columns it evaluated densely because the clip at the channel maximum could act
     (``clip_cols``, cumulative).
 
-    The search computes in float32 (``dtype``) whatever the data's dtype: the fitness only
-    ranks chromosomes, float32 resolves relative RMSE differences far below the GA's 1e-6
-    stall tolerance, and it halves the bytes every pass moves. Sums of squares accumulate in
-    float64.
+    The search computes in float32 (``dtype``) by default whatever the data's dtype: the
+    fitness only ranks chromosomes, float32 resolves relative RMSE differences far below the
+    GA's 1e-6 stall tolerance, and it halves the bytes every pass moves. Sums of squares
+    accumulate in float64. :func:`fit` passes float64 when the data leave float32's normal
+    range (:func:`search_dtype`).
 
     ``fast=True`` picks the specialised kernel of the normalized power transformations
     (IDs 10 and 14 in the power reading) on non-negative data: :func:`_power_kernel`.
@@ -116,9 +163,13 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
     A = A.to(dtype)
     C, n, D = A.shape
     r = torch.as_tensor(radius, dtype=A.dtype, device=A.device)
-    ss = torch.stack([(A[c].to(torch.float64) ** 2).sum() for c in range(C)])
-    denom = float(torch.sqrt(ss.sum() / (C * n * D)))
-    denom = denom if denom > 0 else 1.0
+    # the RMS of the channels, scaled by their maximum so that squares of values near the
+    # top of the float64 range do not overflow
+    amax = float(A.abs().max()) if A.numel() else 0.0
+    amax = amax if 0 < amax < math.inf else 1.0
+    ss = torch.stack([((A[c].to(torch.float64) / amax) ** 2).sum() for c in range(C)])
+    denom = amax * float(torch.sqrt(ss.sum() / (C * n * D)))
+    denom = denom if 0 < denom < math.inf else 1.0
     state = {"v": [None] * C, "evaluations": 0, "iterations": 0, "kernel": "generic"}
     per = max(1, chunk_elems // max(1, n * D))
     use_power = (fast and transform.op == "pow" and transform.normalized
@@ -147,8 +198,9 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
                 best = int(np.argmin(sse[s:s + per])) if C == 1 else 0
                 state["v"][c] = v[best].clone()
         state["evaluations"] += P
-        rmse = np.sqrt(sse / (C * n * D))
-        return rmse / denom
+        with np.errstate(over="ignore", invalid="ignore"):  # inf / nan: the GA's +inf
+            rmse = np.sqrt(sse / (C * n * D))
+            return rmse / denom
 
     fun.state = state
     return fun
@@ -308,7 +360,7 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     rng = np.random.default_rng(rng)
     radius = data.radius
     scales = channel_max(data.values)
-    ga_kw = dict(ga_options or {})
+    ga_kw = _check_ga_options(ga_options)
     lo, hi = t.bounds(data)
 
     history, ga_info = [], []
@@ -318,13 +370,15 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
             rows = np.arange(N)
         else:
             rows = np.sort(rng.choice(N, size=int(search_rows), replace=False))
-        As = as_tensor(np.asarray(data.values[:, rows]), dev)
+        sample = np.asarray(data.values[:, rows])
+        As = as_tensor(sample, dev)
         seeds = rng.spawn(3)
         groups = [[0], [1], [2]] if t.per_channel else [[0, 1, 2]]
         genes_out = np.zeros((3, t.n_genes))
         bar = _bar(progress, len(groups), ga_kw.get("max_generations", 100 * t.n_genes))
         for gi, chans in enumerate(groups):
-            fun = make_fitness(As[chans], t, radius, scales[chans])
+            sdt = search_dtype(sample[chans], scales[chans] if t.normalized else None)
+            fun = make_fitness(As[chans], t, radius, scales[chans], dtype=sdt)
             cb = _callback(bar, gi, chans)
             res = _ga.minimize(fun, lo, hi, rng=seeds[gi], callback=cb, **ga_kw)
             for c in chans:
@@ -332,10 +386,11 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
             history.append({k: np.asarray(v) for k, v in res.history.items()})
             ga_info.append({"channels": chans, "x": res.x.tolist(), "fun": res.fun,
                             "generations": res.generations, "stop_reason": res.stop_reason,
-                            "n_evaluations": res.n_evaluations})
+                            "n_evaluations": res.n_evaluations,
+                            "dtype": str(sdt).replace("torch.", "")})
         if bar is not None:
             bar.close()
-        del As
+        del As, sample
         search_rows_used = len(rows)
     else:
         genes_out = np.asarray(genes, dtype=np.float64)
@@ -366,6 +421,11 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
             A = as_tensor(np.asarray(data.values[c, s:s + block]), dev)
             T[s:s + block] = t.forward(A, genes_out[c], radius=radius, scale=scales[c])
         del A
+        if not bool(torch.isfinite(T).all()):
+            raise ValueError(f"transformation {t.id} with genes {genes_out[c].tolist()} "
+                             f"overflows on channel {'RGB'[c]} of {data.name or 'the data'} "
+                             f"(values up to {scales[c]:.3g}); use a max-normalized "
+                             "transformation (IDs 10-15) or rescale the data")
         with threads_for(N * D):
             Fc, Hc, info = _timed_rounds(T, K)
         round_seconds += info

@@ -16,8 +16,27 @@ re-implementation of those semantics (``paper/NOTES.md`` section 5):
   directions of the bounds' tangent cone, a step that grows (x4, capped at 1) after a
   generation whose best improved and shrinks (/4) otherwise, in units of the bound range,
   halved until the mutant is inside the bounds;
-- stop when the average relative change of the best fitness over 50 generations is <= 1e-6:
-  ``|best[g-50] - best[g]| / (50 * max(1, |best[g]|))``, or after 100 * n_genes generations.
+- stop when the average relative change of the best fitness over 50 generations is <= 1e-6,
+  or after 100 * n_genes generations (see *Stall test* below).
+
+Stall test
+----------
+MATLAB measures the change ``|best[g-50] - best[g]| / (50 * max(1, |best[g]|))``: relative
+for fitness values above 1, absolute below. With a fitness whose values are all far below 1
+that test cannot see progress at all (a fitness of 1e-7 that halves in 50 generations
+"changes" by 1e-9 < 1e-6), so the search stops at generation 50 whatever happens. Here the 1
+is replaced by the scale ``s`` of the fitness:
+
+    change = |best[g-50] - best[g]| / (50 * max(s, |best[g]|)),
+    s = min(1, median of the finite |fitness| values of the initial population)
+
+(s = 1 when that median is 0 or there is none). Where the fitness is O(1) -- a typical
+initial member scores 1 or more -- s = 1 and the test is MATLAB's exactly. Below that it is
+scale-free: minimizing ``c * f`` for any c > 0 with ``c * median|f_0| <= 1`` takes the same
+generations, bit for bit, as minimizing ``f`` (selection only uses ranks). The median, not
+the largest value, because a few wild initial members (a transformation that fails on the
+data) would otherwise set the scale. For the relative RMSE of :mod:`gensss.fit` (typically
+0.1-0.3 for random genes) the test is 3-10 times stricter than MATLAB's.
 
 The fitness function receives the whole population at once, shape (P, n_genes), and
 returns (P,) scores: that is what lets :mod:`gensss.fit` batch it in torch.
@@ -27,6 +46,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -129,6 +149,12 @@ def _mutate(parents: np.ndarray, lower: np.ndarray, upper: np.ndarray, step: flo
     return kids
 
 
+def _count(name: str, x, lo: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or int(x) < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {x!r}")
+    return int(x)
+
+
 def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
              population_size: int | None = None, elite_count: int | None = None,
              crossover_fraction: float = 0.8, max_generations: int | None = None,
@@ -150,11 +176,21 @@ def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
     population_size : int
         Default 10 * n_genes (the paper).
     max_generations : int
-        Default 100 * n_genes (MATLAB's default).
+        Default 100 * n_genes (MATLAB's default); at least 1.
+    max_stall_generations : int
+        The window of the stall test (default 50, at least 1).
+    function_tolerance : float
+        The stall test's threshold (default 1e-6, finite and >= 0).
 
     Returns
     -------
     GAResult
+
+    Raises
+    ------
+    ValueError
+        Bounds or options that cannot run (``max_generations < 1``, ``population_size < 2``,
+        ``elite_count`` outside 0..P-1, ...), with the option named.
 
     Examples
     --------
@@ -176,12 +212,20 @@ def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
         raise ValueError(f"lower must be < upper for every gene; gene {j} has lower "
                          f"{lower[j]} >= upper {upper[j]}")
     n = lower.size
-    P = 10 * n if population_size is None else int(population_size)
-    if P < 2:
-        raise ValueError(f"population_size must be >= 2, got {P}")
-    G = 100 * n if max_generations is None else int(max_generations)
-    if not 0.0 <= crossover_fraction <= 1.0:
-        raise ValueError(f"crossover_fraction must be in [0, 1], got {crossover_fraction}")
+    P = 10 * n if population_size is None else _count("population_size", population_size, 2)
+    G = 100 * n if max_generations is None else _count("max_generations", max_generations, 1)
+    W = _count("max_stall_generations", max_stall_generations, 1)
+    if isinstance(function_tolerance, bool) or not isinstance(
+            function_tolerance, (int, float, np.floating, np.integer)) or not (
+            math.isfinite(function_tolerance) and function_tolerance >= 0):
+        raise ValueError(f"function_tolerance must be a finite number >= 0, got "
+                         f"{function_tolerance!r}")
+    if isinstance(crossover_fraction, bool) or not isinstance(
+            crossover_fraction, (int, float, np.floating, np.integer)) or not (
+            0.0 <= crossover_fraction <= 1.0):
+        raise ValueError(f"crossover_fraction must be in [0, 1], got {crossover_fraction!r}")
+    if elite_count is not None:
+        _count("elite_count", elite_count, 0)
     n_elite, n_xover, n_mut = counts(P, crossover_fraction, elite_count)
     if n_elite >= P:
         raise ValueError(f"elite_count {n_elite} leaves no children in a population of {P}")
@@ -210,6 +254,9 @@ def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
             "mean": [float(np.mean(scores[np.isfinite(scores)])) if np.isfinite(scores).any()
                      else np.inf],
             "seconds": [time.perf_counter() - t0]}
+    fin0 = np.abs(scores[np.isfinite(scores)])
+    typ = float(np.median(fin0)) if fin0.size else 0.0
+    fscale = min(1.0, typ) if typ > 0 else 1.0   # the stall test's scale (module docstring)
     step = 1.0
     stop = "max_generations"
     g = 0
@@ -241,13 +288,18 @@ def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
         hist["seconds"].append(time.perf_counter() - t0)
         if callback is not None:
             callback(g, pop, scores)
-        if g >= max_stall_generations:
-            old = best_hist[g - max_stall_generations]
-            change = abs(old - best) / (max_stall_generations * max(1.0, abs(best)))
+        if g >= W:
+            old = best_hist[g - W]
+            change = abs(old - best) / (W * max(fscale, abs(best)))
             if change <= function_tolerance:
                 stop = "stall"
                 break
     i = int(np.argmin(scores))
+    if not np.isfinite(scores[i]):
+        warnings.warn(f"the genetic algorithm found no finite fitness in {n_eval} evaluations "
+                      f"({g} generations); its result x is arbitrary. Check the fitness "
+                      "function (for gensss.fit: the data's range, the transformation)",
+                      RuntimeWarning, stacklevel=2)
     return GAResult(x=pop[i].copy(), fun=float(scores[i]), generations=g, stop_reason=stop,
                     history={k: np.asarray(v) for k, v in hist.items()}, n_evaluations=n_eval,
                     population=pop, scores=scores)

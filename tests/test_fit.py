@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import torch
 
 import gensss as gs
 from gensss.fit import fit
@@ -165,3 +166,22 @@ def test_power_kernel_equals_generic_fitness(tid, dtype):
         clip_cols += fast.state["clip_cols"]
     assert clip_cols > 0  # the dense clip columns were exercised, not only the expansion
 
+
+
+@pytest.mark.parametrize("opts, msg", [
+    ({"max_generations": -1}, "max_generations must be an integer >= 1"),
+    ({"generations": 5}, "unknown option"),
+    ([("max_generations", 5)], "must be a dict"),
+])
+def test_bad_ga_options(small, opts, msg):
+    with pytest.raises((ValueError, TypeError), match=msg):
+        gs.fit(small, K=1, ga_options=opts)
+
+
+@pytest.mark.parametrize("dev, msg", [("cuda", "device 'cuda'"), ("nonsense", "not a torch"),
+                                      ("meta", "not meta")])
+def test_bad_device_refused_first(dev, msg):
+    if dev == "cuda" and torch.cuda.is_available():
+        pytest.skip("this torch has CUDA")
+    with pytest.raises(ValueError, match=msg):
+        gs.fit("not even data", device=dev)

@@ -111,3 +111,69 @@ def test_bad_bounds(lo, hi, msg):
 def test_fitness_shape_checked():
     with pytest.raises(ValueError, match="one value per row"):
         ga.minimize(lambda p: np.zeros(3), [0], [1], rng=0)
+
+
+def _sphere(p):
+    return ((p - 0.3) ** 2).sum(1)
+
+
+def _stall_generation(best, scale, window=50, tol=1e-6):
+    """The first generation the documented stall test stops at (None: never)."""
+    for g in range(window, len(best)):
+        if abs(best[g - window] - best[g]) / (window * max(scale, abs(best[g]))) <= tol:
+            return g
+    return None
+
+
+def test_stall_test_is_relative_to_the_fitness_scale():
+    """With all fitness values far below 1, MATLAB's max(1, |best|) made the stall test
+    absolute: the search stopped at generation 50 however fast it still improved (measured
+    before the fix: c = 1e-7 stopped at 50 with |x - 0.3| = 8e-5; c = 1 ran on and reached
+    2e-6). The test is now relative to the fitness scale: scaling the fitness by c changes
+    nothing, bit for bit."""
+    ref = ga.minimize(_sphere, [0, 0, 0], [1, 1, 1], rng=0)
+    assert ref.generations > 50 and np.abs(ref.x - 0.3).max() < 1e-5
+    for c in (1e-3, 1e-7, 1e-30):
+        r = ga.minimize(lambda p, c=c: c * _sphere(p), [0, 0, 0], [1, 1, 1], rng=0)
+        assert r.generations == ref.generations and r.x.tobytes() == ref.x.tobytes()
+    # and the run stops exactly where the documented rule says
+    s = float(np.median(_sphere(np.random.default_rng(0).random((30, 3)))))
+    assert s < 1 and ref.generations == _stall_generation(ref.history["best"], s)
+
+
+@pytest.mark.parametrize("c", [10.0, 1e3, 1e-4])
+def test_stall_generation_follows_the_documented_rule(c):
+    # c > 1 (plus 5): the typical initial member scores >= 1, so s = 1 and the test is
+    # MATLAB's; c = 1e-4: s is the median initial fitness
+    res = ga.minimize(lambda p: c * _sphere(p) + (5.0 if c > 1 else 0.0), [0, 0], [1, 1],
+                      rng=3)
+    b = res.history["best"]
+    pop0 = 0 + np.random.default_rng(3).random((20, 2))
+    f0 = c * _sphere(pop0) + (5.0 if c > 1 else 0.0)
+    s = min(1.0, float(np.median(np.abs(f0))))
+    assert (s == 1.0) == (c > 1)
+    assert res.stop_reason == "stall" and res.generations == _stall_generation(b, s)
+
+
+def test_no_finite_fitness_warns():
+    with pytest.warns(RuntimeWarning, match="no finite fitness"):
+        r = ga.minimize(lambda p: np.full(len(p), np.nan), [0, 0], [1, 1], rng=0,
+                        max_generations=3)
+    assert r.fun == np.inf
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"max_generations": -1}, "max_generations must be an integer >= 1"),
+    ({"max_generations": 0}, "max_generations must be an integer >= 1"),
+    ({"max_generations": 2.5}, "max_generations must be an integer"),
+    ({"population_size": 1}, "population_size must be an integer >= 2"),
+    ({"max_stall_generations": 0}, "max_stall_generations"),
+    ({"function_tolerance": -1e-6}, "function_tolerance"),
+    ({"function_tolerance": float("nan")}, "function_tolerance"),
+    ({"crossover_fraction": 1.5}, "crossover_fraction"),
+    ({"elite_count": -1}, "elite_count must be an integer >= 0"),
+    ({"elite_count": 20}, "leaves no children"),
+])
+def test_invalid_options_refused(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        ga.minimize(_sphere, [0, 0], [1, 1], rng=0, **kw)

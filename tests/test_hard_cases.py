@@ -3,6 +3,7 @@ bounded. Each runs the whole GenSSS fit (GA search + K rounds)."""
 
 import numpy as np
 import pytest
+import torch
 
 import gensss as gs
 from gensss.metrics import model_rmse, relative_rmse
@@ -153,3 +154,62 @@ def test_ties_constant_data():
     b = gs.fit(d, K=1, rng=0, ga_options=GA)
     assert a.genes.tobytes() == b.genes.tobytes()
     assert relative_rmse(a.reconstruct(), v) < 1e-6
+
+
+@pytest.mark.parametrize("c", [1e-42, 1e30])
+def test_search_in_float64_when_data_leave_float32(c):
+    """Raw (not max-normalized) transformation 1 on data scaled by 1e-42 (subnormal in
+    float32) or 1e30 (squares overflow float32): the search switches to float64 and finds
+    the same genes as on the unscaled data (R'^alpha of c R' is c^alpha R'^alpha: the same
+    rank-1 structure), where the float32 search was misled (measured before: relative RMSE
+    0.190 at 1e-42 and 0.257 at 1e30 against 0.181 unscaled)."""
+    d = make_data(10, 9, 7, rng=5)
+    s = gs.ScatteringData(d.values * c, width=10, height=9, kernel=7)
+    ref = gs.fit(d, K=3, transform=1, rng=0, ga_options=GA)
+    m = gs.fit(s, K=3, transform=1, rng=0, ga_options=GA)
+    assert [g["dtype"] for g in ref.ga] == ["float32"] * 3
+    assert [g["dtype"] for g in m.ga] == ["float64"] * 3
+    e1 = relative_rmse(ref.reconstruct(), d.values)
+    ec = relative_rmse(m.reconstruct(), s.values)
+    # float32 vs float64 search on equivalent problems: within 1 % (test_float32_against..)
+    assert abs(ec - e1) <= 0.01 * e1
+
+
+def test_search_dtype_rule():
+    from gensss.fit import search_dtype
+    v = np.ones((1, 4, 9))
+    assert search_dtype(v) == torch.float32
+    assert search_dtype(v * 1e-39) == torch.float64                 # subnormal in float32
+    assert search_dtype(v * 1e20) == torch.float64                  # squares overflow
+    assert search_dtype(v * 1e20, np.array([1e20])) == torch.float32   # normalized: 1
+    w = v.copy()
+    w[0, 0, 0] = 1e-40                                              # range 1e40 > float32's
+    assert search_dtype(w, np.array([1.0])) == torch.float64
+    assert search_dtype(np.zeros((1, 4, 9))) == torch.float32
+
+
+def test_search_with_no_finite_fitness_warns_and_the_fit_says_why():
+    d = make_data(10, 9, 7, rng=5)
+    s = gs.ScatteringData(d.values * 1e300, width=10, height=9, kernel=7)
+    with pytest.warns(RuntimeWarning, match="no finite fitness"), pytest.raises(
+            ValueError, match="overflows on channel R"):
+        gs.fit(s, K=3, transform=1, rng=0, ga_options={"max_generations": 3})
+
+
+def test_peak_dominated_search_does_not_stop_at_50():
+    """The d = 0 texel 10^6 above the rest: every fitness is ~4e-7, and MATLAB's absolute
+    stall test stopped all three searches at generation 50 exactly (measured before the
+    fix: [50, 50, 50]) although the best was still improving."""
+    d = make_data(9, 8, 5, rng=0)
+    v = d.values.copy()
+    v[:, :, d.centre] *= 1e6
+    p = gs.ScatteringData(v, width=9, height=8, kernel=5)
+    m = gs.fit(p, K=3, rng=0)
+    assert all(g["fun"] < 1e-6 for g in m.ga)
+    gens = [g["generations"] for g in m.ga]
+    assert max(gens) > 50
+    for h in m.history:
+        # each stop obeys the relative rule (gensss.ga docstring) with a scale s <= 1e-6,
+        # which the absolute test (s = 1) could never have reached
+        b = h["best"]
+        assert abs(b[-51] - b[-1]) / (50 * 1e-6) <= 1e-6 or len(b) == 201
