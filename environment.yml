@@ -27,3 +27,4 @@ dependencies:
       - pyyaml>=6
       - pytest>=8
       - ruff>=0.5
+      - hypothesis>=6.100

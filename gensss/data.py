@@ -8,6 +8,7 @@ with one row per incident texel and one column per offset.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -362,6 +363,13 @@ def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
     always hashes the array and takes the header whose SHA-256 it matches. So before step 3
     the old pair loads and from step 3 on the new one does. A ``.part`` left by a kill is
     removed by the next writer in that directory (:func:`gensss._io.sweep_stale_parts`).
+
+    Each sidecar also carries ``sidecar_sha256``, the SHA-256 of its own content in
+    canonical JSON (sorted keys, no spaces), so a changed byte in the sidecar is detected as
+    surely as one in the array, and ``zero_outside``: whether the array is 0 wherever x_o
+    falls outside the sample (the package's convention), which lets :func:`load_data` refuse
+    a sidecar whose geometry was changed (width and height swapped) without refusing data
+    that never followed the convention.
     """
     npy, js = _paths(path)
     check_output_dir(npy)
@@ -380,12 +388,17 @@ def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
         _io.fault_point("array: header written")
         with open(tmp, "r+b") as f:
             fno = f.fileno()
+            zero_outside = True
+            geo = (header.get("width"), header.get("height"), header.get("kernel"))
             for a, blk in blocks:
                 blk = np.asarray(blk, dtype=dtype)
                 if blk.ndim != 3 or blk.shape[0] != 3 or blk.shape[2] != D or a < 0 or (
                         a + blk.shape[1] > n_rows):
                     raise ValueError(f"{npy}: block of shape {blk.shape} at row {a} does not "
                                      f"fit the array {shape}")
+                if zero_outside and all(isinstance(x, int) for x in geo):
+                    out = ~exit_inside(*geo, np.arange(a, a + blk.shape[1]))
+                    zero_outside = not bool(np.any(blk[:, out]))
                 for c in range(3):
                     os.pwrite(fno, np.ascontiguousarray(blk[c]).tobytes(),
                               off + (c * n_rows + a) * D * dtype.itemsize)
@@ -393,6 +406,9 @@ def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
             os.fsync(fno)
         publish_mode(tmp)
         head = dict(header)
+        # recorded so that a load can tell a sidecar whose geometry no longer fits the array
+        # (e.g. width and height swapped) from data that never followed the convention
+        head["zero_outside"] = zero_outside
         head["sha256"] = sha256_file(tmp)
         _io.fault_point("array: hashed")
         old = _read_json(js) if js.exists() else None
@@ -400,7 +416,7 @@ def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
         if isinstance(old, dict) and isinstance(old.get("sha256"), str):
             old.pop("replaces", None)  # an interrupted swap before: the array is one of the two
             staged["replaces"] = old
-        atomic_write(js, _dumps(staged))
+        atomic_write(js, _dumps(_sealed(staged)))
         try:
             os.replace(tmp, npy)
         except BaseException:
@@ -409,8 +425,22 @@ def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
             raise
     _io.fsync_dir(npy.parent)
     _io.fault_point("array: renamed")
-    atomic_write(js, _dumps(head))
+    atomic_write(js, _dumps(_sealed(head)))
     return npy
+
+
+def _canonical_sha256(head: dict) -> str:
+    """SHA-256 of the sidecar's content (without ``sidecar_sha256``) in a canonical JSON
+    form, so a change of any value is detected and a change of layout is not."""
+    body = {k: v for k, v in head.items() if k != "sidecar_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":"),
+                                     default=_json_default).encode()).hexdigest()
+
+
+def _sealed(head: dict) -> dict:
+    out = {k: v for k, v in head.items() if k != "sidecar_sha256"}
+    out["sidecar_sha256"] = _canonical_sha256(out)
+    return out
 
 
 def _dumps(head: dict) -> bytes:
@@ -459,11 +489,14 @@ def check_header(head: Any, js: Path) -> dict:
         "name": (lambda x: isinstance(x, str), "a string"),
         "allow_negative": (lambda x: isinstance(x, bool), "true or false"),
         "meta": (lambda x: isinstance(x, dict), "a JSON object"),
+        "zero_outside": (lambda x: isinstance(x, bool), "true or false"),
         "dtype": (lambda x: x in ("float32", "float64"), "'float32' or 'float64'"),
         "shape": (lambda x: isinstance(x, list) and len(x) == 3 and all(map(_is_int, x)),
                   "a list of 3 integers"),
         "sha256": (lambda x: isinstance(x, str) and re.fullmatch("[0-9a-f]{64}", x),
                    "a hex SHA-256"),
+        "sidecar_sha256": (lambda x: isinstance(x, str) and re.fullmatch("[0-9a-f]{64}", x),
+                           "a hex SHA-256"),
     }
     for k, (ok, want) in checks.items():
         if k in head and not ok(head[k]):
@@ -477,6 +510,16 @@ def check_header(head: Any, js: Path) -> dict:
     return head
 
 
+def _check_seal(head: dict, js: Path) -> None:
+    seal = head.get("sidecar_sha256")
+    if seal is None:  # sidecars written before the seal existed
+        return
+    if seal != _canonical_sha256(head):
+        raise ValueError(f"{js}: the sidecar's content does not match its sidecar_sha256; it "
+                         "is corrupt or was edited: rewrite it with ScatteringData.save (or "
+                         "remove the sidecar_sha256 field after a deliberate edit)")
+
+
 def _read_sidecar(npy: Path, js: Path, verify: bool) -> dict:
     """The sidecar that describes ``npy``: the file's, or for a staged sidecar (a swap that
     was interrupted, :func:`write_data_file`) the one of the two whose hash the array has."""
@@ -486,6 +529,7 @@ def _read_sidecar(npy: Path, js: Path, verify: bool) -> dict:
         raise ValueError(f"{js}: the sidecar is not valid JSON ({e}); the file is corrupt or "
                          "truncated: rewrite it with ScatteringData.save or rebuild it") from None
     head = check_header(head, js)
+    _check_seal(head, js)
     prev = head.pop("replaces", None)
     if prev is None and not verify:
         return head
@@ -493,7 +537,9 @@ def _read_sidecar(npy: Path, js: Path, verify: bool) -> dict:
     if digest == head.get("sha256"):
         return head
     if prev is not None and digest == prev.get("sha256"):
-        return check_header(prev, js)
+        prev = check_header(prev, js)
+        _check_seal(prev, js)
+        return prev
     raise ValueError(f"{npy}: SHA-256 {digest[:12]}... does not match the sidecar's "
                      f"{str(head.get('sha256'))[:12]}...; the array is corrupt, truncated "
                      "or was changed after saving: rebuild or re-save it")
@@ -550,13 +596,16 @@ def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True
                            meta=head.get("meta", {}))
     except (ValueError, TypeError, KeyError) as e:
         raise ValueError(f"{js}: metadata disagrees with the array {npy.name}: {e}") from None
-    if d.width != d.height:
+    if head.get("zero_outside") is True:
         here, swapped = _outside_energy(d)
-        if here > 0 and swapped == 0:
-            raise ValueError(f"{js}: width {d.width} and height {d.height} look swapped: the "
-                             "array is zero exactly where exit texels fall outside a "
-                             f"{d.height}x{d.width} sample, not a {d.width}x{d.height} one; "
-                             "fix the sidecar")
+        if here > 0:
+            hint = (f"width {d.width} and height {d.height} look swapped (it is zero outside a "
+                    f"{d.height}x{d.width} sample)" if swapped == 0 and d.width != d.height
+                    else "the sidecar's geometry does not fit the array")
+            raise ValueError(f"{js}: the array was zero wherever an exit texel falls outside "
+                             f"the sample when it was saved, but is not for the "
+                             f"{d.width}x{d.height} sample the sidecar names: {hint}; fix "
+                             "the sidecar")
     return d
 
 

@@ -168,7 +168,9 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
     try:
         with np.load(p, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as e:
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, NotImplementedError,
+            RuntimeError, UnicodeDecodeError) as e:
+        # (a corrupt zip can also claim an unknown compression method or encryption)
         raise ValueError(f"{p}: not a readable model file ({type(e).__name__}: {e}); it is "
                          "corrupt or truncated") from None
     if "__header__" not in arrays:

@@ -132,7 +132,9 @@ def test_output_full_or_read_only_found_before_the_fit(saved, tmp_path, capsys, 
 ])
 def test_bad_sidecar_is_one_line(saved, capsys, edit, msg):
     js = saved.with_suffix(".json")
-    js.write_text(json.dumps(edit(json.loads(js.read_text()))))
+    h = json.loads(js.read_text())
+    del h["sidecar_sha256"]
+    js.write_text(json.dumps(edit(h)))
     line = _err(capsys, main(["info", str(saved)]), 2, msg)
     assert str(js) in line
 

@@ -107,6 +107,10 @@ def test_missing_corrupt_newer_files(tmp_path, small):
     h = json.loads((tmp_path / "m.json").read_text())
     h["width"] = 10
     (tmp_path / "m.json").write_text(json.dumps(h))
+    with pytest.raises(ValueError, match="does not match its sidecar_sha256"):
+        gs.load_data(tmp_path / "m")
+    del h["sidecar_sha256"]  # a deliberate edit: the content checks still apply
+    (tmp_path / "m.json").write_text(json.dumps(h))
     with pytest.raises(ValueError, match="disagrees"):
         gs.load_data(tmp_path / "m")
 

@@ -92,7 +92,9 @@ def _edit_sidecar(tmp_path, edit, data=None):
     d = data if data is not None else make_data()
     d.save(tmp_path / "d")
     js = tmp_path / "d.json"
-    js.write_text(json.dumps(edit(json.loads(js.read_text()))))
+    h = json.loads(js.read_text())
+    del h["sidecar_sha256"]  # a deliberate edit, past the seal to the field checks
+    js.write_text(json.dumps(edit(h)))
     return tmp_path / "d.npy"
 
 
@@ -137,6 +139,7 @@ def _write_npy_with_sidecar(tmp_path, arr):
     js = tmp_path / "d.json"
     h = json.loads(js.read_text())
     h["sha256"] = gs.data.sha256_file(tmp_path / "d.npy")
+    del h["sidecar_sha256"]
     js.write_text(json.dumps(h))
     return tmp_path / "d.npy"
 
