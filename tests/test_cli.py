@@ -2,6 +2,7 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -194,8 +195,53 @@ def test_closed_pipe_is_quiet(saved):
     assert p.returncode == 141 and p.stderr == "", p.stderr
 
 
-# A signal sent to the command while it works (from inside, at a known point, so the test
-# does not race): the fitness's third call for a fit, the first block written for a build.
+# A signal sent to the command while it works, from inside at a known point so the test
+# does not race: the fitness's third call for a fit, the first block written for a build.
+# In this process (the handler turns it into an exception in the main thread) and once in a
+# real process, for the exit status a shell sees.
+def _kill_in_fitness(monkeypatch, sig):
+    F = sys.modules["gensss.fit"]
+    real = F.make_fitness
+
+    def make(*a, **k):
+        fun, n = real(*a, **k), [0]
+
+        def wrapped(pop):
+            n[0] += 1
+            if n[0] == 3:
+                os.kill(os.getpid(), sig)
+            return fun(pop)
+        wrapped.state = fun.state
+        return wrapped
+    monkeypatch.setattr(F, "make_fitness", make)
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_ends_a_fit_cleanly(saved, tmp_path, capsys, monkeypatch, sig, code):
+    _kill_in_fitness(monkeypatch, sig)
+    out = tmp_path / "m.npz"
+    rc = main(["fit", str(saved), "-o", str(out), "-q"])
+    line = _one_line(capsys.readouterr().err)
+    assert rc == code
+    assert line == f"interrupted by {sig.name}: {out} was not written"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json", "d.npy"]
+    assert signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_ends_a_build_cleanly(tmp_path, capsys, monkeypatch, sig, code):
+    def fp(step):
+        if step == "array: block written":
+            os.kill(os.getpid(), sig)
+    monkeypatch.setattr(_io, "fault_point", fp)
+    rc = synth(["build", "jade", "--scale", "smoke", "--cache", str(tmp_path),
+                "--no-progress"])
+    assert rc == code
+    assert _one_line(capsys.readouterr().err) == (f"interrupted by {sig.name}: jade [smoke] "
+                                                  "was not written")
+    assert list(Path(tmp_path, "smoke").iterdir()) == []
+
+
 _SIGNAL_FIT = """
 import os, signal, sys
 import gensss
@@ -206,44 +252,22 @@ def make(*a, **k):
     def wrapped(pop):
         n[0] += 1
         if n[0] == 3:
-            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+            os.kill(os.getpid(), signal.SIGTERM)
         return fun(pop)
     wrapped.state = fun.state
     return wrapped
 F.make_fitness = make
+sys.argv[0] = "gensss"
 from gensss.cli import main
-sys.exit(main(sys.argv[2:]))
-"""
-
-_SIGNAL_BUILD = """
-import os, signal, sys
-import gensss._io as io
-def fp(step):
-    if step == "array: block written":
-        os.kill(os.getpid(), getattr(signal, sys.argv[1]))
-io.fault_point = fp
-from gensss.synth.__main__ import main
-sys.exit(main(sys.argv[2:]))
+sys.exit(main(sys.argv[1:]))
 """
 
 
-@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
-def test_signal_ends_a_fit_cleanly(saved, tmp_path, sig, code):
+def test_sigterm_exit_status_of_a_real_process(saved, tmp_path):
     out = tmp_path / "m.npz"
-    r = subprocess.run([sys.executable, "-c", _SIGNAL_FIT, sig, "fit", str(saved), "-o",
-                        str(out), "-q"], capture_output=True, text=True, check=False, env=ENV,
+    r = subprocess.run([sys.executable, "-c", _SIGNAL_FIT, "fit", str(saved), "-o", str(out),
+                        "-q"], capture_output=True, text=True, check=False, env=ENV,
                        timeout=120)
-    line = _one_line(r.stderr)
-    assert r.returncode == code, r.stderr
-    assert line == f"interrupted by {sig}: {out} was not written"
+    assert r.returncode == 143, r.stderr
+    assert _one_line(r.stderr) == f"interrupted by SIGTERM: {out} was not written"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json", "d.npy"]
-
-
-@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
-def test_signal_ends_a_build_cleanly(tmp_path, sig, code):
-    r = subprocess.run([sys.executable, "-c", _SIGNAL_BUILD, sig, "build", "jade", "--scale",
-                        "smoke", "--cache", str(tmp_path), "--no-progress"],
-                       capture_output=True, text=True, check=False, env=ENV, timeout=120)
-    assert r.returncode == code, r.stderr
-    assert _one_line(r.stderr) == f"interrupted by {sig}: jade [smoke] was not written"
-    assert list(Path(tmp_path, "smoke").iterdir()) == []

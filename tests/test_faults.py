@@ -9,8 +9,6 @@ install: the writer's clean-up runs, so no ``.part`` file may remain either).
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -104,7 +102,7 @@ def test_save_killed_at_every_step(tmp_path, sig, first):
             assert _parts(tmp_path) == [], f"SIGTERM after {steps[i]!r} left a .part"
 
 
-def test_stale_part_is_swept_by_the_next_writer(tmp_path):
+def test_stale_part_is_swept_by_the_next_writer(tmp_path, monkeypatch):
     stem = tmp_path / "x"
     steps = _steps(lambda: make_data().save(stem))
     for p in tmp_path.iterdir():
@@ -120,18 +118,18 @@ def test_stale_part_is_swept_by_the_next_writer(tmp_path):
         gs.load_model(tmp_path / left[0])
     # in this process the file is not older than the process: a running writer's, kept
     assert _io.sweep_stale_parts(tmp_path) == []
-    # the start time from /proc has a resolution of about a second: age the file past it
-    t = time.time() - 60
-    os.utime(tmp_path / left[0], (t, t))
-    code = ("import sys, gensss_testing as t; t.make_data(rng=3).save(sys.argv[1]); "
-            "import gensss._io as io; print(io.PROCESS_START)")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    r = subprocess.run([sys.executable, "-c", code, str(tmp_path / "y")], env=env,
-                       capture_output=True, text=True, check=False)
-    assert r.returncode == 0, r.stderr
-    assert _parts(tmp_path) == []                  # swept by the writer of y
+    # a process started after the kill sees an older file whose writer is gone (its start
+    # time is set here, as a new process would have it) and its next write sweeps it
+    monkeypatch.setattr(_io, "PROCESS_START", time.time() + 1)
+    make_data(rng=3).save(tmp_path / "y")
+    assert _parts(tmp_path) == []
     with pytest.raises(FileNotFoundError):
-        gs.load_data(stem)
+        gs.load_data(stem)                          # x itself was never committed
+    # a live writer's .part is never swept, however old
+    live = tmp_path / f"z.npy.{os.getpid()}.abc.part"
+    live.write_bytes(b"")
+    os.utime(live, (0, 0))
+    assert _io.sweep_stale_parts(tmp_path) == [] and live.exists()
 
 
 def test_model_save_killed_at_every_step(tmp_path):
