@@ -508,7 +508,12 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
 
 def load_material(name: str, scale: str | None = None,
                   cache_dir: str | os.PathLike | None = None, **kwargs) -> ScatteringData:
-    """The material's data at a scale, memory-mapped; built first if missing or stale."""
-    return load_data(build(name, scale, cache_dir, **kwargs))
+    """The material's data at a scale, memory-mapped; built first if missing or stale.
+
+    The array is hashed once, not twice: :func:`build` has just checked it against the
+    sidecar (or written it), so the load skips its own check (a sidecar left staged by an
+    interrupted write is still resolved by hash, see :func:`gensss.data.write_data_file`).
+    """
+    return load_data(build(name, scale, cache_dir, **kwargs), verify=False)
 
 
