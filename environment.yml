@@ -32,3 +32,4 @@ dependencies:
       - jupyterlab>=4
       - pytest>=8
       - ruff>=0.5
+      - hypothesis>=6.100
