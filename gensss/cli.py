@@ -94,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     i = sub.add_parser("info", help="describe a data set or a model file")
     i.add_argument("file")
     i.set_defaults(func=_info)
+    from .render.command import add_parser as _add_render  # the render sub-command
+
+    _add_render(sub)
     a = ap.parse_args(argv)
     try:
         return a.func(a)

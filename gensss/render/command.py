@@ -1,0 +1,108 @@
+"""``python -m gensss render MODEL_OR_DATA --scene S -o out.exr``.
+
+Renders a model file (``.npz``), a data set (``.npy`` + sidecar) or a shipped material by
+name in a scene, printing each stage as it runs, and writes ``out.exr`` (linear), ``out.png``
+(sRGB), ``out_E.png`` and ``out_B.png`` (the irradiance and exitance maps on the object's
+chart). With ``--reference DATA`` it also renders the data under the same irradiance and
+seed, and writes ``out_reference.exr``/``.png``, ``out_diff_x10.png`` and the image metrics.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_parser", "run"]
+
+
+def _load(spec: str, scale: str | None):
+    import gensss as gs
+
+    p = Path(spec)
+    if p.suffix == ".npz" or p.with_name(p.name + ".npz").exists() and p.suffix != ".npy":
+        return gs.load_model(p)
+    if p.suffix == ".npy" or p.with_suffix(".json").exists():
+        return gs.load_data(p)
+    from ..synth.recipes import list_materials, load_material
+
+    if spec in list_materials():
+        return load_material(spec, scale)
+    raise FileNotFoundError(f"{spec}: neither a model (.npz), a data set (.npy) nor a "
+                            f"material name ({', '.join(list_materials())})")
+
+
+def run(a: argparse.Namespace) -> int:
+    from ..scale import current
+    from . import image
+    from .pipeline import distortion, irradiance, render_with
+    from .scene import load_scene
+
+    out = Path(a.output)
+    if out.suffix.lower() != ".exr":
+        raise ValueError(f"{out}: the output must be an .exr file (a .png is written beside)")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"output directory {out.parent} does not exist")
+    scale = current(a.scale)
+    scene = load_scene(a.scene)
+    if a.effects is not None:
+        scene = scene.with_effects([e for e in a.effects.split(",") if e])
+    rep = _load(a.input, scale)
+    ref = _load(a.reference, scale) if a.reference else None
+    size = scene.image_size(scale)
+    print(f"scene {scene.name} ({scene.path}), scale {scale}, image {size[0]}x{size[1]}, "
+          f"{a.spp or scene.spp} spp, effects: {', '.join(scene.effects) or 'none'}",
+          flush=True)
+    print("[1/3] irradiance per texel ...", end=" ", flush=True)
+    irr = irradiance(scene, ref if ref is not None else rep, seed=a.seed)
+    dist = distortion(irr)
+    print(f"{irr.log.seconds['irradiance']:.2f} s ({irr.log.variant}; "
+          f"{irr.log.texels} texels, {irr.log.shadow_rays} shadow rays, "
+          f"{irr.log.indirect_rays} indirect rays)", flush=True)
+    print(f"      texel size / pitch: u {dist['u']['median']:.2f} (min {dist['u']['min']:.2f},"
+          f" max {dist['u']['max']:.2f}), v {dist['v']['median']:.2f}", flush=True)
+    print("[2/3] transport + [3/3] final image ...", end=" ", flush=True)
+    res = render_with(rep, irr, scale=scale, seed=a.seed, spp=a.spp)
+    s = res.log.seconds
+    print(f"transport {s['transport']:.2f} s ({res.log.transport_method}), final "
+          f"{s['final']:.2f} s (max_depth {res.log.max_depth})", flush=True)
+    stem = out.with_suffix("")
+    written = [image.write_exr(out, res.image),
+               image.write_png(stem.with_name(stem.name + ".png"), res.image, a.exposure),
+               image.save_map_png(stem.with_name(stem.name + "_E.png"), res.E),
+               image.save_map_png(stem.with_name(stem.name + "_B.png"), res.B)]
+    if ref is not None:
+        rr = render_with(ref, irr, scale=scale, seed=a.seed, spp=a.spp)
+        m = image.compare(rr.image, res.image, exposure=a.exposure)
+        written += [image.write_exr(stem.with_name(stem.name + "_reference.exr"), rr.image),
+                    image.write_png(stem.with_name(stem.name + "_reference.png"), rr.image,
+                                    a.exposure)]
+        d = image.to_srgb8(image.difference_x10(rr.image, res.image), 1.0)
+        from .._io import atomic_write
+        from .image import _png_bytes
+
+        p = stem.with_name(stem.name + "_diff_x10.png")
+        atomic_write(p, _png_bytes(d))
+        written.append(p)
+        print(f"against the reference: RMSE {m['rmse']:.4g}, PSNR {m['psnr']:.2f} dB (peak "
+              f"{m['peak']:.4g}, the reference's maximum), ΔE2000 mean {m['delta_e_mean']:.2f}"
+              f", 95th pct {m['delta_e_p95']:.2f}")
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    """Add the ``render`` sub-command to an argparse sub-parser collection."""
+    r = sub.add_parser("render", help="render a model or data set in a scene (Mitsuba 3)")
+    r.add_argument("input", help="model (.npz), data (.npy) or a material name")
+    r.add_argument("--scene", required=True, help="scene name (data-synth/scenes) or .toml")
+    r.add_argument("-o", "--output", required=True, help="linear image (.exr)")
+    r.add_argument("--reference", default=None,
+                   help="data (.npy or material name) rendered under the same light and seed")
+    r.add_argument("--scale", default=None, help="smoke, standard or paper")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--spp", type=int, default=None)
+    r.add_argument("--effects", default=None,
+                   help="comma-separated effects replacing the scene's ('' for none)")
+    r.add_argument("--exposure", type=float, default=1.0, help="PNG exposure (default 1)")
+    r.set_defaults(func=run)

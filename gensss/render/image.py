@@ -1,0 +1,138 @@
+"""Rendered images: files (linear EXR, sRGB PNG) and comparisons against a reference.
+
+- **EXR** keeps the linear HDR radiance (float32, Mitsuba's own writer).
+- **PNG** is the sRGB encoding (colour-science's ``cctf_encoding``, through
+  :func:`gensss.plots.srgb`) of ``exposure`` × the linear image clipped to [0, 1]: a
+  display copy; metrics never read it.
+- **RMSE / PSNR** over all pixels and channels of the linear images. Peak convention: the
+  reference image's maximum over all pixels and channels (``peak=`` overrides), so PSNR is
+  independent of the exposure.
+- **False-colour difference ×10** (the paper's): ``10 · mean_c |ref − test| / peak`` clipped
+  to [0, 1], on matplotlib's ``jet`` colour map, with the same peak as PSNR.
+- **ΔE2000** per pixel via colour-science (:func:`gensss.metrics.delta_e2000`), on the
+  linear images times ``exposure`` and clipped to [0, 1] as they are displayed.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._io import atomic_write, check_output_dir, publish_mode
+
+__all__ = ["write_exr", "write_png", "read_exr", "compare", "difference_x10", "to_srgb8",
+           "save_map_png"]
+
+
+def _hwc(image: Any) -> np.ndarray:
+    a = np.asarray(image, dtype=np.float64)
+    if a.ndim != 3 or 3 not in (a.shape[0], a.shape[-1]):
+        raise ValueError(f"expected an RGB image (H, W, 3) or (3, H, W), got {a.shape}")
+    return a if a.shape[-1] == 3 else np.moveaxis(a, 0, -1)
+
+
+def write_exr(path: str | os.PathLike, image: Any) -> Path:
+    """Write linear RGB (H, W, 3) as a float32 OpenEXR file, atomically."""
+    from .variants import use
+
+    mi = use()
+    p = check_output_dir(path)
+    if p.suffix.lower() != ".exr":
+        raise ValueError(f"{p}: an EXR file name must end in .exr")
+    tmp = p.with_name(f".{p.stem}.{os.getpid()}.part.exr")
+    try:
+        mi.Bitmap(np.ascontiguousarray(_hwc(image), dtype=np.float32)).write(str(tmp))
+        publish_mode(tmp)
+        os.replace(tmp, p)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return p
+
+
+def read_exr(path: str | os.PathLike) -> np.ndarray:
+    """A linear RGB image (H, W, 3), float64, from an EXR file."""
+    from .variants import use
+
+    mi = use()
+    return np.array(mi.Bitmap(str(path)), dtype=np.float64)[..., :3]
+
+
+def to_srgb8(image: Any, exposure: float = 1.0) -> np.ndarray:
+    """8-bit sRGB display values (H, W, 3) of a linear image (colour-science encoding)."""
+    from ..plots import srgb
+
+    return np.round(srgb(_hwc(image), exposure) * 255.0).astype(np.uint8)
+
+
+def _png_bytes(rgb8: np.ndarray) -> bytes:
+    import matplotlib.image as mpimg
+
+    buf = io.BytesIO()
+    mpimg.imsave(buf, rgb8, format="png")
+    return buf.getvalue()
+
+
+def write_png(path: str | os.PathLike, image: Any, exposure: float = 1.0) -> Path:
+    """Write the sRGB display copy of a linear image as PNG, atomically."""
+    return atomic_write(path, _png_bytes(to_srgb8(image, exposure)))
+
+
+def save_map_png(path: str | os.PathLike, texture: Any, exposure: float | None = None) -> Path:
+    """Write a (3, H, W) texel map (E or B) as an sRGB PNG, row 0 (v = 0) at the top.
+
+    ``exposure`` defaults to 1 / the map's 99.5th percentile, so the map fills the range.
+    """
+    t = _hwc(texture)
+    if exposure is None:
+        hi = float(np.percentile(t, 99.5)) if t.size else 0.0
+        exposure = 1.0 / hi if hi > 0 else 1.0
+    return write_png(path, t, exposure)
+
+
+def difference_x10(reference: Any, test: Any, *, gain: float = 10.0,
+                   peak: float | None = None) -> np.ndarray:
+    """The paper's false-colour difference: RGB (H, W, 3) in [0, 1] on ``jet``.
+
+    ``gain · mean_c |reference − test| / peak`` clipped to [0, 1]; ``peak`` defaults to the
+    reference's maximum (the PSNR convention).
+    """
+    import matplotlib
+
+    ref, tst = _hwc(reference), _hwc(test)
+    if ref.shape != tst.shape:
+        raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
+    pk = float(ref.max()) if peak is None else float(peak)
+    if pk <= 0:
+        raise ValueError("the reference image is all zero: no peak to scale by")
+    d = np.clip(gain * np.abs(ref - tst).mean(axis=-1) / pk, 0.0, 1.0)
+    return matplotlib.colormaps["jet"](d)[..., :3]
+
+
+def compare(reference: Any, test: Any, *, peak: float | None = None,
+            exposure: float = 1.0) -> dict[str, float]:
+    """Image metrics of ``test`` against ``reference`` (both linear, same shape).
+
+    Returns
+    -------
+    dict
+        ``rmse``, ``psnr`` (dB, peak = the reference's maximum unless ``peak``), ``peak``,
+        ``delta_e_mean``, ``delta_e_p95``, ``delta_e_max`` (CIEDE2000 of the displayed
+        images: linear × ``exposure`` clipped to [0, 1]).
+    """
+    from ..metrics import delta_e2000, psnr, rmse
+
+    ref, tst = _hwc(reference), _hwc(test)
+    if ref.shape != tst.shape:
+        raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
+    if not (np.isfinite(ref).all() and np.isfinite(tst).all()):
+        raise ValueError("images must be finite")
+    pk = float(ref.max()) if peak is None else float(peak)
+    de = np.asarray(delta_e2000(np.clip(ref * exposure, 0, 1), np.clip(tst * exposure, 0, 1)))
+    return {"rmse": rmse(tst, ref), "psnr": float(psnr(tst, ref, peak=pk)), "peak": pk,
+            "delta_e_mean": float(de.mean()), "delta_e_p95": float(np.percentile(de, 95)),
+            "delta_e_max": float(de.max())}

@@ -1,0 +1,783 @@
+"""The texture-space renderer: irradiance per texel, transport, the final Mitsuba image.
+
+Three stages, each timed and recorded in a :class:`RenderLog`:
+
+1. **Irradiance** E(x_i) at every texel of the object's chart, at the texel centre's surface
+   point (``Mesh.eval_parameterization``), with the texel's world area
+   A = |∂p/∂u × ∂p/∂v| / (W_c H_c). Direct light is sampled from the spot itself (one
+   deterministic sample: a spot is a delta light), never through the scene's random emitter
+   choice, so E is deterministic. Declared effects add shadow rays (``shadowing``), the
+   interface transmittance 1 − F(cos θ_i, η) (``fresnel_in``) and path-traced light from
+   the other surfaces (``indirect``: cosine-distributed rays from each texel point, with
+   ``indirect_spp`` rays per texel and max_depth = bounces, so up to bounces − 1 scattering
+   events before the object's own subsurface bounce).
+2. **Transport** B = T(E) by the representation's fast transport
+   (:func:`gensss.render.transport.transport`) on the data's texel grid, with the texel
+   areas, through the scene's mapping (scale, tile or crop; :mod:`gensss.render.objects`).
+3. **Final image**: the object's surface emits radiance B/π (a ``bitmap`` texture, raw,
+   bilinear, clamped at the chart's border) through an ``area`` emitter, or the normalised
+   ``fresnel_area`` emitter with ``fresnel_out``; its BSDF is ``roughplastic`` with a black
+   diffuse lobe with ``specular`` (the interface's own reflection), else black ``diffuse``.
+   The object's emitter has ``sampling_weight`` 0 so that next-event estimation always picks
+   the spot (the object's glow is still found, unbiased, by BSDF sampling). The path
+   integrator runs with ``scene.max_depth`` (bounces + 1 with ``indirect``, else 2).
+
+The reference image (the measured data) and a model's image share E and the sampler seed,
+so their difference is the representation's, not Monte Carlo noise: use
+:func:`irradiance` once and :func:`render_with` per representation.
+
+Only declared effects are computed: without ``shadowing`` no shadow ray is traced at the
+texels, without ``indirect`` no ray leaves a texel and the final max_depth is 2, without
+``fresnel_out`` or ``specular`` their plugins are not instantiated. The log counts what ran.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import xml.etree.ElementTree as ET
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .emitter import emitter_dict as fresnel_emitter
+from .objects import Layout, ObjectMesh, chart_area, layout, make_object
+from .scene import Scene, load_scene
+from .variants import use
+
+__all__ = ["RenderLog", "Irradiance", "RenderResult", "irradiance", "render_with", "render",
+           "render_in_scene", "distortion", "material_eta", "material_geometry"]
+
+
+@dataclass
+class RenderLog:
+    """What the renderer actually ran (tests check this, not timings).
+
+    Attributes
+    ----------
+    variant : str
+        Mitsuba variant.
+    effects : tuple of str
+        The effects the scene declared.
+    shadow_rays : int
+        Shadow rays traced from texel points to the light.
+    indirect_rays : int
+        Rays launched from texel points for indirect light (each path-traced further).
+    plugins : Counter
+        Mitsuba plugin type -> how many the renderer instantiated.
+    max_depth : int or None
+        ``max_depth`` of the final image's path integrator (None: no final image yet).
+    indirect_max_depth : int or None
+        ``max_depth`` of the texel-point paths (None: no indirect light computed).
+    spp : int or None
+        Samples per pixel of the final image.
+    texels : int
+        Texels of the object's chart.
+    transports : int
+        Transport calls (one per tile).
+    transport_method : str
+    seconds : dict
+        Stage -> wall seconds (``irradiance``, ``transport``, ``final``).
+    """
+
+    variant: str = ""
+    effects: tuple[str, ...] = ()
+    shadow_rays: int = 0
+    indirect_rays: int = 0
+    plugins: Counter = field(default_factory=Counter)
+    max_depth: int | None = None
+    indirect_max_depth: int | None = None
+    spp: int | None = None
+    texels: int = 0
+    transports: int = 0
+    transport_method: str = ""
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def copy(self) -> RenderLog:
+        c = RenderLog(**{k: getattr(self, k) for k in self.__dataclass_fields__})
+        c.plugins = Counter(self.plugins)
+        c.seconds = dict(self.seconds)
+        return c
+
+    def count(self, d: Any) -> Any:
+        """Record every plugin (``{'type': ...}``) in a Mitsuba dict; returns ``d``."""
+        if isinstance(d, dict):
+            if "type" in d and isinstance(d["type"], str):
+                self.plugins[d["type"]] += 1
+            for v in d.values():
+                self.count(v)
+        return d
+
+
+@dataclass
+class Irradiance:
+    """Stage 1's output, shared by every representation rendered in one scene.
+
+    Attributes
+    ----------
+    scene : Scene
+    layout : Layout
+    mesh : ObjectMesh
+    E : ndarray of shape (3, Hc, Wc)
+        Irradiance per chart texel (power per object-unit² of surface, the spot's units).
+    E_direct, E_indirect : ndarray of shape (3, Hc, Wc)
+        Its direct and indirect parts (E_indirect zero without ``indirect``).
+    area : ndarray of shape (Hc, Wc)
+        World area per texel (mm²); 0 where the uv falls on no triangle.
+    valid : ndarray of shape (Hc, Wc), bool
+        Texel centres that lie on the surface.
+    cos_i : ndarray of shape (Hc, Wc)
+        Cosine between the shading normal and the direction to the light.
+    texel_mm : ndarray of shape (2, Hc, Wc)
+        World size of a texel along u and v (mm).
+    eta : float
+        Relative index of refraction used by the Fresnel effects.
+    seed : int
+    log : RenderLog
+    """
+
+    scene: Scene
+    layout: Layout
+    mesh: ObjectMesh
+    E: np.ndarray
+    E_direct: np.ndarray
+    E_indirect: np.ndarray
+    area: np.ndarray
+    valid: np.ndarray
+    cos_i: np.ndarray
+    texel_mm: np.ndarray
+    eta: float
+    seed: int
+    log: RenderLog
+    variant: str = ""
+
+
+@dataclass
+class RenderResult:
+    """One rendered image and everything that made it.
+
+    Attributes
+    ----------
+    image : ndarray of shape (h, w, 3)
+        Linear HDR radiance.
+    E, B : ndarray of shape (3, Hc, Wc)
+        Irradiance and exitance on the object's chart.
+    area : ndarray of shape (Hc, Wc)
+    log : RenderLog
+    irradiance : Irradiance
+    """
+
+    image: np.ndarray
+    E: np.ndarray
+    B: np.ndarray
+    area: np.ndarray
+    log: RenderLog
+    irradiance: Irradiance
+
+
+# ---- material facts ------------------------------------------------------------------------
+def _recipe_for(rep: Any, scene: Scene):
+    from ..synth.recipes import RecipeError, list_materials, recipe
+
+    meta = getattr(rep, "meta", None) or {}
+    for name in (meta.get("recipe"), getattr(rep, "name", None), scene.material):
+        if name and name in list_materials():
+            try:
+                return recipe(name)
+            except RecipeError:  # pragma: no cover - shipped recipes parse
+                continue
+    return None
+
+
+def material_eta(rep: Any, scene: Scene) -> float:
+    """η for the Fresnel effects: the scene's ``interface.eta``, else the material's.
+
+    The material's η is the mean over its recipe's materials as recorded in the data's
+    metadata (or in the recipe named by the representation or the scene); one value, as
+    Mitsuba's interface BSDF takes one (the shipped recipes have one η each).
+    """
+    if scene.interface.get("eta") is not None:
+        return float(scene.interface["eta"])
+    meta = getattr(rep, "meta", None) or {}
+    mats = meta.get("materials")
+    if not mats:
+        r = _recipe_for(rep, scene)
+        mats = r.materials if r is not None else None
+    if not mats:
+        raise ValueError(f"scene {scene.name!r}: the representation carries no material "
+                         f"index of refraction; set interface.eta in the scene")
+    return float(np.mean([float(m["eta"]) for m in mats.values()]))
+
+
+def material_geometry(rep: Any, scene: Scene, pitch_mm: float | None = None
+                      ) -> tuple[int, int, int, float]:
+    """(W, H, k, pitch_mm) of the representation's sample."""
+    W, H, k = int(rep.width), int(rep.height), int(rep.kernel)
+    if pitch_mm is None:
+        pitch_mm = getattr(rep, "pitch_mm", None)
+    if pitch_mm is None:
+        r = _recipe_for(rep, scene)
+        if r is not None:
+            from ..synth.recipes import scaled_geometry
+            for s in ("smoke", "standard", "paper"):
+                g = scaled_geometry(r, s)
+                if (g["width"], g["height"], g["kernel"]) == (W, H, k):
+                    pitch_mm = g["pitch_mm"]
+                    break
+    if pitch_mm is None:
+        raise ValueError(f"{type(rep).__name__} {getattr(rep, 'name', '')!r}: no texel pitch "
+                         f"known; pass pitch_mm=")
+    return W, H, k, float(pitch_mm)
+
+
+# ---- Mitsuba building blocks ---------------------------------------------------------------
+def _mesh(mi, name, P, F, N, UV=None, bsdf=None, emitter=None):
+    props = mi.Properties()
+    if bsdf is not None:
+        props["bsdf"] = bsdf
+    if emitter is not None:
+        props["emitter"] = emitter
+    m = mi.Mesh(name, len(P), len(F), props=props, has_vertex_normals=True,
+                has_vertex_texcoords=UV is not None)
+    p = mi.traverse(m)
+    p["vertex_positions"] = np.asarray(P, np.float32).ravel()
+    p["faces"] = np.asarray(F, np.uint32).ravel()
+    p["vertex_normals"] = np.asarray(N, np.float32).ravel()
+    if UV is not None:
+        p["vertex_texcoords"] = np.asarray(UV, np.float32).ravel()
+    p.update()
+    return m
+
+
+def _T(mi):
+    return mi.ScalarTransform4f
+
+
+def _spot(mi, li):
+    return {"type": "spot", "intensity": {"type": "rgb", "value": li["intensity"]},
+            "cutoff_angle": li["cutoff_angle"], "beam_width": li["beam_width"],
+            "to_world": _T(mi)().look_at(origin=li["origin"], target=li["target"],
+                                         up=_up(li["origin"], li["target"]))}
+
+
+def _up(o, t):
+    d = np.asarray(t, float) - np.asarray(o, float)
+    d /= np.linalg.norm(d)
+    return [0.0, 1.0, 0.0] if abs(d[2]) > 0.99 else [0.0, 0.0, 1.0]
+
+
+def _interface_bsdf(scene: Scene, eta: float) -> dict:
+    if scene.has("specular"):
+        return {"type": "roughplastic", "alpha": scene.interface["alpha"], "int_ior": eta,
+                "diffuse_reflectance": {"type": "rgb", "value": 0.0}}
+    return {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
+
+
+def _surroundings(mi, scene: Scene, mesh: ObjectMesh, log: RenderLog) -> dict:
+    d: dict[str, Any] = {"spot": log.count(_spot(mi, scene.light))}
+    if scene.floor is not None:
+        s = scene.floor["size"]
+        d["floor"] = log.count({
+            "type": "rectangle", "to_world": _T(mi)().scale([s, s, 1.0]),
+            "bsdf": {"type": "diffuse",
+                     "reflectance": {"type": "rgb", "value": scene.floor["reflectance"]}}})
+    for j, e in enumerate(mesh.extras):
+        b = log.count({"type": "diffuse", "reflectance": {
+            "type": "rgb", "value": scene.object["caps_reflectance"]}})
+        log.plugins["mesh"] += 1
+        d[f"extra{j}"] = _mesh(mi, f"extra{j}", e["P"], e["F"], e["N"], bsdf=mi.load_dict(b))
+    return d
+
+
+def _is_jit(mi) -> bool:
+    return not mi.variant().startswith("scalar")
+
+
+def _np(x, n=None) -> np.ndarray:
+    a = np.array(x, dtype=np.float64)
+    return a if n is None else a.reshape(n)
+
+
+# ---- stage 1: irradiance -------------------------------------------------------------------
+def distortion(irr: Irradiance) -> dict[str, dict[str, float]]:
+    """Texel world size against the data's pitch over the chart's valid texels.
+
+    Returns
+    -------
+    dict
+        ``{"u": {...}, "v": {...}, "area": {...}}`` each with ``min``, ``median``, ``max`` of
+        the ratio (texel size along u or v, or √area) / pitch.
+    """
+    p = irr.layout.pitch_mm
+    v = irr.valid
+    out = {}
+    for name, x in (("u", irr.texel_mm[0]), ("v", irr.texel_mm[1]),
+                    ("area", np.sqrt(irr.area))):
+        r = x[v] / p
+        out[name] = {"min": float(r.min()), "median": float(np.median(r)),
+                     "max": float(r.max())}
+    return out
+
+
+def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int = 0,
+               variant: str | None = None, pitch_mm: float | None = None,
+               geometry: tuple[int, int, int, float] | None = None,
+               eta: float | None = None) -> Irradiance:
+    """Stage 1: irradiance and texel areas on the object's chart.
+
+    Parameters
+    ----------
+    scene : Scene, scene name or path
+    rep : ScatteringData or representation, optional
+        Gives the sample's geometry (W, H, k, pitch) and the material's η; or pass
+        ``geometry`` (and ``eta`` if a Fresnel effect is declared).
+    seed : int
+        Seed of the indirect-light samples.
+    variant : str, optional
+        Mitsuba variant (default :func:`gensss.render.choose`).
+    pitch_mm : float, optional
+        Texel pitch when ``rep`` does not carry one.
+    geometry : (W, H, k, pitch_mm), optional
+    eta : float, optional
+        Overrides the material's η.
+
+    Returns
+    -------
+    Irradiance
+    """
+    sc = load_scene(scene)
+    t0 = time.perf_counter()
+    mi = use(variant)
+    log = RenderLog(variant=mi.variant(), effects=sc.effects)
+    if geometry is None:
+        if rep is None:
+            raise ValueError("irradiance: pass the representation (or geometry=(W, H, k, "
+                             "pitch_mm))")
+        geometry = material_geometry(rep, sc, pitch_mm)
+    W, H, k, pitch = geometry
+    needs_eta = sc.has("fresnel_in") or sc.has("fresnel_out") or sc.has("specular")
+    if eta is None:
+        try:
+            eta = material_eta(rep, sc)
+        except ValueError:
+            if needs_eta:
+                raise
+            eta = 1.0   # unused: no effect of this scene reads it
+    # The chart's periodicity is the object's; the object's aspect needs the chart size.
+    probe = make_object(sc.object, (W, H))
+    lay = layout(sc.mapping, W, H, k, pitch, probe.periodic)
+    mesh = make_object(sc.object, lay.chart) if lay.chart != (W, H) else probe
+    Wc, Hc = lay.chart
+    tu, tv = lay.texel_mm
+    lay.mm_per_unit = math.sqrt(Wc * Hc * tu * tv / chart_area(mesh))
+
+    log.plugins["mesh"] += 1
+    bsdf = log.count(_interface_bsdf(sc, eta))
+    obj = _mesh(mi, "object", mesh.P, mesh.F, mesh.N, mesh.UV, bsdf=mi.load_dict(bsdf))
+    d = {"type": "scene", "object": obj}
+    d.update(_surroundings(mi, sc, mesh, log))
+    world = mi.load_dict(d)
+    shape = [s for s in world.shapes() if s.id() == "object"][0]
+    light = [e for e in world.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Surface)][0]
+
+    xs = (np.arange(Wc) + 0.5) / Wc
+    ys = (np.arange(Hc) + 0.5) / Hc
+    uu, vv = np.meshgrid(xs, ys, indexing="xy")
+    uvn = np.stack([uu.ravel(), vv.ravel()], 0).astype(np.float32)
+    n = uvn.shape[1]
+    do_shadow, do_fin, do_ind = sc.has("shadowing"), sc.has("fresnel_in"), sc.has("indirect")
+    if do_ind:
+        integ = mi.load_dict(log.count({"type": "path", "max_depth": sc.bounces}))
+        log.indirect_max_depth = sc.bounces
+    if _is_jit(mi):
+        res = _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin,
+                       integ if do_ind else None, sc.indirect_spp, seed, log)
+    else:
+        res = _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin,
+                          integ if do_ind else None, sc.indirect_spp, seed, log)
+    Ed, Ei, valid, cos_i, dpdu, dpdv = res
+    s = lay.mm_per_unit
+    cross = np.linalg.norm(np.cross(dpdu, dpdv, axis=0), axis=0)
+    area = np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc)
+    tmm = np.stack([np.linalg.norm(dpdu, axis=0) * s / Wc,
+                    np.linalg.norm(dpdv, axis=0) * s / Hc]).reshape(2, Hc, Wc)
+    Ed = Ed.reshape(3, Hc, Wc)
+    Ei = Ei.reshape(3, Hc, Wc)
+    log.texels = n
+    log.seconds["irradiance"] = time.perf_counter() - t0
+    return Irradiance(scene=sc, layout=lay, mesh=mesh, E=Ed + Ei, E_direct=Ed, E_indirect=Ei,
+                      area=area, valid=valid.reshape(Hc, Wc), cos_i=cos_i.reshape(Hc, Wc),
+                      texel_mm=tmm, eta=float(eta), seed=int(seed), log=log,
+                      variant=mi.variant())
+
+
+def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, seed, log):
+    import drjit as dr
+
+    n = uvn.shape[1]
+    uv = mi.Point2f(uvn[0], uvn[1])
+    si = shape.eval_parameterization(uv)
+    valid = si.is_valid()
+    ds, spec = light.sample_direction(si, mi.Point2f(0.5, 0.5), valid)
+    cos_i = dr.dot(si.sh_frame.n, ds.d)
+    lit = valid & (cos_i > 0) & (dr.max(spec) > 0)
+    if do_shadow:
+        occ = world.ray_test(si.spawn_ray_to(ds.p), lit)
+        log.shadow_rays += int(np.count_nonzero(np.array(lit)))
+        lit = lit & ~occ
+    w = spec * cos_i
+    if do_fin:
+        w = w * (1.0 - mi.fresnel(dr.maximum(cos_i, 0.0), eta)[0])
+    Ed = dr.select(lit, w, 0.0)
+    Ei = np.zeros((3, n))
+    if integ is not None:
+        nv = int(np.count_nonzero(np.array(valid)))
+        idx_valid = np.flatnonzero(np.array(valid))
+        m = nv * ispp
+        sampler = mi.load_dict(log.count({"type": "independent"}))
+        sampler.seed(seed, m)
+        rep = mi.UInt32(np.repeat(idx_valid, ispp).astype(np.uint32))
+        si_r = dr.gather(mi.SurfaceInteraction3f, si, rep)
+        wl = mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
+        ray = si_r.spawn_ray(si_r.sh_frame.to_world(wl))
+        L, _, _ = integ.sample(world, sampler, ray)
+        L = mi.Color3f(L)
+        if do_fin:
+            L = L * (1.0 - mi.fresnel(mi.Frame3f.cos_theta(wl), eta)[0])
+        Lb = _np(L).reshape(3, nv, ispp).mean(axis=2) * math.pi
+        Ei[:, idx_valid] = Lb
+        log.indirect_rays += m
+    return (_np(Ed).reshape(3, n), Ei, np.array(valid, dtype=bool), _np(cos_i),
+            _np(si.dp_du).reshape(3, n), _np(si.dp_dv).reshape(3, n))
+
+
+def _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, seed, log):
+    import drjit as dr
+
+    n = uvn.shape[1]
+    Ed, Ei = np.zeros((3, n)), np.zeros((3, n))
+    valid, cos_i = np.zeros(n, bool), np.zeros(n)
+    dpdu, dpdv = np.zeros((3, n)), np.zeros((3, n))
+    if integ is not None:
+        sampler = mi.load_dict(log.count({"type": "independent"}))
+        sampler.seed(seed)
+    for j in range(n):
+        si = shape.eval_parameterization(mi.Point2f(float(uvn[0, j]), float(uvn[1, j])))
+        if not bool(si.is_valid()):
+            continue
+        valid[j] = True
+        dpdu[:, j], dpdv[:, j] = np.array(si.dp_du), np.array(si.dp_dv)
+        ds, spec = light.sample_direction(si, mi.Point2f(0.5, 0.5), True)
+        c = float(dr.dot(si.sh_frame.n, ds.d))
+        cos_i[j] = c
+        sp = np.array(spec, dtype=np.float64)
+        if c > 0 and sp.max() > 0:
+            occ = False
+            if do_shadow:
+                occ = bool(world.ray_test(si.spawn_ray_to(ds.p), True))
+                log.shadow_rays += 1
+            if not occ:
+                f = 1.0 - float(mi.fresnel(c, eta)[0]) if do_fin else 1.0
+                Ed[:, j] = sp * c * f
+        if integ is not None:
+            acc = np.zeros(3)
+            for _ in range(ispp):
+                wl = mi.warp.square_to_cosine_hemisphere(sampler.next_2d())
+                ray = si.spawn_ray(si.sh_frame.to_world(wl))
+                L, _, _ = integ.sample(world, sampler, ray)
+                f = 1.0 - float(mi.fresnel(float(wl[2]), eta)[0]) if do_fin else 1.0
+                acc += np.array(L, dtype=np.float64) * f
+                sampler.advance()
+            Ei[:, j] = acc * math.pi / ispp
+            log.indirect_rays += ispp
+    return Ed, Ei, valid, cos_i, dpdu, dpdv
+
+
+# ---- stage 2 + 3 ---------------------------------------------------------------------------
+def _transport(rep, irr: Irradiance, log: RenderLog, device=None) -> np.ndarray:
+    from .transport import transport, transport_method
+
+    t0 = time.perf_counter()
+    Wc, Hc = irr.layout.chart
+    B = np.zeros((3, Hc, Wc))
+    for Es, As, put in irr.layout.to_sample(irr.E, irr.area):
+        put(transport(rep, Es, area=As, device=device), B)
+        log.transports += 1
+    B[:, ~irr.valid] = 0.0
+    log.transport_method = transport_method(rep)
+    log.seconds["transport"] = time.perf_counter() - t0
+    return B
+
+
+def _emitter_dict(scene: Scene, B: np.ndarray, eta: float, mi) -> dict:
+    L = np.ascontiguousarray(np.moveaxis(B, 0, -1) / math.pi, dtype=np.float32)
+    tex = {"type": "bitmap", "data": mi.TensorXf(L), "raw": True, "filter_type": "bilinear",
+           "wrap_mode": "clamp"}
+    if scene.has("fresnel_out"):
+        return fresnel_emitter(mi, tex, eta)
+    return {"type": "area", "sampling_weight": 0.0, "radiance": tex}
+
+
+def _camera(mi, scene: Scene, size, spp) -> dict:
+    c = scene.camera
+    return {"type": "perspective", "fov": c["fov"],
+            "to_world": _T(mi)().look_at(origin=c["origin"], target=c["target"], up=c["up"]),
+            "film": {"type": "hdrfilm", "width": int(size[0]), "height": int(size[1]),
+                     "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+            "sampler": {"type": "independent", "sample_count": int(spp)}}
+
+
+def _final(irr: Irradiance, B: np.ndarray, log: RenderLog, *, size, spp, seed) -> np.ndarray:
+    sc = irr.scene
+    t0 = time.perf_counter()
+    mi = use(irr.variant)
+    em = log.count(_emitter_dict(sc, B, irr.eta, mi))
+    bsdf = log.count(_interface_bsdf(sc, irr.eta))
+    log.plugins["mesh"] += 1
+    obj = _mesh(mi, "object", irr.mesh.P, irr.mesh.F, irr.mesh.N, irr.mesh.UV,
+                bsdf=mi.load_dict(bsdf), emitter=mi.load_dict(em))
+    d = {"type": "scene", "object": obj,
+         "integrator": log.count({"type": "path", "max_depth": sc.max_depth}),
+         "sensor": log.count(_camera(mi, sc, size, spp))}
+    d.update(_surroundings(mi, sc, irr.mesh, log))
+    world = mi.load_dict(d)
+    img = np.array(mi.render(world, seed=int(seed), spp=int(spp)), dtype=np.float64)[..., :3]
+    log.max_depth = sc.max_depth
+    log.spp = int(spp)
+    log.seconds["final"] = time.perf_counter() - t0
+    return img
+
+
+def render_with(rep: Any, irr: Irradiance, *, scale: str | None = None, seed: int = 0,
+                spp: int | None = None, size: tuple[int, int] | None = None,
+                device=None, B: np.ndarray | None = None) -> RenderResult:
+    """Stages 2 and 3 for one representation under a shared irradiance.
+
+    Parameters
+    ----------
+    rep : ScatteringData or representation
+        What transports the light (ignored when ``B`` is given).
+    irr : Irradiance
+        From :func:`irradiance`; shared by the reference and every model.
+    scale : str, optional
+        Picks the image resolution from the scene (default ``$GENSSS_SCALE``).
+    seed : int
+        Sampler seed of the final image; use the same one for images to compare.
+    spp : int, optional
+        Samples per pixel (default the scene's).
+    size : (int, int), optional
+        Image (width, height), overriding the scene's resolution for ``scale``.
+    device : torch device, optional
+        For the transport.
+    B : ndarray of shape (3, Hc, Wc), optional
+        A precomputed exitance (skips the transport).
+
+    Returns
+    -------
+    RenderResult
+    """
+    log = irr.log.copy()
+    if B is None:
+        B = _transport(rep, irr, log, device)
+    else:
+        B = np.asarray(B, dtype=np.float64)
+        if B.shape != irr.E.shape:
+            raise ValueError(f"B must have shape {irr.E.shape}, got {B.shape}")
+        log.seconds["transport"] = 0.0
+    size = tuple(size) if size is not None else irr.scene.image_size(scale)
+    img = _final(irr, B, log, size=size, spp=spp or irr.scene.spp, seed=seed)
+    return RenderResult(image=img, E=irr.E, B=B, area=irr.area, log=log, irradiance=irr)
+
+
+def render(rep: Any, scene: Scene | str | os.PathLike, *, scale: str | None = None,
+           seed: int = 0, variant: str | None = None, spp: int | None = None,
+           size: tuple[int, int] | None = None, device=None) -> RenderResult:
+    """Render a representation (or the measured data) in a scene: all three stages.
+
+    Parameters
+    ----------
+    rep : ScatteringData or representation
+    scene : Scene, scene name (``data-synth/scenes/NAME.toml``) or path
+    scale : str, optional
+        Image resolution from the scene's ``[resolution]`` (default ``$GENSSS_SCALE``).
+    seed : int
+        Seeds the indirect light and the final image's sampler.
+    variant : str, optional
+    spp : int, optional
+    size : (int, int), optional
+    device : torch device, optional
+
+    Returns
+    -------
+    RenderResult
+
+    Examples
+    --------
+    >>> from gensss.synth import load_material                       # doctest: +SKIP
+    >>> from gensss.render import render, irradiance, render_with
+    >>> data = load_material("jade", "smoke")
+    >>> ref = render(data, "sphere", scale="smoke")
+    >>> irr = ref.irradiance                          # share E with a model:
+    >>> img = render_with(model, irr, scale="smoke").image
+    """
+    irr = irradiance(scene, rep, seed=seed, variant=variant)
+    return render_with(rep, irr, scale=scale, seed=seed, spp=spp, size=size, device=device)
+
+
+# ---- a representation inside the user's own Mitsuba scene ----------------------------------
+def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id: str, *,
+                    seed: int = 0, spp: int | None = None, light_samples: int = 16,
+                    eta: float | None = None, fresnel_out: bool = False,
+                    variant: str | None = None, device=None) -> RenderResult:
+    """Render ``rep`` as the translucent material of one shape of your own Mitsuba 3 scene.
+
+    The shape ``shape_id`` must be a mesh with texture coordinates whose chart [0, 1]² is
+    the sample (u ↔ texel column, v ↔ row, as ``scale`` mapping). Its BSDF is kept (use a
+    ``roughplastic`` with a black diffuse lobe for the interface's reflection, or none for a
+    pure emitter) and an emitter of the exitance B/π is added. Irradiance at the texel points
+    comes from every emitter of the scene (delta lights with one sample, others averaged over
+    ``light_samples`` random samples), with shadow rays; the final image uses the scene's own
+    sensor and integrator.
+
+    Parameters
+    ----------
+    rep : ScatteringData or representation
+    mitsuba_scene : dict or path to a Mitsuba XML file
+    shape_id : str
+        The id of the translucent shape.
+    seed, spp : int
+    light_samples : int
+    eta : float, optional
+        Index of refraction for ``fresnel_out`` (default the material's).
+    fresnel_out : bool
+        Emit through the normalised Fresnel emitter instead of a Lambertian one.
+    variant : str, optional
+    device : torch device, optional
+
+    Returns
+    -------
+    RenderResult
+        ``irradiance.scene`` is None-like (no gensss scene); ``log`` counts what ran.
+
+    Examples
+    --------
+    >>> import mitsuba as mi                                           # doctest: +SKIP
+    >>> scene = {"type": "scene", "integrator": {"type": "path", "max_depth": 5},
+    ...          "sensor": {...}, "light": {"type": "spot", ...},
+    ...          "bunny": {"type": "ply", "filename": "bunny_with_uvs.ply"}}
+    >>> res = render_in_scene(model, scene, "bunny")
+    >>> gensss.render.write_exr("bunny.exr", res.image)
+    """
+    import drjit as dr
+
+    t0 = time.perf_counter()
+    mi = use(variant)
+    log = RenderLog(variant=mi.variant(), effects=("shadowing",) + (
+        ("fresnel_out",) if fresnel_out else ()))
+    if isinstance(mitsuba_scene, dict):
+        if shape_id not in mitsuba_scene:
+            raise ValueError(f"the scene dict has no entry {shape_id!r}; entries: "
+                             f"{', '.join(k for k in mitsuba_scene if k != 'type')}")
+        log.count(mitsuba_scene)
+        world = mi.load_dict(mitsuba_scene)
+    else:
+        p = Path(mitsuba_scene)
+        if not p.is_file():
+            raise FileNotFoundError(f"no Mitsuba scene file {p}")
+        ids = [e.get("id") for e in ET.parse(p).getroot().iter() if e.get("id")]
+        if shape_id not in ids:
+            raise ValueError(f"{p}: no element with id {shape_id!r} (ids: {', '.join(ids)})")
+        world = mi.load_file(str(p))
+    shapes = [s for s in world.shapes() if s.id() == shape_id]
+    if not shapes:
+        raise ValueError(f"the scene has no shape with id {shape_id!r}")
+    shape = shapes[0]
+    if not (hasattr(shape, "has_vertex_texcoords") and shape.has_vertex_texcoords()):
+        raise ValueError(f"shape {shape_id!r} has no texture coordinates; the translucent "
+                         f"shape needs a uv chart")
+    if shape.emitter() is not None:
+        raise ValueError(f"shape {shape_id!r} is already an emitter")
+    W, H = int(rep.width), int(rep.height)
+    pitch = getattr(rep, "pitch_mm", None) or 1.0
+    if eta is None:
+        meta = getattr(rep, "meta", None) or {}
+        mats = meta.get("materials") or {}
+        eta = float(np.mean([m["eta"] for m in mats.values()])) if mats else 1.5
+    xs = (np.arange(W) + 0.5) / W
+    ys = (np.arange(H) + 0.5) / H
+    uu, vv = np.meshgrid(xs, ys, indexing="xy")
+    n = W * H
+    if not _is_jit(mi):
+        raise NotImplementedError("render_in_scene needs a JIT variant (llvm_ad_rgb)")
+    uv = mi.Point2f(uu.ravel().astype(np.float32), vv.ravel().astype(np.float32))
+    si = shape.eval_parameterization(uv)
+    valid = si.is_valid()
+    E = mi.Color3f(0.0)
+    lights = [e for e in world.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Surface)]
+    sampler = mi.load_dict(log.count({"type": "independent"}))
+    for light in lights:
+        delta = mi.has_flag(light.flags(), mi.EmitterFlags.Delta)
+        m = 1 if delta else int(light_samples)
+        for j in range(m):
+            if delta:
+                s2 = mi.Point2f(0.5, 0.5)
+            else:
+                sampler.seed(seed * 7919 + j, n)
+                s2 = sampler.next_2d()
+            ds, spec = light.sample_direction(si, s2, valid)
+            cos_i = dr.dot(si.sh_frame.n, ds.d)
+            lit = valid & (cos_i > 0) & (dr.max(spec) > 0)
+            occ = world.ray_test(si.spawn_ray_to(ds.p), lit)
+            log.shadow_rays += int(np.count_nonzero(np.array(lit)))
+            E += dr.select(lit & ~occ, spec * cos_i, 0.0) / m
+    E = _np(E).reshape(3, H, W)
+    dpdu, dpdv = _np(si.dp_du).reshape(3, n), _np(si.dp_dv).reshape(3, n)
+    vmask = np.array(valid, dtype=bool).reshape(H, W)
+    area = np.linalg.norm(np.cross(dpdu, dpdv, axis=0), axis=0).reshape(H, W) / n
+    area = np.where(vmask, area, 0.0)
+    log.texels = n
+    log.seconds["irradiance"] = time.perf_counter() - t0
+    lay = Layout("scale", (W, H), (W, H), int(rep.kernel), float(pitch), (pitch, pitch))
+    irr = Irradiance(scene=None, layout=lay, mesh=None, E=E, E_direct=E,  # type: ignore
+                     E_indirect=np.zeros_like(E), area=area, valid=vmask,
+                     cos_i=np.zeros((H, W)), texel_mm=np.zeros((2, H, W)), eta=float(eta),
+                     seed=int(seed), log=log, variant=mi.variant())
+    B = _transport(rep, irr, log, device)
+    t1 = time.perf_counter()
+    L = np.ascontiguousarray(np.moveaxis(B, 0, -1) / math.pi, dtype=np.float32)
+    tex = {"type": "bitmap", "data": mi.TensorXf(L), "raw": True, "filter_type": "bilinear",
+           "wrap_mode": "clamp"}
+    if fresnel_out:
+        em = fresnel_emitter(mi, tex, eta)
+    else:
+        em = {"type": "area", "sampling_weight": 0.0, "radiance": tex}
+    log.count(em)
+    P = _np(mi.traverse(shape)["vertex_positions"]).reshape(-1, 3)
+    prm = mi.traverse(shape)
+    F = np.array(prm["faces"]).reshape(-1, 3)
+    UV = _np(prm["vertex_texcoords"]).reshape(-1, 2)
+    N = _np(prm["vertex_normals"]).reshape(-1, 3) if shape.has_vertex_normals() else None
+    if N is None:
+        N = np.zeros_like(P)
+        fn = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+        for j in range(3):
+            np.add.at(N, F[:, j], fn)
+        N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-30)
+    log.plugins["mesh"] += 1
+    obj = _mesh(mi, shape_id, P, F, N, UV, bsdf=shape.bsdf(), emitter=mi.load_dict(em))
+    d: dict[str, Any] = {"type": "scene", "integrator": world.integrator(),
+                         "sensor": world.sensors()[0], shape_id: obj}
+    for j, s in enumerate(world.shapes()):
+        if s.id() != shape_id:
+            d[f"_shape{j}"] = s
+    for j, e in enumerate(lights):
+        d[f"_light{j}"] = e
+    new = mi.load_dict(d)
+    img = np.array(mi.render(new, seed=int(seed), spp=spp or 0), dtype=np.float64)[..., :3]
+    log.spp = spp
+    log.seconds["final"] = time.perf_counter() - t1
+    return RenderResult(image=img, E=E, B=B, area=area, log=log, irradiance=irr)

@@ -1,0 +1,79 @@
+"""The texture-space pipeline end to end: scene file -> irradiance -> transport -> image."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mitsuba")
+
+from gensss.render import (  # noqa: E402
+    compare,
+    irradiance,
+    load_scene,
+    read_exr,
+    render,
+    render_with,
+    write_exr,
+    write_png,
+)
+
+pytestmark = pytest.mark.mitsuba
+
+
+@pytest.fixture(scope="module")
+def jade():
+    from gensss.synth import load_material
+
+    return load_material("jade", "smoke")
+
+
+@pytest.fixture(scope="module")
+def sphere_ref(jade):
+    return render(jade, "sphere", scale="smoke", size=(32, 32))
+
+
+def test_vertical_slice(sphere_ref, tmp_path):
+    r = sphere_ref
+    assert r.image.shape == (32, 32, 3)
+    assert np.isfinite(r.image).all() and (r.image >= 0).all()
+    # The object is lit and glows: some pixel is well above the floor's black background.
+    assert r.image.max() > 0.05
+    assert np.isfinite(r.B).all() and (r.B >= 0).all()
+    # Energy: what leaves (Σ B A) never exceeds what entered (Σ E A); the albedo < 1.
+    out, into = (r.B * r.area).sum(axis=(1, 2)), (r.E * r.area).sum(axis=(1, 2))
+    assert (into > 0).all() and (out <= into).all()
+    p = write_exr(tmp_path / "x.exr", r.image)
+    # float32 on disk: agreement to float32 rounding of values < 10.
+    np.testing.assert_allclose(read_exr(p), r.image, rtol=1e-6, atol=1e-6)
+    q = write_png(tmp_path / "x.png", r.image)
+    assert q.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.part*"))
+
+
+def test_same_irradiance_same_seed_is_noise_free(sphere_ref, jade):
+    """Re-rendering the data under the shared E and seed reproduces the image exactly, so a
+    model's difference to it is the representation's, not Monte Carlo noise."""
+    again = render_with(jade, sphere_ref.irradiance, size=(32, 32))
+    np.testing.assert_array_equal(again.image, sphere_ref.image)
+    m = compare(sphere_ref.image, again.image)
+    assert m["rmse"] == 0 and m["psnr"] == np.inf
+
+
+def test_model_differs_from_reference(sphere_ref, jade):
+    """A deliberately wrong exitance (B halved) gives a measurably different image; the
+    metrics see it (PSNR finite, ΔE > 0)."""
+    half = render_with(jade, sphere_ref.irradiance, size=(32, 32), B=0.5 * sphere_ref.B)
+    m = compare(sphere_ref.image, half.image)
+    assert np.isfinite(m["psnr"]) and m["rmse"] > 0 and m["delta_e_mean"] > 0
+
+
+def test_irradiance_shapes_and_area(jade):
+    sc = load_scene("sphere").with_effects([])
+    irr = irradiance(sc, jade)
+    Wc, Hc = irr.layout.chart
+    assert irr.E.shape == (3, Hc, Wc) and irr.area.shape == (Hc, Wc)
+    # The chart's texel areas add up to the object's world area (mm²), to the tessellation's
+    # midpoint-rule error (the sphere's 192 x 96 grid: well under 1 %).
+    from gensss.render.objects import chart_area
+
+    total = chart_area(irr.mesh) * irr.layout.mm_per_unit ** 2
+    assert abs(irr.area.sum() / total - 1) < 0.01
