@@ -100,13 +100,13 @@ def _grid(nu: int, nv: int, fn) -> tuple[np.ndarray, ...]:
 
 
 def _orient(P, F, N):
-    """Drop zero-area triangles; flip those whose winding disagrees with the normals."""
+    """Flip the triangles whose winding disagrees with the normals.
+
+    Triangles of zero world area (a sphere's pole row) are kept: they still cover their part
+    of the uv chart, so every texel centre finds a surface point (with zero area)."""
     e1 = P[F[:, 1]] - P[F[:, 0]]
     e2 = P[F[:, 2]] - P[F[:, 0]]
     g = np.cross(e1, e2)
-    area = np.linalg.norm(g, axis=1)
-    keep = area > 1e-12 * max(area.max(), 1e-300)
-    F, g = F[keep], g[keep]
     n_avg = N[F].sum(axis=1)
     flip = np.einsum("ij,ij->i", g, n_avg) < 0
     F = F.copy()
@@ -121,8 +121,14 @@ def _unit(x):
 def _ellipsoid(radii, nu, nv):
     a, b, c = radii
 
+    # The chart stops half a grid row short of each pole: a grid row ending in a single
+    # pole vertex would have triangles of zero world area covering part of the chart
+    # (texels there would get area 0). The two holes left (radius ~ π/(2 nv)) sit on the
+    # silhouette, seen edge-on.
+    eps = 0.5 * np.pi / nv
+
     def fn(U, V):
-        th, ph = V * np.pi, U * 2 * np.pi
+        th, ph = eps + V * (np.pi - 2 * eps), U * 2 * np.pi
         # u = 0 points to +y (the back); v runs from the pole at -x to the one at +x.
         P = np.stack([-a * np.cos(th), b * np.sin(th) * np.cos(ph),
                       c * np.sin(th) * np.sin(ph)], -1)
@@ -246,7 +252,7 @@ def make_object(obj: dict, chart: tuple[int, int] = (1, 1)) -> ObjectMesh:
     elif shape == "plane":
         a = Wc / max(Wc, Hc)
         b = Hc / max(Wc, Hc)
-        P, F, N, UV = _grid(1, 1, lambda U, V: (
+        P, F, N, UV = _grid(8, 8, lambda U, V: (
             np.stack([a * (2 * U - 1), b * (2 * V - 1), np.full_like(U, 1e-3)], -1),
             np.stack([np.zeros_like(U), np.zeros_like(U), np.ones_like(U)], -1)))
         per = (False, False)

@@ -134,6 +134,8 @@ class Irradiance:
         Cosine between the shading normal and the direction to the light.
     texel_mm : ndarray of shape (2, Hc, Wc)
         World size of a texel along u and v (mm).
+    points : ndarray of shape (3, Hc, Wc)
+        The texel centres' surface points (object units).
     eta : float
         Relative index of refraction used by the Fresnel effects.
     seed : int
@@ -154,6 +156,7 @@ class Irradiance:
     seed: int
     log: RenderLog
     variant: str = ""
+    points: np.ndarray | None = None
 
 
 @dataclass
@@ -302,6 +305,11 @@ def _np(x, n=None) -> np.ndarray:
     return a if n is None else a.reshape(n)
 
 
+#: uv offset of the second look-up for texel centres that fall on a uv-layout edge: far below
+#: a texel at any resolution used here (1e-5 of the chart), far above float32 rounding.
+_NUDGE = (1.3e-5, 0.7e-5)
+
+
 # ---- stage 1: irradiance -------------------------------------------------------------------
 def distortion(irr: Irradiance) -> dict[str, dict[str, float]]:
     """Texel world size against the data's pitch over the chart's valid texels.
@@ -399,10 +407,18 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
     else:
         res = _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin,
                           integ if do_ind else None, sc.indirect_spp, seed, log)
-    Ed, Ei, valid, cos_i, dpdu, dpdv = res
+    Ed, Ei, valid, cos_i, dpdu, dpdv, pts = res
     s = lay.mm_per_unit
     cross = np.linalg.norm(np.cross(dpdu, dpdv, axis=0), axis=0)
     area = np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc)
+    # A valid texel of zero area lies on a zero-area triangle (e.g. the pole fan of a shipped
+    # mesh): give it the mean area of its chart row's other texels, so its light counts.
+    flat = valid.reshape(Hc, Wc) & (area <= 0)
+    if flat.any():
+        pos = area > 0
+        rows = np.where(pos.any(1), (area * pos).sum(1) / np.maximum(pos.sum(1), 1),
+                        area[pos].mean() if pos.any() else 0.0)
+        area = np.where(flat, rows[:, None], area)
     tmm = np.stack([np.linalg.norm(dpdu, axis=0) * s / Wc,
                     np.linalg.norm(dpdv, axis=0) * s / Hc]).reshape(2, Hc, Wc)
     Ed = Ed.reshape(3, Hc, Wc)
@@ -412,7 +428,7 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
     return Irradiance(scene=sc, layout=lay, mesh=mesh, E=Ed + Ei, E_direct=Ed, E_indirect=Ei,
                       area=area, valid=valid.reshape(Hc, Wc), cos_i=cos_i.reshape(Hc, Wc),
                       texel_mm=tmm, eta=float(eta), seed=int(seed), log=log,
-                      variant=mi.variant())
+                      variant=mi.variant(), points=pts.reshape(3, Hc, Wc))
 
 
 def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, seed, log):
@@ -421,6 +437,11 @@ def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, 
     n = uvn.shape[1]
     uv = mi.Point2f(uvn[0], uvn[1])
     si = shape.eval_parameterization(uv)
+    valid = si.is_valid()
+    # A texel centre exactly on a triangle edge of the uv layout can slip between the two
+    # triangles (about 0.3 % of the texels of a fine sphere grid): look again a hair away.
+    si2 = shape.eval_parameterization(uv + mi.Vector2f(_NUDGE[0], _NUDGE[1]))
+    si = dr.select(valid, si, si2)
     valid = si.is_valid()
     ds, spec = light.sample_direction(si, mi.Point2f(0.5, 0.5), valid)
     cos_i = dr.dot(si.sh_frame.n, ds.d)
@@ -452,7 +473,8 @@ def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, 
         Ei[:, idx_valid] = Lb
         log.indirect_rays += m
     return (_np(Ed).reshape(3, n), Ei, np.array(valid, dtype=bool), _np(cos_i),
-            _np(si.dp_du).reshape(3, n), _np(si.dp_dv).reshape(3, n))
+            _np(si.dp_du).reshape(3, n), _np(si.dp_dv).reshape(3, n),
+            _np(si.p).reshape(3, n))
 
 
 def _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, seed, log):
@@ -461,16 +483,20 @@ def _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, isp
     n = uvn.shape[1]
     Ed, Ei = np.zeros((3, n)), np.zeros((3, n))
     valid, cos_i = np.zeros(n, bool), np.zeros(n)
-    dpdu, dpdv = np.zeros((3, n)), np.zeros((3, n))
+    dpdu, dpdv, pts = np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n))
     if integ is not None:
         sampler = mi.load_dict(log.count({"type": "independent"}))
         sampler.seed(seed)
     for j in range(n):
         si = shape.eval_parameterization(mi.Point2f(float(uvn[0, j]), float(uvn[1, j])))
         if not bool(si.is_valid()):
+            si = shape.eval_parameterization(mi.Point2f(float(uvn[0, j]) + _NUDGE[0],
+                                                        float(uvn[1, j]) + _NUDGE[1]))
+        if not bool(si.is_valid()):
             continue
         valid[j] = True
         dpdu[:, j], dpdv[:, j] = np.array(si.dp_du), np.array(si.dp_dv)
+        pts[:, j] = np.array(si.p)
         ds, spec = light.sample_direction(si, mi.Point2f(0.5, 0.5), True)
         c = float(dr.dot(si.sh_frame.n, ds.d))
         cos_i[j] = c
@@ -494,7 +520,7 @@ def _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, isp
                 sampler.advance()
             Ei[:, j] = acc * math.pi / ispp
             log.indirect_rays += ispp
-    return Ed, Ei, valid, cos_i, dpdu, dpdv
+    return Ed, Ei, valid, cos_i, dpdu, dpdv, pts
 
 
 # ---- stage 2 + 3 ---------------------------------------------------------------------------

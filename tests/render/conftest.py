@@ -14,3 +14,28 @@ def mi_variant(request):
     if not variants.available(name):
         pytest.skip(f"Mitsuba variant {name} is not usable on this machine")
     return name
+
+
+def homogeneous(width=24, height=20, kernel=7, albedo=(0.8, 0.5, 0.3), pitch_mm=1.0,
+                eta=1.4):
+    """A homogeneous sample: every texel has the same radial profile (rows sum to
+    ``albedo`` away from the edges; responses leaving the sample are 0)."""
+    import numpy as np
+
+    import gensss as gs
+
+    r = gs.data.radius(kernel)
+    prof = np.exp(-r / 1.5)
+    prof /= prof.sum()
+    v = np.asarray(albedo)[:, None, None] * np.broadcast_to(prof, (3, width * height,
+                                                                   kernel * kernel))
+    d = gs.ScatteringData(np.ascontiguousarray(v), width=width, height=height, kernel=kernel)
+    mask = d._valid_mask()
+    return gs.ScatteringData(d.values * mask[None], width=width, height=height, kernel=kernel,
+                             pitch_mm=pitch_mm, name="homogeneous",
+                             meta={"materials": {"m": {"eta": eta}}})
+
+
+@pytest.fixture
+def homog():
+    return homogeneous()
