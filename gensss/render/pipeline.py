@@ -4,7 +4,7 @@ Three stages, each timed and recorded in a :class:`RenderLog`:
 
 1. **Irradiance** E(x_i) at every texel of the object's chart, at the texel centre's surface
    point (``Mesh.eval_parameterization``), with the texel's world area
-   A = |∂p/∂u × ∂p/∂v| / (W_c H_c). Direct light is sampled from the spot itself (one
+   A = |∂p/∂u × ∂p/∂v| / (W_c H_c) (averaged over 4 × 4 points in the texel). Direct light is sampled from the spot itself (one
    deterministic sample: a spot is a delta light), never through the scene's random emitter
    choice, so E is deterministic. Declared effects add shadow rays (``shadowing``), the
    interface transmittance 1 − F(cos θ_i, η) (``fresnel_in``) and path-traced light from
@@ -409,7 +409,7 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
                           integ if do_ind else None, sc.indirect_spp, seed, log)
     Ed, Ei, valid, cos_i, dpdu, dpdv, pts = res
     s = lay.mm_per_unit
-    cross = np.linalg.norm(np.cross(dpdu, dpdv, axis=0), axis=0)
+    cross = _jacobian(mi, shape, uvn, Wc, Hc)
     area = np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc)
     # A valid texel of zero area lies on a zero-area triangle (e.g. the pole fan of a shipped
     # mesh): give it the mean area of its chart row's other texels, so its light counts.
@@ -429,6 +429,38 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
                       area=area, valid=valid.reshape(Hc, Wc), cos_i=cos_i.reshape(Hc, Wc),
                       texel_mm=tmm, eta=float(eta), seed=int(seed), log=log,
                       variant=mi.variant(), points=pts.reshape(3, Hc, Wc))
+
+
+#: Sub-samples per texel side for the texel area: the Jacobian |∂p/∂u × ∂p/∂v| of a triangle
+#: mesh is constant per triangle, and one look-up at the centre picks one triangle of the
+#: (up to several) a texel overlaps; 4 × 4 averages them (near a sphere's poles the two
+#: triangles of a grid quad differ by a factor of 2).
+_AREA_SUB = 4
+
+
+def _jacobian(mi, shape, uvn, Wc, Hc):
+    """Mean |∂p/∂u × ∂p/∂v| over a 4 × 4 grid of points inside every texel (n,)."""
+    m = _AREA_SUB
+    off = (np.arange(m) + 0.5) / m - 0.5
+    ou, ov = np.meshgrid(off / Wc, off / Hc, indexing="xy")
+    U = (uvn[0][None, :] + ou.ravel()[:, None]).ravel().astype(np.float32)
+    V = (uvn[1][None, :] + ov.ravel()[:, None]).ravel().astype(np.float32)
+    n = uvn.shape[1]
+    if _is_jit(mi):
+        si = shape.eval_parameterization(mi.Point2f(U, V))
+        ok = np.array(si.is_valid(), dtype=bool)
+        c = np.linalg.norm(np.cross(_np(si.dp_du).reshape(3, -1), _np(si.dp_dv).reshape(3, -1),
+                                    axis=0), axis=0)
+    else:
+        ok = np.zeros(U.size, bool)
+        c = np.zeros(U.size)
+        for j in range(U.size):
+            si = shape.eval_parameterization(mi.Point2f(float(U[j]), float(V[j])))
+            if bool(si.is_valid()):
+                ok[j] = True
+                c[j] = np.linalg.norm(np.cross(np.array(si.dp_du), np.array(si.dp_dv)))
+    ok, c = ok.reshape(m * m, n), np.where(ok, c, 0.0).reshape(m * m, n)
+    return c.sum(0) / np.maximum(ok.sum(0), 1)
 
 
 def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, seed, log):

@@ -1,0 +1,124 @@
+"""Hard cases of the renderer: texels in the dark, grazing light, the spot cone's edge, uv
+seams, every shipped scene finite, non-negative and energy-conserving."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mitsuba")
+
+from conftest import homogeneous  # noqa: E402
+
+from gensss.render import irradiance, list_scenes, load_scene, render_with  # noqa: E402
+
+pytestmark = pytest.mark.mitsuba
+
+
+@pytest.fixture(scope="module")
+def jade():
+    from gensss.synth import load_material
+
+    return load_material("jade", "smoke")
+
+
+def _spot_frame(sc):
+    o = np.array(sc.light["origin"])
+    axis = np.array(sc.light["target"]) - o
+    return o, axis / np.linalg.norm(axis)
+
+
+def test_dark_texels(jade):
+    """Texels facing away from the light have E = 0 exactly; their exitance is finite,
+    non-negative, and near the terminator positive (light scattered from the lit side)."""
+    sc = load_scene("sphere").with_effects(["shadowing"])
+    irr = irradiance(sc, jade)
+    r = render_with(jade, irr, size=(16, 16))
+    dark = irr.valid & (irr.cos_i <= 0)
+    assert dark.sum() > 0.3 * irr.valid.sum()
+    assert (irr.E[:, dark] == 0).all()
+    assert np.isfinite(r.B).all() and (r.B >= 0).all()
+    lit = irr.E[0] > 0
+    from scipy.ndimage import binary_dilation
+
+    rim = dark & binary_dilation(lit, iterations=2)
+    assert (r.B[:, rim] > 0).all()
+
+
+def test_spot_cone_and_grazing_light():
+    """On the flat tile: inside the beam E = I cos θ_i / d² (float32 rounding); beyond the
+    cut-off E = 0; in between 0 ≤ E ≤ that and non-increasing with the angle off the axis.
+    The light is then moved down to 3° above the tile (grazing): E stays finite, ≥ 0 and
+    tiny, and the Fresnel weight 1 − F at grazing incidence goes towards 0."""
+    sc = load_scene("plane").with_effects(["shadowing"])
+    geo = (64, 64, 7, 1.0)
+    irr = irradiance(sc, geometry=geo)
+    o, axis = _spot_frame(sc)
+    p = irr.points.reshape(3, -1).T
+    to = p - o
+    d = np.linalg.norm(to, axis=1)
+    ang = np.degrees(np.arccos(np.clip(to @ axis / d, -1, 1)))
+    cos_i = np.abs(to[:, 2]) / d
+    full = sc.light["intensity"][0] * cos_i / d ** 2
+    E = irr.E[0].ravel()
+    inner = ang < sc.light["beam_width"] - 0.5
+    outer = ang > sc.light["cutoff_angle"] + 0.5
+    ring = ~inner & ~outer
+    assert inner.sum() > 0 and outer.sum() > 0 and ring.sum() > 0
+    np.testing.assert_allclose(E[inner], full[inner], rtol=1e-4)
+    assert (E[outer] == 0).all()
+    f = E[ring] / full[ring]
+    assert (f >= 0).all() and (f <= 1 + 1e-4).all()
+    order = np.argsort(ang[ring])
+    assert (np.diff(f[order]) <= 1e-4).all()
+
+    low = sc.replace(light=dict(sc.light, origin=[-6.0, 0.0, 6.0 * math.tan(math.radians(3))],
+                                target=[0.0, 0.0, 0.0], cutoff_angle=40.0, beam_width=39.0))
+    g0 = irradiance(low, geometry=geo)
+    g1 = irradiance(low.with_effects(["shadowing", "fresnel_in"]), geometry=geo, eta=1.5)
+    assert np.isfinite(g0.E).all() and (g0.E >= 0).all() and g0.E.max() > 0
+    assert g0.cos_i[g0.E[0] > 0].max() < math.sin(math.radians(6))
+    lit = g0.E > 0
+    assert (g1.E[lit] / g0.E[lit]).max() < 0.6      # 1 − F(cos < 0.1, 1.5) < 0.6
+
+
+def test_seam_facing_the_camera_is_invisible():
+    """A homogeneous material under uniform irradiance, the sphere's u seam turned to face
+    the camera, against the same render with the seam at the back (same seed): the object's
+    pixels agree to 2 % of their mean. The bound: the two images differ by the tessellation
+    turned by 180° and by the texel areas' residual variation along u near the poles (≤ 0.6 %
+    of B there); measured 0.95 %. With the whole sample stretched over the chart (scale
+    mapping, no light across the seam) the seam shows as a dark band: 51 %, so the bound
+    can fail."""
+    data = homogeneous(width=48, height=32, kernel=7, pitch_mm=1.0)
+    base = load_scene("sphere").with_effects([])
+    imgs = {}
+    for mode in ("crop", "scale"):
+        for rot in (0.0, 180.0):
+            sc = base.replace(object=dict(base.object, rotate_z=rot),
+                              mapping={"mode": mode})
+            irr = irradiance(sc, data)
+            irr = dataclasses.replace(irr, E=np.where(irr.valid, 1.0, 0.0)[None].repeat(3, 0))
+            imgs[mode, rot] = render_with(data, irr, size=(64, 64), seed=3).image
+    obj = imgs["crop", 0.0].sum(-1) > 0.5 * imgs["crop", 0.0].sum(-1).max()
+    for mode, ok in (("crop", True), ("scale", False)):
+        a, b = imgs[mode, 0.0][obj], imgs[mode, 180.0][obj]
+        worst = np.abs(a - b).max() / a.mean()
+        assert bool(worst <= 0.02) is ok, (mode, worst)
+
+
+@pytest.mark.parametrize("name", list_scenes())
+def test_every_scene_finite_nonnegative_energy(name):
+    """All effects, at smoke scale on the scene's own material: E, B and the image finite and
+    ≥ 0; Σ B A ≤ Σ E A per channel (the transport loses light at the sample's edges and
+    through the albedo < 1, it never creates any)."""
+    from gensss.synth import load_material
+
+    sc = load_scene(name).replace(indirect_spp=2)
+    data = load_material(sc.material, "smoke")
+    r = render_with(data, irradiance(sc, data), size=(16, 16))
+    for a in (r.E, r.B, r.image):
+        assert np.isfinite(a).all() and (a >= 0).all()
+    out, into = (r.B * r.area).sum(axis=(1, 2)), (r.E * r.area).sum(axis=(1, 2))
+    assert (into > 0).all() and (out <= into * (1 + 1e-12)).all()
