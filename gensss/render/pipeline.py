@@ -4,13 +4,14 @@ Three stages, each timed and recorded in a :class:`RenderLog`:
 
 1. **Irradiance** E(x_i) at every texel of the object's chart, at the texel centre's surface
    point (``Mesh.eval_parameterization``), with the texel's world area
-   A = |∂p/∂u × ∂p/∂v| / (W_c H_c) (averaged over 4 × 4 points in the texel). Direct light is sampled from the spot itself (one
-   deterministic sample: a spot is a delta light), never through the scene's random emitter
-   choice, so E is deterministic. Declared effects add shadow rays (``shadowing``), the
-   interface transmittance 1 − F(cos θ_i, η) (``fresnel_in``) and path-traced light from
-   the other surfaces (``indirect``: cosine-distributed rays from each texel point, with
-   ``indirect_spp`` rays per texel and max_depth = bounces, so up to bounces − 1 scattering
-   events before the object's own subsurface bounce).
+   A = |∂p/∂u × ∂p/∂v| / (W_c H_c) (averaged over 4 × 4 points in the texel). Direct light
+   is sampled from the spot itself (one deterministic sample: a spot is a delta light),
+   never through the scene's random emitter choice, so E is deterministic. Declared effects
+   add shadow rays (``shadowing``), the interface transmittance 1 − F(cos θ_i, η)
+   (``fresnel_in``) and path-traced light from the other surfaces (``indirect``:
+   cosine-distributed rays from each texel point, ``indirect_spp`` rays per texel, path
+   max_depth = bounces, so up to bounces − 1 scattering events before the object's own
+   subsurface bounce; the object's own glow onto itself is not included).
 2. **Transport** B = T(E) by the representation's fast transport
    (:func:`gensss.render.transport.transport`) on the data's texel grid, with the texel
    areas, through the scene's mapping (scale, tile or crop; :mod:`gensss.render.objects`).
@@ -442,7 +443,10 @@ def _jacobian(mi, shape, uvn, Wc, Hc):
     """Mean |∂p/∂u × ∂p/∂v| over a 4 × 4 grid of points inside every texel (n,)."""
     m = _AREA_SUB
     off = (np.arange(m) + 0.5) / m - 0.5
-    ou, ov = np.meshgrid(off / Wc, off / Hc, indexing="xy")
+    # Shifted off the regular grid (by a fraction of a sub-step), so that no sub-sample lands
+    # exactly on a triangle edge of a regular tessellation, where which triangle it sees is
+    # a tie that the scalar and the vectorised variant may break differently.
+    ou, ov = np.meshgrid((off + 0.0137) / Wc, (off + 0.0071) / Hc, indexing="xy")
     U = (uvn[0][None, :] + ou.ravel()[:, None]).ravel().astype(np.float32)
     V = (uvn[1][None, :] + ov.ravel()[:, None]).ravel().astype(np.float32)
     n = uvn.shape[1]
