@@ -42,7 +42,10 @@ area is Wc·Hc texels of the intended world size:
   periodic axis. The texels outside the window receive the irradiance of the surface beyond
   the seam (the chart wrapped around), so light crosses the seam: a closed object shows no
   dark band of lost light along its seams, only the material's own discontinuity there.
-  Along a non-periodic axis the outside texels receive nothing (a cut edge).
+  Along a non-periodic axis the outside texels receive nothing (a cut edge). ``wrap``
+  (e.g. ``["u"]``) limits the margins to some of the periodic axes: a seam the camera never
+  sees (a torus's ring on the floor) then keeps the whole sample along its axis, at the price
+  of a darker band along the unseen seam.
 """
 
 from __future__ import annotations
@@ -402,6 +405,9 @@ def layout(mapping: dict, width: int, height: int, kernel: int, pitch_mm: float,
     """
     mode = mapping.get("mode", "scale")
     frac = mapping.get("chart")
+    if mode == "crop" and "wrap" in mapping:
+        periodic = (periodic[0] and "u" in mapping["wrap"],
+                    periodic[1] and "v" in mapping["wrap"])
     W, H, r = int(width), int(height), int(kernel) // 2
     if mode == "scale":
         fu, fv = frac or (1.0, 1.0)

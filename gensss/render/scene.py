@@ -63,7 +63,7 @@ _SECTIONS = {
     "resolution": set(SCALES),
     "object": {"shape", "tessellation", "radii", "minor", "length", "file", "position",
                "rotate_z", "caps_reflectance"},
-    "mapping": {"mode", "chart"},
+    "mapping": {"mode", "chart", "wrap"},
     "camera": {"origin", "target", "up", "fov"},
     "light": {"type", "origin", "target", "intensity", "cutoff_angle", "beam_width"},
     "floor": {"size", "reflectance"},
@@ -273,6 +273,12 @@ def parse_scene(path: str | os.PathLike, spec: dict | None = None) -> Scene:
                        "(fractions <= 1); use mode 'tile' or 'scale'")
     elif mp["mode"] == "tile":
         raise _err(p, "mapping.chart", "missing: a tiled chart needs its size in samples")
+    if "wrap" in mp:
+        w = mp["wrap"]
+        if not (isinstance(w, list) and all(x in ("u", "v") for x in w)):
+            raise _err(p, "mapping.wrap", f"expected a list of axes among 'u', 'v', got {w!r}")
+        if mp["mode"] != "crop":
+            raise _err(p, "mapping.wrap", "only a crop has margins to wrap light across")
 
     cam = dict(spec["camera"])
     for k in ("origin", "target"):

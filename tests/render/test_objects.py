@@ -42,6 +42,10 @@ def test_texel_size_from_pitch():
     assert lay.chart == (32, 20) and lay.texel_mm == (1.0, 0.5)
     lay = layout({"mode": "crop"}, 32, 20, 7, 0.5, (True, False))
     assert lay.chart == (26, 20) and lay.offset == (3, 0)
+    lay = layout({"mode": "crop"}, 32, 20, 7, 0.5, (True, True))
+    assert lay.chart == (26, 14) and lay.periodic == (True, True)
+    lay = layout({"mode": "crop", "wrap": ["u"]}, 32, 20, 7, 0.5, (True, True))
+    assert lay.chart == (26, 20) and lay.periodic == (True, False)
     lay = layout({"mode": "tile", "chart": [2.5, 1.0]}, 32, 20, 7, 0.5, (True, False))
     assert lay.chart == (80, 20)
     with pytest.raises(ValueError, match="does not fit"):
