@@ -81,6 +81,8 @@ class RenderLog:
     transports : int
         Transport calls (one per tile).
     transport_method : str
+    area_cached : bool
+        Whether the texel areas came from the per-object cache.
     seconds : dict
         Stage -> wall seconds (``irradiance``, ``transport``, ``final``).
     """
@@ -96,6 +98,7 @@ class RenderLog:
     texels: int = 0
     transports: int = 0
     transport_method: str = ""
+    area_cached: bool = False
     seconds: dict[str, float] = field(default_factory=dict)
 
     def copy(self) -> RenderLog:
@@ -410,7 +413,17 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
                           integ if do_ind else None, sc.indirect_spp, seed, log)
     Ed, Ei, valid, cos_i, dpdu, dpdv, pts = res
     s = lay.mm_per_unit
-    cross = _jacobian(mi, shape, uvn, Wc, Hc)
+    # The texel areas depend on the geometry only, not on the light: computed once per
+    # object and chart (what a renderer precomputes per scene), then reused.
+    key = (mi.variant(), sc.object_key(), Wc, Hc)
+    cross = _AREA_CACHE.get(key)
+    if cross is None:
+        cross = _jacobian(mi, shape, uvn, Wc, Hc)
+        if len(_AREA_CACHE) >= 16:
+            _AREA_CACHE.pop(next(iter(_AREA_CACHE)))
+        _AREA_CACHE[key] = cross
+    else:
+        log.area_cached = True
     area = np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc)
     # A valid texel of zero area lies on a zero-area triangle (e.g. the pole fan of a shipped
     # mesh): give it the mean area of its chart row's other texels, so its light counts.
@@ -437,6 +450,7 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
 #: (up to several) a texel overlaps; 4 × 4 averages them (near a sphere's poles the two
 #: triangles of a grid quad differ by a factor of 2).
 _AREA_SUB = 4
+_AREA_CACHE: dict[tuple, np.ndarray] = {}
 
 
 def _jacobian(mi, shape, uvn, Wc, Hc):

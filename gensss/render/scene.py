@@ -145,6 +145,10 @@ class Scene:
             setattr(s, k, v)
         return s
 
+    def object_key(self) -> str:
+        """What fixes the object's geometry and chart (object and mapping)."""
+        return repr((self.object, self.mapping))
+
     def key(self) -> tuple:
         """A hashable summary of everything that changes the geometry or the light."""
         return (self.name, str(self.path), repr(self.object), repr(self.mapping),

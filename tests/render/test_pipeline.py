@@ -77,3 +77,16 @@ def test_irradiance_shapes_and_area(jade):
 
     total = chart_area(irr.mesh) * irr.layout.mm_per_unit ** 2
     assert abs(irr.area.sum() / total - 1) < 0.01
+
+
+def test_texel_areas_cached_per_object(jade):
+    """The areas depend on the object only: a second irradiance of the same object (other
+    light, other effects) reuses them, identical; another object computes its own."""
+    sc = load_scene("sphere").with_effects([])
+    a = irradiance(sc, jade)
+    b = irradiance(sc.replace(light=dict(sc.light, intensity=[1.0, 2.0, 3.0])), jade)
+    assert b.log.area_cached
+    np.testing.assert_array_equal(a.area, b.area)
+    c = irradiance(sc.replace(object=dict(sc.object, shape="ellipsoid",
+                                          radii=[1.2, 1.0, 1.0])), jade)
+    assert not c.log.area_cached and not np.array_equal(c.area, a.area)
