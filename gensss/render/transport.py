@@ -36,6 +36,7 @@ dtype)``. Without either, :func:`transport` falls back to :func:`gather`.
 from __future__ import annotations
 
 import numbers
+import weakref
 from typing import Any, Callable
 
 import numpy as np
@@ -327,28 +328,387 @@ def _finish(acc: torch.Tensor, a: np.ndarray | None) -> np.ndarray:
     return _divide_area(B, a)
 
 
-def _measured(data: ScatteringData, e: np.ndarray, a: np.ndarray | None, device: Any,
-              dt: torch.dtype) -> np.ndarray:
-    """direct gather: per block of texel rows, the k^2 shifted multiply-adds as one col2im
-    (torch fold) of Φ_i R'(i, d)"""
-    W, H, k = data.width, data.height, data.kernel
-    r = k // 2
-    D = k * k
-    phi = _phi(e, a, device, dt)                                        # (3, H, W)
+def _fold_rows(W: int, H: int, k: int, phi: torch.Tensor,
+               rows_fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
+    """Σ_d Φ_{o-d} R'(o-d, d) for R' rows given per block of texel rows by ``rows_fn(y0, y1)``
+    ((3, (y1 - y0)·W, D) tensors): the k² shifted multiply-adds as one col2im (torch fold)
+    per block. Returns the (3, H, W) sum (not yet divided by the area)."""
+    r, D = k // 2, k * k
+    dt = phi.dtype
     acc = torch.zeros((3, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
-    # rows of the image per block: bound the (3, D, rows*W) column block to ~32 MB
+    # image rows per block: bound the (3, D, rows*W) column block to ~32 MB
     ny = int(max(1, min(H, (32 << 20) // (3 * D * W * (4 if dt == torch.float32 else 8)))))
     for y0 in range(0, H, ny):
         y1 = min(H, y0 + ny)
-        blk = as_tensor(np.asarray(data.values[:, y0 * W:y1 * W]), device=phi.device, dtype=dt)
-        cols = blk * phi[:, y0:y1].reshape(3, -1, 1)                     # (3, n, D)
+        cols = rows_fn(y0, y1).to(dt) * phi[:, y0:y1].reshape(3, -1, 1)   # (3, n, D)
         cols = cols.transpose(1, 2).reshape(1, 3 * D, -1)
         # fold: the patch of incident texel (y, x) covers canvas rows y..y+k-1, i.e. image
         # rows y - r .. y + r, in (dy, dx) row-major order: exactly the offsets of R'.
         out = torch.nn.functional.fold(cols, output_size=(y1 - y0 + 2 * r, W + 2 * r),
                                        kernel_size=k)
         acc[:, y0:y1 + 2 * r] += out[0]
-    return _finish(acc[:, r:r + H, r:r + W], a)
+    return acc[:, r:r + H, r:r + W]
 
 
-register_transport(ScatteringData, _measured)
+def _measured(data: ScatteringData, e: np.ndarray, a: np.ndarray | None, device: Any,
+              dt: torch.dtype) -> np.ndarray:
+    """direct gather: per block of texel rows, the k^2 shifted multiply-adds as one col2im
+    (torch fold) of Φ_i R'(i, d)"""
+    W, H, k = data.width, data.height, data.kernel
+    phi = _phi(e, a, device, dt)
+
+    def rows(y0: int, y1: int) -> torch.Tensor:
+        return as_tensor(np.asarray(data.values[:, y0 * W:y1 * W]), device=phi.device, dtype=dt)
+
+    return _finish(_fold_rows(W, H, k, phi, rows), a)
+
+
+# ---- caches of what a renderer precomputes once per representation -------------------------
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _fingerprint(*arrays: Any) -> tuple:
+    """Cheap identity of the arrays a cached precomputation was built from (a changed array,
+    in place or replaced, gives a different key)."""
+    out = []
+    for x in arrays:
+        x = np.asarray(x)
+        out.append((id(x), x.shape, str(x.dtype), float(np.add.reduce(x, axis=None)),
+                    x.tobytes()[:64]))
+    return tuple(out)
+
+
+def _cached(rep: Any, key: tuple, build: Callable[[], Any]) -> Any:
+    try:
+        store = _CACHE.setdefault(rep, {})
+    except TypeError:           # not weak-referenceable: nothing is kept
+        return build()
+    if key not in store:
+        if len(store) > 8:
+            store.clear()
+        store[key] = build()
+    return store[key]
+
+
+def clear_cache() -> None:
+    """Drop every cached kernel spectrum and clip correction (they are rebuilt on use)."""
+    _CACHE.clear()
+
+
+# ---- FFT convolution -----------------------------------------------------------------------
+def _good_size(n: int) -> int:
+    """The smallest m >= n whose prime factors are 2, 3, 5, 7 (fast FFT sizes)."""
+    m = max(1, int(n))
+    while True:
+        x = m
+        for p in (2, 3, 5, 7):
+            while x % p == 0:
+                x //= p
+        if x == 1:
+            return m
+        m += 1
+
+
+class _Conv:
+    """Linear (zero-padded, never wrapping) convolution of (H, W) images with k x k kernels
+    whose centre is d = 0: out_o = Σ_d X_{o-d} K_d, by rfft2.
+
+    The canvas is (Hp, Wp) with Hp >= max(H + k//2, k): the full linear convolution has
+    length H + k - 1, and of it only the indices r .. r + H - 1 are kept; the circular
+    result there equals the linear one as long as the tail that wraps, indices >= Hp,
+    stays below r, i.e. Hp >= H + r (and the kernel must fit, Hp >= k).
+    """
+
+    def __init__(self, H: int, W: int, k: int) -> None:
+        self.H, self.W, self.r = H, W, k // 2
+        self.s = (_good_size(max(H + self.r, k)), _good_size(max(W + self.r, k)))
+
+    def spectrum(self, kern: torch.Tensor) -> torch.Tensor:
+        """(..., k, k) kernels -> (..., Hp, Wp // 2 + 1) spectra."""
+        return torch.fft.rfft2(kern, s=self.s)
+
+    def __call__(self, X: torch.Tensor, Kf: torch.Tensor, sum_dims: tuple[int, ...]
+                 ) -> torch.Tensor:
+        """Σ over ``sum_dims`` of X * K; X (..., H, W), Kf broadcastable spectra."""
+        Y = torch.fft.rfft2(X, s=self.s) * Kf
+        if sum_dims:
+            Y = Y.sum(dim=sum_dims)
+        y = torch.fft.irfft2(Y, s=self.s)
+        return y[..., self.r:self.r + self.H, self.r:self.r + self.W].contiguous()
+
+
+def _kernels(h: np.ndarray | torch.Tensor, k: int) -> torch.Tensor:
+    """(..., D) offset-indexed values -> (..., k, k) kernels (row-major (dy, dx) = image)."""
+    h = torch.as_tensor(h)
+    return h.reshape(h.shape[:-1] + (k, k))
+
+
+def _direct(phi: torch.Tensor, R: torch.Tensor, offs: np.ndarray) -> torch.Tensor:
+    """Σ over a few offsets of Φ_{o-d} R(o-d, d): phi (H, W), R (N, n) for the offsets
+    ``offs`` (n, 2); one fold over the smallest box holding them."""
+    H, W = phi.shape
+    if len(offs) == 0:
+        return torch.zeros((H, W), dtype=phi.dtype, device=phi.device)
+    q = int(np.abs(offs).max())
+    kk = 2 * q + 1
+    pos = torch.as_tensor((offs[:, 0] + q) * kk + offs[:, 1] + q, device=phi.device)
+    cols = torch.zeros((kk * kk, H * W), dtype=phi.dtype, device=phi.device)
+    cols[pos] = (R.to(phi.dtype) * phi.reshape(-1, 1)).T
+    out = torch.nn.functional.fold(cols[None], output_size=(H + 2 * q, W + 2 * q),
+                                   kernel_size=kk)
+    return out[0, 0, q:q + H, q:q + W]
+
+
+def _scatter_sparse(acc: torch.Tensor, phi: torch.Tensor, sp: tuple) -> None:
+    """acc[o] += Φ[i] v for the (i, o, v) entries of a precomputed sparse correction."""
+    src, dst, val = sp
+    if len(src):
+        acc.view(-1).index_add_(0, dst, phi.reshape(-1)[src] * val)
+
+
+# ---- GenSSS ---------------------------------------------------------------------------------
+def _gensss_inside(m: Any) -> list[np.ndarray]:
+    """Per channel, the offset indices where the ranged transformation applies (|d| <= range),
+    decided as ``Transform.inverse`` decides it (in the dtype of the model's factors)."""
+    from ..data import radius
+
+    r = torch.as_tensor(radius(m.kernel), dtype=torch.as_tensor(m.F[:0]).dtype)
+    out = []
+    for c in range(3):
+        g = torch.as_tensor(np.asarray(m.genes[c], dtype=np.float64)[-1]).to(r.dtype)
+        out.append(np.flatnonzero((r <= g).numpy()))
+    return out
+
+
+def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
+    """What a renderer computes once per GenSSS model: kernel spectra of the linear part,
+    the offsets within the range, and the sparse correction where ``reconstruct`` clips."""
+    W, H, k = m.width, m.height, m.kernel
+    N, D, K = W * H, k * k, m.K
+    t = m.transform
+    inside = _gensss_inside(m)
+    conv = _Conv(H, W, k)
+    scale = np.where(np.asarray(m.scale) > 0, np.asarray(m.scale), 1.0) \
+        if t.normalized else np.ones(3)
+    Hout = np.array(m.H, dtype=np.float64)                               # (3, K, D)
+    for c in range(3):
+        Hout[c][:, inside[c]] = 0.0
+        Hout[c] *= scale[c]
+    Kf = conv.spectrum(_kernels(torch.as_tensor(Hout, dtype=dt, device=device), k))
+    # Outside the range reconstruct returns s * clip(T, 0, 1) (clip(T, 0) without the
+    # normalization), not s * T: the difference is non-zero where a factorized value
+    # leaves [0, 1], a small fraction of the entries (measured 1-10 % on the smoke fits),
+    # kept as sparse (i, o, value) triples.
+    Ft = torch.as_tensor(np.asarray(m.F))
+    Ht = torch.as_tensor(np.asarray(m.H))
+    step = int(max(1, min(N, (32 << 20) // (8 * D))))
+    sparse = []
+    for c in range(3):
+        out_mask = np.ones(D, dtype=bool)
+        out_mask[inside[c]] = False
+        srcs, dsts, vals = [], [], []
+        for s0 in range(0, N, step):
+            rows = np.arange(s0, min(N, s0 + step))
+            Tm = Ft[c][:, rows].T @ Ht[c]                                 # (n, D)
+            clipped = torch.clamp(Tm, min=0.0)
+            if t.normalized:
+                clipped = torch.clamp(clipped, max=1.0)
+            corr = (clipped - Tm) * float(scale[c])
+            o, ok = _exits(W, H, k, rows)
+            sel = torch.as_tensor(ok & out_mask[None]) & (corr != 0)
+            ii, jj = torch.nonzero(sel, as_tuple=True)
+            srcs.append(torch.as_tensor(rows)[ii])
+            dsts.append(torch.as_tensor(o)[ii, jj])
+            vals.append(corr[ii, jj])
+        sparse.append((torch.cat(srcs).to(device), torch.cat(dsts).to(device),
+                       torch.cat(vals).to(device=device, dtype=dt)))
+    offs = offsets(k)
+    return {"conv": conv, "Kf": Kf, "inside": inside, "offs": offs, "sparse": sparse,
+            "F": torch.as_tensor(np.asarray(m.F), dtype=dt, device=device).reshape(3, K, H, W)}
+
+
+def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+            ) -> np.ndarray:
+    """GenSSS: K FFT convolutions where the transformation is the identity, a direct sum over
+    the offsets within its range, a precomputed sparse correction where reconstruct clips"""
+    t = m.transform
+    if not t.ranged:
+        return _gensss_eval(m, e, a, device, dt)
+    key = ("gensss", str(device), dt, _fingerprint(m.F, m.H, m.genes, m.scale), t.id,
+           t.reading)
+    p = _cached(m, key, lambda: _gensss_prepare(m, device, dt))
+    phi = _phi(e, a, device, dt)                                           # (3, H, W)
+    acc = p["conv"](phi[:, None] * p["F"], p["Kf"], (1,))                  # (3, H, W)
+    from ..data import radius
+
+    rad = radius(m.kernel)
+    Ft = torch.as_tensor(np.asarray(m.F), device=device)
+    Ht = torch.as_tensor(np.asarray(m.H), device=device)
+    for c in range(3):
+        idx = p["inside"][c]
+        if len(idx):
+            Tin = Ft[c].T @ Ht[c][:, idx]                                   # (N, n_in)
+            Rin = t.inverse(Tin, m.genes[c], radius=rad[idx], scale=m.scale[c])
+            acc[c] += _direct(phi[c], Rin, p["offs"][idx])
+        _scatter_sparse(acc[c], phi[c], p["sparse"][c])
+    return _finish(acc, a)
+
+
+def _eval_rows_gensss(m: Any, device: Any) -> Callable[[int, int], torch.Tensor]:
+    from ..data import radius
+
+    rad = radius(m.kernel)
+    Ft = torch.as_tensor(np.asarray(m.F), device=device)
+    Ht = torch.as_tensor(np.asarray(m.H), device=device)
+    W = m.width
+
+    def rows(y0: int, y1: int) -> torch.Tensor:
+        sl = slice(y0 * W, y1 * W)
+        return torch.stack([m.transform.inverse(Ft[c][:, sl].T @ Ht[c], m.genes[c],
+                                                radius=rad, scale=m.scale[c])
+                            for c in range(3)])
+    return rows
+
+
+def _gensss_eval(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+                 ) -> np.ndarray:
+    """GenSSS with a transformation that applies at every offset (IDs 1-13: no linear part):
+    the model evaluated per block of rows in torch, then the direct gather"""
+    phi = _phi(e, a, device, dt)
+    return _finish(_fold_rows(m.width, m.height, m.kernel, phi, _eval_rows_gensss(m, device)),
+                   a)
+
+
+# ---- baselines -----------------------------------------------------------------------------
+def _svd(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+         ) -> np.ndarray:
+    """SVD: K FFT convolutions per channel, (Φ f_j) * h_j summed over j (no transformation,
+    so R' = Σ_j f_j h_j is linear everywhere)"""
+    W, H, k = m.width, m.height, m.kernel
+
+    def build() -> dict:
+        conv = _Conv(H, W, k)
+        return {"conv": conv,
+                "Kf": conv.spectrum(_kernels(torch.as_tensor(m.H, dtype=dt, device=device), k)),
+                "F": torch.as_tensor(m.F, dtype=dt, device=device).reshape(3, m.K, H, W)}
+
+    p = _cached(m, ("svd", str(device), dt, _fingerprint(m.F, m.H)), build)
+    phi = _phi(e, a, device, dt)
+    return _finish(p["conv"](phi[:, None] * p["F"], p["Kf"], (1,)), a)
+
+
+def _homogeneous(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+                 ) -> np.ndarray:
+    """homogeneous: one FFT convolution per channel with the profile g(d)"""
+    W, H, k = m.width, m.height, m.kernel
+
+    def build() -> dict:
+        conv = _Conv(H, W, k)
+        return {"conv": conv,
+                "Kf": conv.spectrum(_kernels(torch.as_tensor(m.g, dtype=dt, device=device), k))}
+
+    p = _cached(m, ("homogeneous", str(device), dt, _fingerprint(m.g)), build)
+    phi = _phi(e, a, device, dt)
+    return _finish(p["conv"](phi, p["Kf"], ()), a)
+
+
+def _nmf(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+         ) -> np.ndarray:
+    """NMF/Peers et al.: per cluster l and term j one FFT convolution,
+    (Φ w_j [label = l]) * (P_l h_j), summed over l and j"""
+    W, H, k = m.width, m.height, m.kernel
+    used = np.unique(m.labels)                # clusters no texel belongs to cost nothing
+
+    def build() -> dict:
+        conv = _Conv(H, W, k)
+        P = torch.as_tensor(m.profiles[used], dtype=dt, device=device)          # (C, 3, D)
+        Hh = torch.as_tensor(m.H, dtype=dt, device=device)                       # (3, r, D)
+        kern = P.transpose(0, 1)[:, :, None, :] * Hh[:, None, :, :]              # (3, C, r, D)
+        lab = torch.as_tensor(m.labels, device=device)
+        onehot = (lab[None, :] == torch.as_tensor(used, device=device)[:, None]).to(dt)
+        Wt = torch.as_tensor(m.W, dtype=dt, device=device)                       # (3, N, r)
+        X = onehot[None, :, None, :] * Wt.transpose(1, 2)[:, None, :, :]         # (3, C, r, N)
+        return {"conv": conv, "Kf": conv.spectrum(_kernels(kern, k)),
+                "X": X.reshape(3, len(used), m.rank, H, W)}
+
+    p = _cached(m, ("nmf", str(device), dt, _fingerprint(m.profiles, m.labels, m.W, m.H)),
+                build)
+    phi = _phi(e, a, device, dt)
+    return _finish(p["conv"](phi[:, None, None] * p["X"], p["Kf"], (1, 2)), a)
+
+
+def _subedit(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+             ) -> np.ndarray:
+    """SubEdit: per distinct radius ρ of the kernel, p(ρ) = exp(log-profile at ρ) at the
+    entry times the ring sum of Φ p(ρ) at the exit: R = p_{x_i}(ρ) p_{x_o}(ρ) is a product,
+    so each ring costs one map and its shifted adds (D shifted adds in all)"""
+    W, H, k = m.width, m.height, m.kernel
+    r = k // 2
+    d = offsets(k)
+    key2 = d[:, 0] ** 2 + d[:, 1] ** 2                   # exact ring label |d|^2
+    rings, first = np.unique(key2, return_index=True)
+    phi = _phi(e, a, device, dt)
+    L = torch.as_tensor(m.logp, device=device) @ torch.as_tensor(
+        m._phi[first].T, device=device)                   # (3, N, n_rings), float64
+    acc = torch.zeros((3, H, W), dtype=dt, device=phi.device)
+    pad = torch.zeros((3, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
+    for q, ring in enumerate(rings):
+        p = torch.exp(L[:, :, q]).to(dt).reshape(3, H, W)
+        pad[:, r:r + H, r:r + W] = phi * p
+        ring_sum = torch.zeros((3, H, W), dtype=dt, device=phi.device)
+        for dy, dx in d[key2 == ring]:
+            # B_o gathers U_{o-d}: canvas index o - d + r
+            ring_sum += pad[:, r - dy:r - dy + H, r - dx:r - dx + W]
+        acc += p * ring_sum
+    return _finish(acc, a)
+
+
+def _tucker(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
+            ) -> np.ndarray:
+    """Tucker: the model evaluated per block of rows in torch (Tucker terms for the
+    intensity, then the per-texel Legendre colour polynomial of the row-normalized
+    intensity and the clamp at 0, which have no convolution form), then the direct gather"""
+    W, H, k = m.width, m.height, m.kernel
+    A0 = torch.as_tensor(m.factors[0], device=device)                            # (N, r0)
+    core = torch.as_tensor(m.core, device=device)
+    G = torch.einsum("pqr,jq,lr->pjl", core, torch.as_tensor(m.factors[1], device=device),
+                     torch.as_tensor(m.factors[2], device=device)).reshape(core.shape[0], -1)
+    coeffs = torch.as_tensor(m.coeffs, device=device)                            # (3, N, P)
+    deg = m.degree
+
+    def rows(y0: int, y1: int) -> torch.Tensor:
+        sl = slice(y0 * W, y1 * W)
+        Ih = A0[sl] @ G                                                           # (n, D)
+        mx = Ih.abs().amax(dim=1, keepdim=True)
+        u = torch.where(mx > 0, Ih / torch.where(mx > 0, mx, 1.0), 0.0)
+        x = 2.0 * u - 1.0
+        cf = coeffs[:, sl]                                                         # (3, n, P)
+        p_prev, p_cur = torch.ones_like(x), x
+        out = cf[:, :, 0:1] * p_prev
+        if deg >= 1:
+            out = out + cf[:, :, 1:2] * p_cur
+        for n in range(2, deg + 1):   # Legendre recurrence, as numpy's legvander
+            p_prev, p_cur = p_cur, (p_cur * x * (2 * n - 1) - p_prev * (n - 1)) / n
+            out = out + cf[:, :, n:n + 1] * p_cur
+        return torch.clamp(out, min=0.0)
+
+    phi = _phi(e, a, device, dt)
+    return _finish(_fold_rows(W, H, k, phi, rows), a)
+
+
+def _register_builtin() -> None:
+    from ..baselines.homogeneous import HomogeneousModel
+    from ..baselines.nmf import NMFModel
+    from ..baselines.subedit import SubEditModel
+    from ..baselines.svd import SVDModel
+    from ..baselines.tucker import TuckerModel
+    from ..model import GenSSSModel
+
+    register_transport(ScatteringData, _measured)
+    for cls, fn in ((GenSSSModel, _gensss), (SVDModel, _svd), (TuckerModel, _tucker),
+                    (NMFModel, _nmf), (SubEditModel, _subedit),
+                    (HomogeneousModel, _homogeneous)):
+        register_transport(cls, fn)
+
+
+_register_builtin()
