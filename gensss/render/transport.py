@@ -322,9 +322,13 @@ def _phi(e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype) -> t
     return as_tensor(p, device=device, dtype=dt)
 
 
-def _finish(acc: torch.Tensor, a: np.ndarray | None) -> np.ndarray:
-    """Crop nothing; divide by the exit area (B = 0 where A = 0)."""
+def _finish(acc: torch.Tensor, a: np.ndarray | None, *, nonneg: bool = False) -> np.ndarray:
+    """Divide by the exit area (B = 0 where A = 0). ``nonneg``: the representation's R' is
+    >= 0 everywhere, so a negative sum is FFT round-off (~1e-16 of max B, next to texels
+    that receive nothing) and is set to 0."""
     B = acc.to(torch.float64).cpu().numpy()
+    if nonneg:
+        np.maximum(B, 0.0, out=B)
     return _divide_area(B, a)
 
 
@@ -551,7 +555,7 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
             Rin = t.inverse(Tin, m.genes[c], radius=rad[idx], scale=m.scale[c])
             acc[c] += _direct(phi[c], Rin, p["offs"][idx])
         _scatter_sparse(acc[c], phi[c], p["sparse"][c])
-    return _finish(acc, a)
+    return _finish(acc, a, nonneg=True)
 
 
 def _eval_rows_gensss(m: Any, device: Any) -> Callable[[int, int], torch.Tensor]:
@@ -609,7 +613,7 @@ def _homogeneous(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: t
 
     p = _cached(m, ("homogeneous", str(device), dt, _fingerprint(m.g)), build)
     phi = _phi(e, a, device, dt)
-    return _finish(p["conv"](phi, p["Kf"], ()), a)
+    return _finish(p["conv"](phi, p["Kf"], ()), a, nonneg=bool(np.min(m.g) >= 0))
 
 
 def _nmf(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
@@ -634,7 +638,7 @@ def _nmf(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dty
     p = _cached(m, ("nmf", str(device), dt, _fingerprint(m.profiles, m.labels, m.W, m.H)),
                 build)
     phi = _phi(e, a, device, dt)
-    return _finish(p["conv"](phi[:, None, None] * p["X"], p["Kf"], (1, 2)), a)
+    return _finish(p["conv"](phi[:, None, None] * p["X"], p["Kf"], (1, 2)), a, nonneg=True)
 
 
 def _subedit(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype

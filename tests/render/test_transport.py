@@ -12,6 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import gensss as gs
+from gensss import baselines
+from gensss.model import GenSSSModel
 from gensss.render import transport as T
 from gensss_testing import make_data
 
@@ -180,3 +183,200 @@ def test_registration_hook(field):
             T.transport(Registered(), E)
     finally:
         T._REGISTRY.pop(Registered)
+
+
+# ---- every representation against the oracle ----------------------------------------------
+def random_gensss(d, K, *, rng=0, transform=14, genes=None, scale=0.3):
+    """A GenSSS model with signed random factors: T leaves [0, 1] at many offsets, so the
+    clip of reconstruct outside the range is exercised from both sides."""
+    g = np.random.default_rng(rng)
+    t = gs.transforms.get(transform)
+    if genes is None:
+        lo, hi = t.bounds(kernel=d.kernel)
+        genes = lo + (hi - lo) * g.uniform(0.2, 0.8, (3, t.n_genes))
+    return GenSSSModel(F=g.normal(size=(3, K, d.n_texels)),
+                       H=g.normal(size=(3, K, d.n_offsets)) * 0.5, genes=genes,
+                       scale=np.full(3, scale), transform_id=transform, reading=None,
+                       width=d.width, height=d.height, kernel=d.kernel)
+
+
+def representations(d, K=3):
+    """One of every kind on ``d`` (fits with small sizes; GenSSS with given genes)."""
+    t14 = gs.transforms.get(14)
+    rmax = t14.bounds(kernel=d.kernel)[1][-1]
+    K = min(K, d.n_texels, d.n_offsets)
+    return {
+        "data": d,
+        "gensss14": gs.fit(d, K=K, transform=14, genes=np.array([0.5, min(1.5, rmax)])),
+        "gensss14-log": gs.fit(d, K=K, transform=14, reading="log",
+                               genes=np.array([2.0, min(2.3, rmax)])),
+        "gensss15": gs.fit(d, K=K, transform=15, genes=np.array([1.0, min(1.1, rmax)])),
+        "gensss-random-clip": random_gensss(d, K),
+        "gensss4-noid": gs.fit(d, K=K, transform=4, genes=np.array([1.0])),
+        "svd": baselines.fit("svd", d, K=K),
+        "tucker": baselines.fit("tucker", d, rank=min(3, d.n_offsets), degree=2),
+        "nmf": baselines.fit("nmf", d, rank=min(2, d.n_offsets),
+                             n_clusters=min(3, d.n_texels), rng=0, n_iter_max=20),
+        "subedit": baselines.fit("subedit", d, n_samples=4),
+        "homogeneous": baselines.fit("homogeneous", d),
+    }
+
+
+@pytest.mark.parametrize("shape", [(9, 8, 5), (4, 3, 7), (6, 1, 3)],
+                         ids=["9x8-k5", "smaller-than-kernel", "one-row"])
+def test_every_fast_transport_equals_the_oracle(shape):
+    W, H, k = shape
+    d = make_data(W, H, k)
+    g = np.random.default_rng(4)
+    E, A = g.random((3, H, W)), g.uniform(0.2, 3.0, (H, W))
+    for name, rep in representations(d).items():
+        assert "generic gather" not in T.transport_method(rep), name
+        ref = T.gather(rep, E, area=A)
+        assert np.abs(ref).max() > 0, name
+        assert rel(T.transport(rep, E, area=A), ref) < F64_TOL, name
+        assert rel(T.transport(rep, E, area=A, dtype=np.float32), ref) < F32_TOL, name
+
+
+def test_random_gensss_clips_both_ways():
+    """The stress model really needs the clip correction (else the test above is weaker)."""
+    d = make_data(9, 8, 5)
+    m = random_gensss(d, 3)
+    T_ = np.einsum("ckn,ckd->cnd", m.F, m.H)
+    out = np.array([d.radius > m.genes[c, -1] for c in range(3)])[:, None, :]
+    assert ((T_ < 0) & out).mean() > 0.1 and ((T_ > 1) & out).mean() > 0.03
+    E = np.random.default_rng(0).random((3, 8, 9))
+    p = T._gensss_prepare(m, None, __import__("torch").float64)
+    assert all(len(sp[0]) > 0 for sp in p["sparse"])
+    assert rel(T.transport(m, E), T.gather(m, E)) < F64_TOL
+
+
+@pytest.fixture(scope="module")
+def smoke_material():
+    from gensss.synth import load_material
+
+    return load_material("chessboard_4x4", "smoke")
+
+
+def test_fast_transports_on_a_smoke_material(smoke_material):
+    d = smoke_material
+    g = np.random.default_rng(5)
+    E = g.random((3, d.height, d.width))
+    E[:, :, : d.width // 3] = 0.0                      # a shadowed band
+    A = g.uniform(0.5, 1.5, (d.height, d.width))
+    for name, rep in representations(d, K=4).items():
+        ref = T.gather(rep, E, area=A)
+        assert rel(T.transport(rep, E, area=A), ref) < F64_TOL, name
+        assert rel(T.transport(rep, E, area=A, dtype=np.float32), ref) < F32_TOL, name
+
+
+@pytest.mark.parametrize("K", [1, 20])
+def test_K_1_and_20(K):
+    d = make_data(9, 8, 5)
+    E = np.random.default_rng(6).random((3, 8, 9))
+    for rep in (gs.fit(d, K=K, transform=14, genes=np.array([0.5, 1.5])),
+                random_gensss(d, K), baselines.fit("svd", d, K=K)):
+        assert rep.K == K
+        assert rel(T.transport(rep, E), T.gather(rep, E)) < F64_TOL
+
+
+def test_cache_follows_the_model():
+    """A model changed in place is not served a stale precomputation."""
+    d = make_data(9, 8, 5)
+    E = np.random.default_rng(7).random((3, 8, 9))
+    for rep in (random_gensss(d, 2), baselines.fit("svd", d, K=2)):
+        T.transport(rep, E)
+        rep.H[:] *= 2.0
+        assert rel(T.transport(rep, E), T.gather(rep, E)) < F64_TOL
+    T.clear_cache()
+
+
+# ---- physics -------------------------------------------------------------------------------
+def slab(W=24, H=20, k=7, *, peak=None):
+    """A homogeneous, reciprocal slab: every texel the same radial profile g(|d|), cut where
+    x_o leaves the sample; ``peak`` = g(0) / g(kernel edge)."""
+    r = gs.data.radius(k)
+    if peak is None:
+        prof = np.exp(-r / 1.5)
+    else:  # exponential fall from 1 at d = 0 to 1/peak at the kernel's farthest offset
+        prof = np.exp(-np.log(peak) * r / r.max())
+    prof = prof / prof.sum() * np.array([0.8, 0.6, 0.4])[:, None]
+    v = np.broadcast_to(prof[:, None, :], (3, W * H, k * k)).copy()
+    d = gs.ScatteringData(v, width=W, height=H, kernel=k, name="slab")
+    return gs.ScatteringData(v * d._valid_mask()[None], width=W, height=H, kernel=k)
+
+
+def test_flat_homogeneous_slab_gives_E_times_albedo():
+    d = slab()
+    k, r = d.kernel, d.kernel // 2
+    E = np.empty((3, d.height, d.width))
+    E[:] = np.array([2.0, 1.0, 0.5])[:, None, None]
+    alb = np.array([0.8, 0.6, 0.4])
+    for rep in (d, baselines.fit("homogeneous", d)):
+        for area in (None, np.full((d.height, d.width), 0.25)):
+            B = T.transport(rep, E, area=area)
+            inner = B[:, r:-r, r:-r]
+            assert np.abs(inner / (E[:, r:-r, r:-r] * alb[:, None, None]) - 1).max() < 1e-12
+            assert (B[:, 0, 0] < E[:, 0, 0] * alb).all()          # light leaves at edges
+    assert k == 7
+
+
+def test_transport_is_reciprocal_on_reciprocal_data():
+    d = slab(11, 9, 5)
+    full = d.to_full()
+    assert np.abs(full - full.transpose(0, 2, 1)).max() == 0      # R(i, o) = R(o, i)
+    E = np.random.default_rng(8).random((3, 9, 11))
+    for rep in (d, baselines.fit("homogeneous", d)):
+        assert rel(T.transport(rep, E), T.scatter(rep, E)) < F64_TOL
+
+
+def test_every_fast_transport_is_the_adjoint_of_scatter():
+    d = make_data(9, 8, 5)
+    g = np.random.default_rng(9)
+    E1, E2, A = g.random((3, 8, 9)), g.random((3, 8, 9)), g.uniform(0.3, 2, (8, 9))
+    for name, rep in representations(d).items():
+        lhs = float((T.transport(rep, E1, area=A) * E2 * A).sum())
+        rhs = float((E1 * A * T.scatter(rep, E2, area=A)).sum())
+        assert abs(lhs - rhs) <= 1e-10 * abs(lhs), name
+
+
+def test_energy_of_every_representation():
+    """Σ_o B_o A_o = Σ_i Φ_i Σ_{d: x_o on the sample} R'(i, d), and with R' >= 0 it is at
+    most Σ Φ times the largest albedo."""
+    d = make_data(9, 8, 5)
+    g = np.random.default_rng(10)
+    E, A = g.random((3, 8, 9)), g.uniform(0.3, 2, (8, 9))
+    ok = d._valid_mask()
+    for name, rep in representations(d).items():
+        R = d.values if rep is d else rep.reconstruct()
+        kept = (np.asarray(R, dtype=np.float64) * ok).sum(axis=2).reshape(3, 8, 9)
+        B = T.transport(rep, E, area=A)
+        out, phi = (B * A).sum(axis=(1, 2)), (E * A).sum(axis=(1, 2))
+        assert np.allclose(out, (E * A * kept).sum(axis=(1, 2)), rtol=1e-12, atol=0), name
+        if name != "svd":                                   # the others never go below 0
+            assert (B >= 0).all(), name
+            assert (out <= phi * kept.max(axis=(1, 2)) * (1 + 1e-12)).all(), name
+
+
+def test_peak_1e6_above_the_kernel_edge():
+    """g(0) / g(edge) = 1e6, half the sample in shadow: finite, non-negative, and accurate
+    both where it is lit (relative to max B) and in the shadow, where B is only the tail."""
+    d = slab(30, 26, 11, peak=1e6)
+    pr = d.profile(15, 13)
+    assert 0.99e6 < pr[0, 5, 5] / pr[0, 0, 0] < 1.01e6
+    E = np.ones((3, 26, 30))
+    E[:, :, 15:] = 0.0
+    ref = T.gather(d, E)
+    shadow = ref[:, :, 16:20]                   # 1-4 texels into the shadow: tails only
+    assert shadow.max() < 0.05 * ref.max() and 0 < shadow.min() < 1e-4 * ref.max()
+    for rep in (d, baselines.fit("homogeneous", d), baselines.fit("svd", d, K=1),
+                gs.fit(d, K=2, transform=14, genes=np.array([0.5, 2.0]))):
+        B = T.transport(rep, E)
+        # plain SVD is not clamped (its entries may be negative); a rank-1 SVD of
+        # non-negative data is non-negative (Perron-Frobenius) up to FFT round-off
+        floor = -1e-14 * B.max() if isinstance(rep, baselines.SVDModel) else 0.0
+        assert np.isfinite(B).all() and (B >= floor).all()
+        refm = T.gather(rep, E)
+        assert rel(B, refm) < F64_TOL
+        # in the shadow: 1e-6 of the local value (FFT round-off is ~1e-16 of max B)
+        assert np.abs(B[:, :, 16:20] / refm[:, :, 16:20] - 1).max() < 1e-6
+        assert not B[:, :, 21:].any() or np.abs(B[:, :, 21:]).max() < 1e-15 * B.max()
