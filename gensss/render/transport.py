@@ -46,7 +46,7 @@ from ..data import ScatteringData, offsets
 from ..factor import as_tensor
 
 __all__ = ["transport", "gather", "scatter", "register_transport", "transport_method",
-           "check_irradiance"]
+           "check_irradiance", "gensss_plan", "clear_cache"]
 
 #: representation class -> (fast transport function, one-line description of the method).
 _REGISTRY: dict[type, tuple[Callable, str]] = {}
@@ -335,17 +335,18 @@ def _finish(acc: torch.Tensor, a: np.ndarray | None, *, nonneg: bool = False) ->
 def _fold_rows(W: int, H: int, k: int, phi: torch.Tensor,
                rows_fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
     """Σ_d Φ_{o-d} R'(o-d, d) for R' rows given per block of texel rows by ``rows_fn(y0, y1)``
-    ((3, (y1 - y0)·W, D) tensors): the k² shifted multiply-adds as one col2im (torch fold)
-    per block. Returns the (3, H, W) sum (not yet divided by the area)."""
+    ((C, (y1 - y0)·W, D) tensors, C = phi.shape[0] channels): the k² shifted multiply-adds
+    as one col2im (torch fold) per block. Returns the (C, H, W) sum (not yet divided by the
+    area)."""
     r, D = k // 2, k * k
-    dt = phi.dtype
-    acc = torch.zeros((3, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
-    # image rows per block: bound the (3, D, rows*W) column block to ~32 MB
-    ny = int(max(1, min(H, (32 << 20) // (3 * D * W * (4 if dt == torch.float32 else 8)))))
+    dt, C = phi.dtype, phi.shape[0]
+    acc = torch.zeros((C, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
+    # image rows per block: bound the (C, D, rows*W) column block to ~32 MB
+    ny = int(max(1, min(H, (32 << 20) // (C * D * W * (4 if dt == torch.float32 else 8)))))
     for y0 in range(0, H, ny):
         y1 = min(H, y0 + ny)
-        cols = rows_fn(y0, y1).to(dt) * phi[:, y0:y1].reshape(3, -1, 1)   # (3, n, D)
-        cols = cols.transpose(1, 2).reshape(1, 3 * D, -1)
+        cols = rows_fn(y0, y1).to(dt) * phi[:, y0:y1].reshape(C, -1, 1)   # (C, n, D)
+        cols = cols.transpose(1, 2).reshape(1, C * D, -1)
         # fold: the patch of incident texel (y, x) covers canvas rows y..y+k-1, i.e. image
         # rows y - r .. y + r, in (dy, dx) row-major order: exactly the offsets of R'.
         out = torch.nn.functional.fold(cols, output_size=(y1 - y0 + 2 * r, W + 2 * r),
@@ -484,13 +485,22 @@ def _gensss_inside(m: Any) -> list[np.ndarray]:
     return out
 
 
+#: A channel whose range holds more than this fraction of the offsets is evaluated in
+#: full (matmul, inverse transformation, direct gather): the direct sum over the range
+#: would cost as much, and the FFT and the clip correction would be wasted.
+EVAL_FRACTION = 0.25
+
+
 def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
-    """What a renderer computes once per GenSSS model: kernel spectra of the linear part,
-    the offsets within the range, and the sparse correction where ``reconstruct`` clips."""
+    """What a renderer computes once per GenSSS model: per channel the mode ("fft" or
+    "eval"), the offsets within the range, kernel spectra of the linear part, and the sparse
+    correction where ``reconstruct`` clips."""
     W, H, k = m.width, m.height, m.kernel
     N, D, K = W * H, k * k, m.K
     t = m.transform
     inside = _gensss_inside(m)
+    mode = ["eval" if len(inside[c]) > EVAL_FRACTION * D else "fft" for c in range(3)]
+    fft = [c for c in range(3) if mode[c] == "fft"]
     conv = _Conv(H, W, k)
     scale = np.where(np.asarray(m.scale) > 0, np.asarray(m.scale), 1.0) \
         if t.normalized else np.ones(3)
@@ -498,7 +508,8 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
     for c in range(3):
         Hout[c][:, inside[c]] = 0.0
         Hout[c] *= scale[c]
-    Kf = conv.spectrum(_kernels(torch.as_tensor(Hout, dtype=dt, device=device), k))
+    Kf = conv.spectrum(_kernels(torch.as_tensor(Hout[fft], dtype=dt, device=device), k)) \
+        if fft else None
     # Outside the range reconstruct returns s * clip(T, 0, 1) (clip(T, 0) without the
     # normalization), not s * T: the difference is non-zero where a factorized value
     # leaves [0, 1], a small fraction of the entries (measured 1-10 % on the smoke fits),
@@ -506,8 +517,8 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
     Ft = torch.as_tensor(np.asarray(m.F))
     Ht = torch.as_tensor(np.asarray(m.H))
     step = int(max(1, min(N, (32 << 20) // (8 * D))))
-    sparse = []
-    for c in range(3):
+    sparse = {}
+    for c in fft:
         out_mask = np.ones(D, dtype=bool)
         out_mask[inside[c]] = False
         srcs, dsts, vals = [], [], []
@@ -524,17 +535,30 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
             srcs.append(torch.as_tensor(rows)[ii])
             dsts.append(torch.as_tensor(o)[ii, jj])
             vals.append(corr[ii, jj])
-        sparse.append((torch.cat(srcs).to(device), torch.cat(dsts).to(device),
-                       torch.cat(vals).to(device=device, dtype=dt)))
-    offs = offsets(k)
-    return {"conv": conv, "Kf": Kf, "inside": inside, "offs": offs, "sparse": sparse,
-            "F": torch.as_tensor(np.asarray(m.F), dtype=dt, device=device).reshape(3, K, H, W)}
+        sparse[c] = (torch.cat(srcs).to(device), torch.cat(dsts).to(device),
+                     torch.cat(vals).to(device=device, dtype=dt))
+    F4 = torch.as_tensor(np.asarray(m.F), dtype=dt, device=device).reshape(3, K, H, W)
+    return {"conv": conv, "Kf": Kf, "inside": inside, "mode": mode, "fft": fft,
+            "offs": offsets(k), "sparse": sparse, "F": F4[fft]}
+
+
+def gensss_plan(m: Any) -> list[dict]:
+    """Per channel, how :func:`transport` computes a GenSSS model: ``mode`` ("fft": K FFT
+    convolutions + direct sum over the range + clip correction; "eval": the model evaluated
+    per texel; "eval-all": a transformation without an identity region), ``n_inside``
+    (offsets within the range) and ``n_clip`` (entries of the sparse clip correction)."""
+    if not m.transform.ranged:
+        return [{"mode": "eval-all", "n_inside": m.n_offsets, "n_clip": 0}] * 3
+    p = _gensss_prepare(m, None, torch.float64)
+    return [{"mode": p["mode"][c], "n_inside": len(p["inside"][c]),
+             "n_clip": len(p["sparse"][c][0]) if c in p["sparse"] else 0} for c in range(3)]
 
 
 def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
             ) -> np.ndarray:
     """GenSSS: K FFT convolutions where the transformation is the identity, a direct sum over
-    the offsets within its range, a precomputed sparse correction where reconstruct clips"""
+    the offsets within its range, a precomputed sparse correction where reconstruct clips
+    (a channel whose range covers most of the kernel: the model evaluated per texel)"""
     t = m.transform
     if not t.ranged:
         return _gensss_eval(m, e, a, device, dt)
@@ -542,13 +566,20 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
            t.reading)
     p = _cached(m, key, lambda: _gensss_prepare(m, device, dt))
     phi = _phi(e, a, device, dt)                                           # (3, H, W)
-    acc = p["conv"](phi[:, None] * p["F"], p["Kf"], (1,))                  # (3, H, W)
+    acc = torch.zeros_like(phi)
+    fft = p["fft"]
+    if fft:
+        acc[fft] = p["conv"](phi[fft, None] * p["F"], p["Kf"], (1,))
     from ..data import radius
 
     rad = radius(m.kernel)
     Ft = torch.as_tensor(np.asarray(m.F), device=device)
     Ht = torch.as_tensor(np.asarray(m.H), device=device)
     for c in range(3):
+        if p["mode"][c] == "eval":
+            acc[c] = _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1],
+                                _eval_rows_gensss(m, device, [c]))[0]
+            continue
         idx = p["inside"][c]
         if len(idx):
             Tin = Ft[c].T @ Ht[c][:, idx]                                   # (N, n_in)
@@ -558,19 +589,21 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
     return _finish(acc, a, nonneg=True)
 
 
-def _eval_rows_gensss(m: Any, device: Any) -> Callable[[int, int], torch.Tensor]:
+def _eval_rows_gensss(m: Any, device: Any, channels: list[int] | None = None
+                      ) -> Callable[[int, int], torch.Tensor]:
     from ..data import radius
 
     rad = radius(m.kernel)
     Ft = torch.as_tensor(np.asarray(m.F), device=device)
     Ht = torch.as_tensor(np.asarray(m.H), device=device)
     W = m.width
+    chans = list(range(3)) if channels is None else channels
 
     def rows(y0: int, y1: int) -> torch.Tensor:
         sl = slice(y0 * W, y1 * W)
         return torch.stack([m.transform.inverse(Ft[c][:, sl].T @ Ht[c], m.genes[c],
                                                 radius=rad, scale=m.scale[c])
-                            for c in range(3)])
+                            for c in chans])
     return rows
 
 

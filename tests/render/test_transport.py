@@ -211,6 +211,8 @@ def representations(d, K=3):
         "gensss14-log": gs.fit(d, K=K, transform=14, reading="log",
                                genes=np.array([2.0, min(2.3, rmax)])),
         "gensss15": gs.fit(d, K=K, transform=15, genes=np.array([1.0, min(1.1, rmax)])),
+        # range over most of the kernel: channels evaluated per texel ("eval" mode)
+        "gensss14-wide": gs.fit(d, K=K, transform=14, genes=np.array([0.9, 0.95 * rmax])),
         "gensss-random-clip": random_gensss(d, K),
         "gensss4-noid": gs.fit(d, K=K, transform=4, genes=np.array([1.0])),
         "svd": baselines.fit("svd", d, K=K),
@@ -245,8 +247,8 @@ def test_random_gensss_clips_both_ways():
     out = np.array([d.radius > m.genes[c, -1] for c in range(3)])[:, None, :]
     assert ((T_ < 0) & out).mean() > 0.1 and ((T_ > 1) & out).mean() > 0.03
     E = np.random.default_rng(0).random((3, 8, 9))
-    p = T._gensss_prepare(m, None, __import__("torch").float64)
-    assert all(len(sp[0]) > 0 for sp in p["sparse"])
+    plan = T.gensss_plan(m)
+    assert all(c["mode"] == "fft" and c["n_clip"] > 0 for c in plan), plan
     assert rel(T.transport(m, E), T.gather(m, E)) < F64_TOL
 
 
