@@ -194,6 +194,8 @@ def random_gensss(d, K, *, rng=0, transform=14, genes=None, scale=0.3):
     if genes is None:
         lo, hi = t.bounds(kernel=d.kernel)
         genes = lo + (hi - lo) * g.uniform(0.2, 0.8, (3, t.n_genes))
+        if t.ranged:          # a few offsets within the range: the "fft" mode
+            genes[:, -1] = 0.45 * hi[-1]
     return GenSSSModel(F=g.normal(size=(3, K, d.n_texels)),
                        H=g.normal(size=(3, K, d.n_offsets)) * 0.5, genes=genes,
                        scale=np.full(3, scale), transform_id=transform, reading=None,
