@@ -334,10 +334,14 @@ def _finish(acc: torch.Tensor, a: np.ndarray | None, *, nonneg: bool = False) ->
 
 def _fold_rows(W: int, H: int, k: int, phi: torch.Tensor,
                rows_fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
-    """Σ_d Φ_{o-d} R'(o-d, d) for R' rows given per block of texel rows by ``rows_fn(y0, y1)``
-    ((C, (y1 - y0)·W, D) tensors, C = phi.shape[0] channels): the k² shifted multiply-adds
-    as one col2im (torch fold) per block. Returns the (C, H, W) sum (not yet divided by the
-    area)."""
+    """Σ_d Φ_{o-d} R'(o-d, d) for R' given per block of texel rows by ``rows_fn(y0, y1)`` in
+    offset-major layout, (C, D, (y1 - y0)·W) tensors (C = phi.shape[0] channels): the k²
+    shifted multiply-adds as one col2im (torch fold) per block. Returns the (C, H, W) sum
+    (not yet divided by the area).
+
+    Offset-major, because fold wants each offset's values over the texels contiguous: the
+    data's own (texel-major) layout would need a transposing copy per block, which was 4x a
+    plain copy here (measured)."""
     r, D = k // 2, k * k
     dt, C = phi.dtype, phi.shape[0]
     acc = torch.zeros((C, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
@@ -345,27 +349,40 @@ def _fold_rows(W: int, H: int, k: int, phi: torch.Tensor,
     ny = int(max(1, min(H, (32 << 20) // (C * D * W * (4 if dt == torch.float32 else 8)))))
     for y0 in range(0, H, ny):
         y1 = min(H, y0 + ny)
-        cols = rows_fn(y0, y1).to(dt) * phi[:, y0:y1].reshape(C, -1, 1)   # (C, n, D)
-        cols = cols.transpose(1, 2).reshape(1, C * D, -1)
+        cols = rows_fn(y0, y1).to(dt) * phi[:, None, y0:y1].reshape(C, 1, -1)  # (C, D, n)
         # fold: the patch of incident texel (y, x) covers canvas rows y..y+k-1, i.e. image
         # rows y - r .. y + r, in (dy, dx) row-major order: exactly the offsets of R'.
-        out = torch.nn.functional.fold(cols, output_size=(y1 - y0 + 2 * r, W + 2 * r),
-                                       kernel_size=k)
+        out = torch.nn.functional.fold(cols.reshape(1, C * D, -1),
+                                       output_size=(y1 - y0 + 2 * r, W + 2 * r), kernel_size=k)
         acc[:, y0:y1 + 2 * r] += out[0]
     return acc[:, r:r + H, r:r + W]
 
 
+def _offset_major(data: ScatteringData, device: Any) -> torch.Tensor:
+    """The data re-laid out as (3, D, N) in their own dtype: what a renderer does once when it
+    loads measured data (same size as the data)."""
+    N, D = data.n_texels, data.n_offsets
+    out = torch.empty((3, D, N), dtype=as_tensor(np.asarray(data.values[:, :1, :1])).dtype,
+                      device=device)
+    step = int(max(1, (16 << 20) // (3 * D * data.values.itemsize)))
+    for s in range(0, N, step):
+        out[:, :, s:s + step] = as_tensor(np.asarray(data.values[:, s:s + step]),
+                                          device=device).transpose(1, 2)
+    return out
+
+
 def _measured(data: ScatteringData, e: np.ndarray, a: np.ndarray | None, device: Any,
               dt: torch.dtype) -> np.ndarray:
-    """direct gather: per block of texel rows, the k^2 shifted multiply-adds as one col2im
-    (torch fold) of Φ_i R'(i, d)"""
+    """direct gather: k^2 shifted multiply-adds of Φ_i R'(i, d), as one col2im (torch fold)
+    per block of texel rows, on the data re-laid out offset-major once"""
     W, H, k = data.width, data.height, data.kernel
+    v = data.values
+    # The data are read-only to gensss: the key is the array's identity, not its contents
+    # (summing 1.4 GB on every call would cost more than the transport).
+    key = ("measured", str(device), id(v), v.shape, str(v.dtype))
+    Rom = _cached(data, key, lambda: _offset_major(data, device))
     phi = _phi(e, a, device, dt)
-
-    def rows(y0: int, y1: int) -> torch.Tensor:
-        return as_tensor(np.asarray(data.values[:, y0 * W:y1 * W]), device=phi.device, dtype=dt)
-
-    return _finish(_fold_rows(W, H, k, phi, rows), a)
+    return _finish(_fold_rows(W, H, k, phi, lambda y0, y1: Rom[:, :, y0 * W:y1 * W]), a)
 
 
 # ---- caches of what a renderer precomputes once per representation -------------------------
@@ -599,11 +616,15 @@ def _eval_rows_gensss(m: Any, device: Any, channels: list[int] | None = None
     W = m.width
     chans = list(range(3)) if channels is None else channels
 
-    def rows(y0: int, y1: int) -> torch.Tensor:
+    def rows(y0: int, y1: int) -> torch.Tensor:          # (C, D, n), offset-major
         sl = slice(y0 * W, y1 * W)
-        return torch.stack([m.transform.inverse(Ft[c][:, sl].T @ Ht[c], m.genes[c],
-                                                radius=rad, scale=m.scale[c])
-                            for c in chans])
+        out = []
+        for c in chans:
+            Tm = Ht[c].T @ Ft[c][:, sl]
+            # Transform.inverse reads the radius along the last axis: broadcast it over n
+            rr = torch.as_tensor(rad, dtype=Tm.dtype)[:, None].expand(Tm.shape)
+            out.append(m.transform.inverse(Tm, m.genes[c], radius=rr, scale=m.scale[c]))
+        return torch.stack(out)
     return rows
 
 
@@ -710,23 +731,23 @@ def _tucker(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
     core = torch.as_tensor(m.core, device=device)
     G = torch.einsum("pqr,jq,lr->pjl", core, torch.as_tensor(m.factors[1], device=device),
                      torch.as_tensor(m.factors[2], device=device)).reshape(core.shape[0], -1)
-    coeffs = torch.as_tensor(m.coeffs, device=device)                            # (3, N, P)
+    coeffs = torch.as_tensor(m.coeffs, device=device).transpose(1, 2)            # (3, P, N)
     deg = m.degree
 
-    def rows(y0: int, y1: int) -> torch.Tensor:
+    def rows(y0: int, y1: int) -> torch.Tensor:          # (3, D, n), offset-major
         sl = slice(y0 * W, y1 * W)
-        Ih = A0[sl] @ G                                                           # (n, D)
-        mx = Ih.abs().amax(dim=1, keepdim=True)
+        Ih = G.T @ A0[sl].T                                                       # (D, n)
+        mx = Ih.abs().amax(dim=0, keepdim=True)
         u = torch.where(mx > 0, Ih / torch.where(mx > 0, mx, 1.0), 0.0)
         x = 2.0 * u - 1.0
-        cf = coeffs[:, sl]                                                         # (3, n, P)
+        cf = coeffs[:, :, sl]                                                      # (3, P, n)
         p_prev, p_cur = torch.ones_like(x), x
-        out = cf[:, :, 0:1] * p_prev
+        out = cf[:, 0:1] * p_prev
         if deg >= 1:
-            out = out + cf[:, :, 1:2] * p_cur
+            out = out + cf[:, 1:2] * p_cur
         for n in range(2, deg + 1):   # Legendre recurrence, as numpy's legvander
             p_prev, p_cur = p_cur, (p_cur * x * (2 * n - 1) - p_prev * (n - 1)) / n
-            out = out + cf[:, :, n:n + 1] * p_cur
+            out = out + cf[:, n:n + 1] * p_cur
         return torch.clamp(out, min=0.0)
 
     phi = _phi(e, a, device, dt)
