@@ -506,6 +506,16 @@ def _gensss_inside(m: Any) -> list[np.ndarray]:
 #: full (matmul, inverse transformation, direct gather): the direct sum over the range
 #: would cost as much, and the FFT and the clip correction would be wasted.
 EVAL_FRACTION = 0.25
+#: Keep the clip correction of a channel as sparse triples only up to this fraction of N·D.
+SPARSE_FRACTION = 0.02
+
+
+def _clip_correction(Tm: torch.Tensor, normalized: bool, s: float) -> torch.Tensor:
+    """s (clip(T, 0[, 1]) - T): what reconstruct's clip adds to the linear s T."""
+    clipped = torch.clamp(Tm, min=0.0)
+    if normalized:
+        clipped = torch.clamp(clipped, max=1.0)
+    return (clipped - Tm) * float(s)
 
 
 def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
@@ -529,46 +539,53 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
         if fft else None
     # Outside the range reconstruct returns s * clip(T, 0, 1) (clip(T, 0) without the
     # normalization), not s * T: the difference is non-zero where a factorized value
-    # leaves [0, 1], a small fraction of the entries (measured 1-10 % on the smoke fits),
-    # kept as sparse (i, o, value) triples.
+    # leaves [0, 1]. Where few entries clip (at most SPARSE_FRACTION of N·D) they are kept
+    # as sparse (i, o, value) triples; else ("fft+clip" mode) the correction is recomputed
+    # per call, block by block (the triples would take 24 bytes an entry: 1.6 GB for the
+    # 40 % of the entries that clip in one channel of the paper-scale chessboard fit).
     Ft = torch.as_tensor(np.asarray(m.F))
     Ht = torch.as_tensor(np.asarray(m.H))
     step = int(max(1, min(N, (32 << 20) // (8 * D))))
+    budget = int(SPARSE_FRACTION * N * D)
     sparse = {}
     for c in fft:
         out_mask = np.ones(D, dtype=bool)
         out_mask[inside[c]] = False
-        srcs, dsts, vals = [], [], []
+        srcs, dsts, vals, n_nz = [], [], [], 0
         for s0 in range(0, N, step):
             rows = np.arange(s0, min(N, s0 + step))
-            Tm = Ft[c][:, rows].T @ Ht[c]                                 # (n, D)
-            clipped = torch.clamp(Tm, min=0.0)
-            if t.normalized:
-                clipped = torch.clamp(clipped, max=1.0)
-            corr = (clipped - Tm) * float(scale[c])
+            corr = _clip_correction(Ft[c][:, rows].T @ Ht[c], t.normalized, scale[c])
             o, ok = _exits(W, H, k, rows)
             sel = torch.as_tensor(ok & out_mask[None]) & (corr != 0)
             ii, jj = torch.nonzero(sel, as_tuple=True)
+            n_nz += len(ii)
+            if n_nz > budget:
+                break
             srcs.append(torch.as_tensor(rows)[ii])
             dsts.append(torch.as_tensor(o)[ii, jj])
             vals.append(corr[ii, jj])
+        if n_nz > budget:
+            mode[c] = "fft+clip"
+            continue
         sparse[c] = (torch.cat(srcs).to(device), torch.cat(dsts).to(device),
                      torch.cat(vals).to(device=device, dtype=dt))
     F4 = torch.as_tensor(np.asarray(m.F), dtype=dt, device=device).reshape(3, K, H, W)
     return {"conv": conv, "Kf": Kf, "inside": inside, "mode": mode, "fft": fft,
-            "offs": offsets(k), "sparse": sparse, "F": F4[fft]}
+            "offs": offsets(k), "sparse": sparse, "F": F4[fft], "scale": scale}
 
 
 def gensss_plan(m: Any) -> list[dict]:
     """Per channel, how :func:`transport` computes a GenSSS model: ``mode`` ("fft": K FFT
     convolutions + direct sum over the range + clip correction; "eval": the model evaluated
     per texel; "eval-all": a transformation without an identity region), ``n_inside``
-    (offsets within the range) and ``n_clip`` (entries of the sparse clip correction)."""
+    (offsets within the range) and ``n_clip`` (entries of the sparse clip correction; None
+    where it is recomputed per call, mode "fft+clip")."""
     if not m.transform.ranged:
         return [{"mode": "eval-all", "n_inside": m.n_offsets, "n_clip": 0}] * 3
     p = _gensss_prepare(m, None, torch.float64)
     return [{"mode": p["mode"][c], "n_inside": len(p["inside"][c]),
-             "n_clip": len(p["sparse"][c][0]) if c in p["sparse"] else 0} for c in range(3)]
+             "n_clip": len(p["sparse"][c][0]) if c in p["sparse"] else None}
+            for c in range(3)]
 
 
 def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
@@ -602,8 +619,28 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
             Tin = Ft[c].T @ Ht[c][:, idx]                                   # (N, n_in)
             Rin = t.inverse(Tin, m.genes[c], radius=rad[idx], scale=m.scale[c])
             acc[c] += _direct(phi[c], Rin, p["offs"][idx])
-        _scatter_sparse(acc[c], phi[c], p["sparse"][c])
+        if c in p["sparse"]:
+            _scatter_sparse(acc[c], phi[c], p["sparse"][c])
+        else:
+            acc[c] += _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1],
+                                 _clip_rows(m, device, c, p["scale"][c], idx))[0]
     return _finish(acc, a, nonneg=True)
+
+
+def _clip_rows(m: Any, device: Any, c: int, s: float, inside: np.ndarray
+               ) -> Callable[[int, int], torch.Tensor]:
+    """Offset-major blocks of the clip correction of channel c outside the range (entries
+    whose exit leaves the sample fall into fold's margin and are dropped there)."""
+    Ft = torch.as_tensor(np.asarray(m.F[c]), device=device)
+    Ht = torch.as_tensor(np.asarray(m.H[c]), device=device)
+    ins = torch.as_tensor(inside, device=device)
+    W = m.width
+
+    def rows(y0: int, y1: int) -> torch.Tensor:
+        corr = _clip_correction(Ht.T @ Ft[:, y0 * W:y1 * W], m.transform.normalized, s)
+        corr[ins] = 0.0
+        return corr[None]
+    return rows
 
 
 def _eval_rows_gensss(m: Any, device: Any, channels: list[int] | None = None

@@ -241,8 +241,9 @@ def test_every_fast_transport_equals_the_oracle(shape):
         assert rel(T.transport(rep, E, area=A, dtype=np.float32), ref) < F32_TOL, name
 
 
-def test_random_gensss_clips_both_ways():
-    """The stress model really needs the clip correction (else the test above is weaker)."""
+def test_random_gensss_clips_both_ways(monkeypatch):
+    """The stress model really needs the clip correction (else the tests above are weaker),
+    in both of its forms: sparse triples and recomputed per call."""
     d = make_data(9, 8, 5)
     m = random_gensss(d, 3)
     T_ = np.einsum("ckn,ckd->cnd", m.F, m.H)
@@ -250,8 +251,14 @@ def test_random_gensss_clips_both_ways():
     assert ((T_ < 0) & out).mean() > 0.1 and ((T_ > 1) & out).mean() > 0.03
     E = np.random.default_rng(0).random((3, 8, 9))
     plan = T.gensss_plan(m)
+    assert all(c["mode"] == "fft+clip" and c["n_clip"] is None for c in plan), plan
+    assert rel(T.transport(m, E), T.gather(m, E)) < F64_TOL
+    monkeypatch.setattr(T, "SPARSE_FRACTION", 1.0)
+    T.clear_cache()
+    plan = T.gensss_plan(m)
     assert all(c["mode"] == "fft" and c["n_clip"] > 0 for c in plan), plan
     assert rel(T.transport(m, E), T.gather(m, E)) < F64_TOL
+    T.clear_cache()
 
 
 @pytest.fixture(scope="module")
