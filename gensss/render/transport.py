@@ -46,7 +46,7 @@ from ..data import ScatteringData, offsets
 from ..factor import as_tensor
 
 __all__ = ["transport", "gather", "scatter", "register_transport", "transport_method",
-           "check_irradiance", "gensss_plan", "clear_cache"]
+           "check_irradiance", "gensss_plan", "gensss_transport", "clear_cache"]
 
 #: representation class -> (fast transport function, one-line description of the method).
 _REGISTRY: dict[type, tuple[Callable, str]] = {}
@@ -518,7 +518,7 @@ def _clip_correction(Tm: torch.Tensor, normalized: bool, s: float) -> torch.Tens
     return (clipped - Tm) * float(s)
 
 
-def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
+def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> dict:
     """What a renderer computes once per GenSSS model: per channel the mode ("fft" or
     "eval"), the offsets within the range, kernel spectra of the linear part, and the sparse
     correction where ``reconstruct`` clips."""
@@ -548,7 +548,7 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype) -> dict:
     step = int(max(1, min(N, (32 << 20) // (8 * D))))
     budget = int(SPARSE_FRACTION * N * D)
     sparse = {}
-    for c in fft:
+    for c in (fft if clip else []):
         out_mask = np.ones(D, dtype=bool)
         out_mask[inside[c]] = False
         srcs, dsts, vals, n_nz = [], [], [], 0
@@ -584,21 +584,38 @@ def gensss_plan(m: Any) -> list[dict]:
         return [{"mode": "eval-all", "n_inside": m.n_offsets, "n_clip": 0}] * 3
     p = _gensss_prepare(m, None, torch.float64)
     return [{"mode": p["mode"][c], "n_inside": len(p["inside"][c]),
-             "n_clip": len(p["sparse"][c][0]) if c in p["sparse"] else None}
+             "n_clip": len(p["sparse"][c][0]) if c in p["sparse"] else
+             (0 if p["mode"][c] == "eval" else None)}
             for c in range(3)]
 
 
-def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype
-            ) -> np.ndarray:
+def gensss_transport(m: Any, E: Any, *, area: Any = None, device: Any = None,
+                     dtype: Any = None, clip: bool = True) -> np.ndarray:
+    """:func:`transport` of a GenSSS model, with the choice to leave out the clip.
+
+    ``clip=True`` (what :func:`transport` does) equals ``reconstruct`` exactly.
+    ``clip=False`` treats R' outside the range as the linear s·Σ_j f_j h_j, negative values
+    and values above the channel maximum included, which is what a renderer built on the
+    paper's description would do: K FFT convolutions and no per-entry pass. Its result
+    differs from the model's reconstruction by Σ_d Φ_{o-d} s (clip(T) - T); the bench
+    prints how much.
+    """
+    e, a = check_irradiance(m, E, area, who="gensss_transport")
+    return _gensss(m, e, a, device, _torch_dtype(dtype), clip=bool(clip))
+
+
+def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype,
+            clip: bool = True) -> np.ndarray:
     """GenSSS: K FFT convolutions where the transformation is the identity, a direct sum over
-    the offsets within its range, a precomputed sparse correction where reconstruct clips
-    (a channel whose range covers most of the kernel: the model evaluated per texel)"""
+    the offsets within its range, a correction where reconstruct clips (sparse, or
+    recomputed per call where many entries clip); a channel whose range covers most of the
+    kernel: the model evaluated per texel"""
     t = m.transform
     if not t.ranged:
         return _gensss_eval(m, e, a, device, dt)
     key = ("gensss", str(device), dt, _fingerprint(m.F, m.H, m.genes, m.scale), t.id,
-           t.reading)
-    p = _cached(m, key, lambda: _gensss_prepare(m, device, dt))
+           t.reading, clip)
+    p = _cached(m, key, lambda: _gensss_prepare(m, device, dt, clip))
     phi = _phi(e, a, device, dt)                                           # (3, H, W)
     acc = torch.zeros_like(phi)
     fft = p["fft"]
@@ -619,12 +636,14 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
             Tin = Ft[c].T @ Ht[c][:, idx]                                   # (N, n_in)
             Rin = t.inverse(Tin, m.genes[c], radius=rad[idx], scale=m.scale[c])
             acc[c] += _direct(phi[c], Rin, p["offs"][idx])
+        if not clip:
+            continue
         if c in p["sparse"]:
             _scatter_sparse(acc[c], phi[c], p["sparse"][c])
         else:
             acc[c] += _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1],
                                  _clip_rows(m, device, c, p["scale"][c], idx))[0]
-    return _finish(acc, a, nonneg=True)
+    return _finish(acc, a, nonneg=clip)
 
 
 def _clip_rows(m: Any, device: Any, c: int, s: float, inside: np.ndarray

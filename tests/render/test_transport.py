@@ -391,3 +391,26 @@ def test_peak_1e6_above_the_kernel_edge():
         # in the shadow: 1e-6 of the local value (FFT round-off is ~1e-16 of max B)
         assert np.abs(B[:, :, 16:20] / refm[:, :, 16:20] - 1).max() < 1e-6
         assert not B[:, :, 21:].any() or np.abs(B[:, :, 21:]).max() < 1e-15 * B.max()
+
+
+def test_gensss_without_the_clip_is_the_linear_model():
+    """clip=False is the oracle of the unclipped model: inverse within the range, s·T
+    outside (negative values kept)."""
+    d = make_data(9, 8, 5)
+    m = random_gensss(d, 3)
+    s = np.asarray(m.scale)
+    ins = np.array([d.radius <= m.genes[c, -1] for c in range(3)])
+
+    class Linear:
+        width, height, kernel = m.width, m.height, m.kernel
+
+        def reconstruct(self, rows=None):
+            Tm = np.einsum("ckn,ckd->cnd", m.F[:, :, rows], m.H)
+            exact = m.reconstruct(rows)
+            return np.where(ins[:, None, :], exact, s[:, None, None] * Tm)
+
+    E = np.random.default_rng(11).random((3, 8, 9))
+    B = T.gensss_transport(m, E, clip=False)
+    assert rel(B, T.gather(Linear(), E)) < F64_TOL
+    assert rel(B, T.gather(m, E)) > 1e-3                   # the clip matters for this model
+    assert rel(T.gensss_transport(m, E), T.gather(m, E)) < F64_TOL

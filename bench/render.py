@@ -1,0 +1,243 @@
+"""Rendering benchmarks. Sub-commands:
+
+    .venv/bin/python bench/render.py transport                   # paper scale, chessboard_4x4
+    .venv/bin/python bench/render.py transport --repeat 7 --check
+
+``transport``: seconds of the texture-space transport B = T(E) (``gensss.render.transport``)
+on one material (default the largest, chessboard_4x4 at paper scale: 277 x 277 texels,
+k = 39):
+
+- the measured data's direct gather (the reference; target <= 2 s);
+- GenSSS for K = 1..20, truncations of one K = 20 fit
+  (``gensss.fit(data, K=20, transform=14, rng=0, search_rows=1024)``, cached in
+  ``bench/out/``), with the least-squares line t = a + b K and its R² (target >= 0.98), and
+  K = 5 (target <= 0.2 s);
+- each baseline at the GenSSS K = 5 storage budget (``gensss.baselines.match_storage``),
+  as a ratio to GenSSS K = 5 measured in the same run, beside the paper's Table 4 ratios.
+  The baselines' transport cost depends on their sizes (K, rank, clusters, samples), not on
+  their values, so they are built with random factors of the matched sizes rather than
+  fitted (fitting NMF and SubEdit at paper scale takes many minutes); the GenSSS timing uses
+  the real fit, because its cost depends on the fitted range and on how many entries clip.
+
+Times are medians of ``--repeat`` calls after one warm-up call (the warm-up also builds what
+a renderer precomputes once per model: kernel spectra, the GenSSS clip correction; its
+seconds are printed separately). The machine is shared with other jobs: the medians are
+what to quote, and the spread is printed. ``--check`` also runs the oracle
+(``transport.gather`` through ``reconstruct``) once for the data and GenSSS K = 5 and prints
+the agreement.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gensss as gs  # noqa: E402
+from gensss import baselines  # noqa: E402
+from gensss.render import transport as T  # noqa: E402
+from gensss.storage import gensss_bytes  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "out"
+
+#: The paper's Table 4: render minutes of the dragon scene per material (blue wax,
+#: chessboard 4x4, jade, yellow wax).
+TABLE4 = {
+    "measured data": (6.76, 6.94, 6.74, 7.05),
+    "Peers et al. (NMF)": (10.52, 8.77, 8.43, 13.05),
+    "SubEdit": (8.19, 7.72, 7.59, 8.97),
+    "GenSSS K=5": (8.33, 7.26, 7.31, 9.18),
+}
+TABLE4_MATERIALS = ("blue wax", "chessboard 4x4", "jade", "yellow wax")
+
+
+def timed(fn, repeat: int) -> tuple[float, float, list[float]]:
+    """(first call seconds, median of ``repeat`` further calls, those calls)."""
+    t0 = time.perf_counter()
+    fn()
+    first = time.perf_counter() - t0
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return first, statistics.median(ts), ts
+
+
+def spread(ts: list[float]) -> str:
+    return f"[{min(ts):.3f}..{max(ts):.3f}]"
+
+
+def gensss_model(data: gs.ScatteringData, material: str, scale: str) -> gs.GenSSSModel:
+    path = OUT / f"gensss_{material}_{scale}_K20.npz"
+    if path.exists():
+        m = gs.load_model(path)
+        if (m.width, m.height, m.kernel) == (data.width, data.height, data.kernel):
+            print(f"  GenSSS K=20 model from {path.relative_to(OUT.parent.parent)}")
+            return m
+    print("  fitting GenSSS K=20 (transform 14, rng 0, search_rows 1024) ...", flush=True)
+    t0 = time.perf_counter()
+    m = gs.fit(data, K=20, transform=14, rng=0, search_rows=1024)
+    OUT.mkdir(parents=True, exist_ok=True)
+    m.save(path)
+    print(f"  fitted in {time.perf_counter() - t0:.0f} s, saved to {path}")
+    return m
+
+
+def random_baselines(data: gs.ScatteringData, rng: int = 0) -> dict:
+    """Each baseline with random factors at the GenSSS K = 5 storage budget."""
+    W, H, k = data.width, data.height, data.kernel
+    N, D = W * H, k * k
+    g = np.random.default_rng(rng)
+    budget = gensss_bytes(W, H, k, 5)
+    out = {}
+    p = baselines.match_storage("svd", data, budget).params
+    out["SVD"] = (baselines.SVDModel(g.random((3, p["K"], N)), g.random((3, p["K"], D)),
+                                     width=W, height=H, kernel=k), p)
+    p = baselines.match_storage("tucker", data, budget).params
+    r = baselines.tucker.tucker_ranks(N, k, p["rank"])
+    out["Tucker"] = (baselines.TuckerModel(
+        g.random(r), [g.random((N, r[0])), g.random((k, r[1])), g.random((k, r[2]))],
+        g.random((3, N, p["degree"] + 1)), width=W, height=H, kernel=k, rank=p["rank"]), p)
+    p = baselines.match_storage("nmf", data, budget).params
+    C, rk = p["n_clusters"], p["rank"]
+    out["Peers et al. (NMF)"] = (baselines.NMFModel(
+        g.random((C, 3, D)), g.integers(0, C, N), g.random((3, N, rk)), g.random((3, rk, D)),
+        width=W, height=H, kernel=k), p)
+    p = baselines.match_storage("subedit", data, budget).params
+    S = len(baselines.subedit_knots(k, p["n_samples"]))
+    out["SubEdit"] = (baselines.SubEditModel(np.log(g.uniform(1e-3, 1.0, (3, N, S))),
+                                             width=W, height=H, kernel=k), p)
+    out["homogeneous"] = (baselines.HomogeneousModel(g.random((3, D)), width=W, height=H,
+                                                     kernel=k), {})
+    return out
+
+
+def copy_time(data: gs.ScatteringData, repeat: int) -> tuple[float, list[float]]:
+    """Seconds of one plain in-memory copy of the data (a bandwidth yardstick)."""
+    import torch
+
+    src = torch.from_numpy(np.array(data.values))
+    _, med, ts = timed(lambda: src.clone(), repeat)
+    return med, ts
+
+
+def linear_fit(K: np.ndarray, t: np.ndarray) -> tuple[float, float, float]:
+    A = np.stack([np.ones_like(K), K], axis=1)
+    (a, b), *_ = np.linalg.lstsq(A, t, rcond=None)
+    res = t - (a + b * K)
+    r2 = 1.0 - float((res ** 2).sum() / ((t - t.mean()) ** 2).sum())
+    return float(a), float(b), r2
+
+
+def cmd_transport(args: argparse.Namespace) -> None:
+    import torch
+
+    from gensss.synth import load_material
+
+    print(f"transport bench: {args.material} at {args.scale} scale, torch "
+          f"{torch.__version__}, {torch.get_num_threads()} threads, dtype {args.dtype}, "
+          f"median of {args.repeat} (machine shared with other jobs)")
+    t0 = time.perf_counter()
+    data = load_material(args.material, args.scale)
+    print(f"  data {data.width}x{data.height}, k={data.kernel}, {data.dtype}, "
+          f"{data.nbytes / 2**30:.2f} GiB (loaded/mapped in {time.perf_counter() - t0:.1f} s)")
+    g = np.random.default_rng(0)
+    E = g.uniform(0.0, 1.0, (3, data.height, data.width))
+    E[:, :, : data.width // 4] = 0.0                       # a shadowed band
+    area = np.ones((data.height, data.width))
+    dt = np.float32 if args.dtype == "float32" else np.float64
+
+    def run(rep):
+        return lambda: T.transport(rep, E, area=area, dtype=dt)
+
+    mc, ts = copy_time(data, args.repeat)
+    print(f"\nreference: one plain copy of the {data.nbytes / 2**30:.2f} GiB data: {mc:.3f} s "
+          f"{spread(ts)} (memory bandwidth under the current load)")
+    rows = []
+    first, med, ts = timed(run(data), args.repeat)
+    print(f"measured data, direct gather: {med:.3f} s {spread(ts)} = {med / mc:.1f} copies "
+          f"(target <= 2 s; first call incl. the offset-major re-layout {first:.1f} s)")
+    rows.append(("measured data", med, ""))
+
+    model = gensss_model(data, args.material, args.scale)
+    m5 = model.truncate(5)
+    print(f"GenSSS genes per channel (alpha, range): {np.round(model.genes, 3).tolist()}")
+    plan = T.gensss_plan(m5)
+    for c, pc in enumerate(plan):
+        clip = ("recomputed per call (more than "
+                f"{T.SPARSE_FRACTION:.0%} of N*D clip)" if pc["n_clip"] is None else
+                f"{pc['n_clip']} sparse clip corrections")
+        print(f"  channel {'RGB'[c]}: {pc['mode']}, {pc['n_inside']} of {data.n_offsets} "
+              f"offsets within the range, {clip}")
+    Ks = np.array([int(x) for x in args.ks.split(",")]) if args.ks else \
+        np.arange(1, model.K + 1)
+    meds, firsts = [], []
+    for K in Ks:
+        mk = model.truncate(int(K))
+        f, md, ts_k = timed(run(mk), args.repeat)
+        meds.append(md)
+        firsts.append(f)
+        print(f"  GenSSS K={K:2d}: {md:.3f} s {spread(ts_k)}  (first call incl. precompute "
+              f"{f:.2f} s)", flush=True)
+        del mk
+        T.clear_cache()
+    meds = np.array(meds)
+    a, b, r2 = linear_fit(Ks.astype(float), meds)
+    t5 = float(meds[list(Ks).index(5)])
+    print(f"GenSSS K=5: {t5:.3f} s (target <= 0.2 s)")
+    print(f"linear fit over K = {','.join(map(str, Ks))}: t = {a:.4f} + {b:.4f} K s, "
+          f"R^2 = {r2:.4f} (target >= 0.98)")
+    rows.append(("GenSSS K=5", t5, ""))
+
+    for name, (rep, p) in random_baselines(data).items():
+        f, md, ts_b = timed(run(rep), args.repeat)
+        desc = ", ".join(f"{k}={v}" for k, v in p.items())
+        print(f"{name} ({desc}): {md:.3f} s {spread(ts_b)}  (first {f:.2f} s)", flush=True)
+        rows.append((name, md, desc))
+        T.clear_cache()
+
+    print("\nratio to GenSSS K=5 (transport only) beside the paper's Table 4 (whole render,"
+          " dragon scene; ratio = method / GenSSS K=5 per material)")
+    g5 = TABLE4["GenSSS K=5"]
+    print(f"  {'method':<22} {'ours':>7}   " + "  ".join(f"{m:>14}" for m in TABLE4_MATERIALS))
+    for name, md, _ in rows:
+        paper = TABLE4.get(name)
+        ptxt = "  ".join(f"{x / y:14.2f}" for x, y in zip(paper, g5, strict=True)) if paper else ""
+        print(f"  {name:<22} {md / t5:7.2f}   {ptxt}")
+
+    if args.check:
+        print("\noracle check (gather through reconstruct, float64):", flush=True)
+        for name, rep in (("measured data", data), ("GenSSS K=5", m5)):
+            t0 = time.perf_counter()
+            ref = T.gather(rep, E, area=area)
+            tg = time.perf_counter() - t0
+            B = T.transport(rep, E, area=area, dtype=dt)
+            err = float(np.abs(B - ref).max() / np.abs(ref).max())
+            print(f"  {name}: max |fast - oracle| / max |oracle| = {err:.2e} (oracle "
+                  f"{tg:.1f} s)")
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("transport", help="texture-space transport of every representation")
+    t.add_argument("--material", default="chessboard_4x4")
+    t.add_argument("--scale", default="paper")
+    t.add_argument("--repeat", type=int, default=5)
+    t.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+    t.add_argument("--ks", default="", help="comma-separated K of the sweep (default 1..20)")
+    t.add_argument("--check", action="store_true", help="also run the oracle once")
+    t.set_defaults(fn=cmd_transport)
+    args = ap.parse_args(argv)
+    args.fn(args)
+
+
+if __name__ == "__main__":
+    main()
