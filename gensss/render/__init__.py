@@ -16,7 +16,8 @@ from .pipeline import (
                        Irradiance,
                        RenderLog,
                        RenderResult,
-                       distortion,
+                       describe_scenes,
+    distortion,
                        irradiance,
                        render,
                        render_in_scene,
@@ -28,5 +29,5 @@ from .variants import SlowVariantWarning, available, choose, use
 __all__ = ["SlowVariantWarning", "available", "choose", "use",
            "Scene", "SceneError", "EFFECTS", "load_scene", "list_scenes",
            "Irradiance", "RenderLog", "RenderResult", "irradiance", "render_with", "render",
-           "render_in_scene", "distortion",
+           "render_in_scene", "distortion", "describe_scenes",
            "compare", "difference_x10", "write_exr", "write_png", "read_exr", "save_map_png"]

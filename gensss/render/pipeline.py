@@ -51,7 +51,8 @@ from .scene import Scene, load_scene
 from .variants import use
 
 __all__ = ["RenderLog", "Irradiance", "RenderResult", "irradiance", "render_with", "render",
-           "render_in_scene", "distortion", "material_eta", "material_geometry"]
+           "render_in_scene", "distortion", "material_eta", "material_geometry",
+           "describe_scenes"]
 
 
 @dataclass
@@ -857,3 +858,38 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     log.spp = spp
     log.seconds["final"] = time.perf_counter() - t1
     return RenderResult(image=img, E=E, B=B, area=area, log=log, irradiance=irr)
+
+
+def describe_scenes(scale: str | None = None, names=None) -> list[dict]:
+    """Per shipped scene: object, material, chart, world size and measured texel distortion.
+
+    Parameters
+    ----------
+    scale : str, optional
+        Which scale's sample geometry (default ``$GENSSS_SCALE``).
+    names : list of str, optional
+        Scene names (default all in ``data-synth/scenes``).
+
+    Returns
+    -------
+    list of dict
+        ``scene``, ``shape``, ``material``, ``chart`` (Wc, Hc), ``sample`` (W, H),
+        ``mm_per_unit``, ``distortion`` (as :func:`distortion`), ``seams``, ``effects``,
+        ``max_depth``. Only the geometry is evaluated (no image is rendered).
+    """
+    from ..scale import current
+    from ..synth.recipes import recipe, scaled_geometry
+    from .scene import list_scenes
+
+    sc_name = current(scale)
+    rows = []
+    for n in names or list_scenes():
+        sc = load_scene(n)
+        g = scaled_geometry(recipe(sc.material), sc_name)
+        irr = irradiance(sc.with_effects([]), geometry=(g["width"], g["height"], g["kernel"],
+                                                         g["pitch_mm"]), eta=1.0)
+        rows.append({"scene": n, "shape": sc.object["shape"], "material": sc.material,
+                     "chart": irr.layout.chart, "sample": irr.layout.sample,
+                     "mm_per_unit": irr.layout.mm_per_unit, "distortion": distortion(irr),
+                     "seams": sc.seams, "effects": sc.effects, "max_depth": sc.max_depth})
+    return rows

@@ -90,3 +90,19 @@ def test_texel_areas_cached_per_object(jade):
     c = irradiance(sc.replace(object=dict(sc.object, shape="ellipsoid",
                                           radii=[1.2, 1.0, 1.0])), jade)
     assert not c.log.area_cached and not np.array_equal(c.area, a.area)
+
+
+def test_describe_scenes_developable_objects_are_exact():
+    """The plane and the cylinder are developable: their texels keep the data's pitch
+    (ratio 1 to float32 rounding of the mesh); the sphere's shrink towards the poles (to 0.1
+    at smoke scale) and stretch along the equator."""
+    from gensss.render import describe_scenes
+
+    rows = {r["scene"]: r for r in describe_scenes("smoke", ["plane", "cylinder", "sphere"])}
+    for n in ("plane", "cylinder"):
+        for ax in ("u", "v", "area"):
+            d = rows[n]["distortion"][ax]
+            assert abs(d["min"] - 1) < 2e-3 and abs(d["max"] - 1) < 2e-3, (n, ax, d)
+    u = rows["sphere"]["distortion"]["u"]
+    assert u["min"] < 0.2 and u["max"] > 1.2
+    assert rows["sphere"]["seams"]
