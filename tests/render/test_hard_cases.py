@@ -122,3 +122,32 @@ def test_every_scene_finite_nonnegative_energy(name):
         assert np.isfinite(a).all() and (a >= 0).all()
     out, into = (r.B * r.area).sum(axis=(1, 2)), (r.E * r.area).sum(axis=(1, 2))
     assert (into > 0).all() and (out <= into * (1 + 1e-12)).all()
+
+
+def test_flat_slab_uniform_light_gives_albedo_times_E():
+    """Physics through the whole pipeline: the flat tile of a homogeneous material under
+    uniform irradiance has B = albedo · E away from its edges (k // 2 texels), to the float32
+    rounding of the mesh's texel areas (1e-5)."""
+    data = homogeneous(width=24, height=20, kernel=7, albedo=(0.8, 0.5, 0.3))
+    sc = load_scene("plane").with_effects([])
+    irr = irradiance(sc, data)
+    irr = dataclasses.replace(irr, E=np.full_like(irr.E, 2.0))
+    r = render_with(data, irr, size=(16, 16))
+    h = data.kernel // 2
+    inner = r.B[:, h:-h, h:-h]
+    alb = np.array([0.8, 0.5, 0.3])
+    np.testing.assert_allclose(inner, 2.0 * alb[:, None, None] * np.ones_like(inner),
+                               rtol=1e-5)
+    assert (r.B[:, 0, 0] < 0.5 * 2.0 * alb).all()      # the corner loses light off the sample
+
+
+def test_tiled_plane_renders():
+    """A chart two samples wide and tall (tile mapping) end to end: four transports, finite,
+    non-negative, energy conserved."""
+    data = homogeneous(width=16, height=12, kernel=5)
+    sc = load_scene("plane").with_effects(["shadowing"]).replace(
+        mapping={"mode": "tile", "chart": [2.0, 2.0]})
+    r = render_with(data, irradiance(sc, data), size=(16, 16))
+    assert r.log.transports == 4 and r.B.shape == (3, 24, 32)
+    assert np.isfinite(r.image).all() and (r.B >= 0).all()
+    assert ((r.B * r.area).sum(axis=(1, 2)) <= (r.E * r.area).sum(axis=(1, 2))).all()
