@@ -235,6 +235,9 @@ def main(argv: list[str] | None = None) -> int:
     i = sub.add_parser("info", parents=[dbg], help="describe a data set or a model file")
     i.add_argument("file")
     i.set_defaults(func=_info)
+    from .render.command import add_parser as _add_render  # the render sub-command
+
+    _add_render(sub, parents=[dbg])
     a = parse(ap, argv)
     if isinstance(a, int):
         return a
