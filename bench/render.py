@@ -100,7 +100,10 @@ def random_baselines(data: gs.ScatteringData, rng: int = 0) -> dict:
     p = baselines.match_storage("svd", data, budget).params
     out["SVD"] = (baselines.SVDModel(g.random((3, p["K"], N)), g.random((3, p["K"], D)),
                                      width=W, height=H, kernel=k), p)
-    p = baselines.match_storage("tucker", data, budget).params
+    try:
+        p = baselines.match_storage("tucker", data, budget).params
+    except ValueError:   # PD = 7 alone costs 24 doubles a texel against GenSSS K=5's 15
+        p = {"rank": 20, "degree": 7, "note": "paper's T=20, PD=7: no Tucker fits the budget"}
     r = baselines.tucker.tucker_ranks(N, k, p["rank"])
     out["Tucker"] = (baselines.TuckerModel(
         g.random(r), [g.random((N, r[0])), g.random((k, r[1])), g.random((k, r[2]))],
@@ -171,7 +174,8 @@ def cmd_transport(args: argparse.Namespace) -> None:
     print(f"GenSSS genes per channel (alpha, range): {np.round(model.genes, 3).tolist()}")
     plan = T.gensss_plan(m5)
     for c, pc in enumerate(plan):
-        clip = ("recomputed per call (more than "
+        clip = ("model evaluated at every (x_i, d), clip included" if pc["mode"] == "eval"
+                else "clip correction recomputed per call (more than "
                 f"{T.SPARSE_FRACTION:.0%} of N*D clip)" if pc["n_clip"] is None else
                 f"{pc['n_clip']} sparse clip corrections")
         print(f"  channel {'RGB'[c]}: {pc['mode']}, {pc['n_inside']} of {data.n_offsets} "
@@ -195,6 +199,16 @@ def cmd_transport(args: argparse.Namespace) -> None:
     print(f"linear fit over K = {','.join(map(str, Ks))}: t = {a:.4f} + {b:.4f} K s, "
           f"R^2 = {r2:.4f} (target >= 0.98)")
     rows.append(("GenSSS K=5", t5, ""))
+    exact = T.transport(m5, E, area=area, dtype=dt)
+    f, tl, ts_l = timed(lambda: T.gensss_transport(m5, E, area=area, dtype=dt, clip=False),
+                        args.repeat)
+    lin = T.gensss_transport(m5, E, area=area, dtype=dt, clip=False)
+    dev = float(np.abs(lin - exact).max() / np.abs(exact).max())
+    den = float(abs((lin - exact).sum()) / exact.sum())
+    print(f"GenSSS K=5 without the clip (clip=False, the linear model outside the range): "
+          f"{tl:.3f} s {spread(ts_l)}; differs from the exact transport by {dev:.2e} of max B "
+          f"(energy {den:.2e}); min B {lin.min():.3g}")
+    T.clear_cache()
 
     for name, (rep, p) in random_baselines(data).items():
         f, md, ts_b = timed(run(rep), args.repeat)

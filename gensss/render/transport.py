@@ -27,6 +27,34 @@ transport is :func:`scatter`, (T* F)_i = Σ_d R'(i, d) F_{i+d}:
 ⟨T E₁, E₂⟩_A = ⟨E₁, T* E₂⟩_A for every E₁, E₂. For reciprocal data (R(x_i, x_o) =
 R(x_o, x_i)) and equal areas, T* = T.
 
+Fast transports (each equals :func:`gather` to round-off; tests/render/test_transport.py):
+
+- measured data: direct gather, the k² shifted multiply-adds as torch ``fold`` (col2im) per
+  block of texel rows, on the data re-laid out offset-major once (cached, same size as the
+  data); cost N·D;
+- GenSSS (ranged transformations 14, 15): per channel, K FFT convolutions of Φ f_j with
+  s h_j restricted to the offsets outside the range (there R' = s clip(Σ_j f_j h_j, 0, 1)
+  is linear but for the clip), a direct sum over the offsets within the range through
+  ``Transform.inverse``, and the clip's correction s (clip(T) − T), kept sparse where at
+  most ``SPARSE_FRACTION`` of the entries clip, else recomputed per call (an N·D·K pass).
+  A channel whose range holds more than ``EVAL_FRACTION`` of the offsets, and every
+  channel of a transformation without a range (IDs 1-13), is evaluated per entry (matmul,
+  inverse, fold): there is no linear part to convolve;
+- SVD: K FFT convolutions per channel; homogeneous: one;
+- NMF/Peers et al.: one FFT convolution per used cluster l and term j,
+  (Φ w_j [l(x_i) = l]) * (P_l h_j);
+- SubEdit: R = p_{x_i}(|d|) p_{x_o}(|d|) is a product at every radius, so per distinct
+  radius ρ of the kernel: p(ρ) at the exit times the ring sum of Φ p(ρ) (D shifted adds in
+  all; the profiles are piecewise linear in *log* r-space, so a hat-basis expansion of
+  P itself would not be exact);
+- Tucker: the intensity from its terms, then the per-texel Legendre colour polynomial of the
+  row-normalized intensity and the clamp at 0, per entry in torch, then fold: the
+  normalization by the row maximum, the polynomial and the clamp have no convolution form.
+
+FFTs are zero-padded (no wrap-around, see ``_Conv``); the default working precision is
+float64. Results of representations whose R' is non-negative are clamped at 0 (FFT round-off
+next to texels that receive nothing is ~1e-16 of max B, of either sign).
+
 Extending. A representation provides its own transport either as a method
 ``rep.transport(E, *, area, device, dtype)`` (called with checked float64 arrays; ``area``
 may be None) or by :func:`register_transport` ``(cls, fn)``, ``fn(rep, E, area, device,
@@ -333,11 +361,13 @@ def _finish(acc: torch.Tensor, a: np.ndarray | None, *, nonneg: bool = False) ->
 
 
 def _fold_rows(W: int, H: int, k: int, phi: torch.Tensor,
-               rows_fn: Callable[[int, int], torch.Tensor]) -> torch.Tensor:
+               rows_fn: Callable[[int, int], torch.Tensor], *, fresh: bool = False
+               ) -> torch.Tensor:
     """Σ_d Φ_{o-d} R'(o-d, d) for R' given per block of texel rows by ``rows_fn(y0, y1)`` in
     offset-major layout, (C, D, (y1 - y0)·W) tensors (C = phi.shape[0] channels): the k²
     shifted multiply-adds as one col2im (torch fold) per block. Returns the (C, H, W) sum
-    (not yet divided by the area).
+    (not yet divided by the area). ``fresh``: ``rows_fn`` returns new tensors, which are
+    then scaled in place (one pass and one allocation less per block).
 
     Offset-major, because fold wants each offset's values over the texels contiguous: the
     data's own (texel-major) layout would need a transposing copy per block, which was 4x a
@@ -349,7 +379,9 @@ def _fold_rows(W: int, H: int, k: int, phi: torch.Tensor,
     ny = int(max(1, min(H, (32 << 20) // (C * D * W * (4 if dt == torch.float32 else 8)))))
     for y0 in range(0, H, ny):
         y1 = min(H, y0 + ny)
-        cols = rows_fn(y0, y1).to(dt) * phi[:, None, y0:y1].reshape(C, 1, -1)  # (C, D, n)
+        blk = rows_fn(y0, y1)
+        w = phi[:, None, y0:y1].reshape(C, 1, -1)
+        cols = blk.mul_(w) if fresh and blk.dtype == dt else blk.to(dt) * w    # (C, D, n)
         # fold: the patch of incident texel (y, x) covers canvas rows y..y+k-1, i.e. image
         # rows y - r .. y + r, in (dy, dx) row-major order: exactly the offsets of R'.
         out = torch.nn.functional.fold(cols.reshape(1, C * D, -1),
@@ -629,7 +661,7 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
     for c in range(3):
         if p["mode"][c] == "eval":
             acc[c] = _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1],
-                                _eval_rows_gensss(m, device, [c]))[0]
+                                _eval_rows_gensss(m, device, [c]), fresh=True)[0]
             continue
         idx = p["inside"][c]
         if len(idx):
@@ -641,22 +673,25 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
         if c in p["sparse"]:
             _scatter_sparse(acc[c], phi[c], p["sparse"][c])
         else:
-            acc[c] += _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1],
-                                 _clip_rows(m, device, c, p["scale"][c], idx))[0]
+            acc[c] += _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1] * p["scale"][c],
+                                 _clip_rows(m, device, c, idx), fresh=True)[0]
     return _finish(acc, a, nonneg=clip)
 
 
-def _clip_rows(m: Any, device: Any, c: int, s: float, inside: np.ndarray
+def _clip_rows(m: Any, device: Any, c: int, inside: np.ndarray
                ) -> Callable[[int, int], torch.Tensor]:
-    """Offset-major blocks of the clip correction of channel c outside the range (entries
-    whose exit leaves the sample fall into fold's margin and are dropped there)."""
+    """Offset-major blocks of clip(T) - T of channel c outside the range, without the
+    channel scale s (the caller folds it into Φ); entries whose exit leaves the sample fall
+    into fold's margin and are dropped there."""
     Ft = torch.as_tensor(np.asarray(m.F[c]), device=device)
     Ht = torch.as_tensor(np.asarray(m.H[c]), device=device)
     ins = torch.as_tensor(inside, device=device)
-    W = m.width
+    W, normalized = m.width, m.transform.normalized
 
     def rows(y0: int, y1: int) -> torch.Tensor:
-        corr = _clip_correction(Ht.T @ Ft[:, y0 * W:y1 * W], m.transform.normalized, s)
+        Tm = Ht.T @ Ft[:, y0 * W:y1 * W]
+        corr = torch.clamp(Tm, 0.0, 1.0) if normalized else torch.clamp(Tm, min=0.0)
+        corr.sub_(Tm)
         corr[ins] = 0.0
         return corr[None]
     return rows
@@ -680,7 +715,7 @@ def _eval_rows_gensss(m: Any, device: Any, channels: list[int] | None = None
             # Transform.inverse reads the radius along the last axis: broadcast it over n
             rr = torch.as_tensor(rad, dtype=Tm.dtype)[:, None].expand(Tm.shape)
             out.append(m.transform.inverse(Tm, m.genes[c], radius=rr, scale=m.scale[c]))
-        return torch.stack(out)
+        return out[0][None] if len(out) == 1 else torch.stack(out)
     return rows
 
 
