@@ -70,8 +70,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from ..data import ScatteringData, offsets
-from ..factor import as_tensor
+from ..data import ScatteringData, exit_index, offsets
+from ..runtime import as_tensor
 
 __all__ = ["transport", "gather", "scatter", "register_transport", "transport_method",
            "check_irradiance", "gensss_plan", "gensss_transport", "clear_cache"]
@@ -154,15 +154,6 @@ def _rows(rep: Any, rows: np.ndarray) -> np.ndarray:
     return np.asarray(rep.reconstruct(rows), dtype=np.float64)
 
 
-def _exits(W: int, H: int, k: int, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    d = offsets(k)
-    ys, xs = np.divmod(rows, W)
-    oy = ys[:, None] + d[None, :, 0]
-    ox = xs[:, None] + d[None, :, 1]
-    ok = (oy >= 0) & (oy < H) & (ox >= 0) & (ox < W)
-    return np.where(ok, oy * W + ox, 0), ok
-
-
 def _divide_area(acc: np.ndarray, area: np.ndarray | None) -> np.ndarray:
     if area is None:
         return acc
@@ -213,7 +204,7 @@ def gather(rep: Any, E: Any, *, area: Any = None, rows_per_block: int | None = N
     for s in range(0, N, step):
         rows = np.arange(s, min(N, s + step))
         R = torch.as_tensor(_rows(rep, rows), device=dev)               # (3, n, D)
-        o, ok = _exits(W, H, k, rows)
+        o, ok = exit_index(W, H, k, rows)
         okt = torch.as_tensor(ok, device=dev)
         contrib = (phit[:, rows, None] * R)[:, okt]                     # (3, n_valid)
         acc.index_add_(1, torch.as_tensor(o[ok], device=dev), contrib)
@@ -252,7 +243,7 @@ def scatter(rep: Any, F: Any, *, area: Any = None, rows_per_block: int | None = 
     for s in range(0, N, step):
         rows = np.arange(s, min(N, s + step))
         R = torch.as_tensor(_rows(rep, rows), device=dev)
-        o, ok = _exits(W, H, k, rows)
+        o, ok = exit_index(W, H, k, rows)
         Fo = ft[:, torch.as_tensor(o, device=dev)] * torch.as_tensor(ok, device=dev)
         out[:, s:s + len(rows)] = (R * Fo).sum(dim=2)
     return out.cpu().numpy().reshape(3, H, W)
@@ -587,7 +578,7 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
         for s0 in range(0, N, step):
             rows = np.arange(s0, min(N, s0 + step))
             corr = _clip_correction(Ft[c][:, rows].T @ Ht[c], t.normalized, scale[c])
-            o, ok = _exits(W, H, k, rows)
+            o, ok = exit_index(W, H, k, rows)
             sel = torch.as_tensor(ok & out_mask[None]) & (corr != 0)
             ii, jj = torch.nonzero(sel, as_tuple=True)
             n_nz += len(ii)

@@ -312,8 +312,8 @@ def slab(W=24, H=20, k=7, *, peak=None):
         prof = np.exp(-np.log(peak) * r / r.max())
     prof = prof / prof.sum() * np.array([0.8, 0.6, 0.4])[:, None]
     v = np.broadcast_to(prof[:, None, :], (3, W * H, k * k)).copy()
-    d = gs.ScatteringData(v, width=W, height=H, kernel=k, name="slab")
-    return gs.ScatteringData(v * d._valid_mask()[None], width=W, height=H, kernel=k)
+    return gs.ScatteringData(v * gs.data.exit_inside(W, H, k)[None], width=W, height=H,
+                             kernel=k, name="slab")
 
 
 def test_flat_homogeneous_slab_gives_E_times_albedo():
@@ -356,7 +356,7 @@ def test_energy_of_every_representation():
     d = make_data(9, 8, 5)
     g = np.random.default_rng(10)
     E, A = g.random((3, 8, 9)), g.uniform(0.3, 2, (8, 9))
-    ok = d._valid_mask()
+    ok = gs.data.exit_inside(d.width, d.height, d.kernel)
     for name, rep in representations(d).items():
         R = d.values if rep is d else rep.reconstruct()
         kept = (np.asarray(R, dtype=np.float64) * ok).sum(axis=2).reshape(3, 8, 9)
