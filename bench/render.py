@@ -24,7 +24,8 @@ a renderer precomputes once per model: kernel spectra, the GenSSS clip correctio
 seconds are printed separately). The machine is shared with other jobs: the medians are
 what to quote, and the spread is printed. ``--check`` also runs the oracle
 (``transport.gather`` through ``reconstruct``) once for the data and GenSSS K = 5 and prints
-the agreement.
+the agreement. ``--svd-sweep`` times only the FFT machinery (plain SVD, random factors,
+K = 1..20) on the material's geometry.
 """
 
 from __future__ import annotations
@@ -139,10 +140,36 @@ def linear_fit(K: np.ndarray, t: np.ndarray) -> tuple[float, float, float]:
     return float(a), float(b), r2
 
 
+def svd_sweep(W: int, H: int, k: int, repeat: int, dt: type) -> None:
+    """The FFT machinery alone: plain SVD (K convolutions a channel) with random factors,
+    K = 1..20, and its line t = a + b K."""
+    g = np.random.default_rng(0)
+    E = g.uniform(0.0, 1.0, (3, H, W))
+    Ks, meds = np.arange(1, 21), []
+    for K in Ks:
+        m = baselines.SVDModel(g.random((3, K, W * H)), g.random((3, K, k * k)), width=W,
+                               height=H, kernel=k)
+        _, md, ts = timed(lambda m=m: T.transport(m, E, dtype=dt), repeat)
+        meds.append(md)
+        print(f"  SVD K={K:2d} (K FFT convolutions a channel): {md:.3f} s {spread(ts)}",
+              flush=True)
+        T.clear_cache()
+    a, b, r2 = linear_fit(Ks.astype(float), np.array(meds))
+    print(f"SVD FFT sweep {W}x{H}, k={k}: t = {a:.4f} + {b:.4f} K s, R^2 = {r2:.4f}")
+
+
 def cmd_transport(args: argparse.Namespace) -> None:
     import torch
 
     from gensss.synth import load_material
+
+    if args.svd_sweep:
+        d = load_material(args.material, args.scale)
+        print(f"FFT sweep on the {args.material} {args.scale} geometry, median of "
+              f"{args.repeat}, {torch.get_num_threads()} threads (machine shared)")
+        svd_sweep(d.width, d.height, d.kernel, args.repeat,
+                  np.float32 if args.dtype == "float32" else np.float64)
+        return
 
     print(f"transport bench: {args.material} at {args.scale} scale, torch "
           f"{torch.__version__}, {torch.get_num_threads()} threads, dtype {args.dtype}, "
@@ -248,6 +275,8 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     t.add_argument("--ks", default="", help="comma-separated K of the sweep (default 1..20)")
     t.add_argument("--check", action="store_true", help="also run the oracle once")
+    t.add_argument("--svd-sweep", action="store_true",
+                   help="only the FFT machinery: SVD with random factors, K = 1..20")
     t.set_defaults(fn=cmd_transport)
     args = ap.parse_args(argv)
     args.fn(args)
