@@ -13,6 +13,7 @@ One module per kind of figure, every public name re-exported here (``plots.albed
 - :mod:`.images` -- albedo maps, matrices, difference and CIEDE2000 images, landscapes,
   response grids, value maps;
 - :mod:`.lines` -- GA convergence, RMSE against K, profiles, validation, series, CDFs;
+- :mod:`.diagrams` -- the method's stages from a real fit (Figs 1, 5 and 6);
 - :mod:`.bars` -- Fig. 4's RMSE per material and grouped bars;
 - :mod:`.scatter` -- accuracy against time and storage;
 - :mod:`.tables` -- Markdown tables.
@@ -44,7 +45,9 @@ from ._style import (
     srgb,
 )
 from .bars import grouped_bars, rmse_by_material
+from .diagrams import error_chain, framework, rank1_step
 from .images import (
+    albedo_comparison,
     albedo_grid,
     albedo_image,
     albedo_points,
@@ -70,6 +73,7 @@ from .tables import markdown_table
 __all__ = [
     "accuracy_vs_k",
     "accuracy_vs_time",
+    "albedo_comparison",
     "albedo_grid",
     "albedo_image",
     "albedo_points",
@@ -79,7 +83,9 @@ __all__ = [
     "delta_e_image",
     "difference_image",
     "error_cdf",
+    "error_chain",
     "figure",
+    "framework",
     "ga_convergence",
     "gene_landscape",
     "grouped_bars",
@@ -89,6 +95,7 @@ __all__ = [
     "method_colour",
     "METHOD_MARKERS",
     "profile_lines",
+    "rank1_step",
     "response_grid",
     "rmse_by_material",
     "scale_badge",

@@ -1,0 +1,69 @@
+"""The method diagrams (Figs 1, 5, 6) and Fig. 12's albedo comparison, on small inputs."""
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from gensss import plots
+
+
+def _stages(K=3, W=6, H=5, k=3, rng=0):
+    g = np.random.default_rng(rng)
+    N, D = W * H, k * k
+    f = g.standard_normal((K, H, W))
+    f /= np.linalg.norm(f.reshape(K, -1), axis=1)[:, None, None]
+    v = g.standard_normal((K, k, k))
+    v /= np.linalg.norm(v.reshape(K, -1), axis=1)[:, None, None]
+    s = np.array([5.0, 1.0, 0.5])[:K]
+    R = g.random((N, D))
+    return {"scale": "smoke", "K": K, "channel": 1, "measured": R, "transformed": R ** 0.5,
+            "history": [{"best": np.linspace(2, 1, 7)}] * 3, "f": f, "h": s[:, None, None] * v,
+            "s": s, "v": v, "residuals": g.standard_normal((K, N, D)).astype(np.float32),
+            "rmse_transformed": np.array([1.0, 0.5, 0.3, 0.2])[:K + 1],
+            "rmse": np.array([0.1, 0.05, 0.02])[:K], "reconstruction": R * 0.9,
+            "albedo": g.random((3, H, W)), "albedo_after": g.random((K, 3, H, W))}
+
+
+def test_diagrams_draw_every_stage():
+    st = _stages()
+    fw = plots.framework(st)
+    assert isinstance(fw, Figure)
+    # R', GA, R'', K f's, K h's, reconstruction, error (+ its colour bar), two albedos
+    assert len(fw.axes) == 3 + 2 * st["K"] + 4 + 1
+    titles = [a.get_title() for a in fw.axes]
+    assert "$f_{3}(x_i)$" in titles and "$h_{1}(d)$" in titles
+    r1 = plots.rank1_step(st)
+    assert len(r1.axes) == 6
+    assert any("$s_1$ = 5" in a.get_xlabel() for a in r1.axes)
+    ch = plots.error_chain(st)
+    assert len(ch.axes) == 3 * st["K"] + 1
+    line = ch.axes[-1].lines[0]
+    np.testing.assert_array_equal(line.get_ydata(), st["rmse_transformed"])
+    assert len(plots.error_chain(st, n_terms=2).axes) == 7
+    for f in (fw, r1, ch):
+        assert f._repr_png_()[:4] == b"\x89PNG"
+
+
+def test_diagrams_reject_other_dicts():
+    with pytest.raises(ValueError, match="missing"):
+        plots.framework({"K": 1})
+    with pytest.raises(ValueError, match="n_terms"):
+        plots.error_chain(_stages(), n_terms=0)
+
+
+def test_albedo_comparison():
+    g = np.random.default_rng(1)
+    ref = g.random((3, 4, 5)) * 0.5
+    p = {"material": "jade", "albedo": ref,
+         "models": {"GenSSS K = 10": ref + 0.01, "SubEdit": ref - 0.2},
+         "rmse": {"GenSSS K = 10": 0.01, "SubEdit": 0.2},
+         "psnr": {"GenSSS K = 10": 40.0, "SubEdit": 8.0}}
+    fig = plots.albedo_comparison([p, p], scale="smoke")
+    # baseline first: data, SubEdit, its difference, GenSSS, its difference
+    assert fig.axes[1].get_title() == "SubEdit" and fig.axes[3].get_title() == "GenSSS K = 10"
+    np.testing.assert_allclose(fig.axes[2].images[0].get_array(), 1.0)       # 10 · 0.2, clipped
+    np.testing.assert_allclose(fig.axes[4].images[0].get_array(), 0.1, rtol=1e-9)
+    assert "PSNR 8.00" in fig.axes[2].get_xlabel()
+    assert fig.axes[4].images[0].get_cmap().name == "jet"
+    with pytest.raises(ValueError, match="no panels"):
+        plots.albedo_comparison([])
