@@ -22,7 +22,7 @@ from __future__ import annotations
 
 __all__ = ["ALL", "FIG7", "FIG8", "TABLE3_MATERIALS", "FIG13", "FIG15", "TABLE2",
            "TABLE2_PSNR_RANGE", "TABLE2_PSNR_SURVIVING", "GEOMETRY", "TABLE3",
-           "TABLE3_RATIOS", "TABLE4", "TABLE4_MEAN_FASTER", "FIG10", "FIG11",
+           "TABLE3_RATIOS", "TABLE4", "TABLE4_MEAN_FASTER", "FIG10", "FIG11", "FIG12",
            "FIG14", "FIG16", "MEAN_CHANGE", "parse_size", "cr_inverse"]
 
 # --------------------------------------------------------------------------- material groups
@@ -140,6 +140,15 @@ FIG11 = {
                        "gensss": ("17.91 MB", 0.013, 50.48)},
     "jade": {"subedit": ("18.57 MB", 0.049, 44.40), "gensss": ("15.75 MB", 0.028, 49.67)},
     "yellow_wax": {"subedit": ("3.60 MB", 0.029, 33.81), "gensss": ("3.12 MB", 0.016, 49.43)},
+}
+
+#: Fig. 12 (Sect. 5): the diffuse albedo of the measured data against SubEdit's and GenSSS
+#: K = 10's "at comparable data sizes", with false-colour differences scaled ×10:
+#: (data size, RMSE, PSNR) as printed under each difference image. The sizes are Fig. 11's.
+FIG12 = {
+    "chessboard_4x4": {"subedit": ("21.08 MB", 0.158, 38.00),
+                       "gensss": ("17.91 MB", 0.013, 42.32)},
+    "jade": {"subedit": ("18.57 MB", 0.049, 30.79), "gensss": ("15.75 MB", 0.028, 37.18)},
 }
 
 #: Fig. 14 (Sect. 5): the NMF-based model against GenSSS K = 5 "at equal data sizes",

@@ -111,6 +111,14 @@ def matrix_pair(before: Any, after: Any, *, titles: Sequence[str] = (
     return scale_badge(fig, scale)
 
 
+def _abs_difference(reference: Any, test: Any, gain: float) -> np.ndarray:
+    """(H, W): ``gain · max_c |reference − test|`` clipped to [0, 1] (linear RGB inputs)."""
+    ref, tst = _hwc(reference), _hwc(test)
+    if ref.shape != tst.shape:
+        raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
+    return np.clip(gain * np.abs(_finite(ref) - _finite(tst)).max(axis=-1), 0, 1)
+
+
 def difference_image(reference: Any, test: Any, *, gain: float = 10.0, cmap: str = "inferno",
                      title: str | None = None, ax=None, scale: str | None = None) -> Figure:
     """False-colour absolute difference ×``gain`` (the paper's ×10 images).
@@ -118,10 +126,7 @@ def difference_image(reference: Any, test: Any, *, gain: float = 10.0, cmap: str
     Both images are linear RGB, (3, H, W) or (H, W, 3). The panel shows
     ``gain · max_c |reference − test|`` clipped to [0, 1] on ``cmap``.
     """
-    ref, tst = _hwc(reference), _hwc(test)
-    if ref.shape != tst.shape:
-        raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
-    diff = np.clip(gain * np.abs(_finite(ref) - _finite(tst)).max(axis=-1), 0, 1)
+    diff = _abs_difference(reference, test, gain)
     fig, ax = _fig_ax(ax, width=4.0, height=4.0 * diff.shape[0] / max(diff.shape[1], 1) + 0.5)
     with _rc():
         im = ax.imshow(diff, cmap=cmap, vmin=0, vmax=1)
@@ -282,4 +287,57 @@ def value_map(values: Any, *, cmap: str = "jet", label: str = "", title: str | N
         _image_axes(ax, title)
         if colorbar:
             fig.colorbar(im, ax=ax, shrink=0.85, pad=0.02, label=label)
+    return scale_badge(fig, scale)
+
+
+def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: str = "jet",
+                      scale: str | None = None) -> Figure:
+    """Diffuse albedos of the data and of models with their ×``gain`` false-colour
+    differences (the paper's Fig. 12).
+
+    Parameters
+    ----------
+    panels : sequence of mappings
+        One per material (row), as :func:`gensss.experiments.comparison.albedos` returns:
+        ``material``, ``albedo`` (3, H, W) linear RGB of the data, ``models`` {label:
+        (3, H, W)}, optional ``psnr`` and ``rmse`` {label} written under each model.
+    gain : float
+        The differences are ``gain · max_c |data − model|`` of the linear albedos, clipped
+        to [0, 1], on ``cmap``.
+
+    Columns: the data, then per model (baselines first, GenSSS last) its albedo (sRGB) and
+    its difference. One exposure
+    per row, the data's (:func:`albedo_image`'s rule), so data and models compare.
+    """
+    if not panels:
+        raise ValueError("albedo_comparison: no panels to show")
+    # the baselines first and GenSSS last, as the paper orders its columns
+    labels = sorted(panels[0]["models"], key=lambda lab: str(lab).startswith("GenSSS"))
+    ncols = 1 + 2 * len(labels)
+    rows = len(panels)
+    fig, axes = figure(ncols, rows, width=WIDTH, height=1.45 * rows + 0.7)
+    im = None
+    with _rc():
+        for i, p in enumerate(panels):
+            ref = _hwc(p["albedo"])
+            peak = float(_finite(ref).max(initial=0.0))
+            expo = 1.0 / peak if 0 < peak < 0.05 else 1.0
+            axes[i, 0].imshow(srgb(ref, expo))
+            _image_axes(axes[i, 0], "data" if i == 0 else None)
+            axes[i, 0].set_ylabel(str(p["material"]).replace("_", " "), fontsize=8)
+            for j, lab in enumerate(labels):
+                a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]
+                m = _hwc(p["models"][lab])
+                a.imshow(srgb(m, expo))
+                _image_axes(a, lab if i == 0 else None)
+                im = b.imshow(_abs_difference(ref, m, gain), cmap=cmap, vmin=0, vmax=1)
+                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None)
+                bits = []
+                if "rmse" in p and lab in p["rmse"]:
+                    bits.append(f"RMSE {float(p['rmse'][lab]):.3g}")
+                if "psnr" in p and lab in p["psnr"]:
+                    bits.append(f"PSNR {float(p['psnr'][lab]):.2f}")
+                b.set_xlabel("\n".join(bits), fontsize=7)
+        fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.8, pad=0.02,
+                     label=f"|difference| × {gain:g}")
     return scale_badge(fig, scale)

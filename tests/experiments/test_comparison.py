@@ -205,6 +205,27 @@ def test_responses():
                                   r["panels"][1]["psnr"]["GenSSS K = 5"])
 
 
+def test_albedos_fig12():
+    """Fig. 12: each albedo is the sum over d of the data's or the model's responses, from
+    the same cached fits as Fig. 13 (SubEdit's largest size, GenSSS K = 10)."""
+    r = C.albedos(SC, materials=[M1])
+    (p,) = r["panels"]
+    d = C.comparison_data(M1, SC)
+    np.testing.assert_allclose(p["albedo"], d.albedo(), rtol=1e-12)
+    assert sorted(p["models"]) == ["GenSSS K = 10", "SubEdit"]
+    for lab, a in p["models"].items():
+        m = C.fit_representation(M1, p["method"][lab], SC, **p["params"][lab])
+        ref = m.reconstruct().sum(axis=2).reshape(3, d.height, d.width)
+        np.testing.assert_allclose(a, ref, rtol=1e-10, atol=1e-14)
+        assert p["rmse"][lab] == pytest.approx(np.sqrt(np.mean((a - d.albedo()) ** 2)))
+        assert p["psnr"][lab] == pytest.approx(gs.metrics.psnr(a, d.albedo()))
+        assert p["bytes"][lab] == m.storage_bytes()
+    W, H, kp = paper.GEOMETRY[M1]
+    assert p["params"]["SubEdit"] == {"n_samples": S["subedit_samples"][-1]}
+    assert p["paper_bytes"]["GenSSS K = 10"] == gensss_bytes(W, H, kp, 10)
+    assert tuple(paper.FIG12) == ("chessboard_4x4", "jade")
+
+
 # --------------------------------------------------------------------------- Table 3
 
 
@@ -315,6 +336,7 @@ def test_claims_rows(monkeypatch):
                         partial(C.homogeneous, materials=[M1]))
     monkeypatch.setattr(C.ch08_responses, "responses",
                         partial(C.responses, n_points=3, fig13=[M1], fig15=[M1]))
+    monkeypatch.setattr(C.ch08_responses, "albedos", partial(C.albedos, materials=[M1]))
     assert "comparison" in ledger.CLAIMS
     rows = ledger.ledger(SC, sections=["comparison"])
     assert len(rows) >= 10
@@ -324,6 +346,8 @@ def test_claims_rows(monkeypatch):
         assert r["source"].startswith("gensss.experiments.comparison.")
     homog = [r for r in rows if "almost exactly" in r["claim"]]
     assert homog and homog[0]["verdict"] == ledger.REPRODUCED
+    alb = [r for r in rows if r["claim"].startswith("Fig. 12")]
+    assert len(alb) == 1 and "42.32 vs 38.00" in alb[0]["paper"] and M1 in alb[0]["ours"]
 
 
 def test_findings_agree_with_their_verdicts(monkeypatch):

@@ -11,7 +11,7 @@ the chapter's notebook and the claims ledger both call it, so a verdict is decid
 - :mod:`.ch06_baselines` -- :func:`fig7` (Tucker against SVD K = 15 + ID 14),
   :func:`fig8` (NMF at equal storage), :func:`rank1_vs_svd`.
 - :mod:`.ch07_ksweep` -- :func:`k_sweep` (Fig. 9a/c: RMSE, CR, fit time against K).
-- :mod:`.ch08_responses` -- :func:`responses` (Figs 13 and 15).
+- :mod:`.ch08_responses` -- :func:`responses` (Figs 13 and 15), :func:`albedos` (Fig. 12).
 - :mod:`.ch09_storage` -- :func:`table3` (Table 3: storage at comparable accuracy).
 - :mod:`.ch10_homogeneous` -- :func:`homogeneous` (Fig. 16).
 - :mod:`.ch11_cost` -- :func:`accuracy_cost` (every representation as storage, seconds,
@@ -36,7 +36,7 @@ from . import (
 )
 from .ch06_baselines import fig7, fig8, rank1_vs_svd
 from .ch07_ksweep import k_sweep
-from .ch08_responses import responses
+from .ch08_responses import albedos, responses
 from .ch09_storage import table3
 from .ch10_homogeneous import homogeneous
 from .ch11_cost import accuracy_cost
@@ -55,7 +55,7 @@ from .common import (
 
 __all__ = ["METHOD_LABELS", "crop", "comparison_data", "nmf_rank_at_paper_geometry",
            "pareto_front", "cheapest", "cut_fraction", "interior_rows", "fit_representation",
-           "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "table3",
+           "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "albedos", "table3",
            "homogeneous", "accuracy_cost", "CHAPTERS", "common", "ch06_baselines",
            "ch07_ksweep", "ch08_responses", "ch09_storage", "ch10_homogeneous", "ch11_cost"]
 

@@ -3,6 +3,8 @@ responses R'(x_i, ·) at marked texels, and the relative error over the whole sa
 
 - :func:`responses` -- SubEdit against GenSSS K = 10 (Fig. 13) and Peers et al. against
   GenSSS K = 5 (Fig. 15), per material, cached per panel.
+- :func:`albedos` -- Fig. 12: the diffuse albedo of the data, of SubEdit and of GenSSS
+  K = 10, per material, cached per material;
 - :func:`findings` -- the panels with what they show and their verdicts (the chapter and
   the claims ledger both read it).
 """
@@ -13,10 +15,10 @@ import numpy as np
 
 from ... import scale as _scale
 from ...data import ScatteringData
-from ...metrics import psnr
+from ...metrics import psnr, rmse
 from .. import ledger as _ledger
 from ..cache import cached_json
-from ..paper import FIG13, FIG15, GEOMETRY
+from ..paper import FIG12, FIG13, FIG15, GEOMETRY
 from .common import (
     comparison_data,
     comparison_settings,
@@ -30,7 +32,7 @@ from .common import (
     verdict,
 )
 
-__all__ = ["responses", "findings"]
+__all__ = ["responses", "albedos", "model_albedo", "findings"]
 
 
 def _pick_texels(data: ScatteringData, n_points: int = 4) -> list[tuple[int, int]]:
@@ -137,6 +139,93 @@ def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
     return {"scale": sc, "panels": panels}
 
 
+def model_albedo(model, data: ScatteringData) -> np.ndarray:
+    """(3, H, W): the diffuse albedo Σ_d model(x_i, d) of a representation, in row blocks
+    (``data.albedo()`` is the same sum of the data)."""
+    out = np.empty((3, data.n_texels))
+    step = max(1, (1 << 21) // data.n_offsets)
+    for s0 in range(0, data.n_texels, step):
+        rows = np.arange(s0, min(s0 + step, data.n_texels))
+        out[:, rows] = model.reconstruct(rows).sum(axis=2)
+    return out.reshape(3, data.height, data.width)
+
+
+def _fig12_methods(sc: str):
+    s = comparison_settings(sc)
+    S, K = s["subedit_samples"][-1], s["gensss_K_fig13"]
+    return (("SubEdit", "subedit", {"n_samples": S}), (f"GenSSS K = {K}", "gensss", {"K": K}))
+
+
+def albedos(scale: str | None = None, materials=tuple(FIG12)) -> dict:
+    """Fig. 12 in data space: the diffuse albedo Σ_d R'(x_i, d) of the data, of SubEdit and
+    of GenSSS at comparable size, with each model's RMSE and PSNR against the data's.
+
+    The models are Fig. 13's (:func:`responses`): SubEdit with ``subedit_samples[-1]``
+    samples and GenSSS with ``gensss_K_fig13`` = 10 terms ("We set K to 10 for all
+    translucent materials to compare both ... at comparable data storage levels"), the same
+    cached fits (:func:`gensss.experiments.comparison.common.fit_representation`) chapters
+    8 and 9 use. Materials: :data:`gensss.experiments.paper.FIG12` (chessboard 4x4 and
+    jade), or ``materials``.
+
+    Returns
+    -------
+    ``{"scale", "panels": [{"material", "albedo" (3, H, W) of the data, "models": {label:
+    (3, H, W)}, "rmse": {label}, "psnr": {label} (dB, peak = the data albedo's maximum),
+    "bytes": {label}, "paper_bytes": {label} (the size at the paper's geometry), "method":
+    {label}, "params": {label}}]}``; each panel cached.
+    """
+    from ...baselines.budget import storage_of
+
+    sc = _scale.current(scale)
+    meths = _fig12_methods(sc)
+    panels = []
+    for name in materials:
+        d = comparison_data(name, sc)
+        key = {"kind": "comparison.albedo", "data": dkey(name, sc), "gensss": gensss_kwargs(sc),
+               "methods": [(lab, m, method_kwargs(m, sc, prm)) for lab, m, prm in meths]}
+
+        def compute(name=name, d=d):
+            ref = d.albedo()
+            p = {"material": name, "albedo": ref, "models": {}, "rmse": {}, "psnr": {},
+                 "bytes": {}, "paper_bytes": {}, "method": {}, "params": {}}
+            for label, method, params in meths:
+                model = fit_representation(name, method, sc, **params)
+                a = model_albedo(model, d)
+                p["models"][label] = a
+                p["rmse"][label] = float(rmse(a, ref))
+                p["psnr"][label] = float(psnr(a, ref))
+                p["bytes"][label] = int(model.storage_bytes())
+                p["paper_bytes"][label] = storage_of(method, GEOMETRY[name], **params)
+                p["method"][label], p["params"][label] = method, dict(params)
+            return p
+
+        panels.append(cached_json(key, limited(sc, compute), name=f"{name}-albedo", scale=sc))
+    return {"scale": sc, "panels": panels}
+
+
+def _albedo_row(al: dict) -> tuple[dict, dict]:
+    """Fig. 12's verdict: GenSSS's albedo PSNR above SubEdit's on every material."""
+    per, wins = [], 0
+    for p in al["panels"]:
+        g = next(k for k in p["psnr"] if k.startswith("GenSSS"))
+        ok = p["psnr"][g] > p["psnr"]["SubEdit"]
+        wins += int(ok)
+        per.append(f"{p['material']} {p['psnr'][g]:.2f} vs {p['psnr']['SubEdit']:.2f}")
+    paper = ", ".join(f"{n} {v['gensss'][2]:.2f} vs {v['subedit'][2]:.2f}"
+                      for n, v in FIG12.items())
+    n = len(al["panels"])
+    ok = n > 0 and wins == n
+    summary = {"wins": wins, "total": n, "per_material": per, "reproduced": ok}
+    return summary, _ledger.row(
+        "Fig. 12: GenSSS's albedo is closer to the data than SubEdit's at comparable size",
+        f"albedo PSNR (dB), GenSSS K = 10 vs SubEdit: {paper}",
+        f"GenSSS higher on {wins}/{n}: " + ", ".join(per), verdict(ok),
+        "gensss.experiments.comparison.albedos",
+        "data space: Σ_d R'(x_i, d) of the comparison data against each model's, PSNR with "
+        "the data albedo's maximum as peak; the paper's values are of albedo images of "
+        "measured data")
+
+
 def _tally(panels) -> tuple[int, int, list[str]]:
     """(responses where GenSSS's PSNR beats the other model's, responses, per material
     'name w/n')."""
@@ -159,7 +248,8 @@ def findings(scale: str | None = None) -> dict:
     ``{"other", "wins", "total", "per_material", "reproduced"}`` under ``figures``
     (responses where GenSSS has the higher PSNR), ``subedit_better`` (Fig. 13 materials
     where SubEdit's whole-sample RMSE is below GenSSS's), ``median_relative_error``
-    {(figure, material): {label: median}} and ``verdicts``.
+    {(figure, material): {label: median}}, ``albedo`` (:func:`albedos` with ``wins``,
+    ``total``, ``per_material``, ``reproduced``: Fig. 12) and ``verdicts``.
     """
     sc = _scale.current(scale)
     src = "gensss.experiments.comparison."
@@ -177,6 +267,9 @@ def findings(scale: str | None = None) -> dict:
             + ", ".join(per) + ")", verdict(wins == tot), src + "responses",
             "data space, PSNR per response (peak = the response's maximum); texels at albedo "
             "quantiles"))
+    al = albedos(sc)
+    al_summary, al_row = _albedo_row(al)
+    rows.append(al_row)
     sub_better = [p["material"] for p in rs["panels"] if p["figure"] == "Fig. 13"
                   and p["rmse"]["SubEdit"] < min(v for k, v in p["rmse"].items()
                                                  if k != "SubEdit")]
@@ -184,4 +277,4 @@ def findings(scale: str | None = None) -> dict:
                                           for lab, e in p["relative_error"].items()}
            for p in rs["panels"]}
     return dict(rs, figures=figs, subedit_better=sub_better, median_relative_error=med,
-                verdicts=rows)
+                albedo=dict(al, **al_summary), verdicts=rows)
