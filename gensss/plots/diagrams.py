@@ -2,9 +2,11 @@
 (Fig. 5) and the error-modeling chain (Fig. 6).
 
 Each helper takes the dict of :func:`gensss.experiments.method.stages` and draws its arrays
-only; nothing is computed here but display scalings. Signed quantities (f_j, h_j for j > 1,
-the residuals e_j) use a diverging colour map symmetric about zero, one scale per panel
-(the colour bar or the title gives it); matrices with more than ``max_rows`` rows show
+only; nothing is computed here but display scalings. Signed quantities (f_j, h_j, v_j, the
+residuals e_j and the error) use a diverging colour map symmetric about zero, one scale per
+panel (the colour bar or the title gives its maximum): linear for f_j, symmetric-log for
+h_j, v_j, e_j and the error, linear within :data:`LOG_FLOOR` of the maximum, since their
+peak at d = 0 is orders of magnitude above the rest; matrices with more than ``max_rows`` rows show
 every n-th row, as :func:`gensss.plots.matrix_image` does.
 """
 
@@ -13,7 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from matplotlib.colors import LogNorm
+from matplotlib.colors import LogNorm, Normalize, SymLogNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import ConnectionPatch
 from matplotlib.ticker import MaxNLocator
@@ -24,17 +26,22 @@ from .images import _image_axes, _row_sample
 __all__ = ["framework", "rank1_step", "error_chain"]
 
 _DIVERGING = "RdBu_r"
+#: Where the symmetric-log colour scale of h_j and e_j turns linear, relative to max |a|.
+LOG_FLOOR = 1e-3
 
 
 def _signed(ax, a: Any, title: str | None = None, *, aspect: str = "equal",
-            max_rows: int = 2048):
-    """``a`` on a diverging map symmetric about 0; returns the image."""
+            max_rows: int = 2048, log: bool = False):
+    """``a`` on a diverging map symmetric about 0, linear or (``log``) symmetric-log with a
+    linear part within 1e-3 of the maximum |a| (so a profile's tail and a residual's
+    small entries show beside its peak); returns the image."""
     a = _finite(a)
     if a.ndim == 2 and aspect == "auto":
         a, _ = _row_sample(a, max_rows)
     m = float(np.abs(a).max(initial=0.0)) or 1.0
-    im = ax.imshow(a, cmap=_DIVERGING, vmin=-m, vmax=m, aspect=aspect,
-                   interpolation="nearest")
+    norm = (SymLogNorm(linthresh=LOG_FLOOR * m, vmin=-m, vmax=m, base=10) if log
+            else Normalize(vmin=-m, vmax=m))
+    im = ax.imshow(a, cmap=_DIVERGING, norm=norm, aspect=aspect, interpolation="nearest")
     _image_axes(ax, title)
     return im
 
@@ -128,7 +135,7 @@ def framework(st: dict, *, scale: str | None = None) -> Figure:
         ha = [fig.add_subplot(gs[2, j]) for j in range(K)]
         for j in range(K):
             _signed(fa[j], st["f"][j], f"$f_{{{j + 1}}}(x_i)$")
-            _signed(ha[j], st["h"][j], f"$h_{{{j + 1}}}(d)$")
+            _signed(ha[j], st["h"][j], f"$h_{{{j + 1}}}(d)$", log=True)
         fa[0].set_ylabel(f"4. K = {K} rounds\nof rank-1 SVD", fontsize=7)
         _arrow(fig, a_t, fa[min(K - 1, ncol // 2)], xy_a=(0.5, 0.0), xy_b=(0.5, 1.0))
         bot = gs[3, :].subgridspec(1, 4, wspace=0.3)
@@ -138,8 +145,12 @@ def framework(st: dict, *, scale: str | None = None) -> Figure:
         a_am = fig.add_subplot(bot[0, 3])
         _log_matrix(a_rec, st["reconstruction"], f"5. $T^{{-1}}(\\Sigma_j f_j h_j)$, K = {K}")
         err = st["reconstruction"] - st["measured"]
-        im = _signed(a_err, err, "6. error", aspect="auto")
-        fig.colorbar(im, ax=a_err, shrink=0.8, pad=0.02).ax.tick_params(labelsize=6)
+        im = _signed(a_err, err, "6. error", aspect="auto", log=True)
+        cb = fig.colorbar(im, ax=a_err, shrink=0.8, pad=0.02)
+        m = float(np.abs(_finite(err)).max(initial=0.0)) or 1.0
+        cb.set_ticks([-m, -LOG_FLOOR * m, 0.0, LOG_FLOOR * m, m],
+                     labels=[f"{t:.1g}" for t in (-m, -LOG_FLOOR * m, 0.0, LOG_FLOOR * m, m)])
+        cb.ax.tick_params(labelsize=6)
         ex = _exposure(st["albedo"])
         a_ad.imshow(srgb(np.moveaxis(st["albedo"], 0, -1), ex))
         _image_axes(a_ad, "albedo, data")
@@ -172,7 +183,7 @@ def rank1_step(st: dict, *, scale: str | None = None) -> Figure:
         a_t.set_xlabel("$d$")
         a_t.set_ylabel("$x_i$")
         _signed(a_f, st["f"][0], "$f_1(x_i)$")
-        _signed(a_v, st["v"][0], "$v_1(d)$")
+        _signed(a_v, st["v"][0], "$v_1(d)$", log=True)
         a_v.set_xlabel(f"$s_1$ = {float(st['s'][0]):.4g}", fontsize=8)
         prod = np.outer(st["f"][0].ravel(), st["h"][0].ravel())
         _log_matrix(a_p, np.clip(prod, 0, None), "$f_1(x_i)\\,h_1(d)$")
@@ -188,7 +199,7 @@ def rank1_step(st: dict, *, scale: str | None = None) -> Figure:
         a_am.imshow(srgb(np.moveaxis(st["albedo_after"][0], 0, -1), ex))
         _image_axes(a_am, "albedo of $T^{-1}(f_1 h_1)$, RGB")
         a_am.set_xlabel(f"RMSE {float(st['rmse'][0]):.3g} (all channels)", fontsize=7)
-        _arrow(fig, a_p, a_am, xy_a=(0.5, 0.0), xy_b=(1.0, 0.5), rad=-0.3)
+        _arrow(fig, a_p, a_am, xy_a=(0.08, -0.02), xy_b=(1.0, 0.5), rad=-0.3)
     return scale_badge(fig, scale or st.get("scale"))
 
 
@@ -214,10 +225,10 @@ def error_chain(st: dict, n_terms: int | None = None, *, scale: str | None = Non
             ah = fig.add_subplot(gs[j, 1])
             ae = fig.add_subplot(gs[j, 2])
             _signed(af, st["f"][j], f"$f_{{{j + 1}}}(x_i)$" if j == 0 else None)
-            _signed(ah, st["h"][j], f"$h_{{{j + 1}}}(d)$" if j == 0 else None)
+            _signed(ah, st["h"][j], f"$h_{{{j + 1}}}(d)$" if j == 0 else None, log=True)
             af.set_ylabel(f"j = {j + 1}", rotation=0, labelpad=14, fontsize=8)
             ah.set_xlabel(f"$s_{{{j + 1}}}$ = {float(st['s'][j]):.3g}", fontsize=7)
-            _signed(ae, st["residuals"][j], None, aspect="auto")
+            _signed(ae, st["residuals"][j], None, aspect="auto", log=True)
             m = float(np.abs(st["residuals"][j]).max(initial=0.0))
             head = "$e_j = e_{j-1} - f_j h_j$\n" if j == 0 else ""
             ae.set_title(f"{head}$e_{{{j + 1}}}$: max |e| {m:.2g}", fontsize=7)
