@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/baselines.py                        # standard + paper scale
     .venv/bin/python bench/baselines.py --scale standard --material blue_wax --repeat 3
+    .venv/bin/python bench/baselines.py --scale paper --material chessboard_4x4 --methods blend
 
 For each scale and material: GenSSS (``gensss.fit(data, K=5, transform=14, rng=0)``) and
 each baseline at the GenSSS K=5 storage budget where its size parameter can meet it
@@ -78,7 +79,8 @@ def rmse(model, data) -> float:
     return float(np.sqrt(((model.reconstruct() - v) ** 2).mean()))
 
 
-def run(name: str, scale: str, repeat: int, skip_gensss: bool = False) -> None:
+def run(name: str, scale: str, repeat: int, skip_gensss: bool = False,
+        methods: list[str] | None = None) -> None:
     print(f"\n== {name} @ {scale} ==")
     data = get_data(name, scale)
     W, H, k = data.width, data.height, data.kernel
@@ -104,8 +106,10 @@ def run(name: str, scale: str, repeat: int, skip_gensss: bool = False) -> None:
         print("  " + why)
     # cheapest first, so a run cut short still reports most methods
     plan = [("homogeneous", {}), ("svd", {}), ("tucker", None), ("subedit", {}),
-            ("nmf", {"rng": 0})]
+            ("nmf", {"rng": 0}), ("blend", {"rng": 0})]
     for method, extra in plan:
+        if methods and method not in methods:
+            continue
         if extra is None:
             params, rule = {"rank": 20, "degree": 7}, "paper T=20 PD=7"
         else:
@@ -124,13 +128,16 @@ def main(argv=None) -> None:
                     help="material names (gensss.synth.list_materials())")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--skip-gensss", action="store_true", help="time the baselines only")
+    ap.add_argument("--methods", nargs="+", default=None,
+                    help="baselines to time (default all: homogeneous svd tucker subedit nmf "
+                         "blend)")
     a = ap.parse_args(argv)
     import os
     print(f"CPU threads: torch {__import__('torch').get_num_threads()}, os {os.cpu_count()}; "
           f"median of {a.repeat}")
     for scale in a.scale:
         for name in a.material:
-            run(name, scale, a.repeat, a.skip_gensss)
+            run(name, scale, a.repeat, a.skip_gensss, a.methods)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,8 @@
   Figs 8, 14, 15).
 - :mod:`~gensss.baselines.subedit`: product of two radial log-profiles (Song et al. 2009;
   Figs 11-13, Table 3).
+- :mod:`~gensss.baselines.blend`: a log-linear blend of a few base radial profiles per texel
+  (Yatagawa et al. 2020; reconstructed from the abstract).
 - :mod:`~gensss.baselines.homogeneous`: the homogeneous conversion of Sect. 6 (Eq. 4; Fig. 16).
 - :mod:`~gensss.baselines.budget`: parameters at equal storage.
 
@@ -26,6 +28,7 @@ from typing import Any, Callable
 
 from ..data import ScatteringData
 from ..model import BaseRepresentation
+from .blend import BlendModel, blend_bytes, blend_fit, fit_blend
 from .budget import Match, match_storage, storage_of
 from .homogeneous import HomogeneousModel, fit_homogeneous, homogeneous_profile, homogeneous_report
 from .nmf import NMFModel, fit_nmf, nmf_bytes, nmf_fit
@@ -35,6 +38,7 @@ from .tucker import TuckerModel, fit_tucker, tucker_bytes, tucker_fit
 
 __all__ = ["fit", "METHODS", "match_storage", "storage_of", "Match",
            "SVDModel", "TuckerModel", "NMFModel", "SubEditModel", "HomogeneousModel",
+           "BlendModel", "fit_blend", "blend_fit", "blend_bytes",
            "fit_svd", "fit_tucker", "fit_nmf", "fit_subedit", "fit_homogeneous",
            "svd_terms", "tucker_fit", "nmf_fit", "subedit_fit", "homogeneous_profile",
            "homogeneous_report", "svd_bytes", "tucker_bytes", "nmf_bytes", "subedit_bytes",
@@ -43,7 +47,7 @@ __all__ = ["fit", "METHODS", "match_storage", "storage_of", "Match",
 #: method name -> fit function (``fit_<method>(data, **params)``).
 METHODS: dict[str, Callable[..., BaseRepresentation]] = {
     "svd": fit_svd, "tucker": fit_tucker, "nmf": fit_nmf, "subedit": fit_subedit,
-    "homogeneous": fit_homogeneous,
+    "homogeneous": fit_homogeneous, "blend": fit_blend,
 }
 
 
@@ -52,11 +56,12 @@ def fit(method: str, data: ScatteringData, **params: Any) -> BaseRepresentation:
 
     Parameters
     ----------
-    method : {'svd', 'tucker', 'nmf', 'subedit', 'homogeneous'}
+    method : {'svd', 'tucker', 'nmf', 'subedit', 'homogeneous', 'blend'}
     data : ScatteringData
     **params
         E.g. ``K`` (svd), ``rank``/``degree`` (tucker), ``rank``/``n_clusters``/``rng``
-        (nmf), ``n_samples`` (subedit); :func:`match_storage` returns them for a budget.
+        (nmf), ``n_samples`` (subedit), ``n_bases``/``subset``/``rng`` (blend);
+        :func:`match_storage` returns them for a budget.
     """
     if method not in METHODS:
         raise ValueError(f"fit: unknown method {method!r}; known: {', '.join(METHODS)}")

@@ -22,6 +22,7 @@ from typing import Any, Callable
 from ..data import ScatteringData
 from ..storage import gensss_bytes, homogeneous_bytes
 from ._common import check_int
+from .blend import blend_bytes
 from .nmf import nmf_bytes
 from .subedit import subedit_bytes, subedit_knots
 from .svd import svd_bytes
@@ -34,9 +35,14 @@ TOLERANCE = 0.02
 
 #: The parameter :func:`match_storage` varies for each method.
 SIZE_PARAMETER = {"svd": "K", "gensss": "K", "tucker": "rank", "nmf": "rank",
-                  "subedit": "n_samples", "homogeneous": None}
+                  "subedit": "n_samples", "homogeneous": None, "blend": "n_bases"}
 
-_DEFAULTS = {"tucker": {"degree": 7}, "nmf": {"n_clusters": 8}}
+_DEFAULTS = {"tucker": {"degree": 7}, "nmf": {"n_clusters": 8}, "blend": {"n_knots": 16}}
+
+#: Profile blending: the most bases match_storage gives it (k-means grows with n; 320 bases
+#: bring the GenSSS K = 5 budget within 5 % on all eight of the paper's geometries, where the
+#: per-texel cost 4m + 3 alone misses it by up to 10 %) and the largest subset it tries.
+BLEND_MAX_BASES, BLEND_MAX_SUBSET = 320, 12
 
 
 @dataclass
@@ -96,6 +102,11 @@ def _sizer(method: str, W: int, H: int, k: int, fixed: dict
         return (lambda r: nmf_bytes(W, H, k, r, C)), min(n, d)
     if method == "subedit":
         return (lambda S: subedit_bytes(W, H, k, S)), len(subedit_knots(k, 10 ** 9))
+    if method == "blend":
+        # n_bases below the subset is not a model: it costs (and becomes) n = m
+        m = check_int("subset", fixed.get("subset", 2), "match_storage")
+        S = check_int("n_knots", fixed["n_knots"], "match_storage")
+        return (lambda nb: blend_bytes(W, H, k, max(nb, m), m, S)), min(n, BLEND_MAX_BASES)
     raise ValueError(f"match_storage: unknown method {method!r}; known: "
                      f"{', '.join(sorted(SIZE_PARAMETER))}")
 
@@ -119,13 +130,15 @@ def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
 
     Parameters
     ----------
-    method : {'svd', 'tucker', 'nmf', 'subedit', 'homogeneous', 'gensss'}
+    method : {'svd', 'tucker', 'nmf', 'subedit', 'homogeneous', 'blend', 'gensss'}
     data_shape_or_data : ScatteringData or (width, height, kernel)
     budget_bytes : int
         E.g. ``gensss.storage.gensss_bytes(W, H, k, K)``.
     **fixed
         The parameters that stay fixed: ``degree`` (PD, default 7) for Tucker,
-        ``n_clusters`` (default 8) for NMF.
+        ``n_clusters`` (default 8) for NMF, ``n_knots`` (default 16) for profile blending,
+        and its ``subset`` if given (else chosen with ``n_bases``, see
+        :func:`_blend_subset`).
 
     Returns
     -------
@@ -156,6 +169,8 @@ def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
     if name is not None and name in fixed:
         raise ValueError(f"match_storage: {name} is what match_storage sets for {method}; "
                          "do not pass it")
+    if method == "blend" and "subset" not in fixed:
+        fixed["subset"] = _blend_subset(W, H, k, budget, fixed)
     f, pmax = _sizer(method, W, H, k, fixed)
     if f(1) > budget * (1 + TOLERANCE):
         raise ValueError(f"match_storage: budget {budget} bytes is too small for {method} on "
@@ -179,5 +194,25 @@ def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
         p = lo
         rule = "nearest below"
     b = cands[p]
+    if method == "blend":
+        p = max(p, fixed["subset"])
     params = {name: int(p), **fixed}
     return Match(method, params, b, budget, (b - budget) / budget, rule, cands)
+
+
+def _blend_subset(W: int, H: int, k: int, budget: int, fixed: dict) -> int:
+    """Profile blending has two size parameters: the subset m (4m + 3 doubles per texel)
+    and the number of bases n (3·S doubles each). m is the one whose best n (by the rule of
+    :func:`match_storage`) lands closest to the budget within 2 %, else the one whose best
+    n lands highest below it; 1 if none does (then the budget is too small)."""
+    best, best_key = 1, None
+    for m in range(1, BLEND_MAX_SUBSET + 1):
+        f, pmax = _sizer("blend", W, H, k, {**fixed, "subset": m})
+        bs = [f(nb) for nb in range(m, max(m, pmax) + 1)]
+        within = [b for b in bs if abs(b - budget) <= TOLERANCE * budget]
+        below = [b for b in bs if b <= budget]
+        key = ((0, -min(abs(b - budget) for b in within)) if within else
+               (-1, max(below)) if below else None)
+        if key is not None and (best_key is None or key > best_key):
+            best, best_key = m, key
+    return best

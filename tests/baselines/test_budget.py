@@ -37,7 +37,7 @@ def test_nearest_below_when_nothing_within_2pc():
     assert m.rule == "nearest below" and m.bytes <= m.budget and m.params == {"n_samples": 5}
 
 
-@pytest.mark.parametrize("method", ["svd", "tucker", "nmf", "subedit", "gensss"])
+@pytest.mark.parametrize("method", ["svd", "tucker", "nmf", "subedit", "blend", "gensss"])
 def test_rule_holds(method):
     for K in (2, 5, 10):
         b = gensss_bytes(*CHESS4, K)
@@ -52,13 +52,13 @@ def test_rule_holds(method):
                                         for x in m.candidates.values())
 
 
-@pytest.mark.parametrize("method", ["svd", "tucker", "nmf", "subedit", "homogeneous"])
+@pytest.mark.parametrize("method", ["svd", "tucker", "nmf", "subedit", "homogeneous", "blend"])
 def test_matched_params_fit_to_matched_bytes(method):
     d = diffuse(kernel=5)
     b = gensss_bytes(d.width, d.height, d.kernel, 4)
     fixed = {"tucker": {"degree": 2}, "nmf": {"n_clusters": 2}}.get(method, {})
     m = match_storage(method, d, b, **fixed)
-    extra = {"rng": 0} if method == "nmf" else {}
+    extra = {"rng": 0} if method in ("nmf", "blend") else {}
     model = baselines.fit(method, d, **m.params, **extra)
     assert model.storage_bytes() == m.bytes == storage_of(method, d, **m.params)
 
@@ -75,3 +75,25 @@ def test_errors():
     with pytest.raises(TypeError, match="width, height, kernel"):
         match_storage("svd", 5, 10 ** 6)
     assert isinstance(gs.ScatteringData, type)
+
+
+PAPER_GEOMETRIES = [(277, 277, 39), (222, 222, 39), (128, 128, 39), (213, 211, 39),
+                    (108, 108, 35), (88, 232, 35), (260, 260, 35), (110, 110, 39)]
+
+
+@pytest.mark.parametrize("shape", PAPER_GEOMETRIES)
+def test_blend_lands_within_5pc_of_gensss_k5(shape):
+    # the equal-storage comparisons (Figs 7, 8) run at the GenSSS K = 5 budget; profile
+    # blending's per-texel cost moves in steps of 4 doubles (4m + 3), its shared bases in
+    # steps of 3·S, and the grid (m <= 12, n <= 320) must reach the budget within 5 %
+    b = gensss_bytes(*shape, 5)
+    m = match_storage("blend", shape, b)
+    assert abs(m.rel_gap) < 0.05 and m.params["subset"] <= m.params["n_bases"]
+    assert m.bytes == storage_of("blend", shape, **m.params)
+
+
+def test_blend_fixed_subset_and_small_budget():
+    m = match_storage("blend", BLUE_WAX, gensss_bytes(*BLUE_WAX, 5), subset=2)
+    assert m.params["subset"] == 2 and m.rule == "nearest below"     # 11 doubles per texel
+    with pytest.raises(ValueError, match="too small for blend"):
+        match_storage("blend", BLUE_WAX, gensss_bytes(*BLUE_WAX, 1))  # 3 < 7 per texel

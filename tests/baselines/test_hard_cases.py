@@ -11,7 +11,7 @@ from .conftest import H, W, diffuse
 
 PARAMS = {"svd": {"K": 2}, "tucker": {"rank": 3, "degree": 3},
           "nmf": {"rank": 2, "n_clusters": 3, "rng": 0}, "subedit": {"n_samples": 12},
-          "homogeneous": {}}
+          "homogeneous": {}, "blend": {"n_bases": 4, "subset": 2, "rng": 0}}
 METHODS = list(PARAMS)
 
 
@@ -64,8 +64,9 @@ def test_hard_case(method, case):
     rec = _check(method, d)
     err = np.abs(rec - d.values).max() / d.values.max()
     if (case == "exact_rank1" and method == "svd") or (
-            case == "k1" and method in ("svd", "nmf", "subedit")):
-        # in the model class with no redundant terms: round-off (R = P(0)^2 for SubEdit)
+            case == "k1" and method in ("svd", "nmf", "subedit", "blend")):
+        # in the model class with no redundant terms: round-off (R = P(0)^2 for SubEdit,
+        # R = e^a for profile blending)
         assert err < 1e-9
     if case == "exact_rank1" and method == "nmf":
         # rank 2 on rank-1 data: the redundant term makes HALS converge sublinearly and the
@@ -99,4 +100,4 @@ def test_unknown_method():
 
 def test_all_kinds_registered():
     from gensss.model import REGISTRY
-    assert {"svd", "tucker", "nmf", "subedit", "homogeneous"} <= set(REGISTRY)
+    assert {"svd", "tucker", "nmf", "subedit", "homogeneous", "blend"} <= set(REGISTRY)
