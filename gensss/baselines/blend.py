@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from ..data import ScatteringData, radius
+from ..data import ScatteringData, exit_index, radius
 from ..model import BaseRepresentation, check_rows
-from ._common import check_data, check_float, check_int, exit_index, seed_from
+from ._common import check_data, check_float, check_int, seed_from
 from .subedit import _hat_basis, subedit_knots
 
 __all__ = ["blend_fit", "fit_blend", "blend_bytes", "blend_knots", "BlendModel", "COMBINE"]

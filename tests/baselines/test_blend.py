@@ -3,9 +3,9 @@ import pytest
 
 import gensss as gs
 from gensss import baselines
-from gensss.baselines._common import exit_index
 from gensss.baselines.blend import BlendModel, blend_bytes, blend_knots, fit_blend
 from gensss.baselines.subedit import _hat_basis
+from gensss.data import exit_index, exit_inside
 from gensss.model import load_model
 
 from .conftest import H, W, diffuse, rel_max
@@ -124,7 +124,7 @@ def test_storage_hand_count():
 def test_outside_zero_inside_positive_round_trip(tmp_path, data):
     m = fit_blend(data, rng=0)
     rec = m.reconstruct()
-    ok = data._valid_mask()
+    ok = exit_inside(W, H, 7)
     assert np.all(rec[:, ~ok] == 0) and np.all(rec[:, ok] > 0) and np.isfinite(rec).all()
     assert m.storage_bytes() == blend_bytes(W, H, 7, 8, 2, 16) == (N * 11 + 8 * 3 * 10) * 8
     assert (m.weights >= 0).all() and (m.bases <= 0).all() and (m.bases[..., 0] == 0).all()
