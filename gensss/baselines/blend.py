@@ -42,6 +42,7 @@ COMBINE = ("incident", "geometric")
 _CHUNK = 4096        # texels per block in the fit (bounds the (3, n, S, S) metrics)
 _RCHUNK = 256        # rows per block when reconstructing (bounds the (3, n, D, S) gather)
 _MAX_COMBOS = 512    # above this many m-subsets of the bases, the subset search is greedy
+_KMEANS_ROWS = 10_000  # texels k-means fits on at least (all of them if fewer)
 
 
 def blend_knots(kernel: int, n_knots: int = 16) -> np.ndarray:
@@ -280,12 +281,13 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
       over the valid entries, zeros included (a vein lowers the ring means; a floored log
       of a zero would not), M_x = Φᵀ diag(valid) Φ its metric, a small second-difference
       penalty (``smooth``) for knots without data; (2) bases: k-means (scikit-learn,
-      ``n_init`` restarts) of the shapes log p_x − log p_x(0), the three channels
-      together, each knot weighted by its mean Gauss-Newton weight M_ss p_s²; the
-      cluster means, clipped at 0, are the bases; (3) each texel's subset: the m bases
-      whose span with the constant fits log p_x best in that weighting, over all C(n, m)
-      subsets when there are at most 512, else by forward selection among the 24 bases
-      that fit the texel best alone; (4) per texel and
+      ``n_init`` restarts, on at most max(10^4, 32 n) texels drawn from ``rng``, every
+      texel then assigned to its nearest centre) of the shapes log p_x − log p_x(0), the
+      three channels together, each knot weighted by its mean Gauss-Newton weight
+      M_ss p_s²; the cluster means over all texels, clipped at 0, are the bases; (3) each
+      texel's subset: the m bases whose span with the constant fits log p_x best in that
+      weighting, over all C(n, m) subsets when there are at most 512, else by forward
+      selection among the 24 bases that fit the texel best alone; (4) per texel and
       channel a, w by non-negative least squares (coordinate descent, a free) on
       log p_x with the weights p M_x p (the Gauss-Newton step from log p), then
       ``n_gauss_newton`` Gauss-Newton steps on (p − e^L)ᵀ M_x (p − e^L);
@@ -370,12 +372,20 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
     labels = np.zeros(N, dtype=np.int64)
     inertia = 0.0
     if live.sum() >= n_bases:
+        rows_live = np.flatnonzero(live)
+        # k-means on at most max(_KMEANS_ROWS, 32 n) texels drawn from rng, then every texel
+        # assigned to its nearest centre: Lloyd's iterations cost N·n per step, and the
+        # centres of 10^4 texels are as good as those of all of them for a few hundred
+        n_fit = max(_KMEANS_ROWS, 32 * n_bases)
+        sub = (rows_live if len(rows_live) <= n_fit
+               else np.sort(gen.choice(rows_live, n_fit, replace=False)))
         with warnings.catch_warnings(record=True) as wlist:
             # Fewer distinct shapes than bases (k = 1, a homogeneous sample) makes k-means
             # warn and return duplicate centres: a valid, wasteful model; record it.
             warnings.simplefilter("always")
             km = KMeans(n_clusters=n_bases, n_init=n_init, random_state=seed_from(gen))
-            labels[live] = km.fit_predict(feats[live])
+            km.fit(feats[sub])
+            labels[live] = km.predict(feats[live])
             inertia = float(km.inertia_)
         caught += [f"{w.category.__name__}: {w.message}" for w in wlist]
         for c in range(n_bases):

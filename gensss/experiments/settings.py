@@ -51,7 +51,10 @@ __all__ = ["SECTIONS", "settings", "settings_note", "comparison_note", "search_n
 
 _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                nmf_ranks=(1, 2, 4), subedit_samples=(4, 8, 12), n_clusters=8, rng=0,
-               gensss_K_fig13=10)
+               gensss_K_fig13=10,
+               # profile blending's (n_bases, subset) sizes for Table 3 and the Pareto
+               # fronts: 7, 11, 15, 23 and 35 doubles per texel (GenSSS K = 5: ~15)
+               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)))
 
 #: section -> scale -> settings. Read them through :func:`settings` (a copy).
 SECTIONS: dict[str, dict[str, dict]] = {

@@ -123,7 +123,7 @@ def _fig_ax(ax, *, width=WIDTH, height=None):
 
 #: Marker per method in the comparison figures, so a method reads the same in every chapter.
 METHOD_MARKERS = {"GenSSS": "o", "SVD": "s", "Tucker": "^", "Peers et al.": "D",
-                  "SubEdit": "v", "homogeneous": "*"}
+                  "SubEdit": "v", "homogeneous": "*", "profile blending (Yatagawa et al.)": "P"}
 
 
 def method_colour(name: str, i: int = 0) -> str:

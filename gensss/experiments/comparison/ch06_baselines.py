@@ -1,8 +1,10 @@
 """Chapter 6, "SVD, Tucker and NMF": GenSSS against Tucker (Fig. 7) and NMF (Peers et al.,
 Fig. 8) at equal storage, and K rounds of rank-1 SVD against the truncated SVD.
 
-- :func:`fig7` -- Tucker (T = 20, PD = 7 and T = 30, PD = 4) against SVD K = 15 + ID 14.
-- :func:`fig8` -- NMF (Peers et al.) against GenSSS at equal storage (budget.py).
+- :func:`fig7` -- Tucker (T = 20, PD = 7 and T = 30, PD = 4) against SVD K = 15 + ID 14,
+  with profile blending (Yatagawa et al. 2020; not in the paper) at GenSSS K = 15's storage.
+- :func:`fig8` -- NMF (Peers et al.) against GenSSS at equal storage (budget.py), with
+  profile blending at the same budget.
 - :func:`rank1_vs_svd` -- K rounds of rank-1 SVD against numpy's truncated SVD.
 - :func:`findings` -- all three with what they show and their verdicts (the chapter and
   the claims ledger both read it).
@@ -20,6 +22,8 @@ from .. import ledger as _ledger
 from ..cache import cached_json
 from ..paper import FIG7, FIG8, FIG14, GEOMETRY
 from .common import (
+    METHOD_LABELS,
+    blend_at_budget,
     comparison_data,
     comparison_settings,
     dkey,
@@ -40,24 +44,31 @@ RANK1_TOL = 1e-8
 
 def fig7(scale: str | None = None, materials=FIG7) -> dict:
     """Fig. 7: RMSE of Tucker (T = 20, PD = 7), Tucker (T = 30, PD = 4) and SVD K = 15 +
-    ID 14 (GenSSS K = 15) per material, with their storage and fit seconds.
+    ID 14 (GenSSS K = 15) per material, with their storage and fit seconds, and profile
+    blending (not in the paper) at GenSSS K = 15's storage here
+    (:func:`gensss.experiments.comparison.common.blend_at_budget`).
 
     Returns ``{"scale", "materials", "labels", "rmse", "rmse_interior", "bytes", "seconds",
-    "rel_gap", "paper_bytes"}`` with arrays of shape (n_materials, 3) (``rmse_interior``:
-    see :func:`evaluate`); ``rel_gap`` is each method's
+    "rel_gap", "paper_bytes", "blend_params"}`` with arrays of shape (n_materials, 4),
+    columns the two Tuckers, profile blending, GenSSS (``rmse_interior``: see
+    :func:`evaluate`); ``rel_gap`` is each method's
     storage relative to GenSSS K = 15's, minus 1 (the paper's "nearly equal storage");
-    ``paper_bytes`` the three storages at the paper's geometry (storage formulas).
+    ``paper_bytes`` the storages at the paper's geometry (storage formulas, the same
+    parameters); ``blend_params`` per material the blend's ``n_bases`` and ``subset``.
     """
+    from ...baselines.budget import storage_of
     from ...baselines.tucker import tucker_bytes
 
     sc = _scale.current(scale)
     s = comparison_settings(sc)
     labels = [f"Tucker (T = {T}, PD = {P})" for T, P in s["tucker"]] + \
-        ["SVD (K = 15) + transformation ID 14"]
+        [METHOD_LABELS["blend"], "SVD (K = 15) + transformation ID 14"]
     out = {k: np.zeros((len(materials), len(labels)))
            for k in ("rmse", "bytes", "seconds", "rmse_interior")}
+    bp = [blend_at_budget(n, sc, 15)["params"] for n in materials]
     for i, n in enumerate(materials):
         evs = [evaluated(n, "tucker", sc, rank=T, degree=P) for T, P in s["tucker"]]
+        evs.append(evaluated(n, "blend", sc, **bp[i]))
         evs.append(evaluated(n, "gensss", sc, K=15))
         for j, e in enumerate(evs):
             for k in out:
@@ -65,8 +76,10 @@ def fig7(scale: str | None = None, materials=FIG7) -> dict:
     out["rel_gap"] = out["bytes"] / out["bytes"][:, -1:] - 1.0
     out["paper_bytes"] = np.array([
         [tucker_bytes(*GEOMETRY[n], T, P) for T, P in s["tucker"]]
-        + [gensss_bytes(*GEOMETRY[n], 15)] for n in materials], dtype=np.int64)
-    return {"scale": sc, "materials": list(materials), "labels": labels, **out}
+        + [storage_of("blend", GEOMETRY[n], **bp[i]), gensss_bytes(*GEOMETRY[n], 15)]
+        for i, n in enumerate(materials)], dtype=np.int64)
+    return {"scale": sc, "materials": list(materials), "labels": labels, **out,
+            "blend_params": bp}
 
 
 def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
@@ -80,10 +93,16 @@ def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
     on the paper's samples (W·H ≫ k²) and a lot on a 48 × 48 crop with k = 39, so the rank
     matched here is smaller than the paper's. Both ranks are fitted on the same data.
 
+    Profile blending (Yatagawa et al. 2020; not in the paper) is fitted at the same budget
+    on the data here (:func:`gensss.experiments.comparison.common.blend_at_budget`): its
+    per-kernel storage is a few bases, so one match serves both geometries.
+
     Returns ``{"scale", "materials", "labels", "rmse", "rmse_interior", "bytes", "seconds",
-    "rank", "rule", "rel_gap", "rank_paper", "rule_paper", "rel_gap_paper"}``: ``rmse``,
-    ``rmse_interior``, ``bytes`` and ``seconds`` have shape (n_materials, 3) (NMF at the
-    rank matched here, NMF at the rank matched at the paper's geometry, GenSSS);
+    "rank", "rule", "rel_gap", "rank_paper", "rule_paper", "rel_gap_paper", "blend_params",
+    "blend_rule", "blend_rel_gap"}``: ``rmse``,
+    ``rmse_interior``, ``bytes`` and ``seconds`` have shape (n_materials, 4) (NMF at the
+    rank matched here, NMF at the rank matched at the paper's geometry, GenSSS, profile
+    blending);
     ``rel_gap`` is the matched NMF's storage relative to the budget, minus 1, here;
     ``rel_gap_paper`` the same at the paper's geometry.
     """
@@ -92,10 +111,12 @@ def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
     sc = _scale.current(scale)
     s = comparison_settings(sc)
     labels = ["Peers et al. (NMF), equal storage here",
-              "Peers et al. (NMF), equal storage at the paper's size", f"GenSSS (K = {K})"]
-    out = {k: np.zeros((len(materials), 3))
+              "Peers et al. (NMF), equal storage at the paper's size", f"GenSSS (K = {K})",
+              f"{METHOD_LABELS['blend']}, equal storage here"]
+    out = {k: np.zeros((len(materials), 4))
            for k in ("rmse", "bytes", "seconds", "rmse_interior")}
     ranks, rules, gaps, pranks, prules, pgaps = [], [], [], [], [], []
+    blends = [blend_at_budget(n, sc, K) for n in materials]
     for i, n in enumerate(materials):
         d = comparison_data(n, sc)
         m = match_storage("nmf", d, gensss_bytes(d.width, d.height, d.kernel, K),
@@ -109,14 +130,17 @@ def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
         prules.append(mp.rule)
         pgaps.append(mp.rel_gap)
         evs = (evaluated(n, "nmf", sc, rank=m.params["rank"]),
-               evaluated(n, "nmf", sc, rank=rp), evaluated(n, "gensss", sc, K=K))
+               evaluated(n, "nmf", sc, rank=rp), evaluated(n, "gensss", sc, K=K),
+               evaluated(n, "blend", sc, **blends[i]["params"]))
         for j, e in enumerate(evs):
             for k in out:
                 out[k][i, j] = e[k]
     return {"scale": sc, "materials": list(materials), "labels": labels, "K": K, **out,
             "rank": np.array(ranks), "rule": rules, "rel_gap": np.array(gaps),
             "rank_paper": np.array(pranks), "rule_paper": prules,
-            "rel_gap_paper": np.array(pgaps)}
+            "rel_gap_paper": np.array(pgaps), "blend_params": [b["params"] for b in blends],
+            "blend_rule": [b["rule"] for b in blends],
+            "blend_rel_gap": np.array([b["rel_gap"] for b in blends])}
 
 
 def rank1_vs_svd(scale: str | None = None, name: str = "marble_closeup", K: int = 15,
@@ -166,11 +190,14 @@ def findings(scale: str | None = None) -> dict:
       GenSSS K = 15's RMSE is below / not below the better Tucker's), ``won_interior``
       (the same over the interior texels), ``ratio`` (n_materials,) GenSSS RMSE over the
       better Tucker's, ``paper_storage_gap`` (n_materials, 2) each Tucker's storage at the
-      paper's geometry relative to GenSSS's, minus 1, and ``reproduced`` (won everywhere);
+      paper's geometry relative to GenSSS's, minus 1, ``blend_ratio`` profile blending's
+      RMSE over GenSSS K = 15's, and ``reproduced`` (won everywhere);
     - ``fig8``: the result of :func:`fig8` plus ``won_paper`` / ``lost_paper`` (against
       the NMF of equal storage at the paper's size), ``n_won_here`` (against the NMF of
       equal storage here), ``n_won_interior``, ``paper_ratio`` {material: Fig. 14's
-      rendered-image RMSE ratio NMF / GenSSS} and ``reproduced``;
+      rendered-image RMSE ratio NMF / GenSSS}, ``n_won_blend`` (materials where GenSSS's
+      RMSE is below profile blending's at the same budget), ``blend_ratio`` (blending's
+      RMSE over GenSSS's) and ``reproduced``;
     - ``rank1``: the result of :func:`rank1_vs_svd` plus ``s_agreement`` (max |s_j
       rounds − s_j LAPACK| / s_1), ``tol`` (:data:`RANK1_TOL`) and ``reproduced``;
     - ``verdicts``: the chapter's rows of the claims ledger (:func:`gensss.experiments.
@@ -179,14 +206,16 @@ def findings(scale: str | None = None) -> dict:
     sc = _scale.current(scale)
     src = "gensss.experiments.comparison."
     r7 = fig7(sc)
-    g7, t7 = r7["rmse"][:, -1], r7["rmse"][:, :-1].min(axis=1)
-    gi, ti = r7["rmse_interior"][:, -1], r7["rmse_interior"][:, :-1].min(axis=1)
+    nt = len(comparison_settings(sc)["tucker"])                    # the Tucker columns
+    g7, t7 = r7["rmse"][:, -1], r7["rmse"][:, :nt].min(axis=1)
+    gi, ti = r7["rmse_interior"][:, -1], r7["rmse_interior"][:, :nt].min(axis=1)
     names7 = r7["materials"]
     f7 = dict(r7, won=[n for n, a, b in zip(names7, g7, t7, strict=True) if a < b],
               lost=[n for n, a, b in zip(names7, g7, t7, strict=True) if not a < b],
               won_interior=[n for n, a, b in zip(names7, gi, ti, strict=True) if a < b],
               ratio=g7 / t7,
-              paper_storage_gap=r7["paper_bytes"][:, :-1] / r7["paper_bytes"][:, -1:] - 1.0)
+              paper_storage_gap=r7["paper_bytes"][:, :nt] / r7["paper_bytes"][:, -1:] - 1.0,
+              blend_ratio=r7["rmse"][:, nt] / g7)
     f7["reproduced"] = not f7["lost"]
 
     r8 = fig8(sc)
@@ -196,7 +225,9 @@ def findings(scale: str | None = None) -> dict:
               lost_paper=[n for n, w in zip(names8, w_paper, strict=True) if not w],
               n_won_here=int(np.sum(r8["rmse"][:, 2] < r8["rmse"][:, 0])),
               n_won_interior=int(np.sum(r8["rmse_interior"][:, 2] < r8["rmse_interior"][:, 1])),
-              paper_ratio={n: v["nmf"][1] / v["gensss"][1] for n, v in FIG14.items()})
+              paper_ratio={n: v["nmf"][1] / v["gensss"][1] for n, v in FIG14.items()},
+              n_won_blend=int(np.sum(r8["rmse"][:, 2] < r8["rmse"][:, 3])),
+              blend_ratio=r8["rmse"][:, 3] / r8["rmse"][:, 2])
     f8["reproduced"] = not f8["lost_paper"]
 
     e = rank1_vs_svd(sc)

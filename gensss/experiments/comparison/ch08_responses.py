@@ -2,7 +2,8 @@
 responses R'(x_i, ·) at marked texels, and the relative error over the whole sample.
 
 - :func:`responses` -- SubEdit against GenSSS K = 10 (Fig. 13) and Peers et al. against
-  GenSSS K = 5 (Fig. 15), per material, cached per panel.
+  GenSSS K = 5 (Fig. 15), per material, cached per panel; each panel also shows profile
+  blending (Yatagawa et al. 2020; not in the paper) at the panel's GenSSS storage.
 - :func:`findings` -- the panels with what they show and their verdicts (the chapter and
   the claims ledger both read it).
 """
@@ -18,6 +19,8 @@ from .. import ledger as _ledger
 from ..cache import cached_json
 from ..paper import FIG13, FIG15, GEOMETRY
 from .common import (
+    METHOD_LABELS,
+    blend_at_budget,
     comparison_data,
     comparison_settings,
     dkey,
@@ -112,7 +115,9 @@ def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
     the NMF rank whose storage equals GenSSS K = 5's at the paper's geometry (as Fig. 14's
     equal data sizes; :func:`nmf_rank_at_paper_geometry`) against GenSSS K = 5, on
     :data:`FIG15`. ``fig13`` and ``fig15`` choose other materials. The texels are at evenly
-    spaced quantiles of the albedo (:func:`_pick_texels`).
+    spaced quantiles of the albedo (:func:`_pick_texels`). Every panel adds profile blending
+    (not in the paper) at the storage of its GenSSS model here
+    (:func:`gensss.experiments.comparison.common.blend_at_budget`), last.
 
     Returns ``{"scale", "panels": [{"figure", "material", "albedo" (3, H, W), "points"
     [(x, y)], "measured" (P, 3, k, k), "models": {label: (P, 3, k, k)}, "psnr": {label:
@@ -123,9 +128,11 @@ def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
     sc = _scale.current(scale)
     s = comparison_settings(sc)
     S, K13 = s["subedit_samples"][-1], s["gensss_K_fig13"]
+    blend = METHOD_LABELS["blend"]
     panels = [_response_panel("Fig. 13", n, sc, n_points,
                               (("SubEdit", "subedit", {"n_samples": S}),
-                               (f"GenSSS K = {K13}", "gensss", {"K": K13})))
+                               (f"GenSSS K = {K13}", "gensss", {"K": K13}),
+                               (blend, "blend", blend_at_budget(n, sc, K13)["params"])))
               for n in fig13]
     for n in fig15:
         d = comparison_data(n, sc)
@@ -133,18 +140,19 @@ def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
                 d.n_texels, d.n_offsets)
         panels.append(_response_panel("Fig. 15", n, sc, n_points,
                                       (("Peers et al.", "nmf", {"rank": r}),
-                                       ("GenSSS K = 5", "gensss", {"K": 5}))))
+                                       ("GenSSS K = 5", "gensss", {"K": 5}),
+                                       (blend, "blend", blend_at_budget(n, sc, 5)["params"]))))
     return {"scale": sc, "panels": panels}
 
 
-def _tally(panels) -> tuple[int, int, list[str]]:
+def _tally(panels, other: str | None = None) -> tuple[int, int, list[str]]:
     """(responses where GenSSS's PSNR beats the other model's, responses, per material
-    'name w/n')."""
+    'name w/n'); the other model is the panel's first that is not GenSSS, or ``other``."""
     wins = tot = 0
     per = []
     for p in panels:
         g = next(k for k in p["psnr"] if k.startswith("GenSSS"))
-        o = next(k for k in p["psnr"] if not k.startswith("GenSSS"))
+        o = other or next(k for k in p["psnr"] if not k.startswith("GenSSS"))
         w = int(np.sum(p["psnr"][g] > p["psnr"][o]))
         wins += w
         tot += len(p["psnr"][g])
@@ -157,7 +165,9 @@ def findings(scale: str | None = None) -> dict:
 
     Returns :func:`responses`'s result plus, per figure (``"Fig. 13"``, ``"Fig. 15"``),
     ``{"other", "wins", "total", "per_material", "reproduced"}`` under ``figures``
-    (responses where GenSSS has the higher PSNR), ``subedit_better`` (Fig. 13 materials
+    (responses where GenSSS has the higher PSNR), ``blend`` (the same tally against profile
+    blending over all panels, ``{"wins", "total", "per_material"}``; no verdict: the paper
+    does not show it), ``subedit_better`` (Fig. 13 materials
     where SubEdit's whole-sample RMSE is below GenSSS's), ``median_relative_error``
     {(figure, material): {label: median}} and ``verdicts``.
     """
@@ -179,9 +189,10 @@ def findings(scale: str | None = None) -> dict:
             "quantiles"))
     sub_better = [p["material"] for p in rs["panels"] if p["figure"] == "Fig. 13"
                   and p["rmse"]["SubEdit"] < min(v for k, v in p["rmse"].items()
-                                                 if k != "SubEdit")]
+                                                 if k.startswith("GenSSS"))]
+    bw, bt, bper = _tally(rs["panels"], METHOD_LABELS["blend"])
     med = {(p["figure"], p["material"]): {lab: float(np.median(e))
                                           for lab, e in p["relative_error"].items()}
            for p in rs["panels"]}
     return dict(rs, figures=figs, subedit_better=sub_better, median_relative_error=med,
-                verdicts=rows)
+                blend={"wins": bw, "total": bt, "per_material": bper}, verdicts=rows)

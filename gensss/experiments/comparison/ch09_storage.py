@@ -1,5 +1,6 @@
 """Chapter 9, "Storage": Table 3, the storage of Peers et al., SubEdit and GenSSS K = 5 at
-comparable accuracy, on our data and at the paper's geometry.
+comparable accuracy, on our data and at the paper's geometry, and of profile blending
+(Yatagawa et al. 2020), which the paper does not compare.
 
 - :func:`table3` -- the comparable-accuracy rule, its sizes and ratios, beside the paper's.
 - :func:`findings` -- the table with what it shows and its verdicts (the chapter and the
@@ -28,13 +29,24 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
     """The smallest fitted size of ``method`` whose ``key`` (RMSE, or the interior RMSE) is
     at most ``target``; if none reaches it, the largest fitted size (``reached`` False)."""
     s = comparison_settings(sc)
-    pname, grid = {"nmf": ("rank", s["nmf_ranks"]),
-                   "subedit": ("n_samples", s["subedit_samples"])}[method]
-    evs = [(p, evaluated(name, method, sc, **{pname: p})) for p in grid]
-    ok = [(p, e) for p, e in evs if e[key] <= target]
-    p, e = min(ok, key=lambda pe: pe[1]["bytes"]) if ok else evs[-1]
-    return {"param": pname, "value": int(p), "reached": bool(ok), **e,
-            "grid": {int(q): ee[key] for q, ee in evs}}
+    if method == "blend":
+        # two size parameters: the grid entry is (n_bases, subset), "value" its label
+        pname = "n_bases/subset"
+        grid = [{"n_bases": nb, "subset": m} for nb, m in s["blend_sizes"]]
+    else:
+        pname, vals = {"nmf": ("rank", s["nmf_ranks"]),
+                       "subedit": ("n_samples", s["subedit_samples"])}[method]
+        grid = [{pname: v} for v in vals]
+    evs = [(prm, evaluated(name, method, sc, **prm)) for prm in grid]
+    ok = [(prm, e) for prm, e in evs if e[key] <= target]
+    prm, e = min(ok, key=lambda pe: pe[1]["bytes"]) if ok else evs[-1]
+
+    def lab(q: dict):
+        return "/".join(str(int(x)) for x in q.values()) if method == "blend" else int(
+            next(iter(q.values())))
+
+    return {"param": pname, "value": lab(prm), "params": dict(prm), "reached": bool(ok), **e,
+            "grid": {lab(q): ee[key] for q, ee in evs}}
 
 
 def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> dict:
@@ -44,7 +56,9 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
     (the comparison settings' ``nmf_ranks``, ``subedit_samples``) whose data-space RMSE is
     at most GenSSS K = 5's. Sizes are given at our geometry (measured) and, from the
     storage formulas with the chosen parameters, at the paper's geometry; ratios are
-    baseline / GenSSS. Each baseline's entry also holds ``interior``: the same rule on the
+    baseline / GenSSS. Profile blending (``"blend"``, not in the paper) follows the same rule
+    over the comparison settings' ``blend_sizes`` ((n_bases, subset) pairs; its ``value``
+    is "n/m"). Each baseline's entry also holds ``interior``: the same rule on the
     RMSE over the interior texels (:func:`gensss.experiments.comparison.common.evaluate`),
     which leaves out the responses cut by the sample's edge (many on a crop), and
     ``mean_ratio_interior_paper_geometry`` its mean. Also the paper's fixed SubEdit (12
@@ -52,6 +66,7 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
     yellow wax: ``paper_subedit_samples``). ``paper_printed`` holds Table 3's row as
     printed, ``paper_mb`` its sizes in MB.
     """
+    from ...baselines.blend import blend_bytes
     from ...baselines.nmf import nmf_bytes
     from ...baselines.subedit import subedit_bytes
 
@@ -70,13 +85,14 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
             # SubEdit's samples per profile implied by the paper's size (12; 13 for yellow wax)
             "paper_subedit_samples": int(round(parse_size(TABLE3[n]["subedit"])
                                                / subedit_bytes(W, H, k, 1)))}
-        for meth in ("nmf", "subedit"):
+        for meth in ("nmf", "subedit", "blend"):
             c = _comparable(n, meth, sc, g["rmse"])
             ci = _comparable(n, meth, sc, g["rmse_interior"], key="rmse_interior")
             for cc in (c, ci):
                 cc["ratio"] = cc["bytes"] / g["bytes"]
                 pb = (nmf_bytes(W, H, k, cc["value"], s["n_clusters"]) if meth == "nmf"
-                      else subedit_bytes(W, H, k, cc["value"]))
+                      else subedit_bytes(W, H, k, cc["value"]) if meth == "subedit"
+                      else blend_bytes(W, H, k, **cc["params"]))
                 cc["paper_geometry_bytes"] = pb
                 cc["paper_geometry_ratio"] = pb / gensss_bytes(W, H, k, K)
             c["interior"] = ci
@@ -85,26 +101,57 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
         row["paper_ratio"] = {"nmf": pm["nmf"] / pm["gensss"],
                               "subedit": pm["subedit"] / pm["gensss"]}
         rows.append(row)
-    mean = {m: float(np.mean([r[m]["ratio"] for r in rows])) for m in ("nmf", "subedit")}
-    mean_pg = {m: float(np.mean([r[m]["paper_geometry_ratio"] for r in rows]))
-               for m in ("nmf", "subedit")}
+    ours = ("nmf", "subedit", "blend")
+    mean = {m: float(np.mean([r[m]["ratio"] for r in rows])) for m in ours}
+    mean_pg = {m: float(np.mean([r[m]["paper_geometry_ratio"] for r in rows])) for m in ours}
     mean_paper = {m: float(np.mean([r["paper_ratio"][m] for r in rows]))
                   for m in ("nmf", "subedit")}
     mean_in = {m: float(np.mean([r[m]["interior"]["paper_geometry_ratio"] for r in rows]))
-               for m in ("nmf", "subedit")}
+               for m in ours}
     return {"scale": sc, "K": K, "rows": rows, "mean_ratio": mean,
             "mean_ratio_paper_geometry": mean_pg, "mean_ratio_paper_table": mean_paper,
             "mean_ratio_interior_paper_geometry": mean_in,
             "paper_claim": dict(TABLE3_RATIOS)}
 
 
-_LABELS = {"subedit": "SubEdit", "nmf": "Peers et al."}
+_LABELS = {"subedit": "SubEdit", "nmf": "Peers et al.",
+           "blend": "profile blending (Yatagawa et al.)"}
+
+
+def _blend_finding(t3: dict) -> dict:
+    """Profile blending in Table 3's rule and its ledger row. The paper does not compare
+    it, so the claim is ours: 'reproduced' means GenSSS K = 5 is the smaller one at
+    comparable accuracy on average, here and at the paper's geometry."""
+    lab = _LABELS["blend"]
+    ours = t3["mean_ratio"]["blend"]
+    pg = t3["mean_ratio_paper_geometry"]["blend"]
+    inter = t3["mean_ratio_interior_paper_geometry"]["blend"]
+    unreached = [r["material"] for r in t3["rows"] if not r["blend"]["reached"]]
+    smaller = ours > 1.0 and pg > 1.0
+    note = ("the paper does not compare profile blending (reconstructed from its abstract, "
+            "gensss.baselines.blend); comparable accuracy = smallest (n_bases, subset) of "
+            "the grid with RMSE <= GenSSS K = 5's; per material: " + ", ".join(
+                f"{r['material']} {r['blend']['value']} ({r['blend']['ratio']:.2f}x)"
+                for r in t3["rows"])
+            + f"; the rule on the interior texels, at the paper's geometry: {inter:.2f}x")
+    if unreached:
+        note += (f"; never reached on {', '.join(unreached)} (largest size used: the ratio "
+                 "there is a lower bound)")
+    row = _ledger.row(
+        f"GenSSS is more compact than {lab} at comparable accuracy", "— (not compared)",
+        f"{ours:.2f}x smaller here, {pg:.2f}x at the paper's geometry"
+        if smaller else f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry (ratio blending"
+        " / GenSSS)", verdict(smaller), "gensss.experiments.comparison.table3", note)
+    return {"label": lab, "ours": ours, "paper_geometry": pg, "interior_paper_geometry": inter,
+            "paper": None, "paper_table_mean": None, "unreached": unreached,
+            "smaller": smaller, "reproduced": smaller, "row": row}
 
 
 def findings(scale: str | None = None) -> dict:
     """What chapter 9 shows, with its verdicts.
 
-    Returns :func:`table3`'s result plus, per baseline (``"subedit"``, ``"nmf"``) under
+    Returns :func:`table3`'s result plus, per baseline (``"subedit"``, ``"nmf"``,
+    ``"blend"``: see :func:`_blend_finding`; its ``paper`` is None) under
     ``methods``: ``{"label", "ours", "paper_geometry", "interior_paper_geometry", "paper",
     "paper_table_mean", "unreached" (materials where no size of the grid reached GenSSS's
     RMSE: the ratio there is a lower bound), "smaller" (GenSSS smaller here and at the
@@ -142,6 +189,9 @@ def findings(scale: str | None = None) -> dict:
             "quality", f"{paper_r:.2f}x smaller on average",
             f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry", verdict(ok),
             src + "table3", note))
+    blend = _blend_finding(t3)
+    methods["blend"] = blend
+    rows.append(blend.pop("row"))
     odd = [(r["material"], r["paper_subedit_samples"]) for r in t3["rows"]
            if r["paper_subedit_samples"] != 12]
     # Peers et al.'s printed sizes in units of one (W·H + k²)·3-double term: not whole

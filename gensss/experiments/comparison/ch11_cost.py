@@ -30,7 +30,8 @@ def accuracy_cost(scale: str | None = None, materials=None) -> dict:
 
     GenSSS K = 1..K_max (one fit, truncated), plain SVD at ``svd_K``, Tucker at the two
     Fig. 7 settings, Peers et al. at ``nmf_ranks`` and at the rank of Fig. 8 (equal storage
-    at the paper's geometry), SubEdit at ``subedit_samples`` and the homogeneous model.
+    at the paper's geometry), SubEdit at ``subedit_samples``, profile blending (Yatagawa et
+    al. 2020; not in the paper) at ``blend_sizes`` and the homogeneous model.
     Returns ``{"scale", "materials": {name: [{"method", "label", "bytes", "seconds",
     "rmse", "cr_inv"}]}}``.
     """
@@ -48,6 +49,8 @@ def accuracy_cost(scale: str | None = None, materials=None) -> dict:
             n, 5, s["n_clusters"]).params["rank"], d.n_texels, d.n_offsets)}
         plan += [("nmf", f"r={r}", {"rank": r}) for r in sorted(ranks)]
         plan += [("subedit", f"S={S}", {"n_samples": S}) for S in s["subedit_samples"]]
+        plan += [("blend", f"n={nb},m={m}", {"n_bases": nb, "subset": m})
+                 for nb, m in s["blend_sizes"] if nb <= d.n_texels]
         plan += [("homogeneous", "g(d)", {})]
         pts = []
         for method, label, params in plan:

@@ -25,8 +25,8 @@ from ..settings import settings
 
 __all__ = ["METHOD_LABELS", "comparison_settings", "crop", "cut_fraction", "interior_rows",
            "comparison_data", "geometry_here", "fit_representation", "evaluate", "evaluated",
-           "gensss_sweep", "nmf_rank_at_paper_geometry", "cheapest", "pareto_front",
-           "verdict", "thread_limit"]
+           "gensss_sweep", "blend_at_budget", "nmf_rank_at_paper_geometry", "cheapest",
+           "pareto_front", "verdict", "thread_limit"]
 
 
 def comparison_settings(sc: str) -> dict:
@@ -40,7 +40,8 @@ def verdict(ok: bool) -> str:
 
 
 METHOD_LABELS = {"gensss": "GenSSS", "svd": "SVD", "tucker": "Tucker", "nmf": "Peers et al.",
-                 "subedit": "SubEdit", "homogeneous": "homogeneous"}
+                 "subedit": "SubEdit", "homogeneous": "homogeneous",
+                 "blend": "profile blending (Yatagawa et al.)"}
 
 
 def crop(data: ScatteringData, size: int | None) -> ScatteringData:
@@ -137,6 +138,8 @@ def method_kwargs(method: str, sc: str, params: dict) -> dict:
         return {"n_clusters": s["n_clusters"], "rng": s["rng"], **s["nmf_kw"], **params}
     if method == "subedit":
         return {**s["subedit_kw"], **params}
+    if method == "blend":
+        return {"rng": s["rng"], **params}
     return dict(params)
 
 
@@ -147,10 +150,11 @@ def fit_representation(name: str, method: str, scale: str | None = None, **param
     ----------
     name : str
         Material (see :data:`gensss.experiments.paper.ALL`).
-    method : {'gensss', 'svd', 'tucker', 'nmf', 'subedit', 'homogeneous'}
+    method : {'gensss', 'svd', 'tucker', 'nmf', 'subedit', 'homogeneous', 'blend'}
     **params
         The size parameter: ``K`` (gensss, svd), ``rank`` and ``degree`` (tucker), ``rank``
-        (nmf), ``n_samples`` (subedit). Solver settings come from the comparison settings.
+        (nmf), ``n_samples`` (subedit), ``n_bases`` and ``subset`` (blend). Solver
+        settings come from the comparison settings.
 
     Returns
     -------
@@ -272,6 +276,18 @@ def geometry_here(name: str, sc: str) -> tuple[int, int, int]:
     if c is not None and not (c >= W and c >= H):
         W, H = min(c, W), min(c, H)
     return W, H, g["kernel"]
+
+
+def blend_at_budget(name: str, sc: str, K: int) -> dict:
+    """Profile blending's ``n_bases`` and ``subset`` whose storage on the data fitted here
+    matches GenSSS with ``K`` terms (:func:`gensss.baselines.budget.match_storage`), with
+    the match's ``rule`` and ``rel_gap``."""
+    from ...baselines.budget import match_storage
+
+    d = comparison_data(name, sc)
+    m = match_storage("blend", d, gensss_bytes(d.width, d.height, d.kernel, K))
+    return {"params": {"n_bases": m.params["n_bases"], "subset": m.params["subset"]},
+            "rule": m.rule, "rel_gap": m.rel_gap}
 
 
 def nmf_rank_at_paper_geometry(name: str, K: int = 5, n_clusters: int = 8):
