@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..data import ScatteringData, exit_index, radius
+from ..data import ScatteringData, exit_index, offsets, radius
 from ..model import BaseRepresentation, check_rows
 from ._common import check_data, check_float, check_int, seed_from
 from .subedit import _hat_basis, subedit_knots
@@ -539,6 +539,45 @@ class BlendModel(BaseRepresentation):
     def storage_bytes(self) -> int:
         return blend_bytes(self.width, self.height, self.kernel, self.n_bases, self.subset,
                            self.n_knots)
+
+    def transport(self, E: np.ndarray, *, area: np.ndarray | None = None, device: Any = None,
+                  dtype: Any = None) -> np.ndarray:
+        """Exitance per texel from irradiance per texel, ring by ring; (3, H, W) float64.
+
+        ``B_o = (1/A_o) Σ_d Φ_{o−d} R'(o − d, d)`` with Φ = E·A (``area`` None: all 1; a
+        texel of zero area gives 0), the sum over the offsets whose x_i = o − d lies on the
+        sample. R' depends on d only through ρ = |d| and the two texels' profiles there, so
+        for each distinct radius ρ: u_ρ(x) = e^{L_x(ρ)/2} ('geometric'; e^{L_x(ρ)} and no
+        exit factor for 'incident'), and ``B_o = Σ_ρ u_ρ(o) Σ_{|d|=ρ} (Φ u_ρ)(o − d)``: one
+        shifted add per offset, D in all, with no (N, D) array (``device`` and ``dtype``
+        are accepted for the transport protocol and unused: numpy float64).
+        """
+        W, H, k = self.width, self.height, self.kernel
+        E = np.asarray(E, dtype=np.float64)
+        if E.shape != (3, H, W):
+            raise ValueError(f"transport: E must have shape (3, {H}, {W}), got {E.shape}")
+        A = np.ones((H, W)) if area is None else np.asarray(area, dtype=np.float64)
+        if A.shape != (H, W):
+            raise ValueError(f"transport: area must have shape ({H}, {W}), got {A.shape}")
+        phi = (E * A[None]).reshape(3, H * W)
+        L = self.log_profiles()                                         # (3, N, S)
+        d = offsets(k)
+        rad = np.round(np.hypot(d[:, 0], d[:, 1]), 9)
+        rho, ring = np.unique(rad, return_inverse=True)
+        hat = _hat_basis(k, self.knots)                                 # (D, S)
+        first = np.array([np.flatnonzero(ring == j)[0] for j in range(len(rho))])
+        h = k // 2
+        out = np.zeros((3, H, W))
+        pad = np.zeros((3, H + 2 * h, W + 2 * h))
+        for j in range(len(rho)):
+            Lr = L @ hat[first[j]]                                      # (3, N) at ρ_j
+            u = np.exp(0.5 * Lr if self.combine == "geometric" else Lr)
+            pad[:, h:h + H, h:h + W] = (phi * u).reshape(3, H, W)
+            acc = np.zeros((3, H, W))
+            for dy, dx in d[ring == j]:                                 # x_i = o − d
+                acc += pad[:, h - dy:h - dy + H, h - dx:h - dx + W]
+            out += acc * (u.reshape(3, H, W) if self.combine == "geometric" else 1.0)
+        return np.divide(out, A[None], out=np.zeros_like(out), where=A[None] > 0)
 
     def _arrays(self) -> dict[str, np.ndarray]:
         return {"bases": self.bases, "index": self.index, "weights": self.weights,

@@ -185,3 +185,27 @@ def test_registered():
     assert baselines.METHODS["blend"] is fit_blend
     m = baselines.fit("blend", diffuse(), n_bases=4, subset=2, rng=0)
     assert m.kind == "blend"
+
+
+@pytest.mark.parametrize("combine", ["geometric", "incident"])
+def test_transport_equals_sum_over_rows(combine):
+    # oracle: B_o = (1/A_o) Σ_i Φ_i R'(i, o − i) from the reconstructed rows, in float64;
+    # the ring-by-ring transport adds the same terms in another order: round-off (1e-12)
+    m = fit_blend(diffuse(kernel=7), n_bases=4, subset=2, combine=combine, rng=0)
+    g = np.random.default_rng(5)
+    E = g.uniform(0, 1, (3, H, W))
+    area = g.uniform(0.5, 2, (H, W))
+    area[0, 0] = 0.0
+    R = m.reconstruct()                                                 # (3, N, D)
+    o, ok = exit_index(W, H, 7, np.arange(N))
+    phi = (E * area[None]).reshape(3, N)
+    want = np.zeros((3, N))
+    for c in range(3):
+        np.add.at(want[c], o[ok], (phi[c][:, None] * R[c])[ok])
+    a = area.ravel()
+    want = np.divide(want, a, out=np.zeros_like(want), where=a > 0).reshape(3, H, W)
+    got = m.transport(E, area=area)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14 * np.abs(want).max())
+    assert got[:, 0, 0].tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="E must have shape"):
+        m.transport(E[:, :-1])

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 import gensss as gs
-from gensss.baselines.budget import TOLERANCE
+from gensss.baselines.blend import blend_bytes
+from gensss.baselines.budget import TOLERANCE, match_storage
 from gensss.baselines.nmf import nmf_bytes
 from gensss.baselines.subedit import subedit_bytes
 from gensss.baselines.tucker import tucker_bytes
@@ -77,13 +78,18 @@ def test_cut_fraction_and_interior_rows():
 
 def test_fig7_shapes_and_storage():
     r = C.fig7(SC, materials=[M1])
-    assert r["rmse"].shape == r["bytes"].shape == r["seconds"].shape == (1, 3)
-    assert len(r["labels"]) == 3 and "SVD (K = 15)" in r["labels"][-1]
+    assert r["rmse"].shape == r["bytes"].shape == r["seconds"].shape == (1, 4)
+    assert len(r["labels"]) == 4 and "SVD (K = 15)" in r["labels"][-1]
+    assert r["labels"][2] == C.METHOD_LABELS["blend"]
     assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
     assert np.all(r["seconds"] > 0)
     d = C.comparison_data(M1, SC)
     want = [tucker_bytes(d.width, d.height, d.kernel, T, P) for T, P in S["tucker"]]
-    want.append(gensss_bytes(d.width, d.height, d.kernel, 15))
+    # profile blending at GenSSS K = 15's budget here, by match_storage's rule
+    bm = match_storage("blend", d, gensss_bytes(d.width, d.height, d.kernel, 15))
+    assert r["blend_params"][0] == {"n_bases": bm.params["n_bases"],
+                                    "subset": bm.params["subset"]}
+    want += [bm.bytes, gensss_bytes(d.width, d.height, d.kernel, 15)]
     np.testing.assert_array_equal(r["bytes"][0], want)
     np.testing.assert_allclose(r["rel_gap"], r["bytes"] / r["bytes"][:, -1:] - 1)
     W, H, k = paper.GEOMETRY[M1]
@@ -99,7 +105,7 @@ def test_fig7_shapes_and_storage():
 
 def test_fig8_equal_storage_rule():
     r = C.fig8(SC, materials=[M1])
-    assert r["rmse"].shape == r["bytes"].shape == (1, 3)
+    assert r["rmse"].shape == r["bytes"].shape == (1, 4)
     assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
     d = C.comparison_data(M1, SC)
     budget = gensss_bytes(d.width, d.height, d.kernel, 5)
@@ -123,6 +129,12 @@ def test_fig8_equal_storage_rule():
     assert r["bytes"][0, 1] == nmf_bytes(d.width, d.height, d.kernel, int(r["rank_paper"][0]), nc)
     # the cluster profiles weigh more on the small sample: its rank is not larger
     assert r["rank"][0] <= r["rank_paper"][0]
+    # profile blending at the same budget here, within 2 % or the nearest below
+    bp = r["blend_params"][0]
+    b = blend_bytes(d.width, d.height, d.kernel, bp["n_bases"], bp["subset"])
+    assert r["bytes"][0, 3] == b and r["blend_rel_gap"][0] == pytest.approx((b - budget) / budget)
+    assert (abs(b - budget) <= TOLERANCE * budget if r["blend_rule"][0] == "within 2%"
+            else b <= budget)
 
 
 def test_rank1_rounds_equal_truncated_svd():
@@ -177,7 +189,7 @@ def test_responses():
             assert min(rad, (d.height - 1) // 2) <= y < d.height - min(rad, (d.height - 1) // 2)
             np.testing.assert_array_equal(p["measured"][j].reshape(3, -1),
                                           d.values[:, y * d.width + x])
-        assert len(p["models"]) == 2
+        assert len(p["models"]) == 3 and list(p["models"])[-1] == C.METHOD_LABELS["blend"]
         for lab, m in p["models"].items():
             assert m.shape == p["measured"].shape and np.all(np.isfinite(m))
             assert p["psnr"][lab].shape == (3,) and np.all(np.isfinite(p["psnr"][lab]))
@@ -188,6 +200,11 @@ def test_responses():
         other = next(lab for lab in p["models"] if not lab.startswith("GenSSS"))
         W, H, kp = paper.GEOMETRY[p["material"]]
         Kg = p["params"][g]["K"]
+        # blending at the panel's GenSSS storage here
+        bl = C.METHOD_LABELS["blend"]
+        bm = match_storage("blend", d, gensss_bytes(d.width, d.height, k, Kg))
+        assert p["method"][bl] == "blend" and p["bytes"][bl] == bm.bytes
+        assert p["paper_bytes"][bl] == blend_bytes(W, H, kp, **p["params"][bl])
         assert p["bytes"][g] == gensss_bytes(d.width, d.height, k, Kg)
         assert p["paper_bytes"][g] == gensss_bytes(W, H, kp, Kg)
         if p["figure"] == "Fig. 13":   # the paper's K = 10 against SubEdit's 12 samples
@@ -234,6 +251,20 @@ def test_table3_comparable_accuracy_rule():
         ok_i = [p for p in grid if ci["grid"][p] <= g["rmse_interior"]]
         assert ci["reached"] == bool(ok_i)
         assert ci["value"] == (min(ok_i) if ok_i else max(grid))
+    # profile blending: the same rule over its (n_bases, subset) grid
+    c = row["blend"]
+    grid = [f"{nb}/{m}" for nb, m in S["blend_sizes"]]
+    assert list(c["grid"]) == grid
+    ok = [q for q in grid if c["grid"][q] <= g["rmse"]]
+    sizes = {f"{nb}/{m}": blend_bytes(d.width, d.height, d.kernel, nb, m)
+             for nb, m in S["blend_sizes"]}
+    if ok:
+        assert c["reached"] and c["value"] == min(ok, key=sizes.get)
+    else:
+        assert not c["reached"] and c["value"] == grid[-1]
+    assert c["bytes"] == sizes[c["value"]]
+    W, H, k = paper.GEOMETRY[M1]
+    assert c["paper_geometry_bytes"] == blend_bytes(W, H, k, **c["params"])
     assert t["mean_ratio"]["nmf"] == pytest.approx(row["nmf"]["ratio"])
     assert t["mean_ratio_interior_paper_geometry"]["subedit"] == pytest.approx(
         row["subedit"]["interior"]["paper_geometry_ratio"])
@@ -347,3 +378,17 @@ def test_findings_agree_with_their_verdicts(monkeypatch):
     assert h["exact"] and h["sizes_ok"] and abs(h["cr_deviation"][M1]) < 0.005
     assert all(r["verdict"] == ledger.REPRODUCED for r in h["verdicts"])
 
+
+
+def test_blend_ledger_row_from_table3():
+    # the ledger row on profile blending is decided once, in ch09_storage.findings: GenSSS
+    # is "more compact" when blending's mean size ratio at comparable accuracy is > 1 both
+    # here and at the paper's geometry
+    f = C.ch09_storage.findings(SC)
+    b = f["methods"]["blend"]
+    (row,) = [r for r in f["verdicts"] if "profile blending" in r["claim"]]
+    assert row["paper"] == "— (not compared)" and row["source"].endswith("table3")
+    assert b["ours"] == pytest.approx(np.mean([r["blend"]["ratio"] for r in f["rows"]]))
+    smaller = b["ours"] > 1 and b["paper_geometry"] > 1
+    assert row["verdict"] == (ledger.REPRODUCED if smaller else ledger.NOT_REPRODUCED)
+    assert row in ledger.ledger(SC, sections=["comparison"])
