@@ -147,12 +147,14 @@ def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
 
 def _tally(panels, other: str | None = None) -> tuple[int, int, list[str]]:
     """(responses where GenSSS's PSNR beats the other model's, responses, per material
-    'name w/n'); the other model is the panel's first that is not GenSSS, or ``other``."""
+    'name w/n'); the other model is the paper's baseline of the panel (neither GenSSS nor
+    profile blending), or ``other``."""
     wins = tot = 0
     per = []
     for p in panels:
         g = next(k for k in p["psnr"] if k.startswith("GenSSS"))
-        o = other or next(k for k in p["psnr"] if not k.startswith("GenSSS"))
+        o = other or next(k for k in p["psnr"]
+                          if not k.startswith("GenSSS") and k != METHOD_LABELS["blend"])
         w = int(np.sum(p["psnr"][g] > p["psnr"][o]))
         wins += w
         tot += len(p["psnr"][g])

@@ -127,6 +127,9 @@ def _blend_finding(t3: dict) -> dict:
     pg = t3["mean_ratio_paper_geometry"]["blend"]
     inter = t3["mean_ratio_interior_paper_geometry"]["blend"]
     unreached = [r["material"] for r in t3["rows"] if not r["blend"]["reached"]]
+    smallest = "/".join(map(str, comparison_settings(t3["scale"])["blend_sizes"][0]))
+    at_least = [r["material"] for r in t3["rows"]
+                if r["blend"]["reached"] and r["blend"]["value"] == smallest]
     smaller = ours > 1.0 and pg > 1.0
     note = ("the paper does not compare profile blending (reconstructed from its abstract, "
             "gensss.baselines.blend); comparable accuracy = smallest (n_bases, subset) of "
@@ -137,6 +140,9 @@ def _blend_finding(t3: dict) -> dict:
     if unreached:
         note += (f"; never reached on {', '.join(unreached)} (largest size used: the ratio "
                  "there is a lower bound)")
+    if at_least:
+        note += (f"; reached at the grid's smallest size ({smallest}) on {', '.join(at_least)}"
+                 ": blending's ratio there is an upper bound")
     row = _ledger.row(
         f"GenSSS is more compact than {lab} at comparable accuracy", "— (not compared)",
         f"{ours:.2f}x smaller here, {pg:.2f}x at the paper's geometry"
@@ -144,6 +150,7 @@ def _blend_finding(t3: dict) -> dict:
         " / GenSSS)", verdict(smaller), "gensss.experiments.comparison.table3", note)
     return {"label": lab, "ours": ours, "paper_geometry": pg, "interior_paper_geometry": inter,
             "paper": None, "paper_table_mean": None, "unreached": unreached,
+            "at_smallest": at_least,
             "smaller": smaller, "reproduced": smaller, "row": row}
 
 
