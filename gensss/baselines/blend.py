@@ -301,6 +301,12 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
       the sample's extent, as SubEdit does). Blocked light inside the sample (a vein) it
       cannot reproduce: a radial profile leaks across.
 
+    Limits seen on our data: the accuracy is bounded by the best radial profile per texel
+    and saturates at a few bases; and since the weights are fitted for the incident form,
+    the geometric reconstruction is not monotone in the size (smoke yellow wax: RMSE
+    1.0e-5 with n = 8, m = 1, 3.0e-5 with n = 32, m = 5). A fit of the coupled geometric
+    problem (as SubEdit's) would remove the second.
+
     The data are divided by their maximum first and the log of it added to the offsets,
     so the model scales with the data. Storage: :func:`blend_bytes`.
     """
