@@ -391,4 +391,6 @@ def test_blend_ledger_row_from_table3():
     assert b["ours"] == pytest.approx(np.mean([r["blend"]["ratio"] for r in f["rows"]]))
     smaller = b["ours"] > 1 and b["paper_geometry"] > 1
     assert row["verdict"] == (ledger.REPRODUCED if smaller else ledger.NOT_REPRODUCED)
-    assert row in ledger.ledger(SC, sections=["comparison"])
+    # the ledger shows the same row (it adds the section)
+    assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=["comparison"])
+            if r["claim"] == row["claim"]] == [row]
