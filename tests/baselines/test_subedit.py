@@ -85,3 +85,41 @@ def test_zero_entries_floored_not_fatal():
 def test_bad_parameters(kw, err, match, data):
     with pytest.raises(err, match=match):
         fit_subedit(data, **kw)
+
+
+def test_per_channel_samples_planted_and_counted(tmp_path):
+    # Channel c planted with S_c samples, fitted with the same counts: recovered as in
+    # test_recovers_planted; storage N·ΣS_c doubles; the counts survive a round trip.
+    k, Sc = 9, (7, 6, 6)
+    parts = [planted(k, S, seed=c).values[c] for c, S in enumerate(Sc)]
+    d = gs.ScatteringData(np.stack(parts), width=W, height=H, kernel=k)
+    m = fit_subedit(d, Sc)
+    assert m.n_samples == Sc and m.storage_bytes() == N * sum(Sc) * 8
+    assert subedit_bytes(W, H, k, Sc) == N * 19 * 8
+    assert rel_max(m.reconstruct(), d.values) < 1e-6
+    m2 = load_model(m.save(tmp_path / "se3"))
+    assert m2.n_samples == Sc
+    np.testing.assert_array_equal(m2.reconstruct(), m.reconstruct())
+
+
+def test_fft_operator_matches_explicit_gather(data):
+    # The image-form normal operator against AᵀA built from the explicit gather over the
+    # flattened (x, d) grid (the definition): agree to round-off of the FFT (~1e-15).
+    from gensss.baselines.subedit import _NormalOperator
+    k, S = data.kernel, 4
+    kn = subedit_knots(k, S)
+    Phi = _hat_basis(k, kn)
+    o, ok = exit_index(W, H, k, np.arange(N))
+    l = np.random.default_rng(0).normal(size=(2, N, S))
+    A = l @ Phi.T                                                       # (2, N, D)
+    fwd = (A + A[:, o, np.arange(k * k)]) * ok
+    ref = np.zeros_like(l)
+    ref += fwd @ Phi
+    np.add.at(ref, (slice(None), o[ok]), (fwd[:, ok][..., None] * Phi[np.nonzero(ok)[1]]))
+    got = _NormalOperator(W, H, k, Phi)(l)
+    assert rel_max(got, ref) < 1e-12
+
+
+def test_bad_per_channel_samples(data):
+    with pytest.raises(ValueError, match="three ints"):
+        fit_subedit(data, (4, 5))
