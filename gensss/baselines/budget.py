@@ -1,9 +1,28 @@
-"""Equal storage: choose each method's size parameter to meet a byte budget.
+"""Equal storage: choose each method's size parameters to meet a byte budget, and pick the
+setting with the lowest RMSE among those that do.
 
 The paper compares representations "at equal" or "nearly equal storage levels" (Figs 7, 8,
-14, 15). :func:`match_storage` makes that a rule, the same for every method: the size
-parameter whose storage is closest to the budget if it lies within 2 % of it (above or
-below), otherwise the largest one whose storage is below the budget.
+14, 15) and fits each one to "minimize the RMSE values". :func:`match_storage` makes the
+first a rule, the same for every method: among the settings whose storage lies within
+:data:`TOLERANCE` (5 %) of the budget, above or below, the preferred one (the fixed
+parameters the caller passes, else the paper's defaults where they fit, see
+:data:`PREFERRED`), closest to the budget; where no setting comes that close, the largest
+one below the budget. :func:`candidates` lists every setting within 5 % (thinned to a
+handful per method) and :func:`best_at_budget` fits them and keeps the lowest RMSE: the
+second rule.
+
+The grids are fine enough that 5 % is always reachable on the paper's samples (tested on
+the eight geometries of Table 2 from the storage formulas):
+
+- SVD, GenSSS: K, steps of 3(N + k²) doubles; the budgets compared are GenSSS's own.
+- Tucker: T, steps of about N doubles, with the polynomial degree PD in 0..7 free.
+- NMF (Peers et al.): rank r, steps of 3(N + k²), with the cluster count C in
+  1..:data:`MAX_CLUSTERS` free (steps of 3k²), so the pair (r, C) fills any gap.
+- SubEdit: the total number of samples over the three channels, steps of N doubles (one
+  channel gets one sample more or fewer; :func:`gensss.baselines.subedit.subedit_fit`
+  takes one count per channel), where one count for all three would step by 3N (at the
+  GenSSS K = 5 budget that is 20 % of it).
+- homogeneous: fixed (3k² doubles).
 
 Examples
 --------
@@ -11,11 +30,12 @@ Examples
 >>> from gensss.storage import gensss_bytes
 >>> m = match_storage("svd", (88, 232, 35), gensss_bytes(88, 232, 35, 5))
 >>> m.params, m.rule
-({'K': 5}, 'within 2%')
+({'K': 5}, 'within 5%')
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -27,16 +47,26 @@ from .subedit import subedit_bytes, subedit_knots
 from .svd import svd_bytes
 from .tucker import tucker_bytes
 
-__all__ = ["Match", "match_storage", "storage_of", "SIZE_PARAMETER", "TOLERANCE"]
+__all__ = ["Match", "match_storage", "storage_of", "candidates", "best_at_budget",
+           "SIZE_PARAMETER", "TOLERANCE", "PREFERRED", "MAX_CLUSTERS", "MAX_DEGREE"]
 
 #: Relative gap accepted on either side of the budget.
-TOLERANCE = 0.02
+TOLERANCE = 0.05
 
-#: The parameter :func:`match_storage` varies for each method.
+#: The parameter :func:`match_storage` steps for each method (SubEdit: the total number of
+#: samples over the channels, returned as ``n_samples``, one int or three).
 SIZE_PARAMETER = {"svd": "K", "gensss": "K", "tucker": "rank", "nmf": "rank",
                   "subedit": "n_samples", "homogeneous": None}
 
-_DEFAULTS = {"tucker": {"degree": 7}, "nmf": {"n_clusters": 8}}
+#: The second parameter of two-parameter methods and its default (the paper's Tucker
+#: PD = 7; C = 8 clusters); where it is free, see :func:`_preference` for which setting
+#: within the tolerance :func:`match_storage` prefers.
+PREFERRED = {"tucker": {"degree": 7}, "nmf": {"n_clusters": 8}}
+#: Grids of the second parameters.
+MAX_CLUSTERS = 64
+MAX_DEGREE = 7
+
+_RULE_IN = f"within {TOLERANCE:.0%}"
 
 
 @dataclass
@@ -48,15 +78,18 @@ class Match:
     method : str
     params : dict
         Keyword arguments for ``gensss.baselines.fit(method, data, **params)`` (or
-        ``gensss.fit`` for 'gensss'): the size parameter and the fixed ones.
+        ``gensss.fit`` for 'gensss'): the size parameter and the second one.
     bytes : int
         Storage achieved, as the paper counts it.
     budget : int
     rel_gap : float
         (bytes − budget) / budget.
     rule : str
-        'within 2%' or 'nearest below' (no setting came within 2 %), or 'fixed' (the
+        'within 5%' or 'nearest below' (no setting came within 5 %), or 'fixed' (the
         homogeneous model has no size parameter).
+    candidates : dict
+        Size parameter -> bytes of the settings next to the budget at the chosen second
+        parameter.
     """
 
     method: str
@@ -68,54 +101,137 @@ class Match:
     candidates: dict = field(default_factory=dict, repr=False)
 
 
-def _shape(obj: Any) -> tuple[int, int, int]:
+def _shape(obj: Any, who: str = "match_storage") -> tuple[int, int, int]:
     if isinstance(obj, ScatteringData):
         return obj.width, obj.height, obj.kernel
     try:
         w, h, k = obj
     except (TypeError, ValueError):
-        raise TypeError("match_storage: data_shape_or_data must be a ScatteringData or a "
+        raise TypeError(f"{who}: data_shape_or_data must be a ScatteringData or a "
                         f"(width, height, kernel) tuple, got {obj!r}") from None
-    return (check_int("width", w, "match_storage"), check_int("height", h, "match_storage"),
-            check_int("kernel", k, "match_storage"))
+    return (check_int("width", w, who), check_int("height", h, who),
+            check_int("kernel", k, who))
 
 
-def _sizer(method: str, W: int, H: int, k: int, fixed: dict
-           ) -> tuple[Callable[[int], int], int]:
-    """bytes(p) for the size parameter p, and the largest meaningful p."""
+def split_samples(total: int) -> int | tuple[int, int, int]:
+    """``total`` samples over three channels as evenly as possible, the extra ones to the
+    first channels (red, then green: the red profile is usually the longest); an int where
+    the three are equal."""
+    q, r = divmod(int(total), 3)
+    if r == 0:
+        return q
+    return tuple(q + (c < r) for c in range(3))
+
+
+def _families(method: str, W: int, H: int, k: int, fixed: dict
+              ) -> list[tuple[dict, Callable[[int], int], int]]:
+    """[(second parameters, bytes(p) of the size parameter p, largest meaningful p)]."""
     n, d = W * H, k * k
     if method in ("svd", "gensss"):
         f = (lambda K: svd_bytes(W, H, k, K)) if method == "svd" else (
             lambda K: gensss_bytes(W, H, k, K))
-        return f, min(n, d)
+        return [({}, f, min(n, d))]
     if method == "tucker":
-        deg = check_int("degree", fixed["degree"], "match_storage", lo=0)
-        return (lambda T: tucker_bytes(W, H, k, T, deg)), min(n, d)
+        degs = ([check_int("degree", fixed["degree"], "match_storage", lo=0)]
+                if "degree" in fixed else range(0, MAX_DEGREE + 1))
+        return [({"degree": g}, (lambda T, g=g: tucker_bytes(W, H, k, T, g)), min(n, d))
+                for g in degs]
     if method == "nmf":
-        C = check_int("n_clusters", fixed["n_clusters"], "match_storage")
-        return (lambda r: nmf_bytes(W, H, k, r, C)), min(n, d)
+        Cs = ([check_int("n_clusters", fixed["n_clusters"], "match_storage")]
+              if "n_clusters" in fixed else range(1, min(MAX_CLUSTERS, n) + 1))
+        return [({"n_clusters": C}, (lambda r, C=C: nmf_bytes(W, H, k, r, C)), min(n, d))
+                for C in Cs]
     if method == "subedit":
-        return (lambda S: subedit_bytes(W, H, k, S)), len(subedit_knots(k, 10 ** 9))
+        top = len(subedit_knots(k, 10 ** 9))
+        return [({}, (lambda T: subedit_bytes(W, H, k, split_samples(T)) if T >= 3
+                      else 10 ** 18), 3 * top)]
     raise ValueError(f"match_storage: unknown method {method!r}; known: "
                      f"{', '.join(sorted(SIZE_PARAMETER))}")
 
 
+def _around(f: Callable[[int], int], pmax: int, budget: int, lo0: int = 1) -> dict:
+    """{p: bytes} for the largest p with bytes(p) <= budget and the next one (bisection;
+    storage grows with p)."""
+    lo, hi = lo0, pmax
+    if f(lo) > budget:
+        return {lo: f(lo)}
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if f(mid) <= budget:
+            lo = mid
+        else:
+            hi = mid - 1
+    return {p: f(p) for p in (lo, lo + 1) if lo0 <= p <= pmax}
+
+
+def _settings(method: str, W: int, H: int, k: int, budget: int, fixed: dict
+              ) -> list[tuple[dict, int, dict]]:
+    """Every (params, bytes, neighbours) next to the budget, over the second parameters."""
+    if method not in SIZE_PARAMETER:
+        raise ValueError(f"match_storage: unknown method {method!r}; known: "
+                         f"{', '.join(sorted(SIZE_PARAMETER))}")
+    name = SIZE_PARAMETER[method]
+    out = []
+    for second, f, pmax in _families(method, W, H, k, fixed):
+        lo0 = 3 if method == "subedit" else 1
+        cand = _around(f, pmax, budget, lo0)
+        for p, b in cand.items():
+            val = split_samples(p) if method == "subedit" else int(p)
+            out.append(({name: val, **second}, int(b), cand))
+    return out
+
+
+def _check_budget(budget_bytes: Any) -> int:
+    if isinstance(budget_bytes, bool) or not isinstance(budget_bytes, (int, float)) \
+            or not budget_bytes > 0:
+        raise ValueError(f"match_storage: budget_bytes must be a positive number, got "
+                         f"{budget_bytes!r}")
+    return int(budget_bytes)
+
+
 def storage_of(method: str, data_shape_or_data: Any, **params: Any) -> int:
     """Bytes of ``method`` with the given parameters (size parameter included)."""
-    W, H, k = _shape(data_shape_or_data)
+    W, H, k = _shape(data_shape_or_data, "storage_of")
     if method == "homogeneous":
         return homogeneous_bytes(k)
-    fixed = {**_DEFAULTS.get(method, {}), **params}
-    f, _ = _sizer(method, W, H, k, fixed)
+    if method not in SIZE_PARAMETER:
+        raise ValueError(f"storage_of: unknown method {method!r}; known: "
+                         f"{', '.join(sorted(SIZE_PARAMETER))}")
+    p = {**PREFERRED.get(method, {}), **params}
     name = SIZE_PARAMETER[method]
-    if name not in fixed:
+    if name not in p:
         raise ValueError(f"storage_of: {method} needs {name}=...")
-    return f(fixed[name])
+    if method == "svd":
+        return svd_bytes(W, H, k, p["K"])
+    if method == "gensss":
+        return gensss_bytes(W, H, k, p["K"])
+    if method == "tucker":
+        return tucker_bytes(W, H, k, p["rank"], p["degree"])
+    if method == "nmf":
+        return nmf_bytes(W, H, k, p["rank"], p["n_clusters"])
+    return subedit_bytes(W, H, k, p["n_samples"])
+
+
+def _preference(method: str, params: dict) -> float:
+    """Rank of a setting among those within the tolerance (lower first).
+
+    NMF: the distance of C from 8. Tucker: the distance between the doubles per texel of
+    the Tucker factor (T) and of the colour polynomials (3(PD + 1)), the higher PD first:
+    the paper's T = 20, PD = 7 (20 against 24) and T = 30, PD = 4 (30 against 15) split
+    their budget about evenly or towards T, and a rank-1 Tucker model with a degree-7
+    polynomial is not what "Tucker at equal storage" means."""
+    if method == "tucker":
+        return abs(params["rank"] - 3 * (params["degree"] + 1)) - 1e-3 * params["degree"]
+    pref = PREFERRED.get(method)
+    if not pref:
+        return 0.0
+    (key, want), = pref.items()
+    return abs(params[key] - want)
 
 
 def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
                   **fixed: Any) -> Match:
-    """Set ``method``'s size parameter to meet ``budget_bytes``.
+    """Set ``method``'s size parameters to meet ``budget_bytes``.
 
     Parameters
     ----------
@@ -124,8 +240,9 @@ def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
     budget_bytes : int
         E.g. ``gensss.storage.gensss_bytes(W, H, k, K)``.
     **fixed
-        The parameters that stay fixed: ``degree`` (PD, default 7) for Tucker,
-        ``n_clusters`` (default 8) for NMF.
+        Second parameters to hold fixed: ``degree`` (PD) for Tucker, ``n_clusters`` for
+        NMF. Left out, they are chosen with the size parameter (preferring
+        :data:`PREFERRED` among the settings within 5 %).
 
     Returns
     -------
@@ -134,50 +251,157 @@ def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
     Raises
     ------
     ValueError
-        If even the smallest setting is more than 2 % above the budget.
+        If even the smallest setting is more than 5 % above the budget.
 
     Notes
     -----
-    Storage grows with the size parameter p, so the largest p with bytes(p) <= budget is
-    found by bisection and the choice is between it and p + 1: the one closer to the
-    budget if within 2 %, else the one below.
+    Storage grows with the size parameter p, so for each value of the second parameter the
+    largest p with bytes(p) <= budget is found by bisection and p + 1 is its neighbour.
+    Among all these settings, those within 5 % of the budget are ranked by the distance of
+    the second parameter from its preferred value, then by the distance from the budget;
+    if none is within 5 %, the setting with the most bytes not above the budget is taken.
     """
     W, H, k = _shape(data_shape_or_data)
-    if isinstance(budget_bytes, bool) or not isinstance(budget_bytes, (int, float)) \
-            or not budget_bytes > 0:
-        raise ValueError(f"match_storage: budget_bytes must be a positive number, got "
-                         f"{budget_bytes!r}")
-    budget = int(budget_bytes)
+    budget = _check_budget(budget_bytes)
     if method == "homogeneous":
         b = homogeneous_bytes(k)
         return Match(method, {}, b, budget, (b - budget) / budget, "fixed")
-    fixed = {**_DEFAULTS.get(method, {}), **fixed}
     name = SIZE_PARAMETER.get(method)
     if name is not None and name in fixed:
         raise ValueError(f"match_storage: {name} is what match_storage sets for {method}; "
                          "do not pass it")
-    f, pmax = _sizer(method, W, H, k, fixed)
-    if f(1) > budget * (1 + TOLERANCE):
+    sets = _settings(method, W, H, k, budget, fixed)
+    if min(b for _, b, _ in sets) > budget * (1 + TOLERANCE):
+        small = min(sets, key=lambda s: s[1])
         raise ValueError(f"match_storage: budget {budget} bytes is too small for {method} on "
-                         f"{W}x{H}, k={k}: its smallest setting ({name}=1) needs {f(1)} bytes")
-    lo, hi = 1, pmax
-    if f(1) > budget:
-        lo = 0                                   # only p = 1 (just above, within 2 %)
-    else:
-        while lo < hi:                           # largest p with f(p) <= budget
-            mid = (lo + hi + 1) // 2
-            if f(mid) <= budget:
-                lo = mid
-            else:
-                hi = mid - 1
-    cands = {p: f(p) for p in (lo, lo + 1) if 1 <= p <= pmax}
-    within = {p: b for p, b in cands.items() if abs(b - budget) <= TOLERANCE * budget}
+                         f"{W}x{H}, k={k}: its smallest setting ({small[0]}) needs "
+                         f"{small[1]} bytes")
+    within = [s for s in sets if abs(s[1] - budget) <= TOLERANCE * budget]
     if within:
-        p = min(within, key=lambda q: (abs(within[q] - budget), q))
-        rule = "within 2%"
+        params, b, cand = min(within, key=lambda s: (_preference(method, s[0]),
+                                                     abs(s[1] - budget)))
+        rule = _RULE_IN
     else:
-        p = lo
+        params, b, cand = max((s for s in sets if s[1] <= budget), key=lambda s: s[1])
         rule = "nearest below"
-    b = cands[p]
-    params = {name: int(p), **fixed}
-    return Match(method, params, b, budget, (b - budget) / budget, rule, cands)
+    return Match(method, dict(params), b, budget, (b - budget) / budget, rule, dict(cand))
+
+
+def candidates(method: str, data_shape_or_data: Any, budget_bytes: int, *,
+               per_size: int = 3, n_sizes: int = 3, **fixed: Any) -> list[dict]:
+    """The settings within 5 % of ``budget_bytes`` that :func:`best_at_budget` compares.
+
+    Parameters
+    ----------
+    method, data_shape_or_data, budget_bytes, **fixed
+        As for :func:`match_storage`.
+    per_size, n_sizes : int
+        NMF: the ``n_sizes`` largest ranks that come within 5 % (with some C), each with at
+        most ``per_size`` cluster counts spread over its window (its ends and the preferred
+        C = 8 where inside). Tucker: every PD in 0..7 with its T. SubEdit: the total that
+        comes closest, split over the channels in each order (which channel gets the extra
+        samples). SVD, GenSSS: the one K.
+
+    Returns
+    -------
+    list of dict
+        Keyword arguments for ``gensss.baselines.fit``; :func:`match_storage`'s choice
+        first. Empty where nothing is within 5 % (then use :func:`match_storage`).
+    """
+    W, H, k = _shape(data_shape_or_data, "candidates")
+    budget = _check_budget(budget_bytes)
+    per_size = check_int("per_size", per_size, "candidates")
+    n_sizes = check_int("n_sizes", n_sizes, "candidates")
+    if method == "homogeneous":
+        return [{}]
+    first = match_storage(method, (W, H, k), budget, **fixed)
+    if first.rule != _RULE_IN:
+        return []
+    within = [(p, b) for p, b, _ in _settings(method, W, H, k, budget, fixed)
+              if abs(b - budget) <= TOLERANCE * budget]
+    out: list[dict] = [first.params]
+    if method == "nmf":
+        by_rank: dict[int, list[tuple[int, int]]] = {}
+        for p, b in within:
+            by_rank.setdefault(p["rank"], []).append((p["n_clusters"], b))
+        for r in sorted(by_rank, reverse=True)[:n_sizes]:
+            Cs = sorted({C for C, _ in by_rank[r]})
+            pick = {Cs[0], Cs[-1]}
+            if Cs[0] <= PREFERRED["nmf"]["n_clusters"] <= Cs[-1]:
+                pick.add(PREFERRED["nmf"]["n_clusters"])
+            pick |= {Cs[len(Cs) // 2]}
+            for C in sorted(pick)[:per_size]:
+                out.append({"rank": r, "n_clusters": C})
+    elif method == "tucker":
+        best: dict[int, tuple[dict, int]] = {}
+        for p, b in within:
+            g = p["degree"]
+            if g not in best or abs(b - budget) < abs(best[g][1] - budget):
+                best[g] = (p, b)
+        out += [best[g][0] for g in sorted(best)]
+    elif method == "subedit":
+        S = first.params["n_samples"]
+        if not isinstance(S, int):
+            import itertools
+            out += [{"n_samples": tuple(q)} for q in sorted(set(itertools.permutations(S)))]
+    uniq: list[dict] = []
+    for p in out:
+        if p not in uniq:
+            uniq.append(p)
+    return uniq
+
+
+def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
+                   fit_kw: dict | None = None, grid: list[dict] | None = None,
+                   device: Any = None, **fixed: Any) -> tuple[Any, list[dict]]:
+    """Fit every setting of :func:`candidates` (or ``grid``) and keep the lowest RMSE.
+
+    Parameters
+    ----------
+    method : str
+    data : ScatteringData
+    budget_bytes : int
+    fit_kw : dict, optional
+        Solver settings passed to every fit (e.g. ``{"tol": 1e-5, "rng": 0}`` for NMF).
+    grid : list of dict, optional
+        The settings to compare; default :func:`candidates`.
+    device : optional
+        Passed to the fit where it takes one (NMF, SVD).
+    **fixed
+        As for :func:`match_storage`.
+
+    Returns
+    -------
+    model
+        The fitted model with the lowest RMSE over all 3·N·D entries.
+    table : list of dict
+        One row per setting: ``params``, ``bytes``, ``rel_gap``, ``rmse``, ``seconds``,
+        ``best`` (bool), and for NMF ``n_iter``/``converged``.
+    """
+    from ..metrics import model_rmse
+    from . import fit as _fit
+
+    if not isinstance(data, ScatteringData):
+        raise TypeError(f"best_at_budget: data must be a gensss.ScatteringData, got "
+                        f"{type(data).__name__}")
+    budget = _check_budget(budget_bytes)
+    grid = candidates(method, data, budget, **fixed) if grid is None else list(grid)
+    if not grid:
+        grid = [match_storage(method, data, budget, **fixed).params]
+    kw = dict(fit_kw or {})
+    if device is not None and method in ("nmf", "svd"):
+        kw["device"] = device
+    best, table = None, []
+    for p in grid:
+        t0 = time.perf_counter()
+        m = _fit(method, data, **p, **kw)
+        row = {"params": dict(p), "bytes": int(m.storage_bytes()),
+               "rel_gap": m.storage_bytes() / budget - 1.0, "rmse": model_rmse(m, data),
+               "seconds": time.perf_counter() - t0, "best": False}
+        if method == "nmf":
+            row["n_iter"], row["converged"] = m.n_iter_, m.converged_
+        table.append(row)
+        if best is None or row["rmse"] < best[1]["rmse"]:
+            best = (m, row)
+    best[1]["best"] = True
+    return best[0], table
