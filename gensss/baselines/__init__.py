@@ -8,7 +8,8 @@
 - :mod:`~gensss.baselines.subedit`: product of two radial log-profiles (Song et al. 2009;
   Figs 11-13, Table 3).
 - :mod:`~gensss.baselines.homogeneous`: the homogeneous conversion of Sect. 6 (Eq. 4; Fig. 16).
-- :mod:`~gensss.baselines.budget`: parameters at equal storage.
+- :mod:`~gensss.baselines.budget`: parameters at equal storage (within 5 %), and among
+  those, the setting with the lowest RMSE (:func:`best_at_budget`).
 
 Examples
 --------
@@ -26,14 +27,15 @@ from typing import Any, Callable
 
 from ..data import ScatteringData
 from ..model import BaseRepresentation
-from .budget import Match, match_storage, storage_of
+from .budget import Match, best_at_budget, candidates, match_storage, storage_of
 from .homogeneous import HomogeneousModel, fit_homogeneous, homogeneous_profile, homogeneous_report
 from .nmf import NMFModel, fit_nmf, nmf_bytes, nmf_fit
 from .subedit import SubEditModel, fit_subedit, subedit_bytes, subedit_fit, subedit_knots
 from .svd import SVDModel, fit_svd, svd_bytes, svd_terms
 from .tucker import TuckerModel, fit_tucker, tucker_bytes, tucker_fit
 
-__all__ = ["fit", "METHODS", "match_storage", "storage_of", "Match",
+__all__ = ["fit", "METHODS", "match_storage", "storage_of", "Match", "candidates",
+           "best_at_budget",
            "SVDModel", "TuckerModel", "NMFModel", "SubEditModel", "HomogeneousModel",
            "fit_svd", "fit_tucker", "fit_nmf", "fit_subedit", "fit_homogeneous",
            "svd_terms", "tucker_fit", "nmf_fit", "subedit_fit", "homogeneous_profile",
@@ -55,8 +57,9 @@ def fit(method: str, data: ScatteringData, **params: Any) -> BaseRepresentation:
     method : {'svd', 'tucker', 'nmf', 'subedit', 'homogeneous'}
     data : ScatteringData
     **params
-        E.g. ``K`` (svd), ``rank``/``degree`` (tucker), ``rank``/``n_clusters``/``rng``
-        (nmf), ``n_samples`` (subedit); :func:`match_storage` returns them for a budget.
+        E.g. ``K`` (svd), ``rank``/``degree`` (tucker), ``rank``/``n_clusters``/``rng``/
+        ``tol``/``device`` (nmf), ``n_samples`` (subedit, one int or three);
+        :func:`match_storage` returns them for a budget.
     """
     if method not in METHODS:
         raise ValueError(f"fit: unknown method {method!r}; known: {', '.join(METHODS)}")
