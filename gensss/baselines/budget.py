@@ -352,8 +352,9 @@ def candidates(method: str, data_shape_or_data: Any, budget_bytes: int, *,
 
 
 def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
-                   fit_kw: dict | None = None, grid: list[dict] | None = None,
-                   device: Any = None, **fixed: Any) -> tuple[Any, list[dict]]:
+                   fit_kw: dict | None = None, screen_kw: dict | None = None,
+                   grid: list[dict] | None = None, device: Any = None,
+                   **fixed: Any) -> tuple[Any, list[dict]]:
     """Fit every setting of :func:`candidates` (or ``grid``) and keep the lowest RMSE.
 
     Parameters
@@ -363,6 +364,10 @@ def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
     budget_bytes : int
     fit_kw : dict, optional
         Solver settings passed to every fit (e.g. ``{"tol": 1e-5, "rng": 0}`` for NMF).
+    screen_kw : dict, optional
+        Looser settings for the comparison (e.g. ``{"tol": 1e-4}`` for NMF), updating
+        ``fit_kw``; the winner is then refitted with ``fit_kw`` alone (its row gets
+        ``refit_rmse`` and ``refit_seconds``). Default: none, every fit with ``fit_kw``.
     grid : list of dict, optional
         The settings to compare; default :func:`candidates`.
     device : optional
@@ -391,10 +396,11 @@ def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
     kw = dict(fit_kw or {})
     if device is not None and method in ("nmf", "svd"):
         kw["device"] = device
+    skw = {**kw, **(screen_kw or {})}
     best, table = None, []
     for p in grid:
         t0 = time.perf_counter()
-        m = _fit(method, data, **p, **kw)
+        m = _fit(method, data, **p, **skw)
         row = {"params": dict(p), "bytes": int(m.storage_bytes()),
                "rel_gap": m.storage_bytes() / budget - 1.0, "rmse": model_rmse(m, data),
                "seconds": time.perf_counter() - t0, "best": False}
@@ -404,4 +410,12 @@ def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
         if best is None or row["rmse"] < best[1]["rmse"]:
             best = (m, row)
     best[1]["best"] = True
+    if screen_kw:
+        t0 = time.perf_counter()
+        m = _fit(method, data, **best[1]["params"], **kw)
+        best[1]["refit_seconds"] = time.perf_counter() - t0
+        best[1]["refit_rmse"] = model_rmse(m, data)
+        if method == "nmf":
+            best[1]["refit_n_iter"], best[1]["refit_converged"] = m.n_iter_, m.converged_
+        best = (m, best[1])
     return best[0], table

@@ -205,7 +205,12 @@ def nmf_fit(data: ScatteringData, rank: int = 5, n_clusters: int = 8, *,
     tol : float
         Relative tolerance of the NMF: it stops when a sweep lowers the objective by at most
         ``tol`` times its value (see :func:`clustered_hals`); ``info['converged']`` says
-        whether that happened within ``max_iter`` sweeps.
+        whether that happened within ``max_iter`` sweeps. Default 1e-5: on blue wax at
+        standard scale (44 x 116 texels, k = 19, r = 4, C = 8, one k-means start) the RMSE
+        was 1.2567e-4, 1.2303e-4, 1.2221e-4 and 1.2191e-4 at tol = 1e-3, 1e-4, 1e-5 and
+        1e-6 (73, 170, 782 and 2293 sweeps; 5, 10, 31 and 64 s on one loaded core), so
+        1e-5 is within 0.25 % of the tighter fit at half its cost; the old 40-sweep cap
+        gave 1.3040e-4 (+7 %).
     max_iter : int
         Most NMF sweeps.
     n_init : int

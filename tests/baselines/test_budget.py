@@ -144,6 +144,14 @@ def test_best_at_budget_keeps_lowest_rmse():
                                          {"rank": 2, "n_clusters": 1}]
     assert all(isinstance(r["n_iter"], int) and r["converged"] is not None for r in t2)
     assert m2.storage_bytes() == min(t2, key=lambda r: r["rmse"])["bytes"]
+    # screened at a loose tolerance, the winner refitted at the tight one
+    m3, t3 = best_at_budget("nmf", d, b, fit_kw={"rng": 0, "n_init": 1, "tol": 1e-7},
+                            screen_kw={"tol": 1e-2},
+                            grid=[{"rank": 1, "n_clusters": 2}, {"rank": 2, "n_clusters": 1}])
+    win = [r for r in t3 if r["best"]][0]
+    assert m3.info["tol"] == 1e-7 and m3.n_iter_ == win["refit_n_iter"]
+    assert all(r["n_iter"] <= win["refit_n_iter"] for r in t3 if r is win)
+    assert win["refit_rmse"] == gs.metrics.model_rmse(m3, d) <= win["rmse"]
 
 
 def test_errors():
