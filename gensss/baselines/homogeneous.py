@@ -46,12 +46,20 @@ def homogeneous_profile(data: ScatteringData, *, include_outside: bool = False) 
     of Eq. 4: the same response for every incident point (a homogeneous material).
     """
     data = check_data(data, "homogeneous_profile")
-    v = values64(data)
+    n, D = data.n_texels, data.n_offsets
+    # Summed in float64 over row blocks: no float64 copy of the whole (memory-mapped) data.
+    tot = np.zeros((3, D))
+    step = max(1, (1 << 22) // D)
+    for s in range(0, n, step):
+        tot += np.asarray(data.values[:, s:s + step], dtype=np.float64).sum(axis=1)
     if include_outside:
-        return v.mean(axis=1)
-    ok = valid_mask(data.width, data.height, data.kernel)
-    cnt = ok.sum(axis=0)                         # >= 1 for every d inside the kernel
-    return np.divide(v.sum(axis=1), cnt, out=np.zeros((3, data.n_offsets)), where=cnt > 0)
+        return tot / n
+    # N_d, the incident texels whose exit texel x_i + d lies in the sample, is a product of
+    # the column and row counts: (W − |dx|)(H − |dy|), >= 1 inside the kernel when clipped.
+    d = data.offsets
+    cnt = (np.clip(data.width - np.abs(d[:, 1]), 0, None)
+           * np.clip(data.height - np.abs(d[:, 0]), 0, None))
+    return np.divide(tot, cnt, out=np.zeros((3, D)), where=cnt > 0)
 
 
 class HomogeneousModel(BaseRepresentation):

@@ -64,3 +64,17 @@ def test_heterogeneous_error_reported_and_round_trip(tmp_path, data):
 def test_rejects_array():
     with pytest.raises(TypeError, match="homogeneous_profile: data must be"):
         homogeneous_profile(np.zeros((3, 4, 9)))
+
+
+def test_profile_is_mean_over_valid_rows(data):
+    # g(d) = Σ_{x_i: x_i + d inside} R'(x_i, d) / N_d, against the mask computed directly
+    # (the fit uses the closed-form N_d = (W − |dx|)(H − |dy|) and sums in row blocks).
+    import numpy as np
+
+    from gensss.baselines._common import valid_mask
+    from gensss.baselines.homogeneous import homogeneous_profile
+    ok = valid_mask(data.width, data.height, data.kernel)
+    ref = (data.values * ok).sum(axis=1) / ok.sum(axis=0)
+    np.testing.assert_allclose(homogeneous_profile(data), ref, rtol=1e-13, atol=0)
+    np.testing.assert_allclose(homogeneous_profile(data, include_outside=True),
+                               data.values.mean(axis=1), rtol=1e-13, atol=0)
