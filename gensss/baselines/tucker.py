@@ -27,7 +27,7 @@ from numpy.polynomial import legendre
 
 from ..data import ScatteringData
 from ..model import BaseRepresentation, check_rows
-from ._common import check_data, check_float, check_int, seed_from, values64
+from ._common import check_data, check_float, check_int, seed_from
 
 __all__ = ["tucker_fit", "fit_tucker", "tucker_bytes", "tucker_ranks", "TuckerModel"]
 
@@ -153,8 +153,14 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
         raise ValueError(f"tucker_fit: init must be 'svd' or 'random', got {init!r}")
     if backend not in ("numpy", "pytorch"):
         raise ValueError(f"tucker_fit: backend must be 'numpy' or 'pytorch', got {backend!r}")
-    v = values64(data)
-    I = _intensity(v, intensity)
+    if intensity not in ("mean", "sum"):
+        _intensity(np.zeros((3, 1, 1)), intensity)            # raises the error
+    # The intensity in float64 over row blocks; the data themselves stay as they are
+    # (memory-mapped float32 at paper scale), read again block by block below.
+    I = np.empty((n, D))
+    for s in range(0, n, _CHUNK):
+        I[s:s + _CHUNK] = _intensity(np.asarray(data.values[:, s:s + _CHUNK],
+                                                dtype=np.float64), intensity)
     scale = float(I.max())
     if scale <= 0:
         scale = 1.0
@@ -182,7 +188,7 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
         Ihat = _tucker_full(core, factors, rows)
         sq += float(((Ihat - I[rows]) ** 2).sum())
         V = _poly_basis(Ihat / scale, degree)               # (n, D, P)
-        Y = np.moveaxis(v[:, rows], 0, -1) / scale           # (n, D, 3)
+        Y = np.moveaxis(np.asarray(data.values[:, rows], dtype=np.float64), 0, -1) / scale
         coeffs[:, rows] = np.moveaxis(np.linalg.pinv(V, rcond=1e-12) @ Y, -1, 0) * scale
     info = {"intensity_rmse": float(np.sqrt(sq / I.size))}
     return core, factors, coeffs, info
