@@ -74,9 +74,83 @@ def _tucker_full(core: np.ndarray, factors: list[np.ndarray], rows: np.ndarray) 
     return t.reshape(len(rows), -1)
 
 
+def _top_eigvecs(G: np.ndarray, r: int) -> np.ndarray:
+    """The r leading eigenvectors of the symmetric PSD matrix G, as columns."""
+    w, V = np.linalg.eigh(G)
+    return V[:, ::-1][:, :r].copy()
+
+
+def hooi(T: np.ndarray, ranks: list[int], *, n_iter_max: int = 100, tol: float = 1e-6,
+         init: str = "svd", rng: Any = None) -> tuple[np.ndarray, list[np.ndarray], int]:
+    """Tucker decomposition of a 3-way tensor by HOOI, via Gram matrices.
+
+    Parameters
+    ----------
+    T : ndarray of shape (N, k1, k2)
+    ranks : [r0, r1, r2]
+    n_iter_max, tol : int, float
+        Stop when the relative reconstruction error changes by less than ``tol``
+        (tensorly's rule).
+    init : {'svd', 'random'}
+        HOSVD start, or random orthonormal factors from ``rng``.
+
+    Returns
+    -------
+    core (r0, r1, r2), factors [(N, r0), (k1, r1), (k2, r2)] with orthonormal columns, and
+    the iterations run.
+
+    Notes
+    -----
+    Each factor is the leading eigenvectors of the Gram matrix of the tensor's unfolding
+    along its mode, projected on the other two factors (HOOI, De Lathauwer et al. 2000).
+    For mode 0 the unfolding is N x r1·r2, so its left singular vectors come from the
+    r1·r2 x r1·r2 Gram matrix (U = Y V Λ^{-1/2}); for modes 1 and 2 the Gram matrix is
+    k x k. No SVD of an N-row matrix is formed (tensorly's ``tucker`` takes a full SVD of
+    each unfolding, 6 s apiece on blue wax at paper scale, 20,416 x 35 x 35).
+    """
+    N, k1, k2 = T.shape
+    r0, r1, r2 = ranks
+    nrm2 = float(np.einsum("nab,nab->", T, T)) or 1.0
+
+    def mode0(Y: np.ndarray, r: int) -> np.ndarray:
+        Y0 = Y.reshape(Y.shape[0], -1)
+        G = Y0.T @ Y0
+        w, V = np.linalg.eigh(G)
+        w, V = w[::-1][:r], V[:, ::-1][:, :r]
+        U = Y0 @ V
+        nr = np.linalg.norm(U, axis=0)
+        return U / np.where(nr > 0, nr, 1.0)
+
+    if init == "svd":
+        B = _top_eigvecs(np.einsum("nab,ncb->ac", T, T), r1)
+        C = _top_eigvecs(np.einsum("nab,nac->bc", T, T), r2)
+        A = mode0(T, r0)
+    else:
+        g = np.random.default_rng(rng)
+        A = np.linalg.qr(g.standard_normal((N, r0)))[0]
+        B = np.linalg.qr(g.standard_normal((k1, r1)))[0]
+        C = np.linalg.qr(g.standard_normal((k2, r2)))[0]
+    err_old = np.inf
+    it = 0
+    for it in range(1, int(n_iter_max) + 1):  # noqa: B007 (returned)
+        TC = T @ C                                                     # (N, k1, r2)
+        A = mode0(np.swapaxes(TC, 1, 2) @ B, r0)                        # from (N, r2, r1)
+        Z = (A.T @ TC.reshape(N, -1)).reshape(r0, k1, r2)
+        B = _top_eigvecs(np.einsum("pab,pcb->ac", Z, Z), r1)
+        AT = (A.T @ T.reshape(N, -1)).reshape(r0, k1, k2)
+        Z2 = np.einsum("pab,aq->pqb", AT, B)                           # (r0, r1, k2)
+        C = _top_eigvecs(np.einsum("pqb,pqc->bc", Z2, Z2), r2)
+        core = Z2 @ C
+        err = np.sqrt(max(nrm2 - float((core * core).sum()), 0.0) / nrm2)
+        if abs(err_old - err) < tol:
+            break
+        err_old = err
+    return core, [A, B, C], it
+
+
 def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
                intensity: str = "mean", init: str = "svd", n_iter_max: int = 100,
-               tol: float = 1e-6, rng: Any = None, backend: str = "numpy"
+               tol: float = 1e-6, rng: Any = None, backend: str = "native"
                ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict]:
     """Tucker-factor the intensity of R'(x_i, d) and fit per-texel colour polynomials.
 
@@ -99,10 +173,12 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
         HOOI iterations and tolerance on the relative change of the error.
     rng : seed or Generator, optional
         Only used by ``init='random'``.
-    backend : {'numpy', 'pytorch'}
-        tensorly backend. NumPy by default: torch was not measurably faster (48x48 texels,
-        k = 15, T = 20, PD = 7, on the 2 shared CPU cores: NumPy 2.1 s and 22.3 s, torch
-        7.2 s and 7.5 s; the noise is larger than any difference). Same results either way.
+    backend : {'native', 'numpy', 'pytorch'}
+        'native' (default): :func:`hooi` here, HOOI through Gram matrices; 'numpy' or
+        'pytorch': tensorly's ``tucker`` on that backend (the same algorithm, the same
+        model to the solver's tolerance; tested). tensorly takes a full SVD of every
+        unfolding: on blue wax at paper scale (20,416 x 35 x 35, T = 7, PD = 2) its 22 SVDs
+        took 135 s of a 209 s fit on one loaded core.
 
     Returns
     -------
@@ -151,8 +227,9 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
     tol = check_float("tol", tol, "tucker_fit", strict=False)
     if init not in ("svd", "random"):
         raise ValueError(f"tucker_fit: init must be 'svd' or 'random', got {init!r}")
-    if backend not in ("numpy", "pytorch"):
-        raise ValueError(f"tucker_fit: backend must be 'numpy' or 'pytorch', got {backend!r}")
+    if backend not in ("native", "numpy", "pytorch"):
+        raise ValueError(f"tucker_fit: backend must be 'native', 'numpy' or 'pytorch', got "
+                         f"{backend!r}")
     if intensity not in ("mean", "sum"):
         _intensity(np.zeros((3, 1, 1)), intensity)            # raises the error
     # The intensity in float64 over row blocks; the data themselves stay as they are
@@ -165,6 +242,11 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
     if scale <= 0:
         scale = 1.0
     ranks = list(tucker_ranks(n, k, rank))
+    if backend == "native":
+        core, factors, n_it = hooi((I / scale).reshape(n, k, k), ranks,
+                                   n_iter_max=int(n_iter_max), tol=tol, init=init, rng=rng)
+        core = core * scale
+        return _colour(data, I, core, factors, degree, scale, {"hooi_iterations": n_it})
     old = tl.get_backend()
     try:
         tl.set_backend(backend)
@@ -181,6 +263,14 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
     finally:
         tl.set_backend(old)
 
+    return _colour(data, I, core, factors, degree, scale, {})
+
+
+def _colour(data: ScatteringData, I: np.ndarray, core: np.ndarray, factors: list[np.ndarray],
+            degree: int, scale: float, info: dict
+            ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict]:
+    """The per-texel colour polynomials of the fitted intensity (see :func:`tucker_fit`)."""
+    n = data.n_texels
     coeffs = np.empty((3, n, degree + 1))
     sq = 0.0
     for s in range(0, n, _CHUNK):
@@ -190,7 +280,7 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
         V = _poly_basis(Ihat / scale, degree)               # (n, D, P)
         Y = np.moveaxis(np.asarray(data.values[:, rows], dtype=np.float64), 0, -1) / scale
         coeffs[:, rows] = np.moveaxis(np.linalg.pinv(V, rcond=1e-12) @ Y, -1, 0) * scale
-    info = {"intensity_rmse": float(np.sqrt(sq / I.size))}
+    info = {**info, "intensity_rmse": float(np.sqrt(sq / I.size))}
     return core, factors, coeffs, info
 
 

@@ -84,3 +84,16 @@ def test_pytorch_backend_same_model():
     a = fit_tucker(d, rank=3, degree=2).reconstruct()
     b = fit_tucker(d, rank=3, degree=2, backend="pytorch").reconstruct()
     assert rel_max(b, a) < EXACT
+
+
+@pytest.mark.parametrize("rank", [3, 6])
+def test_native_hooi_same_model_as_tensorly(rank, data):
+    # Both run HOOI from the HOSVD start to the same stop rule (tol 1e-10 on the relative
+    # error): the intensity errors agree to ~1e-9 relative; 1e-6 separates a converged
+    # HOOI from one stuck a rank away (differences of several % here).
+    a = fit_tucker(data, rank=rank, degree=2, tol=1e-10, n_iter_max=500)
+    b = fit_tucker(data, rank=rank, degree=2, tol=1e-10, n_iter_max=500, backend="numpy")
+    ea, eb = a.info["intensity_rmse"], b.info["intensity_rmse"]
+    assert abs(ea - eb) <= 1e-6 * eb
+    assert a.info["hooi_iterations"] >= 1
+    assert rel_max(a.intensity(), b.intensity()) < 1e-4
