@@ -199,7 +199,7 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
 
     .. math:: I \\approx \\mathcal{G} \\times_0 A \\times_1 B \\times_2 C
 
-    by HOOI (tensorly), the data divided by its maximum first so that the tolerances mean
+    by HOOI (:func:`hooi`), the data divided by its maximum first so that the tolerances mean
     the same at every scale. Each colour channel is then a polynomial of the reconstructed
     intensity Î, per texel (the paper's "per-channel polynomial fitted by linear
     regression"; per texel because the storage arithmetic of Fig. 7 needs it and because a
