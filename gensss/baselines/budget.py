@@ -288,7 +288,7 @@ def match_storage(method: str, data_shape_or_data: Any, budget_bytes: int,
 
 
 def candidates(method: str, data_shape_or_data: Any, budget_bytes: int, *,
-               per_size: int = 3, n_sizes: int = 3, **fixed: Any) -> list[dict]:
+               per_size: int = 3, n_sizes: int = 4, **fixed: Any) -> list[dict]:
     """The settings within 5 % of ``budget_bytes`` that :func:`best_at_budget` compares.
 
     Parameters
@@ -296,9 +296,12 @@ def candidates(method: str, data_shape_or_data: Any, budget_bytes: int, *,
     method, data_shape_or_data, budget_bytes, **fixed
         As for :func:`match_storage`.
     per_size, n_sizes : int
-        NMF: the ``n_sizes`` largest ranks that come within 5 % (with some C), each with at
-        most ``per_size`` cluster counts spread over its window (its ends and the preferred
-        C = 8 where inside). Tucker: every PD in 0..7 with its T. SubEdit: the total that
+        NMF: ``n_sizes`` ranks spread over those that come within 5 % (with some C in
+        1..64; the largest and the smallest kept), each with at most ``per_size`` cluster
+        counts over its window (its ends, its middle and the preferred C = 8 where inside):
+        the split of the budget between clusters and rank matters (blue wax at standard
+        scale, 44 x 116, k = 19, GenSSS K = 5 budget: RMSE 1.22e-4 at r = 4, C = 8 and
+        8.1e-5 at r = 2, C = 44). Tucker: every PD in 0..7 with its T. SubEdit: the total that
         comes closest, split over the channels in each order (which channel gets the extra
         samples). SVD, GenSSS: the one K.
 
@@ -324,7 +327,12 @@ def candidates(method: str, data_shape_or_data: Any, budget_bytes: int, *,
         by_rank: dict[int, list[tuple[int, int]]] = {}
         for p, b in within:
             by_rank.setdefault(p["rank"], []).append((p["n_clusters"], b))
-        for r in sorted(by_rank, reverse=True)[:n_sizes]:
+        ranks = sorted(by_rank, reverse=True)
+        if len(ranks) > n_sizes:             # spread over the range, both ends kept
+            ranks = [ranks[i] for i in
+                     sorted({round(j * (len(ranks) - 1) / (n_sizes - 1))
+                             for j in range(n_sizes)})] if n_sizes > 1 else ranks[:1]
+        for r in ranks:
             Cs = sorted({C for C, _ in by_rank[r]})
             pick = {Cs[0], Cs[-1]}
             if Cs[0] <= PREFERRED["nmf"]["n_clusters"] <= Cs[-1]:
