@@ -276,17 +276,23 @@ def nmf_fit(data: ScatteringData, rank: int = 5, n_clusters: int = 8, *,
     if loss not in ("data", "quotient"):
         raise ValueError(f"nmf_fit: loss must be 'data' or 'quotient', got {loss!r}")
     gen = np.random.default_rng(rng)
-    # One float64 copy of the data, reused in place: scaled, then turned into M ⊙ X.
-    v = np.array(data.values, dtype=np.float64, copy=True)
-    scale = float(v.max())
+    # k-means' float32 profiles first, read from the data in row blocks, and freed before
+    # the one float64 copy of the data is made: the two never coexist (at paper scale on
+    # the largest sample they are 1.4 and 2.8 GB).
+    scale = 0.0
+    alb = np.empty((3, n))
+    for s, e in _row_blocks(n, 3 * D):
+        blk = np.asarray(data.values[:, s:e], dtype=np.float64)
+        scale = max(scale, float(blk.max()))
+        alb[:, s:e] = blk.sum(axis=2)
     if scale <= 0:
         scale = 1.0
-    v /= scale
-    alb = v.sum(axis=2)                                               # (3, N)
+    alb /= scale                                                      # (3, N)
     inv = np.divide(1.0, alb, out=np.zeros_like(alb), where=alb > 0)
     X = np.empty((n, 3 * D), dtype=np.float32)                        # k-means' profiles
     for s, e in _row_blocks(n, 3 * D):
-        X[s:e] = np.moveaxis(v[:, s:e] * inv[:, s:e, None], 0, 1).reshape(e - s, 3 * D)
+        blk = np.asarray(data.values[:, s:e], dtype=np.float64) / scale
+        X[s:e] = np.moveaxis(blk * inv[:, s:e, None], 0, 1).reshape(e - s, 3 * D)
     caught: list[str] = []
     with warnings.catch_warnings(record=True) as wlist:
         # Fewer distinct profiles than clusters (e.g. a homogeneous sample) makes k-means
@@ -298,6 +304,8 @@ def nmf_fit(data: ScatteringData, rank: int = 5, n_clusters: int = 8, *,
         labels = km.fit_predict(X).astype(np.int64)
     caught += [f"{w.category.__name__}: {w.message}" for w in wlist]
     del X
+    v = np.array(data.values, dtype=np.float64, copy=True)            # reused in place
+    v /= scale
     # Cluster means of the float64 profiles (not k-means' float32 copy), over row blocks.
     acc = np.zeros((n_clusters, 3 * D))
     for s, e in _row_blocks(n, 3 * D):
