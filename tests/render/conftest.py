@@ -30,7 +30,7 @@ def homogeneous(width=24, height=20, kernel=7, albedo=(0.8, 0.5, 0.3), pitch_mm=
     v = np.asarray(albedo)[:, None, None] * np.broadcast_to(prof, (3, width * height,
                                                                    kernel * kernel))
     d = gs.ScatteringData(np.ascontiguousarray(v), width=width, height=height, kernel=kernel)
-    mask = d._valid_mask()
+    mask = gs.data.exit_inside(width, height, kernel)
     return gs.ScatteringData(d.values * mask[None], width=width, height=height, kernel=kernel,
                              pitch_mm=pitch_mm, name="homogeneous",
                              meta={"materials": {"m": {"eta": eta}}})
