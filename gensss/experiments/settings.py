@@ -11,32 +11,26 @@ Every experiment reads its work size from :func:`settings` (``section``, ``scale
 not the paper), ``standard`` for the default book on two shared CPU cores, ``paper`` for
 the paper's full data and the solvers' defaults.
 
-Comparison settings at ``standard`` scale are sized so that the six comparison chapters
-build from a cold result cache in under 15 minutes on the book machine's two shared CPU
-cores (measured: 12 min 14 s wall, peak RSS 1.9 GB, for ``book/build.py --chapters
-06-baselines ... 11-cost --force`` with ``GENSSS_RESULT_CACHE`` empty; the standard data
-built beforehand in 40 s), and pay for it as follows:
+Comparison settings at ``standard`` scale run on whole samples: the standard data halve each
+side of the paper's samples and the kernel with them (35 -> 17, 39 -> 19 texels, pitch x 2.1,
+so the kernel spans the same millimetres), which leaves as many responses cut by the sample's
+edge as on the paper's samples (within 0.5 percentage points; tested in tests/synth), where
+the earlier 48 x 48 crop with the full kernel cut a third of the entries and favoured the
+methods that know where a sample ends. Every baseline runs as the paper fitted them ("we
+minimize the RMSE values"): NMF (torch HALS) to a relative decrease of 1e-5 per sweep, its
+sweeps recorded (782 sweeps, 31 s on the standard blue wax at rank 4 measured on a loaded
+machine; RMSE 1.2221e-4 against 1.3040e-4 after the old 40 sweeps), Tucker's native HOOI and
+SubEdit's CG at the solvers' own tolerances (both converge in seconds since they were
+rewritten). What standard still pays:
 
-- a centre crop of each material, ``crop`` = 48 texels a side, the kernel unchanged
-  (k = 35 or 39). Responses whose exit texel leaves the crop are zero, as at any sample
-  edge, but there are many more of them: 33-36 % of the entries against 7-17 % on the
-  paper's samples (:func:`gensss.experiments.comparison.common.cut_fraction`). SubEdit
-  knows where a sample ends, the factorizations must fit those zeros, and per-kernel
-  storage (NMF's cluster profiles, the homogeneous g(d), GenSSS's h_j) weighs more on a
-  small sample. So every evaluation also reports the RMSE over the interior texels,
-  Fig. 8 and Fig. 15 match NMF's storage at the paper's geometry, and Table 3 gives its
-  ratios at the paper's geometry too. The full standard data (up to 139 x 139 texels)
-  would multiply every fit's cost by up to 8.
 - the GA on 128 rows for at most 40 generations (MATLAB's rules allow 200, stopping after
   a 50-generation stall);
-- Tucker's HOOI for 20 iterations; NMF's HALS for 40 sweeps with one k-means start (not
-  converged: on the blue-wax crop at rank 4 the RMSE was 1.12e-4, 9.9e-5 and 8.8e-5 after
-  15, 30 and 60 sweeps); SubEdit's CG to a relative residual of 1e-6 instead of 1e-9
-  (the RMSE agrees to four digits, at half the iterations);
+- one k-means start for NMF's clusters;
 - BLAS and torch on one thread: with another process on the two cores, two threads made
   Tucker and GenSSS fits 5-7x slower.
 
-NMF dominates the cost (about 60 % of the fit time: ranks 1-4 on five materials).
+The cold build time of the comparison chapters at these settings has not been measured on
+a quiet machine yet (the crop-era figure was 12 min 14 s).
 """
 
 from __future__ import annotations
@@ -93,14 +87,15 @@ SECTIONS: dict[str, dict[str, dict]] = {
     # Chapters 6-11 (see the module docstring for what the standard settings cost).
     "comparison": {
         "smoke": dict(_COMMON, crop=None, search_rows=256, ga_options={"max_generations": 30},
-                      tucker_kw={"n_iter_max": 20}, nmf_kw={"n_iter_max": 60, "n_init": 1},
+                      tucker_kw={}, nmf_kw={"tol": 1e-4, "max_iter": 500, "n_init": 1},
                       subedit_kw={}, pareto=paper.TABLE3_MATERIALS, threads=1),
-        "standard": dict(_COMMON, crop=48, search_rows=128,
-                         ga_options={"max_generations": 40}, tucker_kw={"n_iter_max": 20},
-                         nmf_kw={"n_iter_max": 40, "n_init": 1}, subedit_kw={"tol": 1e-6},
+        "standard": dict(_COMMON, crop=None, search_rows=128,
+                         ga_options={"max_generations": 40}, tucker_kw={},
+                         nmf_kw={"tol": 1e-5, "max_iter": 3000, "n_init": 1}, subedit_kw={},
                          pareto=paper.TABLE3_MATERIALS, threads=1),
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
-                      nmf_kw={}, subedit_kw={}, pareto=paper.ALL, threads=None),
+                      nmf_kw={"tol": 1e-5, "n_init": 1}, subedit_kw={}, pareto=paper.ALL,
+                      threads=None),
     },
 }
 
@@ -154,7 +149,9 @@ def comparison_note(scale: str | None = None) -> str:
             + (f"capped at {ga} generations" if ga else "MATLAB's stopping rules")
             + ". Tucker: HOOI, " + (f"{tk} iterations" if tk else "the solver's defaults")
             + f". Peers et al.: {s['n_clusters']} k-means clusters, HALS NMF"
-            + (f" with {nk['n_iter_max']} sweeps, {nk['n_init']} k-means start"
+            + (f" to a relative decrease of {nk['tol']:g} per sweep"
+               + (f" (at most {nk['max_iter']} sweeps)" if "max_iter" in nk else "")
+               + (f", {nk['n_init']} k-means start" if "n_init" in nk else "")
                if nk else " with the solver's defaults")
             + ". SubEdit: CG to a relative residual of "
             + f"{s['subedit_kw'].get('tol', 1e-9):g}"
@@ -167,9 +164,9 @@ def comparison_note(scale: str | None = None) -> str:
             f"against {100 * min(ppr):.0f}–{100 * max(ppr):.0f} % on the paper's samples: "
             "SubEdit knows where the sample ends, the factorizations must fit those zeros, "
             "so tables also give the RMSE over the interior texels (whole kernel inside)."
-            + (" These settings keep the six comparison chapters within 15 minutes on two "
-               "shared CPU cores; paper scale uses the full data and the solvers' defaults "
-               "(the trade-offs are listed in `gensss.experiments.settings`)."
+            + (" Standard scale differs from paper scale only in the sample's resolution "
+               "(each side halved, the kernel with it) and the GA's budget (the trade-offs "
+               "are listed in `gensss.experiments.settings`)."
                if s["scale"] == "standard" else ""))
 
 
