@@ -17,6 +17,7 @@ on ties), so the factorization is unique whenever the singular values are distin
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -162,6 +163,14 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
     eps = torch.finfo(At.dtype).eps
     tol = (1e-12 if At.dtype == torch.float64 else 1e-6) if tol is None else float(tol)
     E = At if (overwrite_a and At is A) else At.clone()
+    # Far from 1 in magnitude, the Gram matrices of the subspace iteration (entries ~ |A|^2)
+    # leave the normal range (|A| ~ 1e-80 lost 1e-2 of accuracy, measured): scale E by a
+    # power of two, which is exact, and unscale h at the end.
+    amax = max((float(E[i:i + blk].abs().max()) for i in range(0, N, blk)), default=0.0)
+    shift = 0
+    if amax > 0.0 and not 2.0 ** -200 <= amax <= 2.0 ** 200:
+        shift = -math.frexp(amax)[1]
+        E.mul_(2.0 ** shift)
     F = torch.zeros((K, N), dtype=torch.float64, device=At.device)
     H = torch.zeros((K, D), dtype=torch.float64, device=At.device)
     b = max(1, min(block, N, D))
@@ -206,6 +215,8 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
             V = torch.cat([V, torch.randn((D, b - V.shape[1]), generator=gen,
                                           dtype=torch.float64).to(At.device).to(At.dtype)], 1)
         seconds.append(time.perf_counter() - t0)
+    if shift:
+        H.mul_(2.0 ** -shift)
     out_dtype = At.dtype
     Fo, Ho = F.to(out_dtype), H.to(out_dtype)
     if is_np:

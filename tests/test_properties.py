@@ -132,11 +132,9 @@ def test_rank1_rounds_are_the_truncated_svd(case):
     assert err <= 1e4 * np.finfo(dtype).eps / (1 - rho) * np.linalg.norm(A64)
 
 
-@pytest.mark.xfail(strict=True, reason="gensss.factor: with singular values near 1e-80 the "
-                   "eigh of the Gram matrices (entries ~1e-160) loses accuracy; measured 1.1e-2 "
-                   "relative error (1e-100 without the Gram start: 5.5e-2). Scaling the small "
-                   "matrices by their maximum before eigh should fix it; then this XPASSes")
 def test_rank1_rounds_far_below_1e_77():
+    # Gram matrices of |A| ~ 1e-80 would underflow: rank1_terms scales A by a power of two
+    # (exact) and unscales h (before that fix: 1.1e-2 relative error)
     g = np.random.default_rng(0)
     U, _ = np.linalg.qr(g.standard_normal((2, 2)))
     V, _ = np.linalg.qr(g.standard_normal((4, 2)))
