@@ -111,8 +111,8 @@ def test_fig8_equal_storage_rule():
     budget = gensss_bytes(d.width, d.height, d.kernel, 5)
     assert r["bytes"][0, 2] == budget
     nc = S["n_clusters"]
-    # the rule of budget.match_storage, at both geometries: within 2 %, else the largest
-    # rank below the budget (and then the next rank up is more than 2 % over it)
+    # the rule of budget.match_storage, at both geometries: within 5 %, else the largest
+    # rank below the budget (and then the next rank up is more than 5 % over it)
     W, H, k = paper.GEOMETRY[M1]
     for (w, h, kk), rank, rule, gap in (
             ((d.width, d.height, d.kernel), r["rank"][0], r["rule"][0], r["rel_gap"][0]),
@@ -120,7 +120,7 @@ def test_fig8_equal_storage_rule():
         bud = gensss_bytes(w, h, kk, 5)
         b = nmf_bytes(w, h, kk, int(rank), nc)
         assert gap == pytest.approx((b - bud) / bud)
-        if rule == "within 2%":
+        if rule == "within 5%":
             assert abs(b - bud) <= TOLERANCE * bud
         else:
             assert rule == "nearest below" and b <= bud
@@ -129,11 +129,11 @@ def test_fig8_equal_storage_rule():
     assert r["bytes"][0, 1] == nmf_bytes(d.width, d.height, d.kernel, int(r["rank_paper"][0]), nc)
     # the cluster profiles weigh more on the small sample: its rank is not larger
     assert r["rank"][0] <= r["rank_paper"][0]
-    # profile blending at the same budget here, within 2 % or the nearest below
+    # profile blending at the same budget here, within 5 % or the nearest below
     bp = r["blend_params"][0]
     b = blend_bytes(d.width, d.height, d.kernel, bp["n_bases"], bp["subset"])
     assert r["bytes"][0, 3] == b and r["blend_rel_gap"][0] == pytest.approx((b - budget) / budget)
-    assert (abs(b - budget) <= TOLERANCE * budget if r["blend_rule"][0] == "within 2%"
+    assert (abs(b - budget) <= TOLERANCE * budget if r["blend_rule"][0] == "within 5%"
             else b <= budget)
 
 

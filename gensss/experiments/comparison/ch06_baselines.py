@@ -87,7 +87,7 @@ def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
     """Fig. 8: NMF (Peers et al.) against GenSSS at equal storage.
 
     The budget is GenSSS's storage at ``K`` terms and the NMF rank is set by
-    :func:`gensss.baselines.budget.match_storage` (the closest within 2 %, else the largest
+    :func:`gensss.baselines.budget.match_storage` (the closest within 5 %, else the largest
     below), twice: at the geometry of the data fitted here, and at the paper's geometry
     (:data:`GEOMETRY`). They differ where the data are cropped: NMF pays
     C·3·k² doubles for its cluster profiles whatever the sample size, which weighs little
