@@ -788,8 +788,11 @@ def _subedit(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch
     key2 = d[:, 0] ** 2 + d[:, 1] ** 2                   # exact ring label |d|^2
     rings, first = np.unique(key2, return_index=True)
     phi = _phi(e, a, device, dt)
-    L = torch.as_tensor(m.logp, device=device) @ torch.as_tensor(
-        m._phi[first].T, device=device)                   # (3, N, n_rings), float64
+    # log-profile of each channel at each ring's radius; the channels may have different
+    # sample counts S_c (logp[c, :, :S_c] with that channel's hat basis)
+    L = torch.stack([torch.as_tensor(m.logp[c, :, :S], device=device) @ torch.as_tensor(
+        phi[first].T, device=device) for c, (S, phi) in enumerate(zip(m._S, m._phi, strict=True))
+    ])                                                    # (3, N, n_rings), float64
     acc = torch.zeros((3, H, W), dtype=dt, device=phi.device)
     pad = torch.zeros((3, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
     for q, ring in enumerate(rings):
