@@ -25,6 +25,8 @@ book:
     - book/09-storage.ipynb
     - book/10-homogeneous.ipynb
     - book/11-cost.ipynb
+    - book/12-rendering.ipynb
+    - book/13-renders.ipynb
     - book/90-claims.ipynb
 
 bibliography: book/references.bib

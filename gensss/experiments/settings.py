@@ -5,7 +5,9 @@ Every experiment reads its work size from :func:`settings` (``section``, ``scale
 - ``method`` -- chapter 1: the albedo material's width, height, kernel and K_max;
 - ``search`` -- chapters 4-5: GA rows, generation cap, the optimizer comparison's grid;
 - ``validation`` -- chapter 2: photons, bins and Mitsuba's work in the physics check;
-- ``comparison`` -- chapters 6-11: crop, solver settings, size grids of every baseline.
+- ``comparison`` -- chapters 6-11: crop, solver settings, size grids of every baseline;
+- ``render`` -- chapters 12-13: which scene shows which material, the image size and
+  samples, the K values rendered, the scenes whose effects are switched off in turn.
 
 ``smoke`` is sized for seconds (the test suite and CI: the numbers check the pipeline,
 not the paper), ``standard`` for the default book on two shared CPU cores, ``paper`` for
@@ -37,6 +39,14 @@ built beforehand in 40 s), and pay for it as follows:
   Tucker and GenSSS fits 5-7x slower.
 
 NMF dominates the cost (about 60 % of the fit time: ranks 1-4 on five materials).
+
+Render settings (chapters 12-13) render the comparison chapters' data and fits (the same
+48 × 48 crop at standard scale), so no model is fitted twice. The whole crop is mapped onto
+the object (mapping ``scale``): the scenes' own ``crop`` mapping keeps k // 2 texels of
+wrap margin on each periodic side, which leaves 10 of a 48-texel crop with k = 39. At
+standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp,
+which keeps both render chapters near 10 minutes on two shared cores; paper scale uses the
+scene files' 512 × 512.
 """
 
 from __future__ import annotations
@@ -47,11 +57,17 @@ from .. import scale as _scale
 from . import paper
 
 __all__ = ["SECTIONS", "settings", "settings_note", "comparison_note", "search_note",
-           "table2_note"]
+           "table2_note", "render_note"]
 
 _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                nmf_ranks=(1, 2, 4), subedit_samples=(4, 8, 12), n_clusters=8, rng=0,
                gensss_K_fig13=10)
+
+_RENDER = dict(
+    scenes={"artificial_stone": "torus", "chessboard_8x8": "plane", "chessboard_4x4": "plane",
+            "marble_closeup": "sphere", "yellow_wax": "ellipsoid", "jade": "sphere",
+            "veined_marble": "cylinder", "blue_wax": "cylinder"},
+    mapping="scale", spp=16, seed=0, sweep=("sphere", "jade"), pipeline="sphere")
 
 #: section -> scale -> settings. Read them through :func:`settings` (a copy).
 SECTIONS: dict[str, dict[str, dict]] = {
@@ -96,6 +112,28 @@ SECTIONS: dict[str, dict[str, dict]] = {
                          pareto=paper.TABLE3_MATERIALS, threads=1),
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
                       nmf_kw={}, subedit_kw={}, pareto=paper.ALL, threads=None),
+    },
+    # Chapters 12-13. ``scenes``: material -> the scene that shows it (each scene file names
+    # its own material; blue wax and chessboard 4x4 borrow the cylinder and the plane, and
+    # marble close-up the sphere: the globe's shipped mesh has texels of almost no area at
+    # its poles, whose exitance B = Φ/A makes hot pixels that dominate an image's RMSE).
+    # ``size``: image (width, height), None = the scene file's for the scale. ``sweep``: the
+    # scene and material of Figs 9b/9d and of accuracy against time, ``sweep_K`` its K.
+    # ``effects_scenes``: scenes rendered with each declared effect switched off in turn.
+    # ``transport_repeat``: transports timed per render (the median is reported).
+    "render": {
+        "smoke": dict(_RENDER, size=None, sweep_K=(1, 2, 5, 10, 20),
+                      effects_scenes=("sphere", "torus"), fig16=("artificial_stone",
+                                                                 "yellow_wax"),
+                      transport_repeat=3),
+        "standard": dict(_RENDER, size=(192, 192), sweep_K=tuple(range(1, 21)),
+                         effects_scenes=("sphere", "torus", "ellipsoid", "cylinder", "globe",
+                                         "plane"),
+                         fig16=tuple(paper.FIG16), transport_repeat=5),
+        "paper": dict(_RENDER, size=None, sweep_K=tuple(range(1, 21)),
+                      effects_scenes=("sphere", "torus", "ellipsoid", "cylinder", "globe",
+                                      "plane"),
+                      fig16=tuple(paper.FIG16), transport_repeat=5),
     },
 }
 
@@ -180,12 +218,31 @@ def table2_note(scale: str | None = None) -> str:
             + "; our RMSE is over all 3·N·D entries of R'(x_i, d).")
 
 
-_NOTES = {"comparison": comparison_note, "search": search_note, "table2": table2_note}
+def render_note(scale: str | None = None) -> str:
+    """One Markdown paragraph: what the render chapters render at ``scale``."""
+    s = settings("render", scale)
+    ks = s["sweep_K"]
+    size = (f"{s['size'][0]} × {s['size'][1]} pixels" if s["size"]
+            else "the scene files' resolution")
+    return (f"Scale **{s['scale']}**: every image is {size} at {s['spp']} samples per pixel "
+            f"(the paper's 16), sampler seed {s['seed']}, of the comparison chapters' data "
+            "and fits (" + ("a centre crop of each material, " if
+                            settings("comparison", scale)["crop"] else "")
+            + "the whole sample mapped onto the object); GenSSS at K = "
+            + (", ".join(str(k) for k in ks) if len(ks) <= 6 else f"{ks[0]}, {ks[1]}, …, {ks[-1]}")
+            + " in the sweep scene "
+            f"({s['sweep'][0]}, {s['sweep'][1]}); effects switched off in turn on "
+            f"{', '.join(s['effects_scenes'])}. Times are those of the run that filled the "
+            "result cache, on two CPU cores shared with other jobs.")
+
+
+_NOTES = {"comparison": comparison_note, "search": search_note, "table2": table2_note,
+          "render": render_note}
 
 
 def settings_note(section: str, scale: str | None = None, **kw) -> str:
     """The settings note of ``section`` at ``scale`` (Markdown): ``comparison``,
-    ``search`` (keywords go to :func:`search_note`) or ``table2``."""
+    ``search`` (keywords go to :func:`search_note`), ``table2`` or ``render``."""
     if section not in _NOTES:
         raise ValueError(f"no settings note for section {section!r}; one of "
                          f"{', '.join(_NOTES)}")

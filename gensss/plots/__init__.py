@@ -15,6 +15,7 @@ One module per kind of figure, every public name re-exported here (``plots.albed
 - :mod:`.lines` -- GA convergence, RMSE against K, profiles, validation, series, CDFs;
 - :mod:`.bars` -- Fig. 4's RMSE per material and grouped bars;
 - :mod:`.scatter` -- accuracy against time and storage;
+- :mod:`.renders` -- rendered images, ×10 differences, PSNR and stage times against K;
 - :mod:`.tables` -- Markdown tables.
 
 Colour rules: linear RGB is encoded for display with ``colour.cctf_encoding(x, "sRGB")``,
@@ -64,6 +65,14 @@ from .lines import (
     series_plot,
     validation_profiles,
 )
+from .renders import (
+    auto_exposure,
+    k_sweep_figure,
+    pipeline_maps,
+    psnr_vs_time,
+    render_images,
+    render_rows,
+)
 from .scatter import accuracy_vs_time, cost_scatter
 from .tables import markdown_table
 
@@ -73,6 +82,7 @@ __all__ = [
     "albedo_grid",
     "albedo_image",
     "albedo_points",
+    "auto_exposure",
     "BookFigure",
     "CHANNEL_COLOURS",
     "cost_scatter",
@@ -81,6 +91,7 @@ __all__ = [
     "error_cdf",
     "figure",
     "ga_convergence",
+    "k_sweep_figure",
     "gene_landscape",
     "grouped_bars",
     "markdown_table",
@@ -88,7 +99,11 @@ __all__ = [
     "matrix_pair",
     "method_colour",
     "METHOD_MARKERS",
+    "pipeline_maps",
     "profile_lines",
+    "psnr_vs_time",
+    "render_images",
+    "render_rows",
     "response_grid",
     "rmse_by_material",
     "scale_badge",

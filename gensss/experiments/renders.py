@@ -1,0 +1,663 @@
+"""Chapters 12 ("Rendering") and 13 ("Renders"): the texture-space renderer on the book's
+scenes, and the paper's rendered figures (Figs 9b, 9d, 10, 11, 14, 16), Table 4 and Table 2's
+image columns.
+
+Every render is of the comparison chapters' data and fits (:mod:`.comparison.common`: the
+same crop, the same cached models, so no model is fitted twice), in the scene that shows the
+material (``settings("render")["scenes"]``) with the whole sample mapped onto the object,
+and goes through the result cache (an ``.npz`` per image), so a chapter re-executes in
+seconds. A model's image and its reference (the measured data) share the irradiance E and
+the final image's sampler seed, so their difference is the representation's, not Monte
+Carlo noise.
+
+Times. Each render records its three stages (:class:`gensss.render.RenderLog`):
+irradiance (shared by every representation in a scene), transport and the final Mitsuba
+image. The transport, the only stage whose work depends on the representation, is also
+timed ``transport_repeat`` times after the render (the representation's precomputation
+done once, as a renderer drawing many frames would) and its median reported as
+``transport_median``. Mitsuba compiles its kernels on first use: the first image of every
+configuration in a process is rendered twice and the second timed. Times are those of the
+run that filled the cache, on a machine shared with other jobs.
+
+Experiment functions (plain numbers and arrays):
+
+- chapter 12: :func:`pipeline`, :func:`scene_objects`, :func:`effects`;
+- chapter 13: :func:`k_sweep_renders` (Figs 9b, 9d), :func:`fig10`, :func:`fig11`,
+  :func:`fig14`, :func:`fig16_renders`, :func:`table4`, :func:`table2_images`,
+  :func:`render_cost` (accuracy against render time);
+- :func:`findings` (chapter 13's statements and verdicts; the chapter and the claims
+  ledger both read it) and :func:`effects_findings` (chapter 12's).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from .. import scale as _scale
+from .._io import atomic_write
+from ..data import ScatteringData
+from . import ledger as _ledger
+from .cache import cached, cached_json
+from .comparison.common import (
+    METHOD_LABELS,
+    comparison_data,
+    comparison_settings,
+    dkey,
+    evaluated,
+    fit_representation,
+    gensss_kwargs,
+    limited,
+    method_kwargs,
+    pareto_front,
+    verdict,
+)
+from .paper import (
+    ALL,
+    FIG10,
+    FIG11,
+    FIG14,
+    FIG16,
+    TABLE2,
+    TABLE2_PSNR_RANGE,
+    TABLE3_MATERIALS,
+    TABLE4,
+)
+from .settings import settings
+
+__all__ = ["render_settings", "scene_for", "representation", "rendered", "metrics",
+           "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
+           "linear_fit", "fig10", "fig11", "fig14", "fig16_renders", "table4",
+           "table2_images", "render_cost", "findings", "table4_ordering",
+           "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
+           "HOMOGENEOUS_PSNR"]
+
+#: Our criterion for "K = 1 is already plausible" (the paper says so without a number): on
+#: the median over the Fig. 10 materials, image PSNR against the reference of at least
+#: 30 dB, or a mean CIEDE2000 of at most 2 (about one just-noticeable difference).
+PLAUSIBLE_PSNR = 30.0
+PLAUSIBLE_DE = 2.0
+#: An effect "changes the image" when switching it off moves the 95th percentile of the
+#: per-pixel CIEDE2000 to this or more (2.3 is the usual just-noticeable difference).
+VISIBLE_DE = 2.3
+#: "Render time linear in K" holds when a straight line explains at least this share of the
+#: variance of the transport seconds over K (R²), as the issue's speed target asks.
+LINEAR_R2 = 0.98
+#: "GenSSS ≈ SubEdit" in Table 4's ordering: their transport seconds within this factor of
+#: each other (the paper's differ by 1-4 %; ours are milliseconds on a shared machine).
+SIMILAR_TIME = 1.5
+#: The homogeneous model's image equals that of its homogeneous data G' (the paper's "RMSE
+#: = 0", in the image) when the PSNR between them is at least this: both go through a
+#: float32 texture (about 7 digits, ~140 dB), and 60 dB is far below any visible change.
+HOMOGENEOUS_PSNR = 60.0
+
+
+def render_settings(scale: str | None = None) -> dict:
+    """``settings("render", scale)`` (see :mod:`gensss.experiments.settings`)."""
+    return settings("render", scale)
+
+
+def scene_for(material: str, scale: str | None = None, scene: str | None = None,
+              effects=None):
+    """The :class:`gensss.render.Scene` that shows ``material`` (or ``scene``), with the
+    render settings' mapping, the image size of the settings (if any) and ``effects``
+    instead of the scene's own (None: the scene's)."""
+    from ..render import load_scene
+
+    s = render_settings(scale)
+    name = scene or s["scenes"][material]
+    sc = load_scene(name)
+    if s["mapping"]:
+        sc = sc.replace(mapping={"mode": s["mapping"]})
+    if effects is not None:
+        sc = sc.with_effects(effects)
+    return sc
+
+
+def _size(sc_obj, scale: str) -> tuple[int, int]:
+    s = render_settings(scale)
+    return tuple(s["size"]) if s["size"] else tuple(sc_obj.image_size(scale))
+
+
+#: Configurations (scene, effects, size, spp) whose Mitsuba kernels this process compiled;
+#: the first image of each is rendered twice and the second one timed, so that no time
+#: reported includes the JIT's compilation (about 2 s per configuration, 6 s for the
+#: process's first irradiance, measured here); the irradiance likewise per scene and effects.
+_WARM: set = set()
+
+
+@lru_cache(maxsize=8)
+def _irradiance(scene: str, material: str, scale: str, effects: tuple):
+    from ..render import irradiance
+
+    s = render_settings(scale)
+    scn, data = scene_for(material, scale, scene, effects), comparison_data(material, scale)
+    if ("irradiance", scene, effects) not in _WARM:
+        irradiance(scn, data, seed=s["seed"])
+        _WARM.add(("irradiance", scene, effects))
+    return irradiance(scn, data, seed=s["seed"])
+
+
+def _homogeneous_data(material: str, scale: str) -> ScatteringData:
+    """The homogeneous data G' (every row g(d)) of the material: Sect. 6's matrix."""
+    m = fit_representation(material, "homogeneous", scale)
+    d = comparison_data(material, scale)
+    return ScatteringData(m.reconstruct(), width=d.width, height=d.height, kernel=d.kernel,
+                          pitch_mm=d.pitch_mm, name=f"{d.name}-G'", meta=d.meta)
+
+
+def representation(material: str, method: str, scale: str | None = None, **params):
+    """What transports the light: ``"measured"`` (the comparison data), ``"homogeneous_data"``
+    (the homogeneous data G' itself, transported by the direct gather) or a cached fit of
+    :func:`gensss.experiments.comparison.common.fit_representation`."""
+    sc = _scale.current(scale)
+    if method == "measured":
+        return comparison_data(material, sc)
+    if method == "homogeneous_data":
+        return _homogeneous_data(material, sc)
+    return fit_representation(material, method, sc, **params)
+
+
+def _save_npz(obj: dict, path) -> None:
+    arrays = {k: v for k, v in obj.items() if isinstance(v, np.ndarray)}
+    rest = {k: v for k, v in obj.items() if not isinstance(v, np.ndarray)}
+    buf = io.BytesIO()
+    np.savez(buf, **arrays, _meta=np.array(json.dumps(rest)))
+    atomic_write(path, buf.getvalue())
+
+
+def _load_npz(path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        out = {k: z[k] for k in z.files if k != "_meta"}
+        out.update(json.loads(str(z["_meta"])))
+    return out
+
+
+def _transport_seconds(rep, irr, repeat: int) -> float:
+    from ..render.transport import transport
+
+    pieces = irr.layout.to_sample(irr.E, irr.area)
+    ts = []
+    for _ in range(max(1, int(repeat))):
+        t0 = time.perf_counter()
+        for Es, As, _put in pieces:
+            transport(rep, Es, area=As)
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts))
+
+
+def _method_key(material: str, method: str, sc: str, params: dict) -> dict:
+    if method == "gensss":
+        return {"gensss": gensss_kwargs(sc), "K": int(params.get("K", comparison_settings(
+            sc)["kmax"]))}
+    if method in ("measured", "homogeneous_data"):
+        return {}
+    return {"params": method_kwargs(method, sc, params)}
+
+
+def rendered(material: str, method: str = "measured", scale: str | None = None, *,
+             scene: str | None = None, effects=None, **params) -> dict:
+    """One image of ``material`` represented by ``method`` (cached).
+
+    Parameters
+    ----------
+    material : str
+    method : {'measured', 'homogeneous_data', 'gensss', 'svd', 'tucker', 'nmf', 'subedit',
+        'homogeneous'}
+    scene : str, optional
+        Default: the material's scene of the render settings.
+    effects : sequence of str, optional
+        Declared effects instead of the scene's own.
+    **params
+        The representation's size (``K``, ``rank``, ``degree``, ``n_samples``).
+
+    Returns
+    -------
+    dict
+        ``image`` (h, w, 3) float32 linear radiance, ``E`` and ``B`` (3, Hc, Wc) float32,
+        ``seconds`` {irradiance, transport, transport_median, final, total} (total =
+        irradiance + transport_median + final), ``log`` (shadow_rays, indirect_rays,
+        plugins, max_depth, indirect_max_depth, spp, texels, transport_method), ``bytes``
+        (the representation's storage), ``scene``, ``effects``, ``size``.
+    """
+    sc = _scale.current(scale)
+    s = render_settings(sc)
+    scn = scene_for(material, sc, scene, effects)
+    eff = tuple(scn.effects)
+    size = _size(scn, sc)
+    key = {"kind": "render.image", "data": dkey(material, sc), "method": method,
+           "rep": _method_key(material, method, sc, params), "scene": list(scn.key()),
+           "effects": list(eff), "size": list(size), "spp": s["spp"], "seed": s["seed"],
+           "repeat": s["transport_repeat"]}
+
+    def compute():
+        from ..render import render_with
+
+        irr = _irradiance(scn.name, material, sc, eff)
+        rep = representation(material, method, sc, **params)
+        wk = (scn.name, eff, size, s["spp"])
+        if wk not in _WARM:
+            render_with(rep, irr, seed=s["seed"], spp=s["spp"], size=size)
+            _WARM.add(wk)
+        res = render_with(rep, irr, seed=s["seed"], spp=s["spp"], size=size)
+        tm = _transport_seconds(rep, irr, s["transport_repeat"])
+        sec = {k: float(v) for k, v in res.log.seconds.items()}
+        sec["transport_median"] = tm
+        sec["total"] = sec["irradiance"] + tm + sec["final"]
+        lg = res.log
+        b = int(rep.storage_bytes()) if hasattr(rep, "storage_bytes") else int(
+            rep.values.size * 8)
+        return {"image": res.image.astype(np.float32), "E": res.E.astype(np.float32),
+                "B": res.B.astype(np.float32), "area": res.area.astype(np.float32),
+                "seconds": sec, "bytes": b, "scene": scn.name, "effects": list(eff),
+                "size": list(size),
+                "log": {"shadow_rays": int(lg.shadow_rays), "indirect_rays": int(lg.indirect_rays),
+                        "plugins": dict(lg.plugins), "max_depth": lg.max_depth,
+                        "indirect_max_depth": lg.indirect_max_depth, "spp": lg.spp,
+                        "texels": int(lg.texels), "transport_method": lg.transport_method}}
+
+    tag = "-".join(f"{k}{v}" for k, v in sorted(params.items()))
+    name = f"render-{scn.name}-{material}-{method}{'-' + tag if tag else ''}"
+    if effects is not None:
+        name += "-" + "".join(e[0] for e in eff)
+    return cached(key, limited(sc, compute), _save_npz, _load_npz, name=name, scale=sc)
+
+
+def metrics(reference: dict, test: dict) -> dict:
+    """:func:`gensss.render.compare` of two :func:`rendered` images (RMSE, PSNR with the
+    reference's maximum as peak, CIEDE2000 mean / 95th percentile / max)."""
+    from ..render import compare
+
+    return compare(reference["image"], test["image"])
+
+
+def _row(material: str, method: str, sc: str, ref: dict | None = None, **params) -> dict:
+    """A rendered image with its metrics against the measured reference of its scene."""
+    ref = ref if ref is not None else rendered(material, "measured", sc)
+    img = rendered(material, method, sc, **params)
+    return {"material": material, "method": method, "label": METHOD_LABELS.get(method, method),
+            "params": dict(params), "image": img["image"], "seconds": img["seconds"],
+            "bytes": img["bytes"], "scene": img["scene"], **metrics(ref, img)}
+
+
+# =========================================================================== chapter 12
+
+
+def pipeline(scale: str | None = None) -> dict:
+    """The pipeline on one scene (``settings("render")["pipeline"]``) with its material's
+    measured data: E and B on the chart, the final image, the stage seconds, what the
+    renderer ran (its log) and the energy balance Σ B·A ≤ Σ E·A."""
+    sc = _scale.current(scale)
+    s = render_settings(sc)
+    from ..render import load_scene
+
+    material = load_scene(s["pipeline"]).material
+    r = rendered(material, "measured", sc, scene=s["pipeline"])
+    A = r["area"].astype(np.float64)
+    phi_in = float((r["E"] * A).sum())
+    phi_out = float((r["B"] * A).sum())
+    return {"scale": sc, "scene": s["pipeline"], "material": material, "E": r["E"],
+            "B": r["B"], "image": r["image"], "seconds": r["seconds"], "log": r["log"],
+            "effects": r["effects"], "power_in": phi_in, "power_out": phi_out,
+            "size": r["size"], "spp": s["spp"]}
+
+
+def scene_objects(scale: str | None = None) -> dict:
+    """Per scene file: its object, material, effects, chart, the measured texel distortion
+    against the data's pitch (:func:`gensss.render.distortion`: min / median / max of the
+    texel's size along u, along v and √area over the pitch) and where its seams are."""
+    from ..render import distortion, list_scenes, load_scene
+
+    sc = _scale.current(scale)
+    out = {}
+    for name in list_scenes():
+        scn = load_scene(name)
+        mat = scn.material
+
+        def compute(name=name, scn=scn, mat=mat):
+            irr = _irradiance(name, mat, sc, tuple(scene_for(mat, sc, name).effects))
+            return {"distortion": distortion(irr), "chart": list(irr.layout.chart),
+                    "texels_valid": int(irr.valid.sum()),
+                    "mm_per_unit": float(irr.layout.mm_per_unit)}
+
+        d = cached_json({"kind": "render.objects", "data": dkey(mat, sc), "scene": name,
+                         "mapping": render_settings(sc)["mapping"]},
+                        limited(sc, compute), name=f"render-objects-{name}", scale=sc)
+        out[name] = {"shape": scn.object["shape"], "material": mat,
+                     "effects": list(scn.effects), "description": scn.description,
+                     "seams": " ".join(scn.seams.split()), **d}
+    return {"scale": sc, "scenes": out}
+
+
+def effects(scale: str | None = None) -> dict:
+    """Per scene of ``effects_scenes``: the measured data rendered with every declared
+    effect, and with each switched off in turn (same irradiance seed, same sampler seed).
+
+    Returns ``{"scale", "scenes": {scene: {"material", "all": {seconds, log}, "off":
+    {effect: {seconds, log, rmse, psnr, delta_e_mean, delta_e_p95, delta_e_max,
+    "saves": seconds of the full render minus this one}}}}}``.
+    """
+    sc = _scale.current(scale)
+    s = render_settings(sc)
+    out = {}
+    for name in s["effects_scenes"]:
+        from ..render import load_scene
+
+        scn = load_scene(name)
+        mat = scn.material
+        full = rendered(mat, "measured", sc, scene=name)
+        off = {}
+        for e in scn.effects:
+            rest = [x for x in scn.effects if x != e]
+            r = rendered(mat, "measured", sc, scene=name, effects=rest)
+            off[e] = {"seconds": r["seconds"], "log": r["log"], **metrics(full, r),
+                      "saves": full["seconds"]["irradiance"] + full["seconds"]["final"]
+                      - r["seconds"]["irradiance"] - r["seconds"]["final"],
+                      "image": r["image"]}
+        out[name] = {"material": mat, "all": {"seconds": full["seconds"], "log": full["log"],
+                                              "image": full["image"]},
+                     "off": off}
+    return {"scale": sc, "scenes": out}
+
+
+def effects_findings(scale: str | None = None) -> dict:
+    """Chapter 12's statements: per scene, the effects that change the image visibly
+    (95th percentile CIEDE2000 ≥ :data:`VISIBLE_DE` when switched off) and those that do
+    not, and per effect the work it adds (shadow rays, indirect rays, plugins, max_depth)."""
+    ef = effects(scale)
+    visible, invisible = {}, {}
+    for name, v in ef["scenes"].items():
+        visible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] >= VISIBLE_DE]
+        invisible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] < VISIBLE_DE]
+    return dict(ef, visible=visible, invisible=invisible, criterion=VISIBLE_DE)
+
+
+# =========================================================================== chapter 13
+
+
+def linear_fit(x, y) -> dict:
+    """Least-squares line y ≈ a + b x and its R² (1 − SS_res / SS_tot; 1 for a constant
+    y fitted exactly)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    b, a = np.polyfit(x, y, 1)
+    res = y - (a + b * x)
+    tot = float(((y - y.mean()) ** 2).sum())
+    r2 = 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0
+    return {"intercept": float(a), "slope": float(b), "r2": r2}
+
+
+def k_sweep_renders(scale: str | None = None) -> dict:
+    """Figs 9b and 9d: GenSSS K = ``sweep_K`` rendered in the sweep scene (settings'
+    ``sweep``: the sphere stands in for the paper's dragon, not available offline): image
+    PSNR, RMSE and CIEDE2000 against the measured reference, the stage seconds per K, and
+    straight-line fits of the transport seconds and of the total against K."""
+    sc = _scale.current(scale)
+    s = render_settings(sc)
+    scene, mat = s["sweep"]
+    ref = rendered(mat, "measured", sc, scene=scene)
+    rows = [_row(mat, "gensss", sc, ref, K=K) for K in s["sweep_K"]]
+    K = np.array(s["sweep_K"])
+    st = {k: np.array([r["seconds"][k] for r in rows])
+          for k in ("irradiance", "transport_median", "final", "total")}
+    return {"scale": sc, "scene": scene, "material": mat, "K": K,
+            "psnr": np.array([r["psnr"] for r in rows]),
+            "rmse": np.array([r["rmse"] for r in rows]),
+            "delta_e_mean": np.array([r["delta_e_mean"] for r in rows]),
+            "seconds": st, "reference_seconds": ref["seconds"],
+            "fit_transport": linear_fit(K, st["transport_median"]),
+            "fit_total": linear_fit(K, st["total"]),
+            "reference": ref["image"],
+            "images": {int(k): r["image"] for k, r in zip(K, rows, strict=True)}}
+
+
+def fig10(scale: str | None = None, K=(1, 2, 5)) -> dict:
+    """Fig. 10: GenSSS at K = 1, 2, 5 on the four materials of Fig. 10, each in its scene:
+    images, RMSE, PSNR, CIEDE2000 and the paper's printed values."""
+    sc = _scale.current(scale)
+    out = {}
+    for n in FIG10:
+        ref = rendered(n, "measured", sc)
+        out[n] = {"scene": ref["scene"], "reference": ref["image"],
+                  "rows": [{**_row(n, "gensss", sc, ref, K=k), "K": k,
+                            "paper": FIG10[n][k]} for k in K]}
+    return {"scale": sc, "K": list(K), "materials": out}
+
+
+def _subedit_comparable(n: str, sc: str, K: int) -> int:
+    """SubEdit's samples per profile (of the comparison grid) whose storage is closest to
+    GenSSS with ``K`` terms here (the paper's "comparable data sizes")."""
+    g = evaluated(n, "gensss", sc, K=K)["bytes"]
+    grid = comparison_settings(sc)["subedit_samples"]
+    return int(min(grid, key=lambda S: abs(evaluated(n, "subedit", sc, n_samples=S)["bytes"]
+                                           - g)))
+
+
+def _nmf_equal(n: str, sc: str, K: int) -> int:
+    """The NMF rank at equal storage with GenSSS K terms on this data (as Fig. 8)."""
+    from ..baselines.budget import match_storage
+    from ..storage import gensss_bytes
+
+    d = comparison_data(n, sc)
+    m = match_storage("nmf", d, gensss_bytes(d.width, d.height, d.kernel, K),
+                      n_clusters=comparison_settings(sc)["n_clusters"])
+    return int(m.params["rank"])
+
+
+def _pair(figure: dict, method: str, size_fn, K: int, sc: str, pname: str) -> dict:
+    out = {}
+    for n in figure:
+        ref = rendered(n, "measured", sc)
+        p = size_fn(n, sc, K)
+        base = _row(n, method, sc, ref, **{pname: p})
+        g = _row(n, "gensss", sc, ref, K=K)
+        out[n] = {"scene": ref["scene"], "reference": ref["image"], method: base,
+                  "gensss": g, "paper": figure[n]}
+    return out
+
+
+def fig11(scale: str | None = None, K: int = 10) -> dict:
+    """Fig. 11: SubEdit against GenSSS K = 10 at comparable data sizes (SubEdit's samples
+    per profile with the storage closest to GenSSS's), rendered, beside the paper's."""
+    sc = _scale.current(scale)
+    return {"scale": sc, "K": K,
+            "materials": _pair(FIG11, "subedit", _subedit_comparable, K, sc, "n_samples")}
+
+
+def fig14(scale: str | None = None, K: int = 5) -> dict:
+    """Fig. 14: Peers et al. (NMF) against GenSSS K = 5 at equal data size (the NMF rank
+    matched to GenSSS's storage on this data, as Fig. 8), rendered, beside the paper's."""
+    sc = _scale.current(scale)
+    return {"scale": sc, "K": K,
+            "materials": _pair(FIG14, "nmf", _nmf_equal, K, sc, "rank")}
+
+
+def fig16_renders(scale: str | None = None) -> dict:
+    """Fig. 16's renders: per material of ``fig16``, the homogeneous model g(d), its
+    homogeneous data G' (direct gather) and the measured heterogeneous reference, same
+    irradiance and seed: the model against G' (the paper's "RMSE = 0", in the image) and
+    against the heterogeneous material (what the conversion gives up)."""
+    sc = _scale.current(scale)
+    out = {}
+    for n in render_settings(sc)["fig16"]:
+        ref = rendered(n, "measured", sc)
+        hom = rendered(n, "homogeneous", sc)
+        gd = rendered(n, "homogeneous_data", sc)
+        out[n] = {"scene": ref["scene"], "reference": ref["image"], "model": hom["image"],
+                  "vs_homogeneous_data": metrics(gd, hom), "vs_measured": metrics(ref, hom),
+                  "paper": FIG16[n]}
+    return {"scale": sc, "materials": out}
+
+
+def table4(scale: str | None = None, K: int = 5) -> dict:
+    """Table 4: render seconds of the measured data, Peers et al., SubEdit and GenSSS K = 5
+    on Table 3's materials, with the sizes of Table 3's comparable-accuracy rule
+    (:func:`gensss.experiments.comparison.table3`), per stage, and as ratios to GenSSS
+    K = 5's beside the paper's ratios (its minutes over GenSSS's)."""
+    from .comparison.ch09_storage import table3
+
+    sc = _scale.current(scale)
+    t3 = {r["material"]: r for r in table3(sc, K=K)["rows"]}
+    rows = []
+    for n in TABLE3_MATERIALS:
+        ref = rendered(n, "measured", sc)
+        plan = {"measured": ("measured", {}), "nmf": ("nmf", {"rank": t3[n]["nmf"]["value"]}),
+                "subedit": ("subedit", {"n_samples": t3[n]["subedit"]["value"]}),
+                "gensss": ("gensss", {"K": K})}
+        r = {"material": n, "scene": ref["scene"], "params": {}, "seconds": {}, "psnr": {}}
+        for key, (meth, p) in plan.items():
+            img = ref if meth == "measured" else rendered(n, meth, sc, **p)
+            r["params"][key] = p
+            r["seconds"][key] = img["seconds"]
+            r["psnr"][key] = (float("inf") if meth == "measured"
+                              else metrics(ref, img)["psnr"])
+        g = r["seconds"]["gensss"]
+        r["ratio_transport"] = {k: v["transport_median"] / g["transport_median"]
+                                for k, v in r["seconds"].items()}
+        r["ratio_total"] = {k: v["total"] / g["total"] for k, v in r["seconds"].items()}
+        r["paper_minutes"] = dict(TABLE4[n])
+        r["paper_ratio"] = {k: v / TABLE4[n]["gensss"] for k, v in TABLE4[n].items()}
+        rows.append(r)
+    return {"scale": sc, "K": K, "rows": rows}
+
+
+def table4_ordering(rows) -> dict:
+    """Table 4's ordering "measured < GenSSS ≈ SubEdit < Peers et al." on the mean over
+    materials of the transport ratios to GenSSS (the stage whose work differs): measured
+    below 1, SubEdit within :data:`SIMILAR_TIME` of GenSSS, Peers et al. above both."""
+    m = {k: float(np.mean([r["ratio_transport"][k] for r in rows]))
+         for k in ("measured", "nmf", "subedit", "gensss")}
+    checks = {"measured_fastest": m["measured"] < 1.0 and m["measured"] < m["subedit"],
+              "gensss_like_subedit": 1 / SIMILAR_TIME <= m["subedit"] <= SIMILAR_TIME,
+              "peers_slowest": m["nmf"] > max(1.0, m["subedit"])}
+    return {"mean_ratio": m, "checks": checks, "ok": all(checks.values())}
+
+
+def table2_images(scale: str | None = None, K: int = 5) -> dict:
+    """Table 2's image columns: per material, GenSSS K = 5 rendered in its scene against
+    the measured data's image: RMSE, PSNR, CIEDE2000 and render seconds (both), beside the
+    paper's RMSE and its PSNR range."""
+    sc = _scale.current(scale)
+    rows = []
+    for n in ALL:
+        ref = rendered(n, "measured", sc)
+        g = _row(n, "gensss", sc, ref, K=K)
+        rows.append({"material": n, "scene": ref["scene"], "rmse": g["rmse"],
+                     "psnr": g["psnr"], "delta_e_mean": g["delta_e_mean"],
+                     "seconds": g["seconds"], "reference_seconds": ref["seconds"],
+                     "paper_rmse": TABLE2[n]["rmse"]})
+    return {"scale": sc, "K": K, "rows": rows, "paper_psnr_range": TABLE2_PSNR_RANGE}
+
+
+def _cost_plan(sc: str, n: str) -> list[tuple[str, str, dict]]:
+    """Every representation and size of chapter 11's accuracy-cost plan that is fitted for
+    ``n`` (GenSSS at the sweep's K, SVD, Tucker, Peers et al., SubEdit, homogeneous)."""
+    s = comparison_settings(sc)
+    plan = [("gensss", f"K={K}", {"K": K}) for K in render_settings(sc)["sweep_K"]]
+    plan += [("svd", f"K={K}", {"K": K}) for K in s["svd_K"]]
+    plan += [("tucker", f"T={T},PD={P}", {"rank": T, "degree": P}) for T, P in s["tucker"]]
+    plan += [("nmf", f"r={r}", {"rank": r}) for r in s["nmf_ranks"]]
+    plan += [("subedit", f"S={S}", {"n_samples": S}) for S in s["subedit_samples"]]
+    plan += [("homogeneous", "g(d)", {})]
+    return plan
+
+
+def render_cost(scale: str | None = None) -> dict:
+    """Accuracy against render time in the sweep scene: every representation and size of
+    :func:`_cost_plan` as a point (transport seconds, total seconds, image RMSE, PSNR,
+    storage), with the Pareto front on (transport seconds, image RMSE), which is the
+    front on PSNR too (same peak, PSNR falls as RMSE grows)."""
+    sc = _scale.current(scale)
+    scene, mat = render_settings(sc)["sweep"]
+    ref = rendered(mat, "measured", sc, scene=scene)
+    pts = []
+    for meth, lab, p in _cost_plan(sc, mat):
+        r = _row(mat, meth, sc, ref, **p)
+        pts.append({"method": METHOD_LABELS[meth], "label": f"{METHOD_LABELS[meth]} {lab}",
+                    "transport": r["seconds"]["transport_median"],
+                    "total": r["seconds"]["total"], "rmse": r["rmse"], "psnr": r["psnr"],
+                    "bytes": r["bytes"]})
+    pts.append({"method": "measured", "label": "measured data",
+                "transport": ref["seconds"]["transport_median"],
+                "total": ref["seconds"]["total"], "rmse": 0.0, "psnr": float("inf"),
+                "bytes": ref["bytes"]})
+    front = pareto_front(pts, "transport", "rmse")
+    return {"scale": sc, "scene": scene, "material": mat, "points": pts,
+            "front": [p["label"] for p in front]}
+
+
+def findings(scale: str | None = None) -> dict:
+    """Chapter 13's statements and the render rows of the claims ledger (one decision per
+    claim): render time linear in K, Table 4's ordering, GenSSS beats SubEdit (Fig. 11)
+    and NMF (Fig. 14) in image RMSE at comparable size, K = 1 already plausible, and the
+    homogeneous renders."""
+    sc = _scale.current(scale)
+    src = "gensss.experiments.renders."
+    ks = k_sweep_renders(sc)
+    f10, f11, f14 = fig10(sc), fig11(sc), fig14(sc)
+    f16, t4 = fig16_renders(sc), table4(sc)
+    order = table4_ordering(t4["rows"])
+    ft = ks["fit_transport"]
+    rows = [_ledger.row(
+        "Fig. 9d: render time grows linearly with K", "linear (no fit printed)",
+        f"transport {1e3 * ft['slope']:.3g} ms per term, R² = {ft['r2']:.3f}; total "
+        f"R² = {ks['fit_total']['r2']:.3f}", verdict(ft["r2"] >= LINEAR_R2),
+        src + "k_sweep_renders",
+        f"verdict on the transport stage (R² ≥ {LINEAR_R2}), the only one whose work grows "
+        "with K; irradiance and the final image do the same work for every K")]
+    m = order["mean_ratio"]
+    pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
+    rows.append(_ledger.row(
+        "Table 4: measured < GenSSS ≈ SubEdit < Peers et al. in render time",
+        ", ".join(f"{k} {pm[k]:.2f}" for k in ("measured", "gensss", "subedit", "nmf"))
+        + " (× GenSSS, mean)",
+        ", ".join(f"{k} {m[k]:.2f}" for k in ("measured", "gensss", "subedit", "nmf"))
+        + " (× GenSSS transport, mean)", verdict(order["ok"]), src + "table4",
+        f"transport seconds (the stage that differs); ≈ means within {SIMILAR_TIME}×; "
+        + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in order["checks"].items())))
+    for fig, key, lab in ((f11, "subedit", "SubEdit (Fig. 11)"),
+                          (f14, "nmf", "Peers et al. (Fig. 14)")):
+        ms = fig["materials"]
+        wins = [n for n, v in ms.items() if v["gensss"]["rmse"] < v[key]["rmse"]]
+        paper_s = ", ".join(f"{v['paper']['gensss'][1]} vs {v['paper'][key][1]}"
+                            for v in ms.values())
+        ours_s = ", ".join(f"{v['gensss']['rmse']:.3g} vs {v[key]['rmse']:.3g}"
+                           for v in ms.values())
+        rows.append(_ledger.row(
+            f"GenSSS K = {fig['K']} beats {lab} in image RMSE at comparable size",
+            f"GenSSS vs baseline: {paper_s}", f"{ours_s} ({len(wins)}/{len(ms)} wins)",
+            verdict(len(wins) == len(ms)), src + ("fig11" if key == "subedit" else "fig14"),
+            "image RMSE in linear radiance (ours) against the paper's image RMSE; "
+            + ", ".join(ms)))
+    k1 = [r for v in f10["materials"].values() for r in v["rows"] if r["K"] == 1]
+    med_psnr = float(np.median([r["psnr"] for r in k1]))
+    med_de = float(np.median([r["delta_e_mean"] for r in k1]))
+    rows.append(_ledger.row(
+        "Fig. 10: K = 1 already gives a plausible image",
+        "PSNR " + ", ".join(f"{FIG10[n][1][3]:.2f}" for n in FIG10) + " dB",
+        "PSNR " + ", ".join(f"{r['psnr']:.2f}" for r in k1) + f" dB; median ΔE2000 "
+        f"{med_de:.2f}", verdict(med_psnr >= PLAUSIBLE_PSNR or med_de <= PLAUSIBLE_DE),
+        src + "fig10",
+        f"our criterion (the paper gives none): median PSNR ≥ {PLAUSIBLE_PSNR:g} dB or median "
+        f"mean ΔE2000 ≤ {PLAUSIBLE_DE:g}"))
+    hm = f16["materials"]
+    worst = min(v["vs_homogeneous_data"]["psnr"] for v in hm.values())
+    far = [v["vs_measured"]["psnr"] for v in hm.values()]
+    rows.append(_ledger.row(
+        "Fig. 16: the homogeneous model renders its homogeneous data exactly",
+        "RMSE = 0 for all materials", f"image PSNR against G' ≥ {worst:.1f} dB",
+        verdict(worst >= HOMOGENEOUS_PSNR), src + "fig16_renders",
+        f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB; against the heterogeneous reference "
+        f"{min(far):.1f}–{max(far):.1f} dB ({', '.join(hm)})"))
+    return {"scale": sc, "k_sweep": ks, "fig10": f10, "fig11": f11, "fig14": f14,
+            "fig16": f16, "table4": t4, "ordering": order, "paper_ratio_mean": pm,
+            "k1_median_psnr": med_psnr, "k1_median_de": med_de, "verdicts": rows}
+
+
+@_ledger.claim("renders", order=70)
+def _claims(scale: str) -> list[dict]:
+    """The render chapter's rows of the claims ledger (:func:`findings`)."""
+    return findings(scale)["verdicts"]

@@ -1,0 +1,168 @@
+"""Render figures (chapters 12-13): rendered images in sRGB, the paper's ×10 false-colour
+differences on ``jet``, the pipeline's maps, image PSNR and stage seconds against K, and
+image PSNR against render time with the Pareto front.
+
+Images are linear HDR radiance; every panel of one figure is shown with the same exposure
+(the reference's 99.5th percentile mapped to 1, unless given), encoded by
+:func:`gensss.plots.srgb` (colour-science's sRGB transfer function).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ._style import METHOD_MARKERS, _rc, figure, method_colour, scale_badge, srgb
+from .images import _image_axes
+
+__all__ = ["auto_exposure", "render_images", "render_rows", "pipeline_maps",
+           "k_sweep_figure", "psnr_vs_time"]
+
+
+def auto_exposure(image: Any, percentile: float = 99.5) -> float:
+    """The exposure that maps the ``percentile`` of a linear image to 1 (1 if it is 0)."""
+    v = float(np.percentile(np.asarray(image, dtype=np.float64), percentile))
+    return 1.0 / v if v > 0 else 1.0
+
+
+def render_images(images: Mapping[str, Any], *, ncols: int = 4, exposure: float | None = None,
+                  scale: str | None = None) -> Figure:
+    """A grid of rendered images ``{title: (h, w, 3) linear}``, one exposure for all (the
+    first image's :func:`auto_exposure` unless given)."""
+    items = list(images.items())
+    if not items:
+        raise ValueError("render_images: no images")
+    ex = exposure if exposure is not None else auto_exposure(items[0][1])
+    ncols = max(1, min(ncols, len(items)))
+    nrows = -(-len(items) // ncols)
+    fig, axes = figure(ncols, nrows, height=1.9 * nrows + 0.4)
+    with _rc():
+        for ax in axes.ravel():
+            _image_axes(ax, None)
+        for ax, (title, img) in zip(axes.ravel()[:len(items)], items, strict=True):
+            ax.imshow(srgb(img, ex), interpolation="nearest")
+            _image_axes(ax, title)
+    return scale_badge(fig, scale)
+
+
+def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float | None = None,
+                scale: str | None = None) -> Figure:
+    """The paper's render figures: per row a reference and its test images, with the
+    ×``gain`` false-colour differences on ``jet`` below each test image
+    (:func:`gensss.render.difference_x10`, peak = the reference's maximum).
+
+    Parameters
+    ----------
+    rows : sequence of mappings
+        ``{"title": str, "reference": image, "tests": [(label, image), ...]}``; labels may
+        hold a second line (RMSE, PSNR).
+    """
+    from ..render import difference_x10
+
+    if not rows:
+        raise ValueError("render_rows: no rows")
+    ncols = 1 + max(len(r["tests"]) for r in rows)
+    fig, axes = figure(ncols, 2 * len(rows), height=1.75 * 2 * len(rows) + 0.4)
+    with _rc():
+        for ax in axes.ravel():
+            _image_axes(ax, None)
+        for i, r in enumerate(rows):
+            ref = np.asarray(r["reference"], dtype=np.float64)
+            ex = exposure if exposure is not None else auto_exposure(ref)
+            top, bot = axes[2 * i], axes[2 * i + 1]
+            top[0].imshow(srgb(ref, ex), interpolation="nearest")
+            _image_axes(top[0], f"{r['title']}\nreference")
+            bot[0].text(0.5, 0.5, f"|difference| ×{gain:g}\n(jet, 0 to peak/{gain:g})",
+                        ha="center", va="center", fontsize=7, transform=bot[0].transAxes)
+            for j, (lab, img) in enumerate(r["tests"], start=1):
+                top[j].imshow(srgb(img, ex), interpolation="nearest")
+                _image_axes(top[j], lab)
+                bot[j].imshow(difference_x10(ref, img, gain=gain), interpolation="nearest")
+    return scale_badge(fig, scale)
+
+
+def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | None = None) -> Figure:
+    """The three stages side by side: irradiance E and exitance B on the object's chart
+    ((3, Hc, Wc), each at its own exposure, texel row 0 at the top) and the final image."""
+    fig, axes = figure(3, height=2.6)
+    with _rc():
+        for ax, (title, img) in zip(axes[0], (
+                ("irradiance E(x_i) on the chart", E), ("exitance B(x_o) on the chart", B),
+                ("final Mitsuba image", image)), strict=True):
+            a = np.asarray(img, dtype=np.float64)
+            a = np.moveaxis(a, 0, -1) if a.shape[0] == 3 and a.shape[-1] != 3 else a
+            ax.imshow(srgb(a, auto_exposure(a)), interpolation="nearest")
+            _image_axes(ax, title)
+    return scale_badge(fig, scale)
+
+
+def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
+    """Figs 9b and 9d from :func:`gensss.experiments.renders.k_sweep_renders`: image PSNR
+    against K (left) and the render seconds per stage against K, stacked, with the straight
+    line fitted to the total and its R² (right)."""
+    K = np.asarray(ks["K"])
+    st = ks["seconds"]
+    fig, axes = figure(2, height=3.2)
+    with _rc():
+        a = axes[0, 0]
+        a.plot(K, ks["psnr"], "o-", color=method_colour("GenSSS"), ms=4,
+               marker=METHOD_MARKERS["GenSSS"])
+        a.set_xlabel("number of terms K")
+        a.set_ylabel("image PSNR (dB)")
+        a.set_title(f"PSNR against K ({ks['scene']}, {ks['material']})")
+        b = axes[0, 1]
+        bottom = np.zeros(len(K))
+        for i, (k, lab) in enumerate((("irradiance", "irradiance"),
+                                      ("transport_median", "transport (median)"),
+                                      ("final", "final image"))):
+            b.bar(K, st[k], bottom=bottom, label=lab, color=f"C{i}", width=0.8)
+            bottom = bottom + st[k]
+        f = ks["fit_total"]
+        b.plot(K, f["intercept"] + f["slope"] * K, "k--", lw=1,
+               label=f"fit of the total: {f['slope'] * 1e3:.2g} ms/term, R² = {f['r2']:.2f}")
+        b.set_xlabel("number of terms K")
+        b.set_ylabel("render seconds")
+        b.set_title("render time against K, by stage")
+        b.set_ylim(0, 1.5 * float(np.max(bottom)) if len(K) else 1.0)
+        b.legend(fontsize=7, loc="upper left", ncol=2)
+    return scale_badge(fig, scale)
+
+
+def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
+                 xlabel: str = "transport seconds per frame", front: Sequence[str] = (),
+                 title: str | None = None, scale: str | None = None) -> Figure:
+    """Image PSNR against render seconds, one series per method, the Pareto front (the
+    labels in ``front``) joined by a line. Points with an infinite PSNR (the reference
+    itself) are drawn at the top edge and marked."""
+    fig, axes = figure(height=3.6)
+    ax = axes[0, 0]
+    finite = [p["psnr"] for p in points if np.isfinite(p["psnr"])]
+    top = (max(finite) + 3) if finite else 1.0
+    with _rc():
+        methods = list(dict.fromkeys(p["method"] for p in points))
+        for i, m in enumerate(methods):
+            ps = [p for p in points if p["method"] == m]
+            ax.plot([p[x] for p in ps], [p["psnr"] if np.isfinite(p["psnr"]) else top
+                                         for p in ps],
+                    METHOD_MARKERS.get(m, "P"),
+                    color="k" if m == "measured" else method_colour(m, i), label=m, ms=5,
+                    linestyle="none")
+        fr = [p for p in points if p["label"] in set(front)]
+        fr.sort(key=lambda p: p[x])
+        if len(fr) > 1:
+            ax.plot([p[x] for p in fr], [p["psnr"] if np.isfinite(p["psnr"]) else top
+                                         for p in fr], "-", color="0.5", lw=0.8, zorder=0,
+                    label="Pareto front")
+        for p in fr:
+            ax.annotate(p["label"], (p[x], p["psnr"] if np.isfinite(p["psnr"]) else top),
+                        xytext=(3, 3), textcoords="offset points", fontsize=7)
+        if all(p[x] > 0 for p in points):
+            ax.set_xscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("image PSNR (dB; reference at the top)")
+        ax.set_title(title or "image accuracy against render time")
+        ax.legend(fontsize=7)
+    return scale_badge(fig, scale)

@@ -1,0 +1,258 @@
+"""Smoke scale of the render experiments (chapters 12-13): every experiment function runs and
+returns finite, sane numbers; the findings' decisions are tested on constructed inputs.
+
+One temporary result cache is shared by the module, so a fit or a render made by one test
+is reused by the next (the renders of Fig. 10 reuse the references of the pipeline test).
+"""
+
+import numpy as np
+import pytest
+
+from gensss.experiments import ledger
+from gensss.experiments import renders as R
+from gensss.experiments.paper import FIG10, FIG11, FIG14, TABLE3_MATERIALS, TABLE4
+from gensss.render import EFFECTS, list_scenes
+
+SC = "smoke"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def tmpcache(tmp_path_factory):
+    with pytest.MonkeyPatch.context() as mp:
+        d = tmp_path_factory.mktemp("results")
+        mp.setenv("GENSSS_RESULT_CACHE", str(d))
+        mp.setenv("OMP_NUM_THREADS", "1")
+        yield d
+
+
+def _finite_image(img):
+    a = np.asarray(img)
+    assert a.ndim == 3 and a.shape[-1] == 3
+    assert np.isfinite(a).all() and a.min() >= 0 and a.max() > 0
+
+
+# --------------------------------------------------------------------------- chapter 12
+
+
+def test_rendered_is_cached_and_deterministic(tmpcache):
+    a = R.rendered("jade", "measured", SC)
+    files = sorted(p.name for p in tmpcache.rglob("render-*.npz"))
+    b = R.rendered("jade", "measured", SC)              # from the cache
+    assert sorted(p.name for p in tmpcache.rglob("render-*.npz")) == files
+    np.testing.assert_array_equal(a["image"], b["image"])
+    _finite_image(a["image"])
+    assert a["size"] == list(R.scene_for("jade", SC).image_size(SC))
+    s = a["seconds"]
+    assert all(s[k] > 0 for k in ("irradiance", "transport_median", "final"))
+    assert s["total"] == pytest.approx(s["irradiance"] + s["transport_median"] + s["final"])
+
+
+def test_model_image_shares_seed_with_reference():
+    # The same representation twice through different cache keys (measured data against its
+    # own gather-equivalent: the homogeneous model against its homogeneous data G') gives
+    # the same image to float32 round-off: irradiance and seed are shared.
+    hom = R.rendered("yellow_wax", "homogeneous", SC)
+    gd = R.rendered("yellow_wax", "homogeneous_data", SC)
+    m = R.metrics(gd, hom)
+    assert m["psnr"] >= R.HOMOGENEOUS_PSNR
+
+
+def test_pipeline_energy_and_log():
+    p = R.pipeline(SC)
+    assert p["scene"] == "sphere"
+    for k in ("E", "B"):
+        assert np.isfinite(p[k]).all() and p[k].min() >= 0
+    _finite_image(p["image"])
+    # energy: the power leaving the chart is at most what entered (rest absorbed or lost)
+    assert 0 < p["power_out"] <= p["power_in"]
+    lg = p["log"]
+    assert lg["shadow_rays"] > 0 and lg["indirect_rays"] > 0
+    assert lg["max_depth"] == 5 and lg["spp"] == 16
+
+
+def test_scene_objects():
+    ob = R.scene_objects(SC)["scenes"]
+    assert set(ob) == set(list_scenes())
+    for n, v in ob.items():
+        d = v["distortion"]
+        for ax in ("u", "v", "area"):
+            assert 0 <= d[ax]["min"] <= d[ax]["median"] <= d[ax]["max"] < 3, (n, ax, d[ax])
+        # the object is scaled so that texels have the data's pitch on average
+        assert 0.8 < d["area"]["median"] < 1.25, (n, d["area"])
+        assert v["seams"]
+    assert ob["plane"]["distortion"]["area"]["max"] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_effects_switch_off_the_work():
+    ef = R.effects_findings(SC)
+    assert list(ef["scenes"]) == list(R.render_settings(SC)["effects_scenes"])
+    for n, v in ef["scenes"].items():
+        full = v["all"]["log"]
+        assert set(v["off"]) == set(EFFECTS)          # every scene declares all five
+        for e, o in v["off"].items():
+            assert np.isfinite(o["delta_e_mean"]) and o["delta_e_mean"] >= 0
+            assert np.isfinite(o["saves"])
+            lg = o["log"]
+            if e == "shadowing":
+                assert lg["shadow_rays"] == 0 < full["shadow_rays"]
+            if e == "indirect":
+                assert lg["indirect_rays"] == 0 < full["indirect_rays"]
+                assert lg["max_depth"] == 2 and full["max_depth"] == 5
+            if e == "fresnel_out":
+                assert "fresnel_area" not in lg["plugins"] and "fresnel_area" in full["plugins"]
+            if e == "specular":
+                assert "roughplastic" not in lg["plugins"]
+        assert set(ef["visible"][n]) | set(ef["invisible"][n]) == set(v["off"])
+
+
+def test_effects_findings_criterion(monkeypatch):
+    fake = {"scale": SC, "scenes": {"s": {"material": "jade", "all": {}, "off": {
+        "shadowing": {"delta_e_p95": R.VISIBLE_DE - 1e-9},
+        "indirect": {"delta_e_p95": R.VISIBLE_DE}}}}}
+    monkeypatch.setattr(R, "effects", lambda scale=None: fake)
+    f = R.effects_findings(SC)
+    assert f["visible"] == {"s": ["indirect"]} and f["invisible"] == {"s": ["shadowing"]}
+
+
+# --------------------------------------------------------------------------- chapter 13
+
+
+def test_k_sweep_renders():
+    ks = R.k_sweep_renders(SC)
+    K = list(ks["K"])
+    assert K == list(R.render_settings(SC)["sweep_K"])
+    assert np.isfinite(ks["psnr"]).all() and (ks["psnr"] > 10).all()
+    assert (ks["rmse"] > 0).all()
+    # more terms: the image gets closer to the reference (K = 20 against K = 1)
+    assert ks["rmse"][-1] < ks["rmse"][0]
+    for k in ("irradiance", "transport_median", "final", "total"):
+        assert (ks["seconds"][k] > 0).all()
+    for f in (ks["fit_transport"], ks["fit_total"]):
+        assert f["r2"] <= 1.0 and np.isfinite(f["slope"])
+
+
+def test_fig10_11_14():
+    f10 = R.fig10(SC)
+    assert list(f10["materials"]) == list(FIG10)
+    for v in f10["materials"].values():
+        assert [r["K"] for r in v["rows"]] == [1, 2, 5]
+        for r in v["rows"]:
+            _finite_image(r["image"])
+            assert np.isfinite(r["psnr"]) and r["rmse"] > 0 and r["bytes"] > 0
+    for fig, key, ref in ((R.fig11(SC), "subedit", FIG11), (R.fig14(SC), "nmf", FIG14)):
+        assert list(fig["materials"]) == list(ref)
+        for v in fig["materials"].values():
+            for m in (key, "gensss"):
+                assert np.isfinite(v[m]["psnr"]) and v[m]["rmse"] > 0
+                _finite_image(v[m]["image"])
+
+
+def test_fig16_renders():
+    f = R.fig16_renders(SC)
+    assert list(f["materials"]) == list(R.render_settings(SC)["fig16"])
+    for v in f["materials"].values():
+        assert v["vs_homogeneous_data"]["psnr"] >= R.HOMOGENEOUS_PSNR
+        assert np.isfinite(v["vs_measured"]["psnr"]) and v["vs_measured"]["rmse"] > 0
+
+
+def test_table4_and_table2():
+    t4 = R.table4(SC)
+    assert [r["material"] for r in t4["rows"]] == list(TABLE3_MATERIALS)
+    for r in t4["rows"]:
+        assert r["ratio_transport"]["gensss"] == 1.0 and r["ratio_total"]["gensss"] == 1.0
+        assert all(np.isfinite(v) and v > 0 for v in r["ratio_transport"].values())
+        assert r["paper_ratio"]["gensss"] == 1.0
+    t2 = R.table2_images(SC)
+    assert len(t2["rows"]) == 8
+    for r in t2["rows"]:
+        assert np.isfinite(r["psnr"]) and r["rmse"] > 0 and r["seconds"]["total"] > 0
+
+
+def test_render_cost_front():
+    rc = R.render_cost(SC)
+    labels = [p["label"] for p in rc["points"]]
+    assert len(labels) == len(set(labels))
+    assert {"GenSSS", "SVD", "Tucker", "Peers et al.", "SubEdit", "homogeneous",
+            "measured"} == {p["method"] for p in rc["points"]}
+    assert rc["front"] and set(rc["front"]) <= set(labels)
+    # no point off the front is both faster and more accurate than a point on it
+    pts = {p["label"]: p for p in rc["points"]}
+    for f in rc["front"]:
+        for p in rc["points"]:
+            assert not (p["transport"] < pts[f]["transport"] and p["rmse"] < pts[f]["rmse"])
+
+
+def test_findings_rows_and_ledger():
+    rows = R.findings(SC)["verdicts"]
+    assert len(rows) == 6
+    assert all(r["verdict"] in ledger.VERDICTS for r in rows)
+    assert all(r["source"].startswith("gensss.experiments.renders.") for r in rows)
+    led = ledger.ledger(SC, sections=["renders"])
+    assert [r["claim"] for r in led] == [r["claim"] for r in rows]
+
+
+# --------------------------------------------------------------------------- decisions
+
+
+def test_linear_fit():
+    x = np.arange(1, 21)
+    f = R.linear_fit(x, 0.5 + 0.01 * x)
+    assert f["slope"] == pytest.approx(0.01) and f["intercept"] == pytest.approx(0.5)
+    assert f["r2"] == pytest.approx(1.0)
+    noisy = R.linear_fit(x, np.random.default_rng(0).normal(size=20))
+    assert noisy["r2"] < 0.5
+    assert R.linear_fit(x, np.ones(20))["r2"] == 1.0
+
+
+def _rows4(ratios):
+    return [{"ratio_transport": dict(ratios)} for _ in range(4)]
+
+
+def test_table4_ordering_on_constructed_rows():
+    paper = {k: np.mean([TABLE4[n][k] / TABLE4[n]["gensss"] for n in TABLE4])
+             for k in ("measured", "nmf", "subedit", "gensss")}
+    assert R.table4_ordering(_rows4(paper))["ok"]
+    slow_ref = dict(paper, measured=1.2)
+    o = R.table4_ordering(_rows4(slow_ref))
+    assert not o["ok"] and not o["checks"]["measured_fastest"]
+    fast_nmf = dict(paper, nmf=0.5)
+    assert not R.table4_ordering(_rows4(fast_nmf))["checks"]["peers_slowest"]
+    far_subedit = dict(paper, subedit=R.SIMILAR_TIME * 1.01)
+    assert not R.table4_ordering(_rows4(far_subedit))["checks"]["gensss_like_subedit"]
+
+
+def _img(v):
+    return np.full((4, 4, 3), v)
+
+
+def test_findings_decisions_on_constructed_inputs(monkeypatch):
+    K = np.arange(1, 21)
+    ks = {"K": K, "fit_transport": R.linear_fit(K, 1e-3 * K),
+          "fit_total": R.linear_fit(K, 1 + 1e-3 * K)}
+
+    def pair(key, base_rmse, g_rmse):
+        return {"scene": "s", "reference": _img(1.0),
+                key: {"rmse": base_rmse, "psnr": 30.0, "params": {}, "bytes": 1},
+                "gensss": {"rmse": g_rmse, "psnr": 40.0, "params": {}, "bytes": 1},
+                "paper": {key: ("1 MB", 0.03, 40.0), "gensss": ("1 MB", 0.01, 50.0)}}
+
+    f11 = {"K": 10, "materials": {n: pair("subedit", 0.02, 0.01) for n in FIG11}}
+    f14 = {"K": 5, "materials": {n: pair("nmf", 0.02, 0.03 if n == "blue_wax" else 0.01)
+                                 for n in FIG14}}
+    f10 = {"materials": {n: {"rows": [{"K": 1, "psnr": 25.0, "delta_e_mean": 1.5}]}
+                         for n in FIG10}}
+    f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 59.0},
+                                  "vs_measured": {"psnr": 30.0}}}}
+    paper4 = {k: TABLE4["jade"][k] / TABLE4["jade"]["gensss"] for k in TABLE4["jade"]}
+    t4 = {"rows": [{"ratio_transport": paper4, "paper_ratio": paper4}]}
+    for name, val in (("k_sweep_renders", ks), ("fig10", f10), ("fig11", f11),
+                      ("fig14", f14), ("fig16_renders", f16), ("table4", t4)):
+        monkeypatch.setattr(R, name, lambda scale=None, val=val: val)
+    v = {r["claim"].split(":")[0].split(" beats")[0]: r["verdict"]
+         for r in R.findings(SC)["verdicts"]}
+    assert v["Fig. 9d"] == ledger.REPRODUCED                       # exact line, R² = 1
+    assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
+    assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
+    assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax
+    assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 25 but ΔE 1.5 ≤ 2
+    assert v["Fig. 16"] == ledger.NOT_REPRODUCED                   # 59 dB < 60 dB
