@@ -76,4 +76,4 @@ def add_parser(sub) -> None:
     f.add_argument("--model", default=None, help="a model file to transport instead")
     f.add_argument("--repeat", type=int, default=3)
     f.add_argument("--variant", default="llvm_ad_rgb")
-    f.set_defaults(func=cmd_frame)
+    f.set_defaults(fn=cmd_frame)

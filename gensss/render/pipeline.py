@@ -51,7 +51,8 @@ from .scene import Scene, load_scene
 from .variants import use
 
 __all__ = ["RenderLog", "Irradiance", "RenderResult", "irradiance", "render_with", "render",
-           "render_in_scene", "distortion", "material_eta", "material_geometry"]
+           "render_in_scene", "distortion", "material_eta", "material_geometry",
+           "describe_scenes"]
 
 
 @dataclass
@@ -81,6 +82,8 @@ class RenderLog:
     transports : int
         Transport calls (one per tile).
     transport_method : str
+    area_cached : bool
+        Whether the texel areas came from the per-object cache.
     seconds : dict
         Stage -> wall seconds (``irradiance``, ``transport``, ``final``).
     """
@@ -96,6 +99,7 @@ class RenderLog:
     texels: int = 0
     transports: int = 0
     transport_method: str = ""
+    area_cached: bool = False
     seconds: dict[str, float] = field(default_factory=dict)
 
     def copy(self) -> RenderLog:
@@ -410,7 +414,17 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
                           integ if do_ind else None, sc.indirect_spp, seed, log)
     Ed, Ei, valid, cos_i, dpdu, dpdv, pts = res
     s = lay.mm_per_unit
-    cross = _jacobian(mi, shape, uvn, Wc, Hc)
+    # The texel areas depend on the geometry only, not on the light: computed once per
+    # object and chart (what a renderer precomputes per scene), then reused.
+    key = (mi.variant(), sc.object_key(), Wc, Hc)
+    cross = _AREA_CACHE.get(key)
+    if cross is None:
+        cross = _jacobian(mi, shape, uvn, Wc, Hc)
+        if len(_AREA_CACHE) >= 16:
+            _AREA_CACHE.pop(next(iter(_AREA_CACHE)))
+        _AREA_CACHE[key] = cross
+    else:
+        log.area_cached = True
     area = np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc)
     # A valid texel of zero area lies on a zero-area triangle (e.g. the pole fan of a shipped
     # mesh): give it the mean area of its chart row's other texels, so its light counts.
@@ -437,6 +451,7 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
 #: (up to several) a texel overlaps; 4 × 4 averages them (near a sphere's poles the two
 #: triangles of a grid quad differ by a factor of 2).
 _AREA_SUB = 4
+_AREA_CACHE: dict[tuple, np.ndarray] = {}
 
 
 def _jacobian(mi, shape, uvn, Wc, Hc):
@@ -843,3 +858,38 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     log.spp = spp
     log.seconds["final"] = time.perf_counter() - t1
     return RenderResult(image=img, E=E, B=B, area=area, log=log, irradiance=irr)
+
+
+def describe_scenes(scale: str | None = None, names=None) -> list[dict]:
+    """Per shipped scene: object, material, chart, world size and measured texel distortion.
+
+    Parameters
+    ----------
+    scale : str, optional
+        Which scale's sample geometry (default ``$GENSSS_SCALE``).
+    names : list of str, optional
+        Scene names (default all in ``data-synth/scenes``).
+
+    Returns
+    -------
+    list of dict
+        ``scene``, ``shape``, ``material``, ``chart`` (Wc, Hc), ``sample`` (W, H),
+        ``mm_per_unit``, ``distortion`` (as :func:`distortion`), ``seams``, ``effects``,
+        ``max_depth``. Only the geometry is evaluated (no image is rendered).
+    """
+    from ..scale import current
+    from ..synth.recipes import recipe, scaled_geometry
+    from .scene import list_scenes
+
+    sc_name = current(scale)
+    rows = []
+    for n in names or list_scenes():
+        sc = load_scene(n)
+        g = scaled_geometry(recipe(sc.material), sc_name)
+        irr = irradiance(sc.with_effects([]), geometry=(g["width"], g["height"], g["kernel"],
+                                                         g["pitch_mm"]), eta=1.0)
+        rows.append({"scene": n, "shape": sc.object["shape"], "material": sc.material,
+                     "chart": irr.layout.chart, "sample": irr.layout.sample,
+                     "mm_per_unit": irr.layout.mm_per_unit, "distortion": distortion(irr),
+                     "seams": sc.seams, "effects": sc.effects, "max_depth": sc.max_depth})
+    return rows
