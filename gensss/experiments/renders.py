@@ -309,7 +309,9 @@ def pipeline(scale: str | None = None) -> dict:
 def scene_objects(scale: str | None = None) -> dict:
     """Per scene file: its object, material, effects, chart, the measured texel distortion
     against the data's pitch (:func:`gensss.render.distortion`: min / median / max of the
-    texel's size along u, along v and √area over the pitch) and where its seams are."""
+    texel's size along u, along v and √area over the pitch) and where its seams are, for
+    the data and mapping the render chapters use (:func:`gensss.render.describe_scenes`
+    gives the same for each scene's own mapping and the full sample)."""
     from ..render import distortion, list_scenes, load_scene
 
     sc = _scale.current(scale)
