@@ -16,8 +16,8 @@ image. The transport, the only stage whose work depends on the representation, i
 timed ``transport_repeat`` times after the render (the representation's precomputation
 done once, as a renderer drawing many frames would) and its median reported as
 ``transport_median``. Mitsuba compiles its kernels on first use: the first image of every
-configuration in a process is rendered twice and the second timed. Times are those of the
-run that filled the cache, on a machine shared with other jobs.
+configuration in a process follows an untimed one-sample image (:data:`_WARM`). Times are
+those of the run that filled the cache, on a machine shared with other jobs.
 
 Experiment functions (plain numbers and arrays):
 
@@ -124,9 +124,10 @@ def _size(sc_obj, scale: str) -> tuple[int, int]:
 
 
 #: Configurations (scene, effects, size, spp) whose Mitsuba kernels this process compiled;
-#: the first image of each is rendered twice and the second one timed, so that no time
-#: reported includes the JIT's compilation (about 2 s per configuration, 6 s for the
-#: process's first irradiance, measured here); the irradiance likewise per scene and effects.
+#: the first image of each is preceded by a one-sample image of the same size, and the
+#: first irradiance of each scene and effects by an untimed one, so that no time reported
+#: includes the JIT's compilation (about 1.5 s per configuration, 6 s for the process's
+#: first irradiance, measured on the book machine).
 _WARM: set = set()
 
 
@@ -241,7 +242,9 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
         rep = representation(material, method, sc, **params)
         wk = (scn.name, eff, size, s["spp"])
         if wk not in _WARM:
-            render_with(rep, irr, seed=s["seed"], spp=s["spp"], size=size)
+            # one sample per pixel compiles the same kernels (measured: the next 16-spp
+            # image then takes its warm time) at a fraction of the cost
+            render_with(rep, irr, seed=s["seed"], spp=1, size=size)
             _WARM.add(wk)
         res = render_with(rep, irr, seed=s["seed"], spp=s["spp"], size=size)
         tm = _transport_seconds(rep, irr, s["transport_repeat"])
@@ -263,7 +266,8 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
     tag = "-".join(f"{k}{v}" for k, v in sorted(params.items()))
     name = f"render-{scn.name}-{material}-{method}{'-' + tag if tag else ''}"
     if effects is not None:
-        name += "-" + "".join(e[0] for e in eff)
+        name += "-without-" + "-".join(e for e in scene_for(material, sc, scene).effects
+                                       if e not in eff)
     return cached(key, limited(sc, compute), _save_npz, _load_npz, name=name, scale=sc)
 
 
