@@ -101,33 +101,45 @@ def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | None = None) -> Fi
 
 def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
     """Figs 9b and 9d from :func:`gensss.experiments.renders.k_sweep_renders`: image PSNR
-    against K (left) and the render seconds per stage against K, stacked, with the straight
-    line fitted to the total and its R² (right)."""
+    against K (left), the render seconds per stage against K, stacked, with the straight
+    line fitted to the total (middle), and the transport alone with its line and R²
+    (right: the only stage whose work grows with K)."""
     K = np.asarray(ks["K"])
     st = ks["seconds"]
-    fig, axes = figure(2, height=3.2)
+    fig, axes = figure(3, height=3.0)
     with _rc():
         a = axes[0, 0]
-        a.plot(K, ks["psnr"], "o-", color=method_colour("GenSSS"), ms=4,
+        a.plot(K, ks["psnr"], "-", color=method_colour("GenSSS"), ms=4,
                marker=METHOD_MARKERS["GenSSS"])
         a.set_xlabel("number of terms K")
         a.set_ylabel("image PSNR (dB)")
-        a.set_title(f"PSNR against K ({ks['scene']}, {ks['material']})")
+        a.set_title(f"PSNR ({ks['scene']}, {ks['material']})")
         b = axes[0, 1]
         bottom = np.zeros(len(K))
         for i, (k, lab) in enumerate((("irradiance", "irradiance"),
-                                      ("transport_median", "transport (median)"),
+                                      ("transport_median", "transport"),
                                       ("final", "final image"))):
             b.bar(K, st[k], bottom=bottom, label=lab, color=f"C{i}", width=0.8)
             bottom = bottom + st[k]
         f = ks["fit_total"]
         b.plot(K, f["intercept"] + f["slope"] * K, "k--", lw=1,
-               label=f"fit of the total: {f['slope'] * 1e3:.2g} ms/term, R² = {f['r2']:.2f}")
+               label=f"total: R² = {f['r2']:.2f}")
         b.set_xlabel("number of terms K")
         b.set_ylabel("render seconds")
-        b.set_title("render time against K, by stage")
-        b.set_ylim(0, 1.5 * float(np.max(bottom)) if len(K) else 1.0)
-        b.legend(fontsize=7, loc="upper left", ncol=2)
+        b.set_title("frame, by stage")
+        b.set_ylim(0, 1.7 * float(np.max(bottom)) if len(K) else 1.0)
+        b.legend(fontsize=7, loc="upper left")
+        c = axes[0, 2]
+        t = 1e3 * np.asarray(st["transport_median"])
+        ft = ks["fit_transport"]
+        c.plot(K, t, "o", color="C1", ms=4)
+        c.plot(K, 1e3 * (ft["intercept"] + ft["slope"] * K), "k--", lw=1,
+               label=f"{1e3 * ft['slope']:.2g} ms/term, R² = {ft['r2']:.2f}")
+        c.set_xlabel("number of terms K")
+        c.set_ylabel("transport ms (median)")
+        c.set_title("transport")
+        c.set_ylim(0, 1.3 * float(t.max()) if len(t) else 1.0)
+        c.legend(fontsize=7, loc="upper left")
     return scale_badge(fig, scale)
 
 
