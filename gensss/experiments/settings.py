@@ -44,9 +44,13 @@ Render settings (chapters 12-13) render the comparison chapters' data and fits (
 48 × 48 crop at standard scale), so no model is fitted twice. The whole crop is mapped onto
 the object (mapping ``scale``): the scenes' own ``crop`` mapping keeps k // 2 texels of
 wrap margin on each periodic side, which leaves 10 of a 48-texel crop with k = 39. At
-standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp,
-which keeps both render chapters near 10 minutes on two shared cores; paper scale uses the
-scene files' 512 × 512.
+standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp
+(121 images, each cached). Measured for ``book/build.py --chapters 12-rendering 13-renders --force``
+with the comparison fits already in the result cache and no render in it: 2 min 26 s wall
+(chapter 12 47 s, chapter 13 97 s) with the two cores nearly free (load 1-3); under a load
+of 15 from other jobs chapter 12 alone took 4 min. From an empty result cache, the fits
+included, 20.5 min (load falling from 15 to 1). Paper scale uses the scene files'
+512 × 512.
 """
 
 from __future__ import annotations
