@@ -18,10 +18,11 @@ CHAPTERS = sorted(BOOK.glob("[0-9][0-9]-*.ipynb"))
 NOTE_SECTION = {"04-transformation-search": "search", "05-table2": "table2",
                 "06-baselines": "comparison", "07-k-sweep": "comparison",
                 "08-responses": "comparison", "09-storage": "comparison",
-                "10-homogeneous": "comparison", "11-cost": "comparison"}
+                "10-homogeneous": "comparison", "11-cost": "comparison",
+                "14-when-gensss-wins": "when"}
 #: The comparison chapters: their numbers and verdicts come from ``findings``.
 COMPARISON = ("06-baselines", "07-k-sweep", "08-responses", "09-storage", "10-homogeneous",
-              "11-cost")
+              "11-cost", "14-when-gensss-wins")
 
 
 def _cells(path):

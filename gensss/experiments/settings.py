@@ -5,7 +5,9 @@ Every experiment reads its work size from :func:`settings` (``section``, ``scale
 - ``method`` -- chapter 1: the albedo material's width, height, kernel and K_max;
 - ``search`` -- chapters 4-5: GA rows, generation cap, the optimizer comparison's grid;
 - ``validation`` -- chapter 2: photons, bins and Mitsuba's work in the physics check;
-- ``comparison`` -- chapters 6-11: crop, solver settings, size grids of every baseline.
+- ``comparison`` -- chapters 6-11: crop, solver settings, size grids of every baseline;
+- ``when`` -- chapter 14: the sweeps' sample size, GenSSS's fit, solver settings and the
+  values of every knob.
 
 ``smoke`` is sized for seconds (the test suite and CI: the numbers check the pipeline,
 not the paper), ``standard`` for the default book on two shared CPU cores, ``paper`` for
@@ -47,7 +49,7 @@ from .. import scale as _scale
 from . import paper
 
 __all__ = ["SECTIONS", "settings", "settings_note", "comparison_note", "search_note",
-           "table2_note"]
+           "table2_note", "when_note"]
 
 _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                nmf_ranks=(1, 2, 4), subedit_samples=(4, 8, 12), n_clusters=8, rng=0,
@@ -99,6 +101,33 @@ SECTIONS: dict[str, dict[str, dict]] = {
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
                       nmf_kw={}, subedit_kw={}, pareto=paper.ALL, threads=None),
     },
+}
+
+
+# Chapter 14's sweeps on jade: the sample side (texels; the kernel and pitch of the scale),
+# GenSSS's K and GA, solver settings of the baselines and the values of each knob.
+_WHEN_FIT = {"nmf": {"rng": 0, "tol": 1e-4, "max_iter": 200}, "subedit": {"tol": 1e-6},
+             "tucker": {"n_iter_max": 20}}
+SECTIONS["when"] = {
+    "smoke": dict(size=12, K=5, rng=0, search_rows=64, ga_options={"max_generations": 8},
+                  threads=1, fit_kw=_WHEN_FIT,
+                  values={"contrast": (0.0, 1.2), "vein_density": (1, 6),
+                          "vein_opacity": (0.0, 6.0), "anisotropy": (1.0, 6.0),
+                          "orientation": (0.0, 90.0), "noise": (1e4, None)}),
+    "standard": dict(size=48, K=5, rng=0, search_rows=128, ga_options={"max_generations": 30},
+                     threads=1, fit_kw=_WHEN_FIT,
+                     values={"contrast": (0.0, 0.6, 1.2), "vein_density": (1, 2, 6),
+                             "vein_opacity": (0.0, 3.0, 10.0), "anisotropy": (1.0, 3.0, 6.0),
+                             "orientation": (0.0, 35.0, 70.0),
+                             "noise": (1e4, 1e6, 1e8, None)}),
+    "paper": dict(size=96, K=5, rng=0, search_rows=512, ga_options=None, threads=None,
+                  fit_kw={"nmf": {"rng": 0, "tol": 1e-5}},
+                  values={"contrast": (0.0, 0.15, 0.3, 0.6, 1.2),
+                          "vein_density": (1, 2, 4, 8, 12),
+                          "vein_opacity": (0.0, 0.7, 3.0, 10.0),
+                          "anisotropy": (1.0, 1.5, 2.0, 3.0, 6.0),
+                          "orientation": (0.0, 20.0, 45.0, 70.0, 90.0),
+                          "noise": (1e4, 1e5, 1e6, 1e7, 1e8, None)}),
 }
 
 
@@ -182,7 +211,35 @@ def table2_note(scale: str | None = None) -> str:
             + "; our RMSE is over all 3·N·D entries of R'(x_i, d).")
 
 
-_NOTES = {"comparison": comparison_note, "search": search_note, "table2": table2_note}
+def when_note(scale: str | None = None) -> str:
+    """One Markdown paragraph: what chapter 14's sweeps are fitted on at ``scale``."""
+    from ..synth.recipes import recipe, scaled_geometry
+    from .comparison.ch14_when import BASE
+    from .comparison.common import cut_fraction
+
+    s = settings("when", scale)
+    g = scaled_geometry(recipe(BASE), s["scale"])
+    n = min(s["size"], g["width"], g["height"])
+    ga = (s["ga_options"] or {}).get("max_generations")
+    nv = sum(len(v) for v in s["values"].values())
+    nmf = s["fit_kw"].get("nmf", {})
+    return (f"Scale **{s['scale']}**: each of the {nv} sweep values is the {BASE} recipe with "
+            f"one key changed, synthesized in memory as the centre {n} × {n} texels of its "
+            f"maps at this scale (kernel k = {g['kernel']}, pitch {g['pitch_mm']:.3g} mm, so "
+            f"{100 * cut_fraction(n, n, g['kernel']):.0f} % of the entries leave the sample). "
+            f"GenSSS: K = {s['K']}, transformation 14, GA on {s['search_rows']} random rows"
+            + (f", capped at {ga} generations" if ga else " with MATLAB's stopping rules")
+            + "; its storage is the budget, and every baseline is sized to it by "
+            "`gensss.baselines.budget.match_storage` (within 5 %; the homogeneous model has "
+            "one size, far below). Peers et al.: HALS NMF to a relative tolerance of "
+            f"{nmf.get('tol', 1e-5):g}"
+            + (f" (at most {nmf['max_iter']} sweeps)" if "max_iter" in nmf else "")
+            + (f"; every fit on {s['threads']} thread" if s["threads"] else "")
+            + ". RMSE over all 3·N·D entries; fit times are single runs on a shared machine.")
+
+
+_NOTES = {"comparison": comparison_note, "search": search_note, "table2": table2_note,
+          "when": when_note}
 
 
 def settings_note(section: str, scale: str | None = None, **kw) -> str:

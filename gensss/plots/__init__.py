@@ -62,6 +62,7 @@ from .lines import (
     ga_convergence,
     profile_lines,
     series_plot,
+    sweep_panels,
     validation_profiles,
 )
 from .scatter import accuracy_vs_time, cost_scatter
@@ -76,6 +77,7 @@ __all__ = [
     "BookFigure",
     "CHANNEL_COLOURS",
     "cost_scatter",
+    "sweep_panels",
     "delta_e_image",
     "difference_image",
     "error_cdf",

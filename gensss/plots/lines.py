@@ -1,5 +1,5 @@
 """Line figures: GA convergence, RMSE against K, profiles R'(x_i, d), the physics
-validation's profiles, generic series and error distributions."""
+validation's profiles, generic series, error distributions and knob sweeps."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 from ._style import (
     CHANNEL_COLOURS,
+    METHOD_MARKERS,
     SERIES_COLOURS,
     _fig_ax,
     _finite,
@@ -277,3 +278,48 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
         if ax.lines:
             ax.legend(loc="lower right")
     return scale_badge(fig, scale)
+
+
+def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
+                 seconds: Mapping[str, Sequence[float]], *, knob: str = "",
+                 reference: str = "GenSSS", base: Any = None, title: str | None = None,
+                 scale: str | None = None) -> Figure:
+    """A knob sweep in two panels: left, each method's RMSE as a ratio to ``reference``'s
+    (a horizontal line at 1; above it the reference is more accurate); right, every fit
+    time, the reference's included (its price in seconds).
+
+    ``values`` are the knob's values, placed at equal steps and labelled as given (None
+    reads "none"); ``base`` (one of them) is marked as the recipe's own value.
+    ``ratios`` and ``seconds`` map a method label to one number per value (NaN: not
+    fitted); ``seconds`` should hold the reference too.
+    """
+    fig, axes = figure(2, 1, height=2.9)
+    x = np.arange(len(values))
+    labels = ["none" if v is None else (f"{v:.0e}".replace("e+0", "e") if isinstance(v, float)
+                                        and v >= 1e4 else f"{v:g}") for v in values]
+    with _rc():
+        for ax, series, ylabel in ((axes[0, 0], ratios, f"RMSE / RMSE of {reference}"),
+                                   (axes[0, 1], seconds, "fit time (s)")):
+            for i, (lab, ys) in enumerate(series.items()):
+                ys = np.asarray(ys, dtype=float)
+                ok = np.isfinite(ys) & (ys > 0)
+                ax.plot(x[ok], ys[ok], marker=METHOD_MARKERS.get(lab, "o"), ms=3.5,
+                        linestyle="-" if lab != reference else "--", lw=1.3 if lab ==
+                        reference else 1.0, color=method_colour(lab, i), label=lab)
+            ax.set_yscale("log")
+            ax.set_xticks(x, labels)
+            ax.set_ylabel(ylabel)
+            ax.set_xlabel(_wrap_knob(knob))
+            if base is not None and base in list(values):
+                ax.axvline(list(values).index(base), color="0.75", lw=0.8, ls=":", zorder=0)
+        axes[0, 0].axhline(1.0, color="k", lw=0.9, zorder=1)
+        axes[0, 0].legend(fontsize=7, ncols=2)
+        if title:
+            fig.suptitle(title, fontsize=9)
+    return scale_badge(fig, scale)
+
+
+def _wrap_knob(label: str, width: int = 44) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(str(label), width)) or str(label)

@@ -16,6 +16,9 @@ the chapter's notebook and the claims ledger both call it, so a verdict is decid
 - :mod:`.ch10_homogeneous` -- :func:`homogeneous` (Fig. 16).
 - :mod:`.ch11_cost` -- :func:`accuracy_cost` (every representation as storage, seconds,
   RMSE).
+- :mod:`.ch14_when` -- controlled sweeps of one material's structure (contrast, veins,
+  anisotropy, orientation, noise): every baseline's RMSE as a ratio to GenSSS's at equal
+  storage, and its fit time.
 
 The settings per scale are in :mod:`gensss.experiments.settings` (section
 ``"comparison"``), the paper's numbers in :mod:`gensss.experiments.paper`. Importing this
@@ -32,6 +35,7 @@ from . import (
     ch09_storage,
     ch10_homogeneous,
     ch11_cost,
+    ch14_when,
     common,
 )
 from .ch06_baselines import fig7, fig8, rank1_vs_svd
@@ -57,12 +61,14 @@ __all__ = ["METHOD_LABELS", "crop", "comparison_data", "nmf_rank_at_paper_geomet
            "pareto_front", "cheapest", "cut_fraction", "interior_rows", "fit_representation",
            "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "table3",
            "homogeneous", "accuracy_cost", "CHAPTERS", "common", "ch06_baselines",
-           "ch07_ksweep", "ch08_responses", "ch09_storage", "ch10_homogeneous", "ch11_cost"]
+           "ch07_ksweep", "ch08_responses", "ch09_storage", "ch10_homogeneous", "ch11_cost",
+           "ch14_when"]
 
 #: Notebook stem -> the chapter's module (each has ``findings(scale)``).
 CHAPTERS = {"06-baselines": ch06_baselines, "07-k-sweep": ch07_ksweep,
             "08-responses": ch08_responses, "09-storage": ch09_storage,
-            "10-homogeneous": ch10_homogeneous, "11-cost": ch11_cost}
+            "10-homogeneous": ch10_homogeneous, "11-cost": ch11_cost,
+            "14-when-gensss-wins": ch14_when}
 
 
 @_ledger.claim("comparison", order=60)
@@ -73,3 +79,9 @@ def _claims(scale: str) -> list[dict]:
     for mod in (ch06_baselines, ch07_ksweep, ch09_storage, ch10_homogeneous, ch08_responses):
         rows += mod.findings(scale)["verdicts"]
     return rows
+
+
+@_ledger.claim("when", order=65)
+def _when_claims(scale: str) -> list[dict]:
+    """Chapter 14's rows: one per sweep (:func:`.ch14_when.findings`)."""
+    return ch14_when.findings(scale)["verdicts"]
