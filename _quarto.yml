@@ -25,6 +25,7 @@ book:
     - book/09-storage.ipynb
     - book/10-homogeneous.ipynb
     - book/11-cost.ipynb
+    - book/14-when-gensss-wins.ipynb
     - book/90-claims.ipynb
 
 bibliography: book/references.bib

@@ -293,7 +293,9 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
     ``ratios`` and ``seconds`` map a method label to one number per value (NaN: not
     fitted); ``seconds`` should hold the reference too.
     """
-    fig, axes = figure(2, 1, height=2.9)
+    from matplotlib.ticker import FuncFormatter
+
+    fig, axes = figure(2, 1, height=3.1)
     x = np.arange(len(values))
     labels = ["none" if v is None else (f"{v:.0e}".replace("e+0", "e") if isinstance(v, float)
                                         and v >= 1e4 else f"{v:g}") for v in values]
@@ -312,7 +314,14 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
             ax.set_xlabel(_wrap_knob(knob))
             if base is not None and base in list(values):
                 ax.axvline(list(values).index(base), color="0.75", lw=0.8, ls=":", zorder=0)
-        axes[0, 0].axhline(1.0, color="k", lw=0.9, zorder=1)
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            # label the 2s and 5s between the decades: ratios span less than a decade
+            ax.yaxis.set_minor_formatter(FuncFormatter(
+                lambda v, _: f"{v:g}" if v > 0 and round(v / 10 ** np.floor(np.log10(v)))
+                in (2, 5) else ""))
+        # the reference is the line at 1 on the left, dashed in its own colour on the right
+        axes[0, 0].axhline(1.0, color=method_colour(reference), lw=1.3, ls="--", zorder=1,
+                           label=f"{reference} (= 1)")
         axes[0, 0].legend(fontsize=7, ncols=2)
         if title:
             fig.suptitle(title, fontsize=9)

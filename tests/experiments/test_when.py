@@ -92,7 +92,8 @@ def test_other_knobs_change_the_data():
 
 def _sweep(ratios, values=(1, 2, 3)):
     return {"values": list(values), "knob": "knob: test", "ratio": ratios,
-            "seconds": {m: [1.0] * len(values) for m in ratios}}
+            "seconds": {m: [1.0] * len(values) for m in ratios},
+            "gensss_seconds": [4.0] * len(values)}
 
 
 def test_findings_logic_on_constructed_inputs():
@@ -103,7 +104,8 @@ def test_findings_logic_on_constructed_inputs():
     sm = W.summarize(sw)
     assert sm["rivals"] == ["svd", "tucker"]
     assert sm["by_method"]["tucker"] == {"gensss_wins": [1], "loses": [3], "ties": [2],
-                                         "min_ratio": 0.8, "max_ratio": 1.3}
+                                         "min_ratio": 0.8, "max_ratio": 1.3,
+                                         "time_ratio": 0.25}
     assert sm["wins_all"] == [1] and sm["loses_any"] == [3] and not sm["holds"]
     assert [b["method"] for b in sm["best_rival"]] == ["tucker", "tucker", "tucker"]
     f = W.findings_from({"a": sw, "b": _sweep({"svd": [2.0, 3.0, 1.5]})}, SC)

@@ -399,7 +399,8 @@ def summarize(sw: dict, win: float = WIN) -> dict:
     -------
     dict
         ``by_method`` {method: {"gensss_wins": [values], "loses": [values], "ties":
-        [values], "min_ratio", "max_ratio"}}, ``rivals`` (methods judged), ``wins_all``
+        [values], "min_ratio", "max_ratio", "time_ratio" (median over the values of its fit
+        time over GenSSS's)}}, ``rivals`` (methods judged), ``wins_all``
         (values where GenSSS beats every rival), ``loses_any`` (values where some rival
         beats it), ``holds`` (GenSSS beats every rival at every value), ``best_rival``
         (per value, the rival with the lowest ratio and that ratio).
@@ -414,7 +415,10 @@ def summarize(sw: dict, win: float = WIN) -> dict:
         by[m] = {"gensss_wins": [v for v, x in pairs if x > 1 + win],
                  "loses": [v for v, x in pairs if x < 1 - win],
                  "ties": [v for v, x in pairs if 1 - win <= x <= 1 + win],
-                 "min_ratio": float(np.nanmin(r)), "max_ratio": float(np.nanmax(r))}
+                 "min_ratio": float(np.nanmin(r)), "max_ratio": float(np.nanmax(r)),
+                 "time_ratio": float(np.nanmedian(np.asarray(sw["seconds"][m], dtype=float)
+                                                  / np.asarray(sw["gensss_seconds"],
+                                                               dtype=float)))}
     wins_all = [v for v in vals if rivals and all(v in by[m]["gensss_wins"] for m in rivals)]
     loses_any = [v for v in vals if any(v in by[m]["loses"] for m in rivals)]
     best = []
@@ -442,7 +446,8 @@ def sweep_sentence(sw: dict, sm: dict) -> str:
     parts = []
     for m, b in sm["by_method"].items():
         lab = METHOD_LABELS.get(m, m)
-        parts.append(f"{lab} {b['min_ratio']:.2f}–{b['max_ratio']:.2f}×"
+        parts.append(f"{lab} {b['min_ratio']:.2f}–{b['max_ratio']:.2f}× "
+                     f"(in {b['time_ratio']:.2g}× GenSSS's fit time)"
                      + (f" (beats GenSSS at {', '.join(_fmt(v) for v in b['loses'])})"
                         if b["loses"] else ""))
     head = (f"{knob} ({vals}): GenSSS is more accurate than every baseline at equal "
