@@ -41,14 +41,18 @@ def test_every_sweep_runs_at_smoke_with_finite_ratios(name):
 def test_variant_changes_only_its_key():
     base, _ = W.variant_recipe("contrast", W.base_value("contrast"))
     r, ch = W.variant_recipe("vein_opacity", 6.0)
-    assert ch == {"veins.tau_per_mm": 6.0}
-    assert r.spec["veins"]["tau_per_mm"] == 6.0
+    assert list(ch) == ["veins.tau_per_mm"]
+    assert r.spec["veins"]["tau_per_mm"] == pytest.approx([4.8, 3.6, 4.8], rel=1e-12)
     for k in ("variation", "anisotropy", "acquisition", "seed", "width", "kernel"):
         assert r.spec[k] == base.spec[k], k
     iso, ch = W.variant_recipe("anisotropy", 1.0)
     assert "anisotropy" not in iso.spec and iso.materials["jade"]["anisotropy"] == 1.0
     quiet, ch = W.variant_recipe("noise", None)
     assert "photons" not in quiet.spec["acquisition"] and ch == {"acquisition.photons": None}
+    # the recipe's own value is one variant whatever sweep names it: fitted once
+    keys = {str(W.variant_key(n, W.base_value(n), SC)) for n in W.SWEEPS}
+    assert len(keys) == 1
+    assert W.variant_key("noise", 1e4, SC) != W.variant_key("noise", None, SC)
     with pytest.raises(ValueError, match="unknown sweep"):
         W.variant_recipe("colour", 1.0)
 

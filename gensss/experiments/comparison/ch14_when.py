@@ -59,9 +59,9 @@ __all__ = ["BASE", "SWEEPS", "WIN", "variant_recipe", "variant_data", "run_sweep
 #: The base material of every sweep (see the module docstring for why jade).
 BASE = "jade"
 
-#: A baseline "loses" to GenSSS at a sweep value when its RMSE ratio exceeds 1 + WIN and
-#: "wins" when it is below 1 - WIN: differences within 2 % are ties (the GA's seed alone
-#: moves GenSSS's RMSE by about that much on the small samples here).
+#: GenSSS wins against a baseline at a sweep value when the baseline's RMSE ratio exceeds
+#: 1 + WIN and loses when it is below 1 - WIN; in between is a tie. The 2 % margin is a
+#: choice, not a measured spread: every fit here is one run with one seed.
 WIN = 0.02
 
 #: sweep -> (knob label, the recipe keys it sets, values per scale). A key path is a tuple
@@ -69,7 +69,7 @@ WIN = 0.02
 SWEEPS = {
     "contrast": "heterogeneity contrast: [variation] sigma_s (sigma_a = sigma_s / 2)",
     "vein_density": "vein density: [veins] levels",
-    "vein_opacity": "vein opacity: [veins] tau_per_mm (all channels)",
+    "vein_opacity": "vein opacity: [veins] tau_per_mm, as a factor on jade's (0.8, 0.6, 0.8)/mm",
     "anisotropy": "anisotropy strength: D1/D2 (materials.jade.anisotropy)",
     "orientation": "orientation variation: [anisotropy] theta_variation_deg",
     "noise": "acquisition noise: [acquisition] photons (None: no noise)",
@@ -84,7 +84,10 @@ def _changes(sweep: str, value) -> dict[tuple[str, ...], object]:
     if sweep == "vein_density":
         return {("veins", "levels"): int(value)}
     if sweep == "vein_opacity":
-        return {("veins", "tau_per_mm"): float(value)}
+        # a factor on the recipe's own attenuation per channel, so 1 is jade itself
+        tau = _raw_spec(_base_path())["veins"]["tau_per_mm"]
+        tau = tau if isinstance(tau, list) else [tau] * 3
+        return {("veins", "tau_per_mm"): [float(value) * float(t) for t in tau]}
     if sweep == "anisotropy":
         # D1/D2 = 1 is isotropic: the recipe then has no fibre field (the orientation is
         # drawn after every other map, so the rest of the sample stays the same)
@@ -159,6 +162,12 @@ def _dump_toml(spec: dict) -> str:
         else:
             lines += ["", f"[{k}]"] + [f"{a} = {_toml_value(b)}" for a, b in v.items()]
     return "\n".join(lines) + "\n"
+
+
+def _base_path():
+    from ...synth.recipes import MATERIALS_DIR
+
+    return MATERIALS_DIR / f"{BASE}.toml"
 
 
 def _raw_spec(path) -> dict:
@@ -324,8 +333,8 @@ def base_value(sweep: str):
         if not isinstance(t, dict) or p not in t:
             return None
         t = t[p]
-    if isinstance(t, list):
-        return float(np.mean(t))
+    if sweep == "vein_opacity":
+        return 1.0
     return t
 
 
@@ -342,8 +351,9 @@ def vein_density(scale: str | None = None) -> dict:
 
 
 def vein_opacity(scale: str | None = None) -> dict:
-    """:func:`run_sweep` of the veins' attenuation per mm crossed (0: invisible; jade's own
-    0.6-0.8; marble's 3-4)."""
+    """:func:`run_sweep` of the veins' attenuation per mm crossed, as a factor on jade's own
+    (0.8, 0.6, 0.8) mm^-1 (0: only the veins' higher absorption is left; 4-5: the veined
+    marble's 3-4 mm^-1)."""
     return run_sweep("vein_opacity", scale)
 
 
