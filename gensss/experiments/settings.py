@@ -107,7 +107,7 @@ SECTIONS: dict[str, dict[str, dict]] = {
 # Chapter 14's sweeps on jade: the sample side (texels; the kernel and pitch of the scale),
 # GenSSS's K and GA, solver settings of the baselines and the values of each knob.
 _WHEN_FIT = {"nmf": {"rng": 0, "tol": 1e-4, "max_iter": 100}, "subedit": {"tol": 1e-6},
-             "tucker": {"n_iter_max": 20}}
+             "tucker": {"n_iter_max": 20}, "blend": {"rng": 0}}
 SECTIONS["when"] = {
     "smoke": dict(size=12, K=5, rng=0, search_rows=64, ga_options={"max_generations": 8},
                   threads=1, fit_kw=_WHEN_FIT,

@@ -109,9 +109,16 @@ def test_findings_logic_on_constructed_inputs():
     assert sm["rivals"] == ["svd", "tucker"]
     assert sm["by_method"]["tucker"] == {"gensss_wins": [1], "loses": [3], "ties": [2],
                                          "min_ratio": 0.8, "max_ratio": 1.3,
-                                         "time_ratio": 0.25}
+                                         "time_ratio": 0.25, "first": 1.3, "last": 0.8,
+                                         "trend": "falls"}
     assert sm["wins_all"] == [1] and sm["loses_any"] == [3] and not sm["holds"]
     assert [b["method"] for b in sm["best_rival"]] == ["tucker", "tucker", "tucker"]
+    f = W.findings_from({"a": sw, "b": _sweep({"svd": [2.0, 3.0, 1.5],
+                                                "tucker": [0.9, 0.9, 0.91]})}, SC)
+    assert f["holds"] == [] and f["fails"] == ["a", "b"]
+    assert f["beaten_everywhere"] == [] and f["trends"]["svd"] == {"a": "falls",
+                                                                   "b": "falls"}
+    assert f["trends"]["tucker"]["b"] == "flat"          # 0.9 -> 0.91 is within 2 %
     f = W.findings_from({"a": sw, "b": _sweep({"svd": [2.0, 3.0, 1.5]})}, SC)
     assert f["holds"] == ["b"] and f["fails"] == ["a"]
     v = {r["source"].rsplit(".", 1)[1]: r["verdict"] for r in f["verdicts"]}

@@ -410,7 +410,9 @@ def summarize(sw: dict, win: float = WIN) -> dict:
     dict
         ``by_method`` {method: {"gensss_wins": [values], "loses": [values], "ties":
         [values], "min_ratio", "max_ratio", "time_ratio" (median over the values of its fit
-        time over GenSSS's)}}, ``rivals`` (methods judged), ``wins_all``
+        time over GenSSS's), "first", "last" (the ratio at the first and last value),
+        "trend" ('rises': GenSSS gains on it along the sweep; 'falls'; 'flat' within
+        ``win``)}}, ``rivals`` (methods judged), ``wins_all``
         (values where GenSSS beats every rival), ``loses_any`` (values where some rival
         beats it), ``holds`` (GenSSS beats every rival at every value), ``best_rival``
         (per value, the rival with the lowest ratio and that ratio).
@@ -428,7 +430,9 @@ def summarize(sw: dict, win: float = WIN) -> dict:
                  "min_ratio": float(np.nanmin(r)), "max_ratio": float(np.nanmax(r)),
                  "time_ratio": float(np.nanmedian(np.asarray(sw["seconds"][m], dtype=float)
                                                   / np.asarray(sw["gensss_seconds"],
-                                                               dtype=float)))}
+                                                               dtype=float))),
+                 "first": float(r[0]), "last": float(r[-1]),
+                 "trend": _trend(r[0], r[-1], win)}
     wins_all = [v for v in vals if rivals and all(v in by[m]["gensss_wins"] for m in rivals)]
     loses_any = [v for v in vals if any(v in by[m]["loses"] for m in rivals)]
     best = []
@@ -436,9 +440,17 @@ def summarize(sw: dict, win: float = WIN) -> dict:
         rr = {m: sw["ratio"][m][i] for m in rivals if np.isfinite(sw["ratio"][m][i])}
         if rr:
             m = min(rr, key=rr.get)
-            best.append({"value": v, "method": m, "ratio": float(rr[m])})
+            best.append({"value": v, "label": _fmt(v), "method": m, "ratio": float(rr[m])})
     return {"by_method": by, "rivals": rivals, "wins_all": wins_all, "loses_any": loses_any,
             "holds": bool(rivals) and len(wins_all) == len(vals), "best_rival": best}
+
+
+def _trend(first: float, last: float, win: float) -> str:
+    """'rises', 'falls' or 'flat': how a ratio moves from the sweep's first value to its
+    last (flat within ``win`` relative)."""
+    if not (np.isfinite(first) and np.isfinite(last)) or abs(last / first - 1) <= win:
+        return "flat"
+    return "rises" if last > first else "falls"
 
 
 def _fmt(v) -> str:
@@ -456,7 +468,10 @@ def sweep_sentence(sw: dict, sm: dict) -> str:
     parts = []
     for m, b in sm["by_method"].items():
         lab = METHOD_LABELS.get(m, m)
-        parts.append(f"{lab} {b['min_ratio']:.2f}–{b['max_ratio']:.2f}× "
+        move = {"rises": f", rising from {b['first']:.2f}× to {b['last']:.2f}×",
+                "falls": f", falling from {b['first']:.2f}× to {b['last']:.2f}×",
+                "flat": ""}[b["trend"]]
+        parts.append(f"{lab} {b['min_ratio']:.2f}–{b['max_ratio']:.2f}×{move} "
                      f"(in {b['time_ratio']:.2g}× GenSSS's fit time)"
                      + (f" (beats GenSSS at {', '.join(_fmt(v) for v in b['loses'])})"
                         if b["loses"] else ""))
@@ -476,7 +491,9 @@ def findings(scale: str | None = None) -> dict:
         ``scale``, ``sweeps`` {name: :func:`run_sweep` result}, ``summary`` {name:
         :func:`summarize`}, ``sentences`` {name: :func:`sweep_sentence`}, ``holds`` (sweeps
         where the claim holds at every value), ``fails`` (sweeps with a value where a
-        baseline beats GenSSS), ``verdicts`` (one ledger row per sweep).
+        baseline beats GenSSS), ``beaten_everywhere`` (rivals GenSSS beats at no value of
+        any sweep), ``trends`` {method: {sweep: trend}}, ``verdicts`` (one ledger row per
+        sweep).
     """
     sc = _scale.current(scale)
     sweeps = {n: fn(sc) for n, fn in SWEEP_FUNCTIONS.items()}
@@ -501,6 +518,13 @@ def findings_from(sweeps: dict, sc: str) -> dict:
             "more accurate at equal storage (Figs 7, 8, 14, 15)", ours,
             _ledger.REPRODUCED if sm["holds"] else _ledger.NOT_REPRODUCED,
             src + n, sent[n]))
+    trends = {m: {n: summ[n]["by_method"][m]["trend"] for n in sweeps
+                  if m in summ[n]["by_method"]}
+              for m in {m for n in sweeps for m in summ[n]["by_method"]}}
     return {"scale": sc, "sweeps": sweeps, "summary": summ, "sentences": sent,
             "holds": [n for n in sweeps if summ[n]["holds"]],
-            "fails": [n for n in sweeps if summ[n]["loses_any"]], "verdicts": rows}
+            "fails": [n for n in sweeps if summ[n]["loses_any"]],
+            "beaten_everywhere": sorted(m for m in trends if all(
+                not summ[n]["by_method"][m]["gensss_wins"] for n in sweeps
+                if m in summ[n]["by_method"])),
+            "trends": trends, "verdicts": rows}
