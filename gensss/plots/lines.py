@@ -315,10 +315,14 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
             if base is not None and base in list(values):
                 ax.axvline(list(values).index(base), color="0.75", lw=0.8, ls=":", zorder=0)
             ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            # label the 2s and 5s between the decades: ratios span less than a decade
+            # label the minor ticks between the decades (all of them where the axis spans
+            # less than a decade, as the ratios mostly do; else the 2s and 5s)
+            lo, hi = ax.get_ylim()
+            keep = range(2, 10) if hi / lo < 10 else (2, 5)
             ax.yaxis.set_minor_formatter(FuncFormatter(
-                lambda v, _: f"{v:g}" if v > 0 and round(v / 10 ** np.floor(np.log10(v)))
-                in (2, 5) else ""))
+                lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
+                    v / 10 ** np.floor(np.log10(v))) in keep else ""))
+            ax.tick_params(axis="y", which="minor", labelsize=7)
         # the reference is the line at 1 on the left, dashed in its own colour on the right
         axes[0, 0].axhline(1.0, color=method_colour(reference), lw=1.3, ls="--", zorder=1,
                            label=f"{reference} (= 1)")
