@@ -175,3 +175,19 @@ def test_value_map():
     import pytest
     with pytest.raises(ValueError, match="H, W"):
         plots.value_map(np.zeros(3))
+
+
+def test_sweep_panels_ratio_line_and_labels():
+    vals = [1e4, 1e6, None]
+    fig = plots.sweep_panels(vals, {"Tucker": [0.8, 0.7, float("nan")], "SVD": [1.0, 1.1, 1.2]},
+                             {"GenSSS": [2.0, 2.0, 2.0], "Tucker": [0.1, 0.1, 0.1],
+                              "SVD": [0.2, 0.2, 0.2]}, knob="photons", base=1e6,
+                             scale="smoke")
+    left, right = fig.axes[:2]
+    assert [t.get_text() for t in left.get_xticklabels()] == ["1e4", "1e6", "none"]
+    tucker = [ln for ln in left.lines if ln.get_label() == "Tucker"][0]
+    assert list(tucker.get_xdata()) == [0, 1]             # NaN left out, not drawn as 0
+    ref = [ln for ln in left.lines if ln.get_label() == "GenSSS (= 1)"][0]
+    assert list(ref.get_ydata()) == [1.0, 1.0]
+    assert {ln.get_label() for ln in right.lines} >= {"GenSSS", "Tucker", "SVD"}
+    assert left.get_yscale() == right.get_yscale() == "log" and _png(fig)
