@@ -27,6 +27,7 @@ book:
     - book/11-cost.ipynb
     - book/12-rendering.ipynb
     - book/13-renders.ipynb
+    - book/14-when-gensss-wins.ipynb
     - book/90-claims.ipynb
 
 bibliography: book/references.bib

@@ -66,6 +66,7 @@ from .lines import (
     ga_convergence,
     profile_lines,
     series_plot,
+    sweep_panels,
     validation_profiles,
 )
 from .renders import (
@@ -90,6 +91,7 @@ __all__ = [
     "BookFigure",
     "CHANNEL_COLOURS",
     "cost_scatter",
+    "sweep_panels",
     "delta_e_image",
     "difference_image",
     "error_cdf",
