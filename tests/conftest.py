@@ -13,6 +13,16 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 from gensss_testing import make_data  # noqa: E402
 
 
+@pytest.fixture(scope="session")
+def smoke_results(tmp_path_factory):
+    """One result cache for the smoke-scale experiment tests and the smoke book build.
+
+    The cache is keyed by everything a result depends on (data, settings, code), so sharing
+    it is exact; the book build then reuses the fits and renders the experiment tests made
+    instead of computing them a second time (minutes of make test)."""
+    return tmp_path_factory.mktemp("smoke-results")
+
+
 @pytest.fixture
 def small():
     return make_data()

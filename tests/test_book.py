@@ -460,13 +460,16 @@ def test_quarto_yml_chapters_are_the_notebooks_and_refs_have_labels():
 
 
 @pytest.fixture(scope="module")
-def smoke_book(tmp_path_factory):
-    """The real book at smoke scale, built once: (project, folder)."""
+def smoke_book(tmp_path_factory, smoke_results):
+    """The real book at smoke scale, built once: (project, folder). It shares the smoke
+    experiment tests' result cache (:func:`conftest.smoke_results`), as a reader's
+    ``make book`` shares data-synth/cache with the experiments run before it."""
     if not (ROOT / "gensss" / "experiments" / "method.py").is_file():
         pytest.skip("gensss.experiments.method (chapter 1's computation) not written yet")
     tmp = tmp_path_factory.mktemp("smoke")
     _, rep = run_build("--project", str(ROOT), "--out", str(tmp / "_book"),
-                       "--cache", str(tmp / "cache"), "--renderer", "nbconvert")
+                       "--cache", str(tmp / "cache"), "--renderer", "nbconvert",
+                       env={"GENSSS_RESULT_CACHE": str(smoke_results)})
     assert rep["warnings"] == []
     return build_mod.load_project(ROOT), tmp / "_book"
 

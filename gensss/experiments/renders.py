@@ -500,7 +500,8 @@ def fig16_renders(scale: str | None = None) -> dict:
 
 def table4(scale: str | None = None, K: int = 5) -> dict:
     """Table 4: render seconds of the measured data, Peers et al., SubEdit and GenSSS K = 5
-    on Table 3's materials, with the sizes of Table 3's comparable-accuracy rule
+    (and profile blending, not in the paper) on Table 3's materials, with the sizes of
+    Table 3's comparable-accuracy rule
     (:func:`gensss.experiments.comparison.table3`), per stage, and as ratios to GenSSS
     K = 5's beside the paper's ratios (its minutes over GenSSS's)."""
     from .comparison.ch09_storage import table3
@@ -512,7 +513,9 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         ref = rendered(n, "measured", sc)
         plan = {"measured": ("measured", {}), "nmf": ("nmf", {"rank": t3[n]["nmf"]["value"]}),
                 "subedit": ("subedit", {"n_samples": t3[n]["subedit"]["value"]}),
-                "gensss": ("gensss", {"K": K})}
+                "gensss": ("gensss", {"K": K}),
+                # not in the paper: profile blending at Table 3's comparable-accuracy size
+                "blend": ("blend", dict(t3[n]["blend"]["params"]))}
         r = {"material": n, "scene": ref["scene"], "params": {}, "seconds": {}, "psnr": {}}
         for key, (meth, p) in plan.items():
             img = ref if meth == "measured" else rendered(n, meth, sc, **p)
@@ -526,6 +529,7 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         r["ratio_total"] = {k: v["total"] / g["total"] for k, v in r["seconds"].items()}
         r["paper_minutes"] = dict(TABLE4[n])
         r["paper_ratio"] = {k: v / TABLE4[n]["gensss"] for k, v in TABLE4[n].items()}
+        # profile blending has no paper value (the paper does not compare with it)
         rows.append(r)
     return {"scale": sc, "K": K, "rows": rows}
 
@@ -560,13 +564,16 @@ def table2_images(scale: str | None = None, K: int = 5) -> dict:
 
 def _cost_plan(sc: str, n: str) -> list[tuple[str, str, dict]]:
     """Every representation and size of chapter 11's accuracy-cost plan that is fitted for
-    ``n`` (GenSSS at the sweep's K, SVD, Tucker, Peers et al., SubEdit, homogeneous)."""
+    ``n`` (GenSSS at the sweep's K, SVD, Tucker, Peers et al., SubEdit, profile blending,
+    homogeneous)."""
     s = comparison_settings(sc)
     plan = [("gensss", f"K={K}", {"K": K}) for K in render_settings(sc)["sweep_K"]]
     plan += [("svd", f"K={K}", {"K": K}) for K in s["svd_K"]]
     plan += [("tucker", f"T={T},PD={P}", {"rank": T, "degree": P}) for T, P in s["tucker"]]
     plan += [("nmf", f"r={r}", {"rank": r}) for r in s["nmf_ranks"]]
     plan += [("subedit", f"S={S}", {"n_samples": S}) for S in s["subedit_samples"]]
+    plan += [("blend", f"n={nb},m={m}", {"n_bases": nb, "subset": m})
+             for nb, m in s["blend_sizes"]]
     plan += [("homogeneous", "g(d)", {})]
     return plan
 

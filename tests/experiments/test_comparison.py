@@ -29,9 +29,9 @@ M1 = "blue_wax"          # the smallest smoke material (12 x 32, k = 11)
 
 
 @pytest.fixture(scope="module", autouse=True)
-def tmpcache(tmp_path_factory):
+def tmpcache(smoke_results):
     with pytest.MonkeyPatch.context() as mp:
-        d = tmp_path_factory.mktemp("results")
+        d = smoke_results
         mp.setenv("GENSSS_RESULT_CACHE", str(d))
         yield d
 

@@ -17,9 +17,9 @@ SC = "smoke"
 
 
 @pytest.fixture(scope="module", autouse=True)
-def tmpcache(tmp_path_factory):
+def tmpcache(smoke_results):
     with pytest.MonkeyPatch.context() as mp:
-        d = tmp_path_factory.mktemp("results")
+        d = smoke_results
         mp.setenv("GENSSS_RESULT_CACHE", str(d))
         mp.setenv("OMP_NUM_THREADS", "1")
         yield d

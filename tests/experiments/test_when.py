@@ -14,9 +14,9 @@ SC = "smoke"
 
 
 @pytest.fixture(scope="module", autouse=True)
-def tmpcache(tmp_path_factory):
+def tmpcache(smoke_results):
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("GENSSS_RESULT_CACHE", str(tmp_path_factory.mktemp("results")))
+        mp.setenv("GENSSS_RESULT_CACHE", str(smoke_results))
         yield
 
 
