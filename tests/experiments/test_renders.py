@@ -162,6 +162,8 @@ def test_table4_and_table2():
         assert r["ratio_transport"]["gensss"] == 1.0 and r["ratio_total"]["gensss"] == 1.0
         assert all(np.isfinite(v) and v > 0 for v in r["ratio_transport"].values())
         assert r["paper_ratio"]["gensss"] == 1.0
+        # profile blending is rendered too, at Table 3's comparable size; no paper value
+        assert "blend" in r["seconds"] and "blend" not in r["paper_ratio"]
     t2 = R.table2_images(SC)
     assert len(t2["rows"]) == 8
     for r in t2["rows"]:
@@ -173,7 +175,8 @@ def test_render_cost_front():
     labels = [p["label"] for p in rc["points"]]
     assert len(labels) == len(set(labels))
     assert {"GenSSS", "SVD", "Tucker", "Peers et al.", "SubEdit", "homogeneous",
-            "measured"} == {p["method"] for p in rc["points"]}
+            "profile blending (Yatagawa et al.)", "measured"} == {
+                p["method"] for p in rc["points"]}
     assert rc["front"] and set(rc["front"]) <= set(labels)
     # no point off the front is both faster and more accurate than a point on it
     pts = {p["label"]: p for p in rc["points"]}
