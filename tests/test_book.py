@@ -246,12 +246,10 @@ def test_cache_reexecutes_only_what_changed(rebuilt, tmp_path):
     args = _args(tiny, tmp_path)
     manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
     assert manifest["chapters"]["book/01-a.ipynb"]["key"]["scale"] == "smoke"
-    _, rep = run_build(*args)
-    assert rep["executed"] == [] and len(rep["cached"]) == 2
-    # a mere touch changes nothing the chapter computes from
+    # nothing changed but a touch, which changes nothing the chapter computes from
     os.utime(tiny / "book" / "02-b.ipynb")
     _, rep = run_build(*args)
-    assert rep["executed"] == []
+    assert rep["executed"] == [] and len(rep["cached"]) == 2
     nb = nbformat.read(tiny / "book" / "02-b.ipynb", as_version=4)
     nb.cells[0].source += "\n\nOne more sentence."
     nbformat.write(nb, tiny / "book" / "02-b.ipynb")

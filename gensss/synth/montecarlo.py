@@ -425,6 +425,24 @@ class Profile:
     L_fd_se: np.ndarray | None = None
 
 
+def _homogeneous_run(who: str, photons, sigma_a, sigma_s, g, thickness, eta, stretch, rng,
+                     device):
+    """The checked set-up of a homogeneous-slab run: (photons, device, generator, medium,
+    stretch components or None, and as a float64 tensor or None)."""
+    if int(photons) <= 0:
+        raise ValueError(f"photons must be positive, got {photons!r}")
+    dev = torch.device(device)
+    gen = _generator(rng, dev)
+    med = _medium(sigma_a, sigma_s, g, pitch=1.0, dz=1.0, thickness=thickness, eta=eta,
+                  device=dev)
+    if med.sigma_t.shape[1:] != (1, 1, 1):
+        raise ValueError(f"{who} is for homogeneous slabs: give sigma_a, sigma_s, g "
+                         "as scalars or (3,) per channel")
+    A = stretch_components(stretch)
+    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    return int(photons), dev, gen, med, A, A_t
+
+
 def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
                      thickness: float | None = None, photons: int = 100_000,
                      r_edges=None, r_max: float | None = None, n_bins: int = 40,
@@ -491,20 +509,10 @@ def simulate_profile(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
     (r₁² − r₀²)); L_normal divides the photons leaving within the cone μ > μ₀ by n · area ·
     π (1 − μ₀²), the projected solid angle of the cone.
     """
-    if int(photons) <= 0:
-        raise ValueError(f"photons must be positive, got {photons!r}")
     if not beam_radius >= 0:
         raise ValueError(f"beam_radius must be >= 0 (mm), got {beam_radius!r}")
-    photons = int(photons)
-    dev = torch.device(device)
-    gen = _generator(rng, dev)
-    med = _medium(sigma_a, sigma_s, g, pitch=1.0, dz=1.0, thickness=thickness, eta=eta,
-                  device=dev)
-    if med.sigma_t.shape[1:] != (1, 1, 1):
-        raise ValueError("simulate_profile is for homogeneous slabs: give sigma_a, sigma_s, g "
-                         "as scalars or (3,) per channel")
-    A = stretch_components(stretch)
-    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    photons, dev, gen, med, A, A_t = _homogeneous_run(
+        "simulate_profile", photons, sigma_a, sigma_s, g, thickness, eta, stretch, rng, device)
     if A is not None:
         from .anisotropy import stretch_matrix
         Ai = [float(v) for v in stretch_matrix(*np.asarray(stretch, float), -0.5)]
@@ -640,18 +648,8 @@ def simulate_exits(sigma_a, sigma_s, g=0.0, *, eta: float = 1.0,
         (E,) int, ``n_photons`` per channel (int) and ``n_events``. A region's exit
         fraction is its count over ``n_photons`` (binomial: SE sqrt(p (1 - p) / n)).
     """
-    if int(photons) <= 0:
-        raise ValueError(f"photons must be positive, got {photons!r}")
-    photons = int(photons)
-    dev = torch.device(device)
-    gen = _generator(rng, dev)
-    med = _medium(sigma_a, sigma_s, g, pitch=1.0, dz=1.0, thickness=thickness, eta=eta,
-                  device=dev)
-    if med.sigma_t.shape[1:] != (1, 1, 1):
-        raise ValueError("simulate_exits is for homogeneous slabs: give sigma_a, sigma_s, g "
-                         "as scalars or (3,) per channel")
-    A = stretch_components(stretch)
-    A_t = None if A is None else torch.as_tensor(A, dtype=torch.float64, device=dev)
+    photons, dev, gen, med, A, A_t = _homogeneous_run(
+        "simulate_exits", photons, sigma_a, sigma_s, g, thickness, eta, stretch, rng, device)
     xs, ys, mus, chs = [], [], [], []
     events, done, total = 0, 0, 3 * photons
     while done < total:

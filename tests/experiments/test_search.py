@@ -7,9 +7,10 @@ from gensss.experiments import search
 
 
 @pytest.fixture
-def tmpcache(tmp_path, monkeypatch):
-    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(tmp_path))
-    return tmp_path
+def tmpcache(smoke_results, monkeypatch):
+    # the smoke book's chapter 4 reuses these results (conftest.smoke_results)
+    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(smoke_results))
+    return smoke_results
 
 
 def test_variants_and_kwargs():

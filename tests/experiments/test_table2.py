@@ -13,8 +13,8 @@ def test_paper_sizes_match_the_paper():
     assert table2.parse_size("2.61 GB") == pytest.approx(2.61 * 2 ** 30)
 
 
-def test_table2_smoke(tmp_path, monkeypatch):
-    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(tmp_path))
+def test_table2_smoke(smoke_results, monkeypatch):
+    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(smoke_results))   # shared with the book
     t = table2.table2("smoke", materials=["blue_wax"])
     (r,) = t["rows"]
     o = r["ours"]

@@ -146,14 +146,14 @@ def test_disk_full_is_refused(tmp_path, monkeypatch):
 
 def _cut_fraction_by_count(W, H, k):
     """Fraction of the W*H*k^2 entries whose exit texel x_i + d lies outside the W x H
-    sample, by counting the mask (independent of any closed form)."""
+    sample, by counting the mask (independent of any closed form). The mask is the product
+    of a row mask over (y, dy) and a column mask over (x, dx), so counting the two 1-D masks
+    counts the 2-D one exactly, without its W*H*k^2 booleans (117 M at paper scale)."""
     h = k // 2
-    y, x = np.mgrid[0:H, 0:W]
-    dy, dx = np.mgrid[-h:h + 1, -h:h + 1]
-    oy = y.ravel()[:, None] + dy.ravel()[None, :]
-    ox = x.ravel()[:, None] + dx.ravel()[None, :]
-    inside = (oy >= 0) & (oy < H) & (ox >= 0) & (ox < W)
-    return 1.0 - inside.mean()
+    d = np.arange(-h, h + 1)
+    iny = ((np.arange(H)[:, None] + d) >= 0) & ((np.arange(H)[:, None] + d) < H)
+    inx = ((np.arange(W)[:, None] + d) >= 0) & ((np.arange(W)[:, None] + d) < W)
+    return 1.0 - iny.mean() * inx.mean()
 
 
 @pytest.mark.parametrize("name", sorted(TABLE2))
