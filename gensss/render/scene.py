@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._toml import check_sections, number
 from ..scale import SCALES, current
 
 __all__ = ["Scene", "SceneError", "EFFECTS", "SHAPES", "MAPPINGS", "SCENES_DIR",
@@ -166,15 +167,8 @@ def _vec(path, key, v, n=3) -> list[float]:
     return [float(x) for x in v]
 
 
-def _num(path, key, v, *, lo=None, lo_open=False, hi=None, integer=False):
-    ok = isinstance(v, int) if integer else isinstance(v, int | float)
-    if isinstance(v, bool) or not ok:
-        raise _err(path, key, f"expected {'an integer' if integer else 'a number'}, got {v!r}")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise _err(path, key, f"must be {'>' if lo_open else '>='} {lo}, got {v!r}")
-    if hi is not None and v > hi:
-        raise _err(path, key, f"must be <= {hi}, got {v!r}")
-    return v
+def _num(path, key, v, **bounds):
+    return number(_err, path, key, v, **bounds)
 
 
 def _effects(path, v) -> tuple[str, ...]:
@@ -204,14 +198,7 @@ def parse_scene(path: str | os.PathLike, spec: dict | None = None) -> Scene:
     for k in _REQUIRED:
         if k not in spec:
             raise _err(p, k, "missing")
-    for sec, keys in _SECTIONS.items():
-        if sec in spec:
-            if not isinstance(spec[sec], dict):
-                raise _err(p, sec, "expected a table")
-            for k in spec[sec]:
-                if k not in keys:
-                    raise _err(p, f"{sec}.{k}",
-                               f"unknown key; known in [{sec}]: {', '.join(sorted(keys))}")
+    check_sections(_err, p, spec, _SECTIONS)
 
     spp = _num(p, "spp", spec["spp"], lo=1, integer=True)
     bounces = _num(p, "bounces", spec["bounces"], lo=1, integer=True)

@@ -32,6 +32,7 @@ from scipy.optimize import brentq
 
 from .. import scale as _scale
 from .._io import check_output_file
+from .._toml import check_sections, number
 from ..data import ScatteringData, _read_sidecar, load_data, write_data_file
 from .albedo import smooth_noise
 from .anisotropy import log_stretch
@@ -124,15 +125,8 @@ def _err(path: Path, key: str, msg: str) -> RecipeError:
     return RecipeError(f"{path}: key '{key}': {msg}")
 
 
-def _num(path, key, v, *, lo=None, lo_open=False, integer=False):
-    ok_type = (int,) if integer else (int, float)
-    if isinstance(v, bool) or not isinstance(v, ok_type):
-        raise _err(path, key, f"must be {'an integer' if integer else 'a number'}, got {v!r}")
-    if not np.isfinite(v):
-        raise _err(path, key, f"must be finite, got {v!r}")
-    if lo is not None and (v <= lo if lo_open else v < lo):
-        raise _err(path, key, f"must be {'>' if lo_open else '>='} {lo}, got {v!r}")
-    return v
+def _num(path, key, v, **bounds):
+    return number(_err, path, key, v, **bounds)
 
 
 def _triple(path, key, v, *, lo=0.0, lo_open=True):
@@ -254,14 +248,7 @@ def parse_recipe(path: str | os.PathLike) -> Recipe:
     _num(path, "max_albedo", spec["max_albedo"], lo=0, lo_open=True)
     if spec["max_albedo"] > 1:
         raise _err(path, "max_albedo", f"must be <= 1, got {spec['max_albedo']}")
-    for sec, keys in _SECTIONS.items():
-        if sec in spec:
-            if not isinstance(spec[sec], dict):
-                raise _err(path, sec, "must be a table")
-            for k in spec[sec]:
-                if k not in keys:
-                    raise _err(path, f"{sec}.{k}", f"unknown key (allowed: "
-                               f"{', '.join(sorted(keys))})")
+    check_sections(_err, path, spec, _SECTIONS)
     pat = spec.setdefault("pattern", {"type": "uniform"})
     pat.setdefault("type", "uniform")
     if pat["type"] not in _PATTERNS:
