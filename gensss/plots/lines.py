@@ -295,7 +295,7 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
     """
     from matplotlib.ticker import FuncFormatter
 
-    fig, axes = figure(2, 1, height=3.1)
+    fig, axes = figure(2, 1, height=3.6)
     x = np.arange(len(values))
     labels = ["none" if v is None else (f"{v:.0e}".replace("e+0", "e") if isinstance(v, float)
                                         and v >= 1e4 else f"{v:g}") for v in values]
@@ -326,7 +326,9 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
         # the reference is the line at 1 on the left, dashed in its own colour on the right
         axes[0, 0].axhline(1.0, color=method_colour(reference), lw=1.3, ls="--", zorder=1,
                            label=f"{reference} (= 1)")
-        axes[0, 0].legend(fontsize=7, ncols=2)
+        # below both panels: inside the axes, eight entries hid the lines and the y label
+        h, lab = axes[0, 0].get_legend_handles_labels()
+        fig.legend(h, lab, loc="outside lower center", fontsize=7, ncols=4, frameon=False)
         if title:
             fig.suptitle(title, fontsize=9)
     return scale_badge(fig, scale)
