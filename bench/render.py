@@ -214,14 +214,21 @@ def cmd_transport(args: argparse.Namespace) -> None:
               f"offsets within the range, {clip}")
     Ks = np.array([int(x) for x in args.ks.split(",")]) if args.ks else \
         np.arange(1, model.K + 1)
-    meds, firsts = [], []
+    meds, firsts, lins = [], [], []
     for K in Ks:
         mk = model.truncate(int(K))
         f, md, ts_k = timed(run(mk), args.repeat)
         meds.append(md)
         firsts.append(f)
-        print(f"  GenSSS K={K:2d}: {md:.3f} s {spread(ts_k)}  (first call incl. precompute "
-              f"{f:.2f} s)", flush=True)
+        line = (f"  GenSSS K={K:2d}: {md:.3f} s {spread(ts_k)}  (first call incl. precompute "
+                f"{f:.2f} s)")
+        if args.linear:
+            T.clear_cache()
+            _, ml, ts_m = timed(lambda mk=mk: T.gensss_transport(mk, E, area=area, dtype=dt,
+                                                                 clip=False), args.repeat)
+            lins.append(ml)
+            line += f"; without the clip {ml:.3f} s {spread(ts_m)}"
+        print(line, flush=True)
         del mk
         T.clear_cache()
     meds = np.array(meds)
@@ -230,6 +237,11 @@ def cmd_transport(args: argparse.Namespace) -> None:
     print(f"GenSSS K=5: {t5:.3f} s (target <= 0.2 s)")
     print(f"linear fit over K = {','.join(map(str, Ks))}: t = {a:.4f} + {b:.4f} K s, "
           f"R^2 = {r2:.4f} (target >= 0.98)")
+    if args.linear:
+        a, b, r2 = linear_fit(Ks.astype(float), np.array(lins))
+        print(f"without the clip (the paper's renderer: K FFT convolutions, the direct sum "
+              f"within the range): K=5 {lins[list(Ks).index(5)]:.3f} s; t = {a:.4f} + "
+              f"{b:.4f} K s, R^2 = {r2:.4f}")
     rows.append(("GenSSS K=5", t5, ""))
     exact = T.transport(m5, E, area=area, dtype=dt)
     f, tl, ts_l = timed(lambda: T.gensss_transport(m5, E, area=area, dtype=dt, clip=False),
@@ -280,6 +292,8 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--dtype", choices=("float64", "float32"), default="float64")
     t.add_argument("--ks", default="", help="comma-separated K of the sweep (default 1..20)")
     t.add_argument("--check", action="store_true", help="also run the oracle once")
+    t.add_argument("--linear", action="store_true",
+                   help="also time every K without the clip (gensss_transport(clip=False))")
     t.add_argument("--svd-sweep", action="store_true",
                    help="only the FFT machinery: SVD with random factors, K = 1..20")
     t.set_defaults(fn=cmd_transport)

@@ -27,8 +27,9 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_write", "check_output_dir", "check_output_file", "sha256_file",
-           "publish_mode", "temp_file", "sweep_stale_parts", "refuse_part", "Interrupted",
+__all__ = ["NotCached", "lookup_only", "looking_up", "atomic_write", "check_output_dir",
+           "check_output_file", "sha256_file", "publish_mode", "temp_file", "sweep_stale_parts",
+           "refuse_part", "Interrupted",
            "handle_signals", "fsync_dir", "fault_point"]
 
 #: When this process started (seconds since the epoch), as far as the package can tell: the
@@ -44,6 +45,32 @@ except (OSError, ValueError, IndexError, StopIteration):
     pass
 
 _PART = re.compile(r"^(?P<target>.+)\.(?P<pid>\d+)\.[A-Za-z0-9_]+\.part$")
+
+
+class NotCached(LookupError):
+    """Raised inside :func:`lookup_only` where a stored result or a material's data is
+    missing (or stale) and would otherwise be computed."""
+
+
+_LOOKUP_ONLY = [0]
+
+
+@contextlib.contextmanager
+def lookup_only() -> Iterator[None]:
+    """Within this block the result cache (:func:`gensss.experiments.cache.cached`) returns
+    stored results and raises :class:`NotCached` instead of computing a missing one, and a
+    material build (:func:`gensss.synth.build`) does the same: what the claims ledger uses
+    to show another scale's verdicts only where they were computed, without computing."""
+    _LOOKUP_ONLY[0] += 1
+    try:
+        yield
+    finally:
+        _LOOKUP_ONLY[0] -= 1
+
+
+def looking_up() -> bool:
+    """True inside :func:`lookup_only`."""
+    return _LOOKUP_ONLY[0] > 0
 
 
 def fault_point(step: str) -> None:

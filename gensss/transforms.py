@@ -131,6 +131,14 @@ class Transform:
             f += r"\ \ (|d|\le \mathrm{range})"
         return f
 
+    def is_identity(self, genes: Any) -> bool:
+        """True where these genes make the operator the identity: the power with exponent
+        exactly 1 (the GA's lower bound of ``alpha`` for ID 14's power reading). A ranged
+        transformation is then the same inside its range as outside, so a renderer can
+        treat the whole kernel as linear (:mod:`gensss.render.transport` does)."""
+        g = np.asarray(genes, dtype=np.float64).reshape(-1)
+        return self.op == "pow" and g.size >= 1 and float(g[0]) == 1.0
+
     def bounds(self, data: Any = None, *, kernel: int | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper gene bounds. ``range`` runs from 0 to max |d| of the kernel, so

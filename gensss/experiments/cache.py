@@ -34,10 +34,11 @@ from typing import Any
 import numpy as np
 
 from .. import scale as _scale
-from .._io import atomic_write
+from .._io import NotCached, atomic_write, looking_up, lookup_only
 
-__all__ = ["CacheWarning", "cached", "cached_fit", "cached_json", "cache_dir", "code_version",
-           "computing_sources", "data_key", "key_hash", "MODELS_SUBDIR", "PRESENTATION"]
+__all__ = ["CacheWarning", "NotCached", "lookup_only", "looking_up", "cached", "cached_fit",
+           "cached_json", "cache_dir", "code_version", "computing_sources", "data_key",
+           "key_hash", "MODELS_SUBDIR", "PRESENTATION"]
 
 _PKG = Path(__file__).resolve().parents[1]
 _ROOT = _PKG.parent
@@ -201,6 +202,8 @@ def cached(key_parts: Any, compute_fn: Callable[[], Any], save: Callable[[Any, P
         except Exception as e:  # noqa: BLE001 - any unreadable file is recomputed
             warnings.warn(f"cache file {path} could not be read ({type(e).__name__}: {e}); "
                           "recomputing it", CacheWarning, stacklevel=2)
+    if looking_up():
+        raise NotCached(f"{path.name} is not in the result cache {d}")
     obj = compute_fn()
     if mode != "readonly":
         save(obj, path)

@@ -25,7 +25,7 @@ import numpy as np
 from .. import scale as _scale
 
 __all__ = ["REPRODUCED", "NOT_REPRODUCED", "NOT_MEASURABLE", "VERDICTS", "CLAIMS", "claim",
-           "unregister", "row", "ledger"]
+           "unregister", "row", "ledger", "beside_text"]
 
 REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
@@ -56,10 +56,22 @@ def row(claim_text: str, paper: str, ours: str, verdict: str, source: str,
             "source": source, "note": note}
 
 
-def ledger(scale: str | None = None, sections=None) -> list[dict]:
+def ledger(scale: str | None = None, sections=None, beside: str | None = "paper"
+           ) -> list[dict]:
     """Every registered claim's rows, in registration order; a claim function that fails
-    gives one ``not measurable here`` row naming the error instead of failing the chapter."""
+    gives one ``not measurable here`` row naming the error instead of failing the chapter.
+
+    ``beside``: a second scale (default ``"paper"``) whose rows are looked up, never
+    computed (:func:`gensss._io.lookup_only`: only results already in that scale's result
+    cache, for the current code). Each row then has ``beside`` (that scale's ``ours`` and
+    verdict, or None where its results are not in the cache) and ``agrees`` (True/False,
+    or None): a verdict that changes with the scale is flagged, not hidden. No second
+    scale when ``beside`` is None or the scale itself.
+    """
+    from .._io import NotCached, lookup_only
+
     sc = _scale.current(scale)
+    other = None if beside in (None, sc) else _scale.current(beside)
     out = []
     for sec, (_, fn) in sorted(CLAIMS.items(), key=lambda kv: kv[1][0]):
         if sections is not None and sec not in sections:
@@ -69,10 +81,33 @@ def ledger(scale: str | None = None, sections=None) -> list[dict]:
         except Exception as e:  # noqa: BLE001 - the ledger reports, it does not crash
             rows = [row(sec, "", f"error: {type(e).__name__}: {e}", NOT_MEASURABLE,
                         getattr(fn, "__qualname__", sec))]
+        there = {}
+        if other is not None:
+            try:
+                with lookup_only():
+                    there = {r["claim"]: r for r in fn(other)}
+            except NotCached:
+                there = {}
+            except Exception:  # noqa: BLE001 - a failing other scale shows as not there
+                there = {}
         for r in rows:
             r.setdefault("section", sec)
+            if other is not None:
+                t = there.get(r["claim"])
+                r["beside"] = None if t is None else {"scale": other, "ours": t["ours"],
+                                                      "verdict": t["verdict"]}
+                r["agrees"] = None if t is None else t["verdict"] == r["verdict"]
         out += rows
     return out
+
+
+def beside_text(r: dict) -> str:
+    """A row's verdict at the second scale as the ledger table prints it."""
+    b = r.get("beside")
+    if b is None:
+        return "not in the cache"
+    flag = "" if r.get("agrees") else " **(differs)**"
+    return f"{b['verdict']}{flag}: {b['ours']}"
 
 
 # --------------------------------------------------------------------------- the claims

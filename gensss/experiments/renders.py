@@ -433,32 +433,31 @@ def fig10(scale: str | None = None, K=(1, 2, 5)) -> dict:
     return {"scale": sc, "K": list(K), "materials": out}
 
 
-def _subedit_comparable(n: str, sc: str, K: int) -> int:
+def _subedit_comparable(n: str, sc: str, K: int) -> dict:
     """SubEdit's samples per profile (of the comparison grid) whose storage is closest to
     GenSSS with ``K`` terms here (the paper's "comparable data sizes")."""
     g = evaluated(n, "gensss", sc, K=K)["bytes"]
     grid = comparison_settings(sc)["subedit_samples"]
-    return int(min(grid, key=lambda S: abs(evaluated(n, "subedit", sc, n_samples=S)["bytes"]
-                                           - g)))
+    return {"n_samples": int(min(grid, key=lambda S: abs(
+        evaluated(n, "subedit", sc, n_samples=S)["bytes"] - g)))}
 
 
-def _nmf_equal(n: str, sc: str, K: int) -> int:
-    """The NMF rank at equal storage with GenSSS K terms on this data (as Fig. 8)."""
-    from ..baselines.budget import match_storage
+def _nmf_equal(n: str, sc: str, K: int) -> dict:
+    """NMF at its best at equal storage with GenSSS K terms on this data: the rank and
+    cluster count of Fig. 8 (:func:`gensss.experiments.comparison.common.best_at_budget`)."""
     from ..storage import gensss_bytes
+    from .comparison.common import best_at_budget
 
     d = comparison_data(n, sc)
-    m = match_storage("nmf", d, gensss_bytes(d.width, d.height, d.kernel, K),
-                      n_clusters=comparison_settings(sc)["n_clusters"])
-    return int(m.params["rank"])
+    return dict(best_at_budget(n, "nmf", sc,
+                               gensss_bytes(d.width, d.height, d.kernel, K))["params"])
 
 
-def _pair(figure: dict, method: str, size_fn, K: int, sc: str, pname: str) -> dict:
+def _pair(figure: dict, method: str, size_fn, K: int, sc: str) -> dict:
     out = {}
     for n in figure:
         ref = rendered(n, "measured", sc)
-        p = size_fn(n, sc, K)
-        base = _row(n, method, sc, ref, **{pname: p})
+        base = _row(n, method, sc, ref, **size_fn(n, sc, K))
         g = _row(n, "gensss", sc, ref, K=K)
         out[n] = {"scene": ref["scene"], "reference": ref["image"], method: base,
                   "gensss": g, "paper": figure[n]}
@@ -470,15 +469,15 @@ def fig11(scale: str | None = None, K: int = 10) -> dict:
     per profile with the storage closest to GenSSS's), rendered, beside the paper's."""
     sc = _scale.current(scale)
     return {"scale": sc, "K": K,
-            "materials": _pair(FIG11, "subedit", _subedit_comparable, K, sc, "n_samples")}
+            "materials": _pair(FIG11, "subedit", _subedit_comparable, K, sc)}
 
 
 def fig14(scale: str | None = None, K: int = 5) -> dict:
-    """Fig. 14: Peers et al. (NMF) against GenSSS K = 5 at equal data size (the NMF rank
-    matched to GenSSS's storage on this data, as Fig. 8), rendered, beside the paper's."""
+    """Fig. 14: Peers et al. (NMF) against GenSSS K = 5 at equal data size (NMF at its best
+    at GenSSS's storage on this data, as Fig. 8), rendered, beside the paper's."""
     sc = _scale.current(scale)
     return {"scale": sc, "K": K,
-            "materials": _pair(FIG14, "nmf", _nmf_equal, K, sc, "rank")}
+            "materials": _pair(FIG14, "nmf", _nmf_equal, K, sc)}
 
 
 def fig16_renders(scale: str | None = None) -> dict:

@@ -59,6 +59,14 @@ __all__ = ["SECTIONS", "settings", "settings_note", "comparison_note", "search_n
 
 _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                nmf_ranks=(1, 2, 4), subedit_samples=(4, 8, 12), n_clusters=8, rng=0,
+               # Table 3's "comparable accuracy" searches these sizes (ascending) by
+               # bisection: the smallest that reaches GenSSS K = 5's RMSE, to one rank or
+               # one sample per profile (the Pareto fronts keep the coarse grids above)
+               # a baseline "at its best" at a budget (common.best_at_budget): NMF tries
+               # this many ranks within 5 % of it, each with this many cluster counts
+               best_sizes=3, best_per_size=2,
+               table3_nmf_ranks=tuple(range(1, 33)),
+               table3_subedit_samples=tuple(range(1, 25)),
                gensss_K_fig13=10,
                # profile blending's (n_bases, subset) sizes for Table 3 and the Pareto
                # fronts: 7, 11, 15, 23 and 35 doubles per texel (GenSSS K = 5: ~15)

@@ -514,12 +514,17 @@ def _scatter_sparse(acc: torch.Tensor, phi: torch.Tensor, sp: tuple) -> None:
 # ---- GenSSS ---------------------------------------------------------------------------------
 def _gensss_inside(m: Any) -> list[np.ndarray]:
     """Per channel, the offset indices where the ranged transformation applies (|d| <= range),
-    decided as ``Transform.inverse`` decides it (in the dtype of the model's factors)."""
+    decided as ``Transform.inverse`` decides it (in the dtype of the model's factors); none
+    where the genes make it the identity (``Transform.is_identity``: inside the range the
+    inverse is then s·clip(T, 0, 1), as outside, equal to round-off)."""
     from ..data import radius
 
     r = torch.as_tensor(radius(m.kernel), dtype=torch.as_tensor(m.F[:0]).dtype)
     out = []
     for c in range(3):
+        if m.transform.is_identity(m.genes[c]):
+            out.append(np.zeros(0, dtype=np.int64))
+            continue
         g = torch.as_tensor(np.asarray(m.genes[c], dtype=np.float64)[-1]).to(r.dtype)
         out.append(np.flatnonzero((r <= g).numpy()))
     return out

@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import scale as _scale
-from .._io import check_output_file
+from .._io import NotCached, check_output_file, looking_up
 from .._toml import check_sections, number
 from ..data import ScatteringData, _read_sidecar, load_data, write_data_file
 from .albedo import smooth_noise
@@ -522,6 +522,8 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
             "materials": r.materials}
     if not force and _up_to_date(npy, meta):
         return npy
+    if looking_up():
+        raise NotCached(f"material {name!r} is not built at scale {s!r} ({npy})")
     N, D = geo["width"] * geo["height"], geo["kernel"] ** 2
     nbytes = 3 * N * D * dtype.itemsize
     if nbytes > MAX_BYTES:

@@ -15,7 +15,7 @@ import gensss as gs
 from gensss.baselines.blend import blend_bytes
 from gensss.baselines.budget import TOLERANCE, match_storage
 from gensss.baselines.nmf import nmf_bytes
-from gensss.baselines.subedit import subedit_bytes
+from gensss.baselines.subedit import subedit_bytes, subedit_knots
 from gensss.baselines.tucker import tucker_bytes
 from gensss.data import exit_inside
 from gensss.experiments import comparison as C
@@ -111,24 +111,30 @@ def test_fig8_equal_storage_rule():
     budget = gensss_bytes(d.width, d.height, d.kernel, 5)
     assert r["bytes"][0, 2] == budget
     nc = S["n_clusters"]
-    # the rule of budget.match_storage, at both geometries: within 5 %, else the largest
-    # rank below the budget (and then the next rank up is more than 5 % over it)
+    # NMF at its best here: every candidate within 5 % of the budget (several), the lowest
+    # RMSE kept, its storage that of its rank and cluster count
+    rank, C_best = int(r["rank"][0]), int(r["n_clusters"][0])
+    tried = r["tried"][0]
+    assert r["rule"][0] == "best within 5 %" and len(tried) >= 2
+    for t in tried:
+        assert abs(t["rel_gap"]) <= TOLERANCE
+        assert t["bytes"] == nmf_bytes(d.width, d.height, d.kernel, t["params"]["rank"],
+                                       t["params"]["n_clusters"])
+    assert r["rmse"][0, 0] == min(t["rmse"] for t in tried)
+    assert r["bytes"][0, 0] == nmf_bytes(d.width, d.height, d.kernel, rank, C_best)
+    assert r["rel_gap"][0] == pytest.approx(r["bytes"][0, 0] / budget - 1)
+    # the rank of equal storage at the paper's geometry (budget.match_storage, C fixed):
+    # within 5 %, else the largest rank below (and the next rank up is more than 5 % over)
     W, H, k = paper.GEOMETRY[M1]
-    for (w, h, kk), rank, rule, gap in (
-            ((d.width, d.height, d.kernel), r["rank"][0], r["rule"][0], r["rel_gap"][0]),
-            ((W, H, k), r["rank_paper"][0], r["rule_paper"][0], r["rel_gap_paper"][0])):
-        bud = gensss_bytes(w, h, kk, 5)
-        b = nmf_bytes(w, h, kk, int(rank), nc)
-        assert gap == pytest.approx((b - bud) / bud)
-        if rule == "within 5%":
-            assert abs(b - bud) <= TOLERANCE * bud
-        else:
-            assert rule == "nearest below" and b <= bud
-            assert nmf_bytes(w, h, kk, int(rank) + 1, nc) > bud * (1 + TOLERANCE)
-    assert r["bytes"][0, 0] == nmf_bytes(d.width, d.height, d.kernel, int(r["rank"][0]), nc)
+    bud = gensss_bytes(W, H, k, 5)
+    b = nmf_bytes(W, H, k, int(r["rank_paper"][0]), nc)
+    assert r["rel_gap_paper"][0] == pytest.approx((b - bud) / bud)
+    if r["rule_paper"][0] == "within 5%":
+        assert abs(b - bud) <= TOLERANCE * bud
+    else:
+        assert r["rule_paper"][0] == "nearest below" and b <= bud
+        assert nmf_bytes(W, H, k, int(r["rank_paper"][0]) + 1, nc) > bud * (1 + TOLERANCE)
     assert r["bytes"][0, 1] == nmf_bytes(d.width, d.height, d.kernel, int(r["rank_paper"][0]), nc)
-    # the cluster profiles weigh more on the small sample: its rank is not larger
-    assert r["rank"][0] <= r["rank_paper"][0]
     # profile blending at the same budget here, within 5 % or the nearest below
     bp = r["blend_params"][0]
     b = blend_bytes(d.width, d.height, d.kernel, bp["n_bases"], bp["subset"])
@@ -252,16 +258,23 @@ def test_table3_comparable_accuracy_rule():
     g = row["gensss"]
     d = C.comparison_data(M1, SC)
     assert g["bytes"] == gensss_bytes(d.width, d.height, d.kernel, 5)
-    for m, grid in (("nmf", S["nmf_ranks"]),
-                    ("subedit", S["subedit_samples"])):
+    for m, sizes in (("nmf", S["table3_nmf_ranks"]),
+                     ("subedit", S["table3_subedit_samples"])):
         c = row[m]
-        rm = {int(p): e for p, e in c["grid"].items()}
-        assert sorted(rm) == sorted(grid)
-        ok = [p for p in grid if rm[p] <= g["rmse"]]
-        if ok:
-            assert c["reached"] and c["value"] == min(ok) and c["rmse"] <= g["rmse"]
+        top = (min(d.n_texels, d.n_offsets) if m == "nmf"
+               else len(subedit_knots(d.kernel, max(sizes))))
+        sizes = [x for x in sizes if x <= top]
+        rm = {int(p): e for p, e in c["grid"].items()}   # the sizes bisection fitted
+        assert set(rm) <= set(sizes) and max(sizes) in rm
+        assert len(rm) <= 2 + int(np.ceil(np.log2(len(sizes))))
+        if c["reached"]:
+            v = c["value"]
+            assert rm[v] <= g["rmse"] and c["rmse"] == rm[v]
+            # the next smaller size was fitted and misses (or v is the smallest there is)
+            prev = [x for x in sizes if x < v]
+            assert not prev or rm[max(prev)] > g["rmse"]
         else:
-            assert not c["reached"] and c["value"] == max(grid)
+            assert c["value"] == max(sizes) and rm[max(sizes)] > g["rmse"]
         assert c["ratio"] == pytest.approx(c["bytes"] / g["bytes"])
         W, H, k = paper.GEOMETRY[M1]
         pb = (nmf_bytes(W, H, k, c["value"], S["n_clusters"]) if m == "nmf"
@@ -269,9 +282,13 @@ def test_table3_comparable_accuracy_rule():
         assert c["paper_geometry_bytes"] == pb
         # the same rule on the interior texels' RMSE
         ci = c["interior"]
-        ok_i = [p for p in grid if ci["grid"][p] <= g["rmse_interior"]]
-        assert ci["reached"] == bool(ok_i)
-        assert ci["value"] == (min(ok_i) if ok_i else max(grid))
+        gi = {int(p): e for p, e in ci["grid"].items()}
+        if ci["reached"]:
+            prev = [x for x in sizes if x < ci["value"]]
+            assert gi[ci["value"]] <= g["rmse_interior"]
+            assert not prev or gi[max(prev)] > g["rmse_interior"]
+        else:
+            assert ci["value"] == max(sizes) and gi[max(sizes)] > g["rmse_interior"]
     # profile blending: the same rule over its (n_bases, subset) grid
     c = row["blend"]
     grid = [f"{nb}/{m}" for nb, m in S["blend_sizes"]]
@@ -293,6 +310,24 @@ def test_table3_comparable_accuracy_rule():
     assert row["paper_ratio"]["subedit"] == pytest.approx(
         paper.parse_size(pm["subedit"]) / paper.parse_size(pm["gensss"]))
     assert row["paper_printed"] == pm
+
+
+@pytest.mark.parametrize("target", [0.5, 3.5, 9.5, 30.5, 40.0, 0.0])
+def test_smallest_reaching_bisects_a_falling_curve(target):
+    from gensss.experiments.comparison.ch09_storage import _smallest_reaching
+
+    sizes = list(range(1, 33))
+    calls = []
+
+    def rmse_of(v):                       # falls with the size: reaches target at 32 - t
+        calls.append(v)
+        return 32.0 - v
+
+    i, ok = _smallest_reaching(sizes, rmse_of, target)
+    reach = [v for v in sizes if 32.0 - v <= target]
+    assert ok == bool(reach)
+    assert sizes[i] == (min(reach) if reach else max(sizes))
+    assert len(set(calls)) <= 2 + 5       # two ends, then log2(31) halvings
 
 
 # --------------------------------------------------------------------------- Fig. 16
@@ -368,11 +403,11 @@ def test_claims_rows(monkeypatch):
     monkeypatch.setattr(C.ch08_responses, "responses",
                         partial(C.responses, n_points=3, fig13=[M1], fig15=[M1]))
     monkeypatch.setattr(C.ch08_responses, "albedos", partial(C.albedos, materials=[M1]))
-    assert "comparison" in ledger.CLAIMS
-    rows = ledger.ledger(SC, sections=["comparison"])
+    assert set(C.LEDGER_SECTIONS) <= set(ledger.CLAIMS)
+    rows = ledger.ledger(SC, sections=C.LEDGER_SECTIONS, beside=None)
     assert len(rows) >= 10
     for r in rows:
-        assert r["verdict"] in ledger.VERDICTS and r["section"] == "comparison"
+        assert r["verdict"] in ledger.VERDICTS and r["section"] in C.LEDGER_SECTIONS
         assert not r["ours"].startswith("error:"), r
         assert r["source"].startswith("gensss.experiments.comparison.")
     homog = [r for r in rows if "almost exactly" in r["claim"]]
@@ -389,6 +424,8 @@ def test_findings_agree_with_their_verdicts(monkeypatch):
     f = C.ch06_baselines.findings(SC)
     assert sorted(f["fig7"]["won"] + f["fig7"]["lost"]) == [M1]
     assert sorted(f["fig8"]["won_paper"] + f["fig8"]["lost_paper"]) == [M1]
+    assert sorted(f["fig8"]["won_best"] + f["fig8"]["lost_best"]) == [M1]
+    assert f["fig8"]["reproduced"] == (not f["fig8"]["lost_best"])
     for row, key in zip(f["verdicts"], ("fig7", "fig8", "rank1"), strict=True):
         assert (row["verdict"] == ledger.REPRODUCED) == f[key]["reproduced"]
     assert f["rank1"]["reproduced"] and f["rank1"]["s_agreement"] < 1e-8
@@ -416,5 +453,6 @@ def test_blend_ledger_row_from_table3():
     smaller = b["ours"] > 1 and b["paper_geometry"] > 1
     assert row["verdict"] == (ledger.REPRODUCED if smaller else ledger.NOT_REPRODUCED)
     # the ledger shows the same row (it adds the section)
-    assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=["comparison"])
+    assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=C.LEDGER_SECTIONS,
+                                                          beside=None)
             if r["claim"] == row["claim"]] == [row]

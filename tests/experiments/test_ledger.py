@@ -33,3 +33,47 @@ def test_formula_and_dipole_claims_reproduced():
     rows = ledger.ledger("smoke", sections=["table2-sizes", "dipole"])
     assert len(rows) == 6
     assert all(r["verdict"] == ledger.REPRODUCED for r in rows), rows
+
+
+def test_verdicts_at_another_scale_are_looked_up_never_computed(tmp_path, monkeypatch):
+    """``beside``: the other scale's rows come from its result cache only; a claim whose
+    result is not stored there shows as missing (and is not computed), one whose verdict
+    differs is flagged."""
+    from gensss.experiments.cache import cached_json
+
+    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(tmp_path))
+    calls = []
+
+    def measured(scale):
+        calls.append(scale)
+        return {"x": {"smoke": 1.0, "standard": 3.0}[scale]}
+
+    @ledger.claim("test-beside", order=1002)
+    def claim(scale):
+        r = cached_json({"kind": "test-beside"}, lambda: measured(scale), scale=scale)
+        v = ledger.REPRODUCED if r["x"] < 2 else ledger.NOT_REPRODUCED
+        return [ledger.row("x below 2", "< 2", f"{r['x']:g}", v, "test")]
+
+    try:
+        (r,) = ledger.ledger("smoke", sections=["test-beside"], beside="standard")
+        assert calls == ["smoke"]                      # standard looked up, not computed
+        assert r["beside"] is None and r["agrees"] is None
+        assert ledger.beside_text(r) == "not in the cache"
+        cached_json({"kind": "test-beside"}, lambda: measured("standard"), scale="standard")
+        (r,) = ledger.ledger("smoke", sections=["test-beside"], beside="standard")
+        assert r["beside"] == {"scale": "standard", "ours": "3",
+                               "verdict": ledger.NOT_REPRODUCED}
+        assert r["agrees"] is False and "(differs)" in ledger.beside_text(r)
+        (r,) = ledger.ledger("standard", sections=["test-beside"], beside="standard")
+        assert "beside" not in r                       # no second scale at the scale itself
+    finally:
+        ledger.unregister("test-beside")
+
+
+def test_lookup_only_refuses_to_build_a_material(tmp_path):
+    from gensss import synth
+    from gensss._io import NotCached, lookup_only
+
+    with lookup_only(), pytest.raises(NotCached, match="jade"):
+        synth.build("jade", "smoke", tmp_path)
+    assert not list(tmp_path.glob("*.npy"))

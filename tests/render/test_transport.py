@@ -215,6 +215,8 @@ def representations(d, K=3):
         "gensss15": gs.fit(d, K=K, transform=15, genes=np.array([1.0, min(1.1, rmax)])),
         # range over most of the kernel: channels evaluated per texel ("eval" mode)
         "gensss14-wide": gs.fit(d, K=K, transform=14, genes=np.array([0.9, 0.95 * rmax])),
+        # alpha = 1 over the whole kernel: the identity, transported as the linear part
+        "gensss14-identity": gs.fit(d, K=K, transform=14, genes=np.array([1.0, rmax])),
         "gensss-random-clip": random_gensss(d, K),
         "gensss4-noid": gs.fit(d, K=K, transform=4, genes=np.array([1.0])),
         "svd": baselines.fit("svd", d, K=K),
@@ -259,6 +261,21 @@ def test_random_gensss_clips_both_ways(monkeypatch):
     assert all(c["mode"] == "fft" and c["n_clip"] > 0 for c in plan), plan
     assert rel(T.transport(m, E), T.gather(m, E)) < F64_TOL
     T.clear_cache()
+
+
+def test_identity_genes_need_no_evaluation():
+    """alpha = 1 (the GA's lower bound, found on the paper-scale chessboard's red channel)
+    makes ID 14's power the identity: no offset is evaluated per texel, whatever the range,
+    and the result still equals the oracle (the tests above)."""
+    d = make_data(9, 8, 5)
+    rmax = gs.transforms.get(14).bounds(kernel=5)[1][-1]
+    m = gs.fit(d, K=2, transform=14, genes=np.array([1.0, rmax]))
+    assert m.transform.is_identity(m.genes[0])
+    assert all(c["n_inside"] == 0 and c["mode"] != "eval" for c in T.gensss_plan(m))
+    w = gs.fit(d, K=2, transform=14, genes=np.array([1.0 + 1e-9, rmax]))
+    assert not w.transform.is_identity(w.genes[0])
+    assert all(c["mode"] == "eval" for c in T.gensss_plan(w))
+    assert not gs.transforms.get(14, reading="log").is_identity([1.0, rmax])
 
 
 @pytest.fixture(scope="module")

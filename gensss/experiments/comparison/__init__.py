@@ -62,7 +62,7 @@ __all__ = ["METHOD_LABELS", "crop", "comparison_data", "nmf_rank_at_paper_geomet
            "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "albedos", "table3",
            "homogeneous", "accuracy_cost", "CHAPTERS", "common", "ch06_baselines",
            "ch07_ksweep", "ch08_responses", "ch09_storage", "ch10_homogeneous", "ch11_cost",
-           "ch14_when"]
+           "ch14_when", "LEDGER_SECTIONS"]
 
 #: Notebook stem -> the chapter's module (each has ``findings(scale)``).
 CHAPTERS = {"06-baselines": ch06_baselines, "07-k-sweep": ch07_ksweep,
@@ -71,17 +71,26 @@ CHAPTERS = {"06-baselines": ch06_baselines, "07-k-sweep": ch07_ksweep,
             "14-when-gensss-wins": ch14_when}
 
 
-@_ledger.claim("comparison", order=60)
-def _claims(scale: str) -> list[dict]:
-    """The comparison chapters' rows of the claims ledger: each chapter's ``findings``
-    verdicts (from the result cache when chapters 6-11 ran first)."""
-    rows = []
-    for mod in (ch06_baselines, ch07_ksweep, ch09_storage, ch10_homogeneous, ch08_responses):
-        rows += mod.findings(scale)["verdicts"]
-    return rows
+def _register(section: str, order: int, mod) -> None:
+    """One ledger section per chapter, so that each chapter's rows at another scale show
+    as soon as that chapter's results are cached there (see ``ledger(beside=...)``)."""
+    @_ledger.claim(section, order=order)
+    def rows(scale: str) -> list[dict]:
+        return mod.findings(scale)["verdicts"]
+    rows.__qualname__ = f"{mod.__name__}.findings"
 
 
-@_ledger.claim("when", order=65)
+#: The comparison chapters' sections of the claims ledger, in the ledger's order: each
+#: chapter's ``findings`` verdicts (from the result cache when chapters 6-11 ran first).
+LEDGER_SECTIONS = ("comparison-06", "comparison-07", "comparison-09", "comparison-10",
+                   "comparison-08")
+for _i, (_sec, _mod) in enumerate(zip(LEDGER_SECTIONS, (ch06_baselines, ch07_ksweep,
+                                                          ch09_storage, ch10_homogeneous,
+                                                          ch08_responses), strict=True)):
+    _register(_sec, 60 + _i, _mod)
+
+
+@_ledger.claim("when", order=66)
 def _when_claims(scale: str) -> list[dict]:
     """Chapter 14's rows: one per sweep (:func:`.ch14_when.findings`)."""
     return ch14_when.findings(scale)["verdicts"]

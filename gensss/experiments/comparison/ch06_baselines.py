@@ -23,6 +23,7 @@ from ..cache import cached_json
 from ..paper import FIG7, FIG8, FIG14, GEOMETRY
 from .common import (
     METHOD_LABELS,
+    best_at_budget,
     blend_at_budget,
     comparison_data,
     comparison_settings,
@@ -86,58 +87,59 @@ def fig7(scale: str | None = None, materials=FIG7) -> dict:
 def fig8(scale: str | None = None, materials=FIG8, K: int = 5) -> dict:
     """Fig. 8: NMF (Peers et al.) against GenSSS at equal storage.
 
-    The budget is GenSSS's storage at ``K`` terms and the NMF rank is set by
-    :func:`gensss.baselines.budget.match_storage` (the closest within 5 %, else the largest
-    below), twice: at the geometry of the data fitted here, and at the paper's geometry
-    (:data:`GEOMETRY`). They differ where the data are cropped: NMF pays
-    C·3·k² doubles for its cluster profiles whatever the sample size, which weighs little
-    on the paper's samples (W·H ≫ k²) and a lot on a 48 × 48 crop with k = 39, so the rank
-    matched here is smaller than the paper's. Both ranks are fitted on the same data.
+    The budget is GenSSS's storage at ``K`` terms. On the data fitted here NMF is at its
+    best at that budget (:func:`gensss.experiments.comparison.common.best_at_budget`: the
+    ranks and cluster counts within 5 % of it fitted, the lowest RMSE kept; ``tried``
+    lists them). Second, the rank that matches the budget at the paper's geometry
+    (:data:`GEOMETRY`; :func:`gensss.baselines.budget.match_storage` with the settings'
+    ``n_clusters``), fitted on the same data: NMF pays C·3·k² doubles for its cluster
+    profiles whatever the sample size, which weighs less on the paper's larger samples.
 
     Profile blending (Yatagawa et al. 2020; not in the paper) is fitted at the same budget
     on the data here (:func:`gensss.experiments.comparison.common.blend_at_budget`): its
     per-kernel storage is a few bases, so one match serves both geometries.
 
     Returns ``{"scale", "materials", "labels", "rmse", "rmse_interior", "bytes", "seconds",
-    "rank", "rule", "rel_gap", "rank_paper", "rule_paper", "rel_gap_paper", "blend_params",
-    "blend_rule", "blend_rel_gap"}``: ``rmse``,
-    ``rmse_interior``, ``bytes`` and ``seconds`` have shape (n_materials, 4) (NMF at the
-    rank matched here, NMF at the rank matched at the paper's geometry, GenSSS, profile
-    blending);
-    ``rel_gap`` is the matched NMF's storage relative to the budget, minus 1, here;
+    "rank", "n_clusters", "tried", "rule", "rel_gap", "rank_paper", "rule_paper",
+    "rel_gap_paper", "blend_params", "blend_rule", "blend_rel_gap"}``: ``rmse``,
+    ``rmse_interior``, ``bytes`` and ``seconds`` have shape (n_materials, 4) (NMF
+    at its best here, NMF at the rank matched at the paper's geometry, GenSSS, profile
+    blending); ``rank``/``n_clusters`` are those of the best NMF here;
+    ``rel_gap`` is its storage relative to the budget, minus 1;
     ``rel_gap_paper`` the same at the paper's geometry.
     """
-    from ...baselines.budget import match_storage
-
     sc = _scale.current(scale)
     s = comparison_settings(sc)
-    labels = ["Peers et al. (NMF), equal storage here",
+    labels = ["Peers et al. (NMF), at its best at equal storage here",
               "Peers et al. (NMF), equal storage at the paper's size", f"GenSSS (K = {K})",
               f"{METHOD_LABELS['blend']}, equal storage here"]
     out = {k: np.zeros((len(materials), 4))
            for k in ("rmse", "bytes", "seconds", "rmse_interior")}
     ranks, rules, gaps, pranks, prules, pgaps = [], [], [], [], [], []
+    clusters, tried = [], []
     blends = [blend_at_budget(n, sc, K) for n in materials]
     for i, n in enumerate(materials):
         d = comparison_data(n, sc)
-        m = match_storage("nmf", d, gensss_bytes(d.width, d.height, d.kernel, K),
-                          n_clusters=s["n_clusters"])
+        best = best_at_budget(n, "nmf", sc, gensss_bytes(d.width, d.height, d.kernel, K))
         mp = nmf_rank_at_paper_geometry(n, K, s["n_clusters"])
         rp = min(mp.params["rank"], d.n_texels, d.n_offsets)
-        ranks.append(m.params["rank"])
-        rules.append(m.rule)
-        gaps.append(m.rel_gap)
+        ranks.append(best["params"]["rank"])
+        clusters.append(best["params"].get("n_clusters", s["n_clusters"]))
+        tried.append(best["table"])
+        rules.append(best["rule"])
+        gaps.append(best["rel_gap"])
         pranks.append(rp)
         prules.append(mp.rule)
         pgaps.append(mp.rel_gap)
-        evs = (evaluated(n, "nmf", sc, rank=m.params["rank"]),
+        evs = (best["eval"],
                evaluated(n, "nmf", sc, rank=rp), evaluated(n, "gensss", sc, K=K),
                evaluated(n, "blend", sc, **blends[i]["params"]))
         for j, e in enumerate(evs):
             for k in out:
                 out[k][i, j] = e[k]
     return {"scale": sc, "materials": list(materials), "labels": labels, "K": K, **out,
-            "rank": np.array(ranks), "rule": rules, "rel_gap": np.array(gaps),
+            "rank": np.array(ranks), "n_clusters": np.array(clusters), "tried": tried,
+            "rule": rules, "rel_gap": np.array(gaps),
             "rank_paper": np.array(pranks), "rule_paper": prules,
             "rel_gap_paper": np.array(pgaps), "blend_params": [b["params"] for b in blends],
             "blend_rule": [b["rule"] for b in blends],
@@ -193,9 +195,10 @@ def findings(scale: str | None = None) -> dict:
       better Tucker's, ``paper_storage_gap`` (n_materials, 2) each Tucker's storage at the
       paper's geometry relative to GenSSS's, minus 1, ``blend_ratio`` profile blending's
       RMSE over GenSSS K = 15's, and ``reproduced`` (won everywhere);
-    - ``fig8``: the result of :func:`fig8` plus ``won_paper`` / ``lost_paper`` (against
-      the NMF of equal storage at the paper's size), ``n_won_here`` (against the NMF of
-      equal storage here), ``n_won_interior``, ``paper_ratio`` {material: Fig. 14's
+    - ``fig8``: the result of :func:`fig8` plus ``won_best`` / ``lost_best`` (against
+      NMF at its best at equal storage here: these decide ``reproduced``), ``won_paper`` /
+      ``lost_paper`` (against the NMF rank of equal storage at the paper's size),
+      ``n_won_here`` (= len(won_best)), ``n_won_interior``, ``paper_ratio`` {material: Fig. 14's
       rendered-image RMSE ratio NMF / GenSSS}, ``n_won_blend`` (materials where GenSSS's
       RMSE is below profile blending's at the same budget), ``blend_ratio`` (blending's
       RMSE over GenSSS's) and ``reproduced``;
@@ -222,14 +225,17 @@ def findings(scale: str | None = None) -> dict:
     r8 = fig8(sc)
     names8 = r8["materials"]
     w_paper = r8["rmse"][:, 2] < r8["rmse"][:, 1]
+    w_best = r8["rmse"][:, 2] < r8["rmse"][:, 0]
     f8 = dict(r8, won_paper=[n for n, w in zip(names8, w_paper, strict=True) if w],
               lost_paper=[n for n, w in zip(names8, w_paper, strict=True) if not w],
-              n_won_here=int(np.sum(r8["rmse"][:, 2] < r8["rmse"][:, 0])),
+              won_best=[n for n, w in zip(names8, w_best, strict=True) if w],
+              lost_best=[n for n, w in zip(names8, w_best, strict=True) if not w],
+              n_won_here=int(np.sum(w_best)),
               n_won_interior=int(np.sum(r8["rmse_interior"][:, 2] < r8["rmse_interior"][:, 1])),
               paper_ratio={n: v["nmf"][1] / v["gensss"][1] for n, v in FIG14.items()},
               n_won_blend=int(np.sum(r8["rmse"][:, 2] < r8["rmse"][:, 3])),
               blend_ratio=r8["rmse"][:, 3] / r8["rmse"][:, 2])
-    f8["reproduced"] = not f8["lost_paper"]
+    f8["reproduced"] = not f8["lost_best"]     # against NMF at its best at equal storage
 
     e = rank1_vs_svd(sc)
     s_agree = float(np.max(np.abs(np.asarray(e["s_rounds"]) - np.asarray(e["s_svd"])))
@@ -249,13 +255,15 @@ def findings(scale: str | None = None) -> dict:
             f"{100 * r7['rel_gap'][0, 1]:+.0f} % of GenSSS's here"),
         _ledger.row(
             "Fig. 8: GenSSS K = 5 is more accurate than NMF (Peers et al.) at equal storage",
-            "lower RMSE", f"lower on {len(f8['won_paper'])}/{len(names8)} against the NMF rank "
-            "of equal storage at the paper's size (" + ", ".join(
-                str(int(r)) for r in r8["rank_paper"]) + f"); on {f8['n_won_here']}/"
-            f"{len(names8)} against the rank of equal storage here ("
-            + ", ".join(str(int(r)) for r in r8["rank"]) + ")", verdict(f8["reproduced"]),
-            src + "fig8", "materials of Fig. 14 (Fig. 8's are lost); data-space RMSE; interior "
-            f"texels only: GenSSS lower on {f8['n_won_interior']}/{len(names8)}"),
+            "lower RMSE", f"lower on {len(f8['won_best'])}/{len(names8)} against NMF at its "
+            "best at equal storage here (rank/clusters " + ", ".join(
+                f"{int(r)}/{int(c)}" for r, c in zip(r8["rank"], r8["n_clusters"], strict=True))
+            + f"); on {len(f8['won_paper'])}/{len(names8)} against the rank of equal storage "
+            "at the paper's size (" + ", ".join(str(int(r)) for r in r8["rank_paper"]) + ")",
+            verdict(f8["reproduced"]), src + "fig8",
+            "materials of Fig. 14 (Fig. 8's are lost); NMF's rank and cluster count chosen by "
+            "its own RMSE among the settings within 5 % of the budget; data-space RMSE; "
+            f"interior texels only: GenSSS lower on {f8['n_won_interior']}/{len(names8)}"),
         _ledger.row(
             "K rounds of rank-1 SVD equal the rank-K truncated SVD", "equal (theory)",
             f"max |difference| {e['relative']:.1e} of max |A| (K = {e['K']}, {e['material']})",

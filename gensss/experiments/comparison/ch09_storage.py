@@ -12,50 +12,95 @@ from __future__ import annotations
 import numpy as np
 
 from ... import scale as _scale
+from ...baselines.subedit import subedit_knots
 from ...storage import gensss_bytes
 from .. import ledger as _ledger
 from ..paper import GEOMETRY, TABLE3, TABLE3_MATERIALS, TABLE3_RATIOS, parse_size
-from .common import comparison_settings, evaluated, verdict
+from .common import comparison_data, comparison_settings, evaluated, verdict
 
 __all__ = ["table3", "findings", "RATIO_TOL"]
 
 #: Table 3's mean ratio is reproduced when ours at the paper's geometry is within this
-#: relative distance of the paper's (2.32x, 3.71x): our sizes come from a coarse grid of
-#: sizes, so each ratio can be off by a grid step.
+#: relative distance of the paper's (2.32x, 3.71x). The sizes are found to one rank or one
+#: sample per profile (a step of 1/12 of the paper's SubEdit, less for NMF), so the
+#: tolerance is the paper's own imprecision: its "comparable quality" is not a stated rule.
 RATIO_TOL = 0.25
 
 
+def _smallest_reaching(sizes: list, rmse_of, target: float) -> tuple[int, bool]:
+    """Index of the smallest of ``sizes`` (ascending) whose ``rmse_of`` is at most
+    ``target``, by bisection, and whether any reaches it (else the largest's index).
+
+    Bisection assumes the RMSE falls as the size grows, which holds for nested models and
+    held on every grid we fitted in full (a non-monotone step can only make the size found
+    larger than the smallest, never one that does not reach the target)."""
+    hi = len(sizes) - 1
+    if rmse_of(sizes[hi]) > target:
+        return hi, False
+    lo = 0
+    if rmse_of(sizes[lo]) <= target:
+        return lo, True
+    while hi - lo > 1:          # invariant: sizes[lo] misses, sizes[hi] reaches
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if rmse_of(sizes[mid]) <= target else (mid, hi)
+    return hi, True
+
+
 def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse") -> dict:
-    """The smallest fitted size of ``method`` whose ``key`` (RMSE, or the interior RMSE) is
-    at most ``target``; if none reaches it, the largest fitted size (``reached`` False)."""
+    """The smallest size of ``method`` whose ``key`` (RMSE, or the interior RMSE) is at most
+    ``target``; if none reaches it, the largest size (``reached`` False).
+
+    NMF and SubEdit search the comparison settings' ``table3_nmf_ranks`` and
+    ``table3_subedit_samples`` (every rank / sample count in a range) by bisection
+    (:func:`_smallest_reaching`), so only a few sizes are fitted; ``grid`` holds those
+    fitted, {size: ``key``}. Profile blending, with two size parameters, fits each of its
+    ``blend_sizes``."""
     s = comparison_settings(sc)
     if method == "blend":
         # two size parameters: the grid entry is (n_bases, subset), "value" its label
         pname = "n_bases/subset"
         grid = [{"n_bases": nb, "subset": m} for nb, m in s["blend_sizes"]]
+        evs = [(prm, evaluated(name, method, sc, **prm)) for prm in grid]
+        ok = [(prm, e) for prm, e in evs if e[key] <= target]
+        prm, e = min(ok, key=lambda pe: pe[1]["bytes"]) if ok else evs[-1]
+        seen = evs
     else:
-        pname, vals = {"nmf": ("rank", s["nmf_ranks"]),
-                       "subedit": ("n_samples", s["subedit_samples"])}[method]
-        grid = [{pname: v} for v in vals]
-    evs = [(prm, evaluated(name, method, sc, **prm)) for prm in grid]
-    ok = [(prm, e) for prm, e in evs if e[key] <= target]
-    prm, e = min(ok, key=lambda pe: pe[1]["bytes"]) if ok else evs[-1]
+        pname, vals = {"nmf": ("rank", s["table3_nmf_ranks"]),
+                       "subedit": ("n_samples", s["table3_subedit_samples"])}[method]
+        # sizes that differ on these data: NMF's rank <= min(N, D); SubEdit's samples up
+        # to the kernel's number of distinct radii (more would give the same model)
+        d = comparison_data(name, sc)
+        top = (min(d.n_texels, d.n_offsets) if method == "nmf"
+               else len(subedit_knots(d.kernel, max(vals))))
+        vals = sorted(v for v in vals if v <= top) or [min(top, min(vals))]
+        done: dict[int, dict] = {}
+
+        def rmse_of(v: int) -> float:
+            if v not in done:
+                done[v] = evaluated(name, method, sc, **{pname: v})
+            return done[v][key]
+
+        i, reached = _smallest_reaching(vals, rmse_of, target)
+        prm, e = {pname: vals[i]}, done[vals[i]]
+        ok = reached
+        seen = [({pname: v}, done[v]) for v in sorted(done)]
 
     def lab(q: dict):
         return "/".join(str(int(x)) for x in q.values()) if method == "blend" else int(
             next(iter(q.values())))
 
     return {"param": pname, "value": lab(prm), "params": dict(prm), "reached": bool(ok), **e,
-            "grid": {lab(q): ee[key] for q, ee in evs}}
+            "grid": {lab(q): ee[key] for q, ee in seen}}
 
 
 def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> dict:
     """Table 3: storage of Peers et al., SubEdit and GenSSS K = 5 at comparable accuracy.
 
-    "Comparable accuracy" is made a rule: for each baseline, the smallest size of its grid
-    (the comparison settings' ``nmf_ranks``, ``subedit_samples``) whose data-space RMSE is
-    at most GenSSS K = 5's. Sizes are given at our geometry (measured) and, from the
-    storage formulas with the chosen parameters, at the paper's geometry; ratios are
+    "Comparable accuracy" is made a rule: for each baseline, the smallest size (NMF rank in
+    the comparison settings' ``table3_nmf_ranks``, SubEdit samples per profile in
+    ``table3_subedit_samples``, found by bisection, to one rank or one sample) whose
+    data-space RMSE is at most GenSSS K = 5's. Sizes are given at our geometry (measured)
+    and, from the storage formulas with the chosen parameters, at the paper's geometry; ratios are
     baseline / GenSSS. Profile blending (``"blend"``, not in the paper) follows the same rule
     over the comparison settings' ``blend_sizes`` ((n_bases, subset) pairs; its ``value``
     is "n/m"). Each baseline's entry also holds ``interior``: the same rule on the
@@ -183,7 +228,8 @@ def findings(scale: str | None = None) -> dict:
                       "interior_paper_geometry": inter, "paper": paper_r,
                       "paper_table_mean": t3["mean_ratio_paper_table"][m],
                       "unreached": unreached, "smaller": smaller, "reproduced": ok}
-        note = ("comparable accuracy = smallest size of the grid with RMSE <= GenSSS K = 5's; "
+        note = ("comparable accuracy = smallest size (every rank or sample count, by "
+                "bisection) with RMSE <= GenSSS K = 5's; "
                 f"the same sizes at the paper's geometry: {pg:.2f}x; the rule on the interior "
                 f"texels, at the paper's geometry: {inter:.2f}x")
         if unreached:

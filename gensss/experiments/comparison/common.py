@@ -25,8 +25,8 @@ from ..settings import settings
 
 __all__ = ["METHOD_LABELS", "comparison_settings", "crop", "cut_fraction", "interior_rows",
            "comparison_data", "geometry_here", "fit_representation", "evaluate", "evaluated",
-           "gensss_sweep", "blend_at_budget", "nmf_rank_at_paper_geometry", "cheapest",
-           "pareto_front", "verdict", "tolerance", "thread_limit"]
+           "gensss_sweep", "blend_at_budget", "best_at_budget", "nmf_rank_at_paper_geometry",
+           "cheapest", "pareto_front", "verdict", "tolerance", "thread_limit"]
 
 
 def comparison_settings(sc: str) -> dict:
@@ -293,6 +293,39 @@ def blend_at_budget(name: str, sc: str, K: int) -> dict:
     m = match_storage("blend", d, gensss_bytes(d.width, d.height, d.kernel, K))
     return {"params": {"n_bases": m.params["n_bases"], "subset": m.params["subset"]},
             "rule": m.rule, "rel_gap": m.rel_gap}
+
+
+def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dict:
+    """``method`` at its best at ``budget`` bytes on material ``name``, as the paper fitted
+    its baselines ("we minimize the RMSE"): every setting of
+    :func:`gensss.baselines.budget.candidates` (within 5 % of the budget; NMF: ranks and
+    cluster counts, at most the comparison settings' ``best_sizes`` ranks and
+    ``best_per_size`` cluster counts each) fitted and evaluated through the result cache,
+    the lowest RMSE kept. Where nothing is within 5 %, the one setting of
+    :func:`gensss.baselines.budget.match_storage` (the largest below).
+
+    Returns ``{"params", "eval" (:func:`evaluate` of the best), "rel_gap", "rule",
+    "table" (one row per setting tried: params, rmse, bytes, rel_gap)}``.
+    """
+    from ...baselines.budget import candidates, match_storage
+
+    s = comparison_settings(sc)
+    d = comparison_data(name, sc)
+    grid = candidates(method, d, budget, per_size=s["best_per_size"],
+                      n_sizes=s["best_sizes"], **fixed)
+    rule = "best within 5 %"
+    if not grid:
+        m = match_storage(method, d, budget, **fixed)
+        grid, rule = [m.params], m.rule
+    table = []
+    for p in grid:
+        e = evaluated(name, method, sc, **p)
+        table.append({"params": dict(p), "rmse": e["rmse"], "bytes": e["bytes"],
+                      "rel_gap": e["bytes"] / budget - 1.0, "eval": e})
+    best = min(table, key=lambda r: r["rmse"])
+    return {"params": best["params"], "eval": best["eval"], "rel_gap": best["rel_gap"],
+            "rule": rule, "table": [{k: v for k, v in r.items() if k != "eval"}
+                                    for r in table]}
 
 
 def nmf_rank_at_paper_geometry(name: str, K: int = 5, n_clusters: int = 8):
