@@ -120,7 +120,12 @@ def test_fig8_equal_storage_rule():
         assert abs(t["rel_gap"]) <= TOLERANCE
         assert t["bytes"] == nmf_bytes(d.width, d.height, d.kernel, t["params"]["rank"],
                                        t["params"]["n_clusters"])
-    assert r["rmse"][0, 0] == min(t["rmse"] for t in tried)
+    # the choice is made on screening fits; the column is the winner at the chapter's
+    # own solver settings, which reach at least the screened accuracy (tolerance: the
+    # tighter NMF converges further, 1 % allows for a different local optimum)
+    best_row = min(tried, key=lambda t: t["rmse"])
+    assert best_row["params"] == {"rank": rank, "n_clusters": C_best}
+    assert r["rmse"][0, 0] <= best_row["rmse"] * 1.01
     assert r["bytes"][0, 0] == nmf_bytes(d.width, d.height, d.kernel, rank, C_best)
     assert r["rel_gap"][0] == pytest.approx(r["bytes"][0, 0] / budget - 1)
     # the rank of equal storage at the paper's geometry (budget.match_storage, C fixed):

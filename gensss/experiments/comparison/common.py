@@ -302,10 +302,15 @@ def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dic
     cluster counts, at most the comparison settings' ``best_sizes`` ranks and
     ``best_per_size`` cluster counts each) fitted and evaluated through the result cache,
     the lowest RMSE kept. Where nothing is within 5 %, the one setting of
-    :func:`gensss.baselines.budget.match_storage` (the largest below).
+    :func:`gensss.baselines.budget.match_storage` (the largest below). The candidates
+    are compared with the settings' ``best_screen`` solver settings where the method has
+    them (NMF: a looser tolerance, 10x fewer sweeps), and the winner is then fitted and
+    evaluated with the chapter's own settings: the choice costs a few quick fits, the
+    result is as converged as every other fit.
 
-    Returns ``{"params", "eval" (:func:`evaluate` of the best), "rel_gap", "rule",
-    "table" (one row per setting tried: params, rmse, bytes, rel_gap)}``.
+    Returns ``{"params", "eval" (:func:`evaluate` of the best, with the chapter's
+    settings), "rel_gap", "rule", "table" (one row per setting tried: params, rmse (as
+    screened), bytes, rel_gap)}``.
     """
     from ...baselines.budget import candidates, match_storage
 
@@ -317,15 +322,15 @@ def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dic
     if not grid:
         m = match_storage(method, d, budget, **fixed)
         grid, rule = [m.params], m.rule
+    screen = dict(s["best_screen"].get(method, {})) if len(grid) > 1 else {}
     table = []
     for p in grid:
-        e = evaluated(name, method, sc, **p)
+        e = evaluated(name, method, sc, **p, **screen)
         table.append({"params": dict(p), "rmse": e["rmse"], "bytes": e["bytes"],
-                      "rel_gap": e["bytes"] / budget - 1.0, "eval": e})
+                      "rel_gap": e["bytes"] / budget - 1.0})
     best = min(table, key=lambda r: r["rmse"])
-    return {"params": best["params"], "eval": best["eval"], "rel_gap": best["rel_gap"],
-            "rule": rule, "table": [{k: v for k, v in r.items() if k != "eval"}
-                                    for r in table]}
+    return {"params": best["params"], "eval": evaluated(name, method, sc, **best["params"]),
+            "rel_gap": best["rel_gap"], "rule": rule, "table": table, "screen": screen}
 
 
 def nmf_rank_at_paper_geometry(name: str, K: int = 5, n_clusters: int = 8):
