@@ -178,17 +178,29 @@ def _load_npz(path) -> dict:
     return out
 
 
-def _transport_seconds(rep, irr, repeat: int) -> float:
+def _transport_seconds(rep, irr, repeat: int, fn=None) -> float:
+    """Median seconds of ``repeat`` transports of the irradiance ``irr`` (after the render's
+    own call, so what a renderer precomputes once is built): ``fn(rep, E, area=A)``,
+    default :func:`gensss.render.transport.transport`."""
     from ..render.transport import transport
 
+    fn = fn or transport
     pieces = irr.layout.to_sample(irr.E, irr.area)
     ts = []
     for _ in range(max(1, int(repeat))):
         t0 = time.perf_counter()
         for Es, As, _put in pieces:
-            transport(rep, Es, area=As)
+            fn(rep, Es, area=As)
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts))
+
+
+def _linear_gensss(rep, E, area=None):
+    """GenSSS transported without the clip outside its range (what a renderer built on the
+    paper's description does: K FFT convolutions plus the direct sum within the range)."""
+    from ..render.transport import gensss_transport
+
+    return gensss_transport(rep, E, area=area, clip=False)
 
 
 def _method_key(material: str, method: str, sc: str, params: dict) -> dict:
@@ -221,7 +233,8 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
     dict
         ``image`` (h, w, 3) float32 linear radiance, ``E`` and ``B`` (3, Hc, Wc) float32,
         ``seconds`` {irradiance, transport, transport_median, final, total} (total =
-        irradiance + transport_median + final), ``log`` (shadow_rays, indirect_rays,
+        irradiance + transport_median + final; GenSSS also ``transport_linear``, the
+        median without the clip outside the range), ``log`` (shadow_rays, indirect_rays,
         plugins, max_depth, indirect_max_depth, spp, texels, transport_method), ``bytes``
         (the representation's storage), ``scene``, ``effects``, ``size``.
     """
@@ -250,6 +263,10 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
         tm = _transport_seconds(rep, irr, s["transport_repeat"])
         sec = {k: float(v) for k, v in res.log.seconds.items()}
         sec["transport_median"] = tm
+        if method == "gensss":
+            _transport_seconds(rep, irr, 1, _linear_gensss)       # its precompute, once
+            sec["transport_linear"] = _transport_seconds(rep, irr, s["transport_repeat"],
+                                                         _linear_gensss)
         sec["total"] = sec["irradiance"] + tm + sec["final"]
         lg = res.log
         b = int(rep.storage_bytes()) if hasattr(rep, "storage_bytes") else int(
@@ -415,6 +432,10 @@ def k_sweep_renders(scale: str | None = None) -> dict:
             "delta_e_mean": np.array([r["delta_e_mean"] for r in rows]),
             "seconds": st, "reference_seconds": ref["seconds"],
             "fit_transport": linear_fit(K, st["transport_median"]),
+            "transport_linear": np.array([r["seconds"]["transport_linear"]
+                                          for r in rows]),
+            "fit_transport_linear": linear_fit(K, [r["seconds"]["transport_linear"]
+                                                   for r in rows]),
             "fit_total": linear_fit(K, st["total"]),
             "reference": ref["image"],
             "images": {int(k): r["image"] for k, r in zip(K, rows, strict=True)}}
@@ -619,7 +640,17 @@ def findings(scale: str | None = None) -> dict:
         f"R² = {ks['fit_total']['r2']:.3f}", verdict(ft["r2"] >= LINEAR_R2),
         src + "k_sweep_renders",
         f"verdict on the transport stage (R² ≥ {LINEAR_R2}), the only one whose work grows "
-        "with K; irradiance and the final image do the same work for every K")]
+        "with K; irradiance and the final image do the same work for every K; the exact "
+        "transport (= reconstruct, clipped to [0, max] outside the range)")]
+    fl = ks["fit_transport_linear"]
+    rows.append(_ledger.row(
+        "Fig. 9d with the paper's transport: time linear in K without the clip",
+        "linear (no fit printed)",
+        f"{1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f}",
+        verdict(fl["r2"] >= LINEAR_R2), src + "k_sweep_renders",
+        "GenSSS transported as the paper describes its renderer: K FFT convolutions plus "
+        "the direct sum within the range, no per-entry clip outside it "
+        "(gensss.render.transport.gensss_transport(clip=False))"))
     m = order["mean_ratio"]
     pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
     rows.append(_ledger.row(

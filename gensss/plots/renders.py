@@ -103,7 +103,8 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
     """Figs 9b and 9d from :func:`gensss.experiments.renders.k_sweep_renders`: image PSNR
     against K (left), the render seconds per stage against K, stacked, with the straight
     line fitted to the total (middle), and the transport alone with its line and R²
-    (right: the only stage whose work grows with K)."""
+    (right: the only stage whose work grows with K), exact and, where ``ks`` has
+    ``transport_linear``, without the clip outside the range."""
     K = np.asarray(ks["K"])
     st = ks["seconds"]
     fig, axes = figure(3, height=3.0)
@@ -133,12 +134,20 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
         t = 1e3 * np.asarray(st["transport_median"])
         ft = ks["fit_transport"]
         c.plot(K, t, "o", color="C1", ms=4)
-        c.plot(K, 1e3 * (ft["intercept"] + ft["slope"] * K), "k--", lw=1,
-               label=f"{1e3 * ft['slope']:.2g} ms/term, R² = {ft['r2']:.2f}")
+        c.plot(K, 1e3 * (ft["intercept"] + ft["slope"] * K), "--", color="C1", lw=1,
+               label=f"exact: {1e3 * ft['slope']:.2g} ms/term, R² = {ft['r2']:.2f}")
+        top = float(t.max()) if len(t) else 1.0
+        if "transport_linear" in ks:
+            tl = 1e3 * np.asarray(ks["transport_linear"])
+            fl = ks["fit_transport_linear"]
+            c.plot(K, tl, "s", color="C4", ms=4)
+            c.plot(K, 1e3 * (fl["intercept"] + fl["slope"] * K), "--", color="C4", lw=1,
+                   label=f"no clip: {1e3 * fl['slope']:.2g} ms/term, R² = {fl['r2']:.2f}")
+            top = max(top, float(tl.max()) if len(tl) else top)
         c.set_xlabel("number of terms K")
         c.set_ylabel("transport ms (median)")
         c.set_title("transport")
-        c.set_ylim(0, 1.3 * float(t.max()) if len(t) else 1.0)
+        c.set_ylim(0, 1.45 * top)
         c.legend(fontsize=7, loc="upper left")
     return scale_badge(fig, scale)
 

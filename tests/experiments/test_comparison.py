@@ -270,8 +270,8 @@ def test_table3_comparable_accuracy_rule():
                else len(subedit_knots(d.kernel, max(sizes))))
         sizes = [x for x in sizes if x <= top]
         rm = {int(p): e for p, e in c["grid"].items()}   # the sizes bisection fitted
-        assert set(rm) <= set(sizes) and max(sizes) in rm
-        assert len(rm) <= 2 + int(np.ceil(np.log2(len(sizes))))
+        assert set(rm) <= set(sizes)
+        assert len(rm) <= 2 * int(np.ceil(np.log2(len(sizes)))) + 2
         if c["reached"]:
             v = c["value"]
             assert rm[v] <= g["rmse"] and c["rmse"] == rm[v]
@@ -280,6 +280,9 @@ def test_table3_comparable_accuracy_rule():
             assert not prev or rm[max(prev)] > g["rmse"]
         else:
             assert c["value"] == max(sizes) and rm[max(sizes)] > g["rmse"]
+        # the search never fits a size above twice the answer (sizes 1, 2, ...: the large
+        # ones cost the most)
+        assert not c["reached"] or max(rm) <= 2 * c["value"]
         assert c["ratio"] == pytest.approx(c["bytes"] / g["bytes"])
         W, H, k = paper.GEOMETRY[M1]
         pb = (nmf_bytes(W, H, k, c["value"], S["n_clusters"]) if m == "nmf"
@@ -332,7 +335,9 @@ def test_smallest_reaching_bisects_a_falling_curve(target):
     reach = [v for v in sizes if 32.0 - v <= target]
     assert ok == bool(reach)
     assert sizes[i] == (min(reach) if reach else max(sizes))
-    assert len(set(calls)) <= 2 + 5       # two ends, then log2(31) halvings
+    assert len(set(calls)) == len(calls) <= 2 * 5 + 1   # gallop up, then halve
+    if reach:                             # nothing fitted beyond twice the answer's index
+        assert max(calls) <= 2 * sizes[i] + 1
 
 
 # --------------------------------------------------------------------------- Fig. 16

@@ -127,7 +127,8 @@ def test_k_sweep_renders():
     assert ks["rmse"][-1] < ks["rmse"][0]
     for k in ("irradiance", "transport_median", "final", "total"):
         assert (ks["seconds"][k] > 0).all()
-    for f in (ks["fit_transport"], ks["fit_total"]):
+    assert (ks["transport_linear"] > 0).all() and len(ks["transport_linear"]) == len(K)
+    for f in (ks["fit_transport"], ks["fit_total"], ks["fit_transport_linear"]):
         assert f["r2"] <= 1.0 and np.isfinite(f["slope"])
 
 
@@ -187,7 +188,7 @@ def test_render_cost_front():
 
 def test_findings_rows_and_ledger():
     rows = R.findings(SC)["verdicts"]
-    assert len(rows) == 6
+    assert len(rows) == 7
     assert all(r["verdict"] in ledger.VERDICTS for r in rows)
     assert all(r["source"].startswith("gensss.experiments.renders.") for r in rows)
     led = ledger.ledger(SC, sections=["renders"])
@@ -231,6 +232,8 @@ def _img(v):
 def test_findings_decisions_on_constructed_inputs(monkeypatch):
     K = np.arange(1, 21)
     ks = {"K": K, "fit_transport": R.linear_fit(K, 1e-3 * K),
+          # no clip: a time that does not follow K (alternating), R² far below 0.98
+          "fit_transport_linear": R.linear_fit(K, 1e-3 * (1 + (K % 2))),
           "fit_total": R.linear_fit(K, 1 + 1e-3 * K)}
 
     def pair(key, base_rmse, g_rmse):
@@ -254,6 +257,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     v = {r["claim"].split(":")[0].split(" beats")[0]: r["verdict"]
          for r in R.findings(SC)["verdicts"]}
     assert v["Fig. 9d"] == ledger.REPRODUCED                       # exact line, R² = 1
+    assert v["Fig. 9d with the paper's transport"] == ledger.NOT_REPRODUCED
     assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax

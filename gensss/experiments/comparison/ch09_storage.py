@@ -29,21 +29,26 @@ RATIO_TOL = 0.25
 
 def _smallest_reaching(sizes: list, rmse_of, target: float) -> tuple[int, bool]:
     """Index of the smallest of ``sizes`` (ascending) whose ``rmse_of`` is at most
-    ``target``, by bisection, and whether any reaches it (else the largest's index).
+    ``target``, and whether any reaches it (else the largest's index).
 
-    Bisection assumes the RMSE falls as the size grows, which holds for nested models and
-    held on every grid we fitted in full (a non-monotone step can only make the size found
-    larger than the smallest, never one that does not reach the target)."""
-    hi = len(sizes) - 1
-    if rmse_of(sizes[hi]) > target:
-        return hi, False
-    lo = 0
-    if rmse_of(sizes[lo]) <= target:
-        return lo, True
-    while hi - lo > 1:          # invariant: sizes[lo] misses, sizes[hi] reaches
-        mid = (lo + hi) // 2
-        lo, hi = (lo, mid) if rmse_of(sizes[mid]) <= target else (mid, hi)
-    return hi, True
+    A galloping search: sizes 1, 2, 4, 8, ... positions up until one reaches the target,
+    then bisection between it and the last that missed, so the largest size fitted is at
+    most twice the answer (a fit's cost grows with its size) and the number of fits is
+    about 2 log2 of the answer. It assumes the RMSE falls as the size grows, which holds for
+    nested models and held on every grid we fitted in full (a non-monotone step can only
+    make the size found larger than the smallest, never one that does not reach the
+    target)."""
+    hi, miss, i = len(sizes) - 1, -1, 0
+    while True:
+        if rmse_of(sizes[i]) <= target:
+            break
+        if i == hi:
+            return hi, False
+        miss, i = i, min(hi, 2 * i + 1)
+    while i - miss > 1:          # invariant: sizes[miss] misses (or miss = -1), sizes[i] reaches
+        mid = (miss + i) // 2
+        miss, i = (miss, mid) if rmse_of(sizes[mid]) <= target else (mid, i)
+    return i, True
 
 
 def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse") -> dict:
@@ -51,8 +56,8 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
     ``target``; if none reaches it, the largest size (``reached`` False).
 
     NMF and SubEdit search the comparison settings' ``table3_nmf_ranks`` and
-    ``table3_subedit_samples`` (every rank / sample count in a range) by bisection
-    (:func:`_smallest_reaching`), so only a few sizes are fitted; ``grid`` holds those
+    ``table3_subedit_samples`` (every rank / sample count in a range) by a galloping
+    search (:func:`_smallest_reaching`), so only a few sizes are fitted; ``grid`` holds those
     fitted, {size: ``key``}. Profile blending, with two size parameters, fits each of its
     ``blend_sizes``."""
     s = comparison_settings(sc)
@@ -98,7 +103,7 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
 
     "Comparable accuracy" is made a rule: for each baseline, the smallest size (NMF rank in
     the comparison settings' ``table3_nmf_ranks``, SubEdit samples per profile in
-    ``table3_subedit_samples``, found by bisection, to one rank or one sample) whose
+    ``table3_subedit_samples``, found by a galloping search, to one rank or one sample) whose
     data-space RMSE is at most GenSSS K = 5's. Sizes are given at our geometry (measured)
     and, from the storage formulas with the chosen parameters, at the paper's geometry; ratios are
     baseline / GenSSS. Profile blending (``"blend"``, not in the paper) follows the same rule
@@ -228,8 +233,8 @@ def findings(scale: str | None = None) -> dict:
                       "interior_paper_geometry": inter, "paper": paper_r,
                       "paper_table_mean": t3["mean_ratio_paper_table"][m],
                       "unreached": unreached, "smaller": smaller, "reproduced": ok}
-        note = ("comparable accuracy = smallest size (every rank or sample count, by "
-                "bisection) with RMSE <= GenSSS K = 5's; "
+        note = ("comparable accuracy = smallest size (every rank or sample count, by a "
+                "galloping search) with RMSE <= GenSSS K = 5's; "
                 f"the same sizes at the paper's geometry: {pg:.2f}x; the rule on the interior "
                 f"texels, at the paper's geometry: {inter:.2f}x")
         if unreached:
