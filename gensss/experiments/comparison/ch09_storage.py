@@ -57,9 +57,14 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
 
     NMF and SubEdit search the comparison settings' ``table3_nmf_ranks`` and
     ``table3_subedit_samples`` (every rank / sample count in a range) by a galloping
-    search (:func:`_smallest_reaching`), so only a few sizes are fitted; ``grid`` holds those
-    fitted, {size: ``key``}. Profile blending, with two size parameters, fits each of its
-    ``blend_sizes``."""
+    search (:func:`_smallest_reaching`), so only a few sizes are fitted. Where the settings'
+    ``best_screen`` has solver settings for the method (NMF: tolerance 1e-4), the search
+    runs on those quick fits and its answer is then checked with the chapter's own fits:
+    moved up while it misses the target, down while the next smaller size reaches it, so
+    the size is the smallest under the chapter's settings wherever the quick fits rank the
+    sizes as the converged ones do. ``grid`` holds the sizes fitted, {size: ``key``} (the
+    chapter's fit where there is one, else the quick one). Profile blending, with two size
+    parameters, fits each of its ``blend_sizes``."""
     s = comparison_settings(sc)
     if method == "blend":
         # two size parameters: the grid entry is (n_bases, subset), "value" its label
@@ -78,17 +83,35 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
         top = (min(d.n_texels, d.n_offsets) if method == "nmf"
                else len(subedit_knots(d.kernel, max(vals))))
         vals = sorted(v for v in vals if v <= top) or [min(top, min(vals))]
+        screen = dict(s["best_screen"].get(method, {}))
         done: dict[int, dict] = {}
+        quick: dict[int, dict] = {}
 
-        def rmse_of(v: int) -> float:
+        def rmse_of(v: int) -> float:          # the chapter's own fit
             if v not in done:
                 done[v] = evaluated(name, method, sc, **{pname: v})
             return done[v][key]
 
-        i, reached = _smallest_reaching(vals, rmse_of, target)
-        prm, e = {pname: vals[i]}, done[vals[i]]
+        def quick_of(v: int) -> float:         # a screening fit (looser solver settings)
+            if v not in quick:
+                quick[v] = evaluated(name, method, sc, **{pname: v}, **screen)
+            return quick[v][key]
+
+        if not screen:
+            i, reached = _smallest_reaching(vals, rmse_of, target)
+        else:
+            # the search on quick fits, then the answer checked with the chapter's own: up
+            # while it misses, down while the next smaller size also reaches
+            i, reached = _smallest_reaching(vals, quick_of, target)
+            while rmse_of(vals[i]) > target and i < len(vals) - 1:
+                i += 1
+            reached = rmse_of(vals[i]) <= target
+            while reached and i > 0 and rmse_of(vals[i - 1]) <= target:
+                i -= 1
+        prm, e = {pname: vals[i]}, done.get(vals[i]) or evaluated(name, method, sc,
+                                                                  **{pname: vals[i]})
         ok = reached
-        seen = [({pname: v}, done[v]) for v in sorted(done)]
+        seen = [({pname: v}, done.get(v, quick.get(v))) for v in sorted(set(done) | set(quick))]
 
     def lab(q: dict):
         return "/".join(str(int(x)) for x in q.values()) if method == "blend" else int(
