@@ -64,7 +64,7 @@ _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                # one sample per profile (the Pareto fronts keep the coarse grids above)
                # a baseline "at its best" at a budget (common.best_at_budget): NMF tries
                # this many ranks within 5 % of it, each with this many cluster counts
-               best_sizes=3, best_per_size=2,
+               best_sizes=2, best_per_size=2,
                # ... compared with these solver settings, the winner refitted with the
                # chapter's own (NMF's choice at 1e-4 costs about a tenth of its 1e-5 fit)
                best_screen={"nmf": {"tol": 1e-4}},
