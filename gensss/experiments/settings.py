@@ -21,12 +21,17 @@ so the kernel spans the same millimetres), which leaves as many responses cut by
 edge as on the paper's samples (within 0.5 percentage points; tested in tests/synth), where
 the earlier 48 x 48 crop with the full kernel cut a third of the entries and favoured the
 methods that know where a sample ends. Every baseline runs as the paper fitted them ("we
-minimize the RMSE values"): NMF (torch HALS) to a relative decrease of 1e-5 per sweep, its
-sweeps recorded (782 sweeps, 31 s on the standard blue wax at rank 4 measured on a loaded
-machine; RMSE 1.2221e-4 against 1.3040e-4 after the old 40 sweeps), Tucker's native HOOI and
-SubEdit's CG at the solvers' own tolerances (both converge in seconds since they were
-rewritten). What standard still pays:
+minimize the RMSE values"): NMF (torch HALS) to a stated relative decrease per sweep, its
+sweeps recorded, Tucker's native HOOI and SubEdit's CG at the solvers' own tolerances (both
+converge in seconds since they were rewritten). What standard still pays:
 
+- NMF stops at a relative decrease of 1e-4 per sweep (paper scale: 1e-5). Measured on the
+  standard blue wax (44 x 116, k = 17, C = 8, one thread): rank 2, 181 sweeps in 3.7 s,
+  RMSE 2.0735e-4 against 2.0713e-4 at 1e-5 (+0.1 %); rank 8, 469 sweeps in 12.2 s, RMSE
+  9.922e-5 against 9.423e-5 after 2384 sweeps in 68.5 s (+5 %). At 1e-5 the converged
+  fits of chapters 6 and 9 took most of the comparison chapters' time (chapter 6: 17.5 min
+  on a busy machine). The higher NMF ranks, where the gap is largest, are reached only in
+  Table 3's search; there the size found may be one rank above what 1e-5 would give;
 - the GA on 128 rows for at most 40 generations (MATLAB's rules allow 200, stopping after
   a 50-generation stall);
 - one k-means start for NMF's clusters;
@@ -122,7 +127,7 @@ SECTIONS: dict[str, dict[str, dict]] = {
                       subedit_kw={}, pareto=paper.TABLE3_MATERIALS, threads=1),
         "standard": dict(_COMMON, crop=None, search_rows=128,
                          ga_options={"max_generations": 40}, tucker_kw={},
-                         nmf_kw={"tol": 1e-5, "max_iter": 3000, "n_init": 1}, subedit_kw={},
+                         nmf_kw={"tol": 1e-4, "max_iter": 3000, "n_init": 1}, subedit_kw={},
                          pareto=paper.TABLE3_MATERIALS, threads=1),
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
                       nmf_kw={"tol": 1e-5, "n_init": 1}, subedit_kw={}, pareto=paper.ALL,

@@ -51,6 +51,13 @@ def _mi():
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ImportError("gensss.render needs Mitsuba 3: pip install 'gensss[render]' "
                           "(mitsuba==3.9.1)") from exc
+    # Dr.Jit sizes its thread pool by the CPUs this process may use; with one (a 1-CPU
+    # container, taskset -c 0) Mitsuba 3.9.1's Bitmap.write of an EXR file waits forever
+    # (measured here: every variant, 30 s timeout; two workers write it at once).
+    import drjit as dr
+
+    if dr.thread_count() < 2:
+        dr.set_thread_count(2)
     return mi
 
 

@@ -151,3 +151,23 @@ def test_tiled_plane_renders():
     assert r.log.transports == 4 and r.B.shape == (3, 24, 32)
     assert np.isfinite(r.image).all() and (r.B >= 0).all()
     assert ((r.B * r.area).sum(axis=(1, 2)) <= (r.E * r.area).sum(axis=(1, 2))).all()
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "sched_setaffinity"),
+                    reason="needs Linux CPU affinity")
+def test_exr_written_on_a_single_cpu(tmp_path):
+    """On one CPU (a 1-CPU container, taskset) Dr.Jit's pool has one worker and Mitsuba
+    3.9.1's EXR writer waited forever; gensss gives the pool two workers. A child process
+    bound to one CPU writes and reads an EXR within the timeout (60 s: the write itself
+    takes milliseconds, Mitsuba's import a few seconds)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import os, numpy as np; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))});"
+            "from gensss.render.image import write_exr, read_exr;"
+            f"p = write_exr({str(tmp_path / 'one.exr')!r}, np.full((4, 5, 3), 0.25));"
+            "a = read_exr(p); assert a.shape == (4, 5, 3) and np.allclose(a, 0.25); print('ok')")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60, env=dict(os.environ))
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
