@@ -74,7 +74,9 @@ _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                # chapter's own (NMF's choice at 1e-4 costs about a tenth of its 1e-5 fit)
                best_screen={"nmf": {"tol": 1e-4}},
                table3_nmf_ranks=tuple(range(1, 33)),
-               table3_subedit_samples=tuple(range(1, 25)),
+               # (SubEdit's CG fit grows steeply with its samples: at standard 8 took 10 s,
+               # 16 took 98 s and 24 took 206 s on the chessboard, which never reached)
+               table3_subedit_samples=tuple(range(1, 17)),
                gensss_K_fig13=10,
                # profile blending's (n_bases, subset) sizes for Table 3 and the Pareto
                # fronts: 7, 11, 15, 23 and 35 doubles per texel (GenSSS K = 5: ~15)

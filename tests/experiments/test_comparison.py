@@ -466,3 +466,13 @@ def test_blend_ledger_row_from_table3():
     assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=C.LEDGER_SECTIONS,
                                                           beside=None)
             if r["claim"] == row["claim"]] == [row]
+
+
+def test_screen_settings_only_where_they_differ_from_the_chapters():
+    """Quick fits rank candidates only where they are quicker than the chapter's own: at
+    smoke and standard NMF already stops at 1e-4 (no second fit of the same model under
+    another name), at paper scale (1e-5) the screen is 1e-4; other methods have none."""
+    assert C.common.screen_settings("nmf", "smoke") == {}
+    assert C.common.screen_settings("nmf", "standard") == {}
+    assert C.common.screen_settings("nmf", "paper") == {"tol": 1e-4}
+    assert C.common.screen_settings("subedit", "paper") == {}

@@ -16,7 +16,7 @@ from ...baselines.subedit import subedit_knots
 from ...storage import gensss_bytes
 from .. import ledger as _ledger
 from ..paper import GEOMETRY, TABLE3, TABLE3_MATERIALS, TABLE3_RATIOS, parse_size
-from .common import comparison_data, comparison_settings, evaluated, verdict
+from .common import comparison_data, comparison_settings, evaluated, screen_settings, verdict
 
 __all__ = ["table3", "findings", "RATIO_TOL"]
 
@@ -83,7 +83,7 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
         top = (min(d.n_texels, d.n_offsets) if method == "nmf"
                else len(subedit_knots(d.kernel, max(vals))))
         vals = sorted(v for v in vals if v <= top) or [min(top, min(vals))]
-        screen = dict(s["best_screen"].get(method, {}))
+        screen = screen_settings(method, sc)
         done: dict[int, dict] = {}
         quick: dict[int, dict] = {}
 

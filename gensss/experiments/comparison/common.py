@@ -25,7 +25,8 @@ from ..settings import settings
 
 __all__ = ["METHOD_LABELS", "comparison_settings", "crop", "cut_fraction", "interior_rows",
            "comparison_data", "geometry_here", "fit_representation", "evaluate", "evaluated",
-           "gensss_sweep", "blend_at_budget", "best_at_budget", "nmf_rank_at_paper_geometry",
+           "gensss_sweep", "blend_at_budget", "best_at_budget", "screen_settings",
+           "nmf_rank_at_paper_geometry",
            "cheapest", "pareto_front", "verdict", "tolerance", "thread_limit"]
 
 
@@ -295,6 +296,15 @@ def blend_at_budget(name: str, sc: str, K: int) -> dict:
             "rule": m.rule, "rel_gap": m.rel_gap}
 
 
+def screen_settings(method: str, sc: str) -> dict:
+    """The settings' ``best_screen`` solver settings of ``method`` (quick fits that rank
+    candidate sizes), or {} where there are none or they are the chapter's own settings
+    already (then the quick fits would be the chapter's fits under another file name)."""
+    scr = dict(comparison_settings(sc)["best_screen"].get(method, {}))
+    own = method_kwargs(method, sc, {})
+    return {} if all(own.get(k) == v for k, v in scr.items()) else scr
+
+
 def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dict:
     """``method`` at its best at ``budget`` bytes on material ``name``, as the paper fitted
     its baselines ("we minimize the RMSE"): every setting of
@@ -322,7 +332,7 @@ def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dic
     if not grid:
         m = match_storage(method, d, budget, **fixed)
         grid, rule = [m.params], m.rule
-    screen = dict(s["best_screen"].get(method, {})) if len(grid) > 1 else {}
+    screen = screen_settings(method, sc) if len(grid) > 1 else {}
     table = []
     for p in grid:
         e = evaluated(name, method, sc, **p, **screen)
