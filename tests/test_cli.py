@@ -218,6 +218,9 @@ def _kill_in_fitness(monkeypatch, sig):
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_ends_a_fit_cleanly(saved, tmp_path, capsys, monkeypatch, sig, code):
+    # the handler the process had before (SIG_IGN for SIGINT when a non-interactive shell
+    # started it in the background, as `cmd &` does): the fit must put it back
+    before = signal.getsignal(sig)
     _kill_in_fitness(monkeypatch, sig)
     out = tmp_path / "m.npz"
     rc = main(["fit", str(saved), "-o", str(out), "-q"])
@@ -225,7 +228,7 @@ def test_signal_ends_a_fit_cleanly(saved, tmp_path, capsys, monkeypatch, sig, co
     assert rc == code
     assert line == f"interrupted by {sig.name}: {out} was not written"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json", "d.npy"]
-    assert signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL)
+    assert signal.getsignal(sig) == before
 
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])

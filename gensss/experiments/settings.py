@@ -38,8 +38,17 @@ converge in seconds since they were rewritten). What standard still pays:
 - BLAS and torch on one thread: with another process on the two cores, two threads made
   Tucker and GenSSS fits 5-7x slower.
 
-The cold build time of the comparison chapters at these settings has not been measured on
-a quiet machine yet (the crop-era figure was 12 min 14 s).
+Measured, `make book` from a fresh clone (both runs with the second core mostly free):
+chapters 6-11 took 17.4 min before NMF was chosen by its own RMSE and Table 3 searched
+every size, and 28.6 min after (chapter 6 8.0 min: Tucker, blending and NMF candidates;
+chapter 9 17.5 min). Two costs of that run are gone: every NMF size was fitted twice (quick
+and chapter fits under two file names), and SubEdit was searched up to 24 samples per
+profile (3.4 min for that one fit on the chessboard and on jade, which never reach GenSSS's
+RMSE). Chapter 9 alone then took 11.3 min, the other core running the test suite. What
+remains is chapter 9's search (each of the four materials fits about five NMF ranks,
+five SubEdit sizes and five blending sizes, about 2-5 min a material) and chapter 6's fits.
+Two threads do not help these fits: NMF's products are memory-bound (measured on the
+standard chessboard 8x8: rank 4 in 27.7 s on one thread, 25.3 s on two).
 
 Render settings (chapters 12-13) render the comparison chapters' data and fits, so no model is
 fitted twice. The whole comparison sample is mapped onto the object (mapping ``scale``): the
