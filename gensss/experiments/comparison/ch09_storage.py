@@ -108,8 +108,7 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
             reached = rmse_of(vals[i]) <= target
             while reached and i > 0 and rmse_of(vals[i - 1]) <= target:
                 i -= 1
-        prm, e = {pname: vals[i]}, done.get(vals[i]) or evaluated(name, method, sc,
-                                                                  **{pname: vals[i]})
+        prm, e = {pname: vals[i]}, done[vals[i]]       # both paths fitted the answer
         ok = reached
         seen = [({pname: v}, done.get(v, quick.get(v))) for v in sorted(set(done) | set(quick))]
 
@@ -126,11 +125,11 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
 
     "Comparable accuracy" is made a rule: for each baseline, the smallest size (NMF rank in
     the comparison settings' ``table3_nmf_ranks``, SubEdit samples per profile in
-    ``table3_subedit_samples``, found by a galloping search, to one rank or one sample) whose
-    data-space RMSE is at most GenSSS K = 5's. Sizes are given at our geometry (measured)
-    and, from the storage formulas with the chosen parameters, at the paper's geometry; ratios are
-    baseline / GenSSS. Profile blending (``"blend"``, not in the paper) follows the same rule
-    over the comparison settings' ``blend_sizes`` ((n_bases, subset) pairs; its ``value``
+    ``table3_subedit_samples``, found by a galloping search, to one rank or one sample)
+    whose data-space RMSE is at most GenSSS K = 5's. Sizes are given at our geometry
+    (measured) and, from the storage formulas with the chosen parameters, at the paper's
+    geometry; ratios are baseline / GenSSS. Profile blending (``"blend"``, not in the
+    paper) follows the same rule over the comparison settings' ``blend_sizes`` ((n_bases, subset) pairs; its ``value``
     is "n/m"). Each baseline's entry also holds ``interior``: the same rule on the
     RMSE over the interior texels (:func:`gensss.experiments.comparison.common.evaluate`),
     which leaves out the responses cut by the sample's edge (many on a crop), and
