@@ -128,15 +128,16 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
     ``table3_subedit_samples``, found by a galloping search, to one rank or one sample)
     whose data-space RMSE is at most GenSSS K = 5's. Sizes are given at our geometry
     (measured) and, from the storage formulas with the chosen parameters, at the paper's
-    geometry; ratios are baseline / GenSSS. Profile blending (``"blend"``, not in the
-    paper) follows the same rule over the comparison settings' ``blend_sizes`` ((n_bases,
-    subset) pairs; its ``value`` is "n/m"). Each baseline's entry also holds ``interior``: the same rule on the
-    RMSE over the interior texels (:func:`gensss.experiments.comparison.common.evaluate`),
-    which leaves out the responses cut by the sample's edge (many on a crop), and
-    ``mean_ratio_interior_paper_geometry`` its mean. Also the paper's fixed SubEdit (12
-    samples) at paper geometry, which reproduces the paper's SubEdit column (13 samples for
-    yellow wax: ``paper_subedit_samples``). ``paper_printed`` holds Table 3's row as
-    printed, ``paper_mb`` its sizes in MB.
+    geometry; ratios are baseline / GenSSS. Profile blending (``"blend"``, not in the paper)
+    follows the same rule over the comparison settings' ``blend_sizes`` ((n_bases, subset)
+    pairs; its ``value`` is "n/m"). Each baseline's entry also holds ``interior``: the same
+    rule on the RMSE over the interior texels
+    (:func:`gensss.experiments.comparison.common.evaluate`), which leaves out the responses
+    cut by the sample's edge (many on a crop), and ``mean_ratio_interior_paper_geometry``
+    its mean. Also the paper's fixed SubEdit (12 samples) at paper geometry, which
+    reproduces the paper's SubEdit column (13 samples for yellow wax:
+    ``paper_subedit_samples``). ``paper_printed`` holds Table 3's row as printed,
+    ``paper_mb`` its sizes in MB.
     """
     from ...baselines.blend import blend_bytes
     from ...baselines.nmf import nmf_bytes
