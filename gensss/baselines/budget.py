@@ -50,7 +50,8 @@ from .subedit import subedit_bytes, subedit_knots
 from .svd import svd_bytes
 from .tucker import tucker_bytes
 
-__all__ = ["Match", "match_storage", "storage_of", "candidates", "best_at_budget",
+__all__ = ["Match", "match_storage", "storage_of", "candidates", "candidate_grid",
+           "best_at_budget",
            "SIZE_PARAMETER", "TOLERANCE", "PREFERRED", "MAX_CLUSTERS", "MAX_DEGREE",
            "BLEND_MAX_BASES", "BLEND_MAX_SUBSET"]
 
@@ -381,6 +382,19 @@ def candidates(method: str, data_shape_or_data: Any, budget_bytes: int, *,
     return uniq
 
 
+def candidate_grid(method: str, data_shape_or_data: Any, budget_bytes: int, *,
+                   per_size: int = 3, n_sizes: int = 4, **fixed: Any) -> tuple[list[dict], str]:
+    """The settings a baseline "at its best" compares, and the rule that gave them:
+    :func:`candidates` (rule ``"best within 5 %"``), or where none is within 5 % the one
+    setting of :func:`match_storage` (its rule, "nearest below")."""
+    grid = candidates(method, data_shape_or_data, budget_bytes, per_size=per_size,
+                      n_sizes=n_sizes, **fixed)
+    if grid:
+        return grid, "best within 5 %"
+    m = match_storage(method, data_shape_or_data, budget_bytes, **fixed)
+    return [m.params], m.rule
+
+
 def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
                    fit_kw: dict | None = None, screen_kw: dict | None = None,
                    grid: list[dict] | None = None, device: Any = None,
@@ -420,7 +434,7 @@ def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
         raise TypeError(f"best_at_budget: data must be a gensss.ScatteringData, got "
                         f"{type(data).__name__}")
     budget = _check_budget(budget_bytes)
-    grid = candidates(method, data, budget, **fixed) if grid is None else list(grid)
+    grid = candidate_grid(method, data, budget, **fixed)[0] if grid is None else list(grid)
     if not grid:
         grid = [match_storage(method, data, budget, **fixed).params]
     kw = dict(fit_kw or {})

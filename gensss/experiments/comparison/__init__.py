@@ -88,6 +88,7 @@ for _i, (_sec, _mod) in enumerate(zip(LEDGER_SECTIONS, (ch06_baselines, ch07_ksw
                                                           ch09_storage, ch10_homogeneous,
                                                           ch08_responses), strict=True)):
     _register(_sec, 60 + _i, _mod)
+del _i, _sec, _mod
 
 
 @_ledger.claim("when", order=66)

@@ -306,32 +306,29 @@ def screen_settings(method: str, sc: str) -> dict:
 
 
 def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dict:
-    """``method`` at its best at ``budget`` bytes on material ``name``, as the paper fitted
-    its baselines ("we minimize the RMSE"): every setting of
-    :func:`gensss.baselines.budget.candidates` (within 5 % of the budget; NMF: ranks and
-    cluster counts, at most the comparison settings' ``best_sizes`` ranks and
-    ``best_per_size`` cluster counts each) fitted and evaluated through the result cache,
-    the lowest RMSE kept. Where nothing is within 5 %, the one setting of
-    :func:`gensss.baselines.budget.match_storage` (the largest below). The candidates
-    are compared with the settings' ``best_screen`` solver settings where the method has
-    them (NMF: a looser tolerance, 10x fewer sweeps), and the winner is then fitted and
-    evaluated with the chapter's own settings: the choice costs a few quick fits, the
-    result is as converged as every other fit.
+    """``method`` at its best at ``budget`` bytes on material ``name``, as the paper fitted its
+    baselines ("we minimize the RMSE"): the counterpart of
+    :func:`gensss.baselines.budget.best_at_budget` whose fits and evaluations go through the
+    result cache. Every setting of :func:`gensss.baselines.budget.candidate_grid` (within
+    5 % of the budget; NMF: ranks and cluster counts, at most the comparison settings'
+    ``best_sizes`` ranks and ``best_per_size`` cluster counts each) fitted and evaluated
+    through the result cache, the lowest RMSE kept. Where nothing is within 5 %, the one
+    setting of :func:`gensss.baselines.budget.match_storage` (the largest below). The
+    candidates are compared with the settings' ``best_screen`` solver settings where the
+    method has them (NMF: a looser tolerance, 10x fewer sweeps), and the winner is then
+    fitted and evaluated with the chapter's own settings: the choice costs a few quick fits,
+    the result is as converged as every other fit.
 
     Returns ``{"params", "eval" (:func:`evaluate` of the best, with the chapter's
     settings), "rel_gap", "rule", "table" (one row per setting tried: params, rmse (as
     screened), bytes, rel_gap)}``.
     """
-    from ...baselines.budget import candidates, match_storage
+    from ...baselines.budget import candidate_grid
 
     s = comparison_settings(sc)
     d = comparison_data(name, sc)
-    grid = candidates(method, d, budget, per_size=s["best_per_size"],
-                      n_sizes=s["best_sizes"], **fixed)
-    rule = "best within 5 %"
-    if not grid:
-        m = match_storage(method, d, budget, **fixed)
-        grid, rule = [m.params], m.rule
+    grid, rule = candidate_grid(method, d, budget, per_size=s["best_per_size"],
+                                n_sizes=s["best_sizes"], **fixed)
     screen = screen_settings(method, sc) if len(grid) > 1 else {}
     table = []
     for p in grid:
