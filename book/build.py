@@ -5,13 +5,15 @@ Usage::
 
     python book/build.py [--scale smoke|standard|paper] [--chapters NAME ...] [--force]
                          [--out _book] [--project DIR] [--cache DIR]
-                         [--renderer auto|quarto|nbconvert] [--timeout SECONDS]
+                         [--renderer auto|quarto|nbconvert] [--timeout SECONDS] [--jobs N]
     python book/build.py --strip            # remove outputs from the notebooks in book/
     python book/build.py --check-stripped   # exit 1 if a notebook in book/ holds outputs
 
 Scale: ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook of ``_quarto.yml``
 runs in its own ``python3`` kernel (nbclient) with ``GENSSS_SCALE`` set, in the notebook's
-folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do). Executed notebooks are
+folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do), ``--jobs`` kernels at
+once (default one per core, at most 4; each then gets ``OMP_NUM_THREADS`` = its share of the
+cores, and a result two chapters need is computed once, see ``execute``). Executed notebooks are
 cached in ``book/.cache/<scale>/`` and run again when their cells, any file of the package
 (all sub-packages), the recipes, the data they read (the sidecars in ``data-synth/cache/
 <scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default ``**/*.json``; each
@@ -230,67 +232,104 @@ def data_patterns(nb) -> list[str]:
 # --------------------------------------------------------------------------- execution
 
 
-def execute_notebook(ch: Chapter, scale: str, timeout: int, progress=True):
-    """Execute one chapter in a fresh kernel; returns (executed notebook, seconds)."""
-    from nbclient import NotebookClient
-    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
-    from tqdm import tqdm
+class Execution:
+    """One chapter executing in a fresh kernel (nbclient), driven from a worker thread so
+    that SIGTERM/SIGINT reach our handlers in the main thread (nbclient installs its own on
+    the main thread only), and so that several chapters can run at once (``--jobs``)."""
 
-    nb = nbformat.read(ch.path, as_version=4)
-    # The inline backend by name: an inherited MPLBACKEND=Agg would make plt.show() silent.
-    env = dict(os.environ, GENSSS_SCALE=scale, JUPYTER_PLATFORM_DIRS="1",
-               MPLBACKEND="module://matplotlib_inline.backend_inline")
-    bar = tqdm(total=sum(c.cell_type == "code" for c in nb.cells), desc=f"{ch.rel} [{scale}]",
-               unit="cell", file=sys.stderr, disable=not progress, dynamic_ncols=True)
-    state = {}
-    client = NotebookClient(
-        nb, kernel_name=KERNEL, timeout=timeout, allow_errors=False, record_timing=True,
-        resources={"metadata": {"path": str(ch.path.parent)}},
-        on_cell_start=lambda cell_index, **_: state.update(index=cell_index),
-        on_cell_executed=lambda **_: bar.update(1))
+    def __init__(self, ch: Chapter, scale: str, timeout: int, progress=True, lane=0,
+                 threads: int | None = None):
+        from nbclient import NotebookClient
+        from tqdm import tqdm
 
-    def run():
+        self.ch, self.scale, self.timeout, self.lane, self.state = ch, scale, timeout, lane, {}
+        self.nb = nbformat.read(ch.path, as_version=4)
+        # The inline backend by name: an inherited MPLBACKEND=Agg would make plt.show() silent.
+        env = dict(os.environ, GENSSS_SCALE=scale, JUPYTER_PLATFORM_DIRS="1",
+                   MPLBACKEND="module://matplotlib_inline.backend_inline")
+        if threads:  # kernels side by side share the cores (a user's own setting stays)
+            env.setdefault("OMP_NUM_THREADS", str(threads))
+        self.bar = tqdm(total=sum(c.cell_type == "code" for c in self.nb.cells), position=lane,
+                        desc=f"{ch.rel} [{scale}]", unit="cell", file=sys.stderr,
+                        disable=not progress, dynamic_ncols=True)
+        self.client = NotebookClient(
+            self.nb, kernel_name=KERNEL, timeout=timeout, allow_errors=False,
+            record_timing=True, resources={"metadata": {"path": str(ch.path.parent)}},
+            on_cell_start=lambda cell_index, **_: self.state.update(index=cell_index),
+            on_cell_executed=lambda **_: self.bar.update(1))
+        self.worker = threading.Thread(target=self._run, args=(env,), daemon=True)
+        self.t0 = time.perf_counter()
+        self.worker.start()
+
+    def _run(self, env):
         try:
-            client.execute(env=env)
+            self.client.execute(env=env)
         except BaseException as exc:  # handed to the main thread
-            state["exc"] = exc
+            self.state["exc"] = exc
+        self.state["seconds"] = time.perf_counter() - self.t0
 
-    # The kernel is driven from a worker thread, so SIGTERM/SIGINT reach our handlers in
-    # this one (nbclient installs its own on the main thread only) and can stop it.
-    worker, t0 = threading.Thread(target=run, daemon=True), time.perf_counter()
-    worker.start()
-    try:
-        while worker.is_alive():
-            worker.join(0.2)
-    except BaseException:
-        proc = getattr(getattr(client.km, "provisioner", None), "process", None)
-        try:  # jupyter_client gives the kernel its own session: end its children too
+    def done(self) -> bool:
+        return not self.worker.is_alive()
+
+    def kill(self):
+        """End the kernel and its children (jupyter_client gives it its own session)."""
+        proc = getattr(getattr(self.client.km, "provisioner", None), "process", None)
+        try:
             os.killpg(proc.pid, signal.SIGKILL) if proc is not None else None
         except ProcessLookupError:  # already gone, or not a group leader
             proc.kill()
-        worker.join(10)
-        raise
+        self.worker.join(10)
+        self.bar.close()
+
+    def result(self):
+        """The executed notebook and its seconds, or a :class:`BuildError` naming the cell."""
+        from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
+
+        self.bar.close()
+        exc, ch, nb = self.state.get("exc"), self.ch, self.nb
+        if isinstance(exc, (CellExecutionError, CellTimeoutError, DeadKernelError)):
+            kind = {CellTimeoutError: f"timed out (limit {self.timeout} s per cell)",
+                    DeadKernelError: "lost its kernel"}.get(type(exc), "raised")
+            where = "start"
+            if "index" in self.state:
+                i = self.state["index"]
+                opts, src = split_options(nb.cells[i].source)
+                label = f" ({opts['label']})" if "label" in opts else ""
+                code_no = sum(c.cell_type == "code" for c in nb.cells[: i + 1])
+                where = f"cell {i} (code cell {code_no}){label}:\n" + "\n".join(
+                    "    " + s for s in src.splitlines()[:6])
+            tb = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(exc))
+            raise BuildError(f"chapter {ch.rel} {kind} in {where}\n{'-' * 70}\n{tb}\n"
+                             f"{'-' * 70}\nFix the chapter or the code it calls; run it alone "
+                             f"with `python book/build.py --scale {self.scale} --chapters "
+                             f"{ch.stem}`.")
+        if exc is not None:  # the kernel could not start, and the like
+            raise BuildError(f"chapter {ch.rel}: could not execute: {type(exc).__name__}: {exc}")
+        return nb, self.state["seconds"]
+
+
+def execute(todo: list[Chapter], scale: str, timeout: int, jobs: int, progress, finished):
+    """Execute the chapters, ``jobs`` kernels at a time in the order given; calls
+    ``finished(chapter, notebook, seconds)`` as each one ends. A chapter that fails ends the
+    others' kernels (their results are not kept) and raises its :class:`BuildError`.
+
+    Chapters that need the same result or material at once compute it once: the result
+    cache and the material builder lock what they compute (``gensss._io.computing_once``)."""
+    pending, running = list(todo), []
+    threads = max(1, (os.cpu_count() or 1) // jobs) if jobs > 1 else None
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                lanes = {r.lane for r in running}
+                running.append(Execution(pending.pop(0), scale, timeout, progress, threads=threads,
+                                         lane=min(set(range(jobs)) - lanes)))
+            time.sleep(0.2)
+            for run in [r for r in running if r.done()]:
+                running.remove(run)
+                finished(run.ch, *run.result())
     finally:
-        bar.close()
-    exc = state.get("exc")
-    if isinstance(exc, (CellExecutionError, CellTimeoutError, DeadKernelError)):
-        kind = {CellTimeoutError: f"timed out (limit {timeout} s per cell)",
-                DeadKernelError: "lost its kernel"}.get(type(exc), "raised")
-        where = "start"
-        if "index" in state:
-            i = state["index"]
-            opts, src = split_options(nb.cells[i].source)
-            label = f" ({opts['label']})" if "label" in opts else ""
-            code_no = sum(c.cell_type == "code" for c in nb.cells[: i + 1])
-            where = f"cell {i} (code cell {code_no}){label}:\n" + "\n".join(
-                "    " + s for s in src.splitlines()[:6])
-        tb = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(exc))
-        raise BuildError(f"chapter {ch.rel} {kind} in {where}\n{'-' * 70}\n{tb}\n{'-' * 70}\n"
-                         f"Fix the chapter or the code it calls; run it alone with "
-                         f"`python book/build.py --scale {scale} --chapters {ch.stem}`.")
-    if exc is not None:  # the kernel could not start, and the like
-        raise BuildError(f"chapter {ch.rel}: could not execute: {type(exc).__name__}: {exc}")
-    return nb, time.perf_counter() - t0
+        for run in running:
+            run.kill()
 
 
 # --------------------------------------------------------------------------- markdown
@@ -554,6 +593,11 @@ def _write(path: Path, text: str | None = None, nb=None):
         tmp.unlink(missing_ok=True)
 
 
+def default_jobs() -> int:
+    """Kernels at once: one per core, at most four (each holds up to 1.5 GiB)."""
+    return max(1, min(4, os.cpu_count() or 1))
+
+
 def _select(project: Project, names: list[str] | None) -> list[Chapter]:
     chosen = []
     for name in names or []:
@@ -568,7 +612,7 @@ def _select(project: Project, names: list[str] | None) -> list[Chapter]:
 
 def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
           chapters: list[str] | None = None, force=False, renderer="auto",
-          timeout: int | None = None, progress=True, log=print,
+          timeout: int | None = None, progress=True, log=print, jobs: int | None = None,
           pkg: Path | None = None, data_dir: Path | None = None) -> dict:
     project, out = load_project(project_dir), out.resolve()
     cache = cache or project_dir / "book" / ".cache" / scale
@@ -608,18 +652,28 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
                     k for k in key if entry.get("key", {}).get(k) != key[k])
             todo.append((ch, key, stored))
     _TODO.update(chapters=[ch.rel for ch, _, _ in todo], out=out)
-    for ch, key, stored in todo:
+    for ch, _, _ in todo:
         manifest["chapters"].pop(ch.rel, None)
-        _write(manifest_path, json.dumps(manifest, indent=1))
-        notebooks[ch.rel], seconds = execute_notebook(ch, scale, timeout or
-                                                      DEFAULT_TIMEOUT[scale], progress)
-        _write(stored, nb=notebooks[ch.rel])
-        manifest["chapters"][ch.rel] = {"key": key, "seconds": round(seconds, 2),
+    _write(manifest_path, json.dumps(manifest, indent=1))
+    keys = {ch.rel: (key, stored) for ch, key, stored in todo}
+
+    def finished(ch, nb, seconds):
+        key, stored = keys[ch.rel]
+        notebooks[ch.rel] = nb
+        _write(stored, nb=nb)
+        manifest["chapters"][ch.rel] = {"key": key, "seconds": round(seconds, 2), "jobs": jobs,
                                         "executed": dt.datetime.now().isoformat("T", "seconds")}
         _write(manifest_path, json.dumps(manifest, indent=1))
         executed.append(ch.rel)
         _TODO["chapters"].remove(ch.rel)
         log(f"executed {ch.rel} in {seconds:.1f} s ({why[ch.rel]})")
+
+    jobs, t0 = min(jobs or default_jobs(), max(1, len(todo))), time.perf_counter()
+    execute([ch for ch, _, _ in todo], scale, timeout or DEFAULT_TIMEOUT[scale], jobs,
+            progress, finished)
+    if todo:
+        log(f"executed {len(todo)} chapters in {time.perf_counter() - t0:.1f} s, {jobs} at once")
+    executed.sort(key=[ch.rel for ch, _, _ in todo].index)  # chapter order, not finish order
     for ch, _, _ in todo:  # the data as the chapters left it (see the docstring)
         pats = data_patterns(nbformat.read(ch.path, as_version=4))
         manifest["chapters"][ch.rel]["key"]["data"] = data_hash(data_dir, pats)
@@ -686,12 +740,16 @@ def main(argv=None) -> int:
     add("--package-dir", type=Path, help="package in the cache key (default: gensss)")
     add("--data-dir", type=Path, help="data the chapters read (default: data-synth/cache/SCALE)")
     add("--timeout", type=int, help="seconds per cell")
+    add("--jobs", type=int, help="chapters executed at once (default: one per core, at most 4)")
     add("--report", type=Path, help="write a JSON build report here")
     add("--no-progress", action="store_true")
     add("--strip", action="store_true", help="remove outputs from PROJECT/book/*.ipynb, exit")
     add("--check-stripped", action="store_true", help="exit 1 if a notebook holds outputs")
     args = ap.parse_args(argv)
     project = args.project.resolve()
+    if args.jobs is not None and args.jobs < 1:
+        print(f"error: --jobs {args.jobs}: give 1 or more chapters at once", file=sys.stderr)
+        return 2
     if args.strip:
         for p in filter(strip_notebook, sorted((project / "book").glob("*.ipynb"))):
             print(f"stripped {p.relative_to(project)}")
@@ -715,7 +773,7 @@ def main(argv=None) -> int:
     try:
         report = build(project, scale, args.out or project / "_book", cache=args.cache,
                        chapters=args.chapters, force=args.force, renderer=args.renderer,
-                       timeout=args.timeout, progress=not args.no_progress,
+                       timeout=args.timeout, progress=not args.no_progress, jobs=args.jobs,
                        pkg=args.package_dir, data_dir=args.data_dir)
     except BuildError as exc:
         print(f"\nbook build failed: {exc}", file=sys.stderr)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 __all__ = ["NotCached", "lookup_only", "looking_up", "atomic_write", "check_output_dir",
            "check_output_file", "sha256_file", "publish_mode", "temp_file", "sweep_stale_parts",
-           "refuse_part", "Interrupted",
+           "refuse_part", "Interrupted", "computing_once",
            "handle_signals", "fsync_dir", "fault_point"]
 
 #: When this process started (seconds since the epoch), as far as the package can tell: the
@@ -223,6 +223,39 @@ def atomic_write(path: str | os.PathLike, payload: bytes) -> Path:
     fsync_dir(p.parent if str(p.parent) else ".")
     fault_point(f"{p.name}: renamed")
     return p
+
+
+@contextlib.contextmanager
+def computing_once(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive lock for computing ``path``, so processes that need the same result
+    at once (the book's chapters run in parallel kernels) compute it once: the others wait
+    here, then find the file written. Callers check for ``path`` again inside the block.
+
+    The lock is ``<path>.lock`` (``flock``; released when the process ends, however it
+    ends), removed after the block. A waiter may then hold the removed file's lock while a
+    newcomer locks a fresh one; both find ``path`` written, or at worst compute it twice,
+    each writing atomically. Where ``flock`` is missing (not POSIX) or the lock cannot be
+    created (a read-only folder) the block runs unlocked.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield
+        return
+    lock = Path(f"{path}.lock")
+    try:
+        f = open(lock, "a")
+    except OSError:  # a read-only cache: unlocked, and the write itself says what is wrong
+        yield
+        return
+    with f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
 
 
 def refuse_part(path: str | os.PathLike) -> None:

@@ -348,6 +348,39 @@ def test_signal_stops_build_cleanly(rebuilt, tmp_path, sig):
     assert list(manifest["chapters"]) == ["book/01-a.ipynb"]  # 02-b is not cached
 
 
+def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
+    """--jobs 2: both chapters' kernels run at once (their sleeps overlap), the appendix
+    says so; a failing chapter ends the one beside it and is reported as it is alone."""
+    stamps = tmp_path / "stamps"
+    stamps.mkdir()
+    for name in ("01-a", "02-b"):
+        _notebook(tiny / "book" / f"{name}.ipynb", [("md", f"# {name}"), (
+            "code", f"import time, pathlib\nt0 = time.time()\ntime.sleep(3)\n"
+                    f"pathlib.Path({str(stamps / name)!r}).write_text(f'{{t0}} {{time.time()}}')")])
+    _, rep = run_build(*_args(tiny, tmp_path), "--jobs", "2")
+    assert rep["executed"] == ["book/01-a.ipynb", "book/02-b.ipynb"]  # chapter order
+    (a0, a1), (b0, b1) = (map(float, (stamps / n).read_text().split()) for n in ("01-a", "02-b"))
+    assert max(a0, b0) < min(a1, b1), "the two chapters did not run at the same time"
+    manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
+    assert {e["jobs"] for e in manifest["chapters"].values()} == {2}
+    page = (tmp_path / "out" / "_book" / "reproduce.html").read_text()
+    assert re.search(r"<td>01-a</td>\s*<td[^>]*>[\d.]+</td>\s*<td[^>]*>2</td>", page)
+    pidfile = tmp_path / "a.pid"
+    _notebook(tiny / "book" / "01-a.ipynb", [("md", "# a"), (
+        "code", f"import os, pathlib, time\npathlib.Path({str(pidfile)!r}).write_text("
+                "str(os.getpid()))\ntime.sleep(600)")])
+    _notebook(tiny / "book" / "02-b.ipynb", [("md", "# b"), (
+        "code", "import time\ntime.sleep(5)\nraise ValueError('b exploded')")])
+    proc, _ = run_build(*_args(tiny, tmp_path), "--jobs", "2", check=False)
+    assert proc.returncode == 1 and "chapter book/02-b.ipynb raised" in proc.stderr
+    t0 = time.monotonic()
+    while _alive(int(pidfile.read_text())) and time.monotonic() - t0 < 10:
+        time.sleep(0.2)
+    assert not _alive(int(pidfile.read_text())), "the other chapter's kernel outlived the build"
+    proc, _ = run_build(*_args(tiny, tmp_path), "--jobs", "0", check=False)
+    assert proc.returncode == 2 and "--jobs 0" in proc.stderr
+
+
 def test_failing_chapter_reports_chapter_cell_traceback(rebuilt, tmp_path):
     tiny = rebuilt
     args = _args(tiny, tmp_path)

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from .. import scale as _scale
-from .._io import NotCached, atomic_write, looking_up, lookup_only
+from .._io import NotCached, atomic_write, computing_once, looking_up, lookup_only
 
 __all__ = ["CacheWarning", "NotCached", "lookup_only", "looking_up", "cached", "cached_fit",
            "cached_json", "cache_dir", "code_version", "computing_sources", "data_key",
@@ -204,8 +204,15 @@ def cached(key_parts: Any, compute_fn: Callable[[], Any], save: Callable[[Any, P
                           "recomputing it", CacheWarning, stacklevel=2)
     if looking_up():
         raise NotCached(f"{path.name} is not in the result cache {d}")
-    obj = compute_fn()
-    if mode != "readonly":
+    if mode == "readonly":
+        return compute_fn()
+    with computing_once(path):  # another process may be computing it right now
+        if mode == "on" and path.exists():
+            try:
+                return load(path)
+            except Exception:  # noqa: BLE001 - unreadable: computed below, warned above
+                pass
+        obj = compute_fn()
         save(obj, path)
     return obj
 

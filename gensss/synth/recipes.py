@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import scale as _scale
-from .._io import NotCached, check_output_file, looking_up
+from .._io import NotCached, check_output_file, computing_once, looking_up
 from .._toml import check_sections, number
 from ..data import ScatteringData, _read_sidecar, load_data, write_data_file
 from .albedo import smooth_noise
@@ -524,6 +524,14 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
         return npy
     if looking_up():
         raise NotCached(f"material {name!r} is not built at scale {s!r} ({npy})")
+    _make_cache_dir(npy.parent)
+    with computing_once(npy):  # a parallel chapter may be building it right now
+        if not force and _up_to_date(npy, meta):
+            return npy
+        return _build(r, s, geo, npy, dtype, meta, progress, threads)
+
+
+def _build(r, s, geo, npy, dtype, meta, progress, threads) -> Path:
     N, D = geo["width"] * geo["height"], geo["kernel"] ** 2
     nbytes = 3 * N * D * dtype.itemsize
     if nbytes > MAX_BYTES:
@@ -531,7 +539,6 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
                           f"{geo['height']}, k={geo['kernel']} at scale {s} needs "
                           f"{nbytes / 2 ** 30:.1f} GiB, more than the {MAX_BYTES / 2 ** 30:.0f}"
                           " GiB a build allows")
-    _make_cache_dir(npy.parent)
     check_output_file(npy)  # a read-only cache fails here, before the synthesis
     free = shutil.disk_usage(npy.parent).free
     if nbytes > free:

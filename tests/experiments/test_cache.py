@@ -189,3 +189,39 @@ def test_no_hand_bumped_versions_in_cache_keys():
             if isinstance(node, ast.Dict):
                 keys = [k.value for k in node.keys if isinstance(k, ast.Constant)]
                 assert "version" not in keys, f"{p}: a cache key part named 'version'"
+
+
+def _compute_slowly(cache_dir, log, barrier):
+    """One of two processes that need the same result at once (the book's parallel
+    chapters): each appends its pid to ``log`` when it computes."""
+    import os
+    import time
+
+    os.environ["GENSSS_RESULT_CACHE"] = cache_dir
+
+    def compute():
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()}\n")
+        time.sleep(1.0)  # the other process asks while this one computes
+        return {"v": 42}
+
+    barrier.wait(60)  # both ask at the same instant: without the lock both would compute
+    return cache.cached_json({"shared": 1}, compute, name="shared")["v"]
+
+
+def test_two_processes_compute_a_result_once(tmpcache):
+    """Two processes asking for the same missing result at once: one computes it, the other
+    waits for its lock and reads it (no duplicate work), and no lock file is left."""
+    import multiprocessing as mp
+
+    ctx, log = mp.get_context("spawn"), tmpcache / "computed.log"
+    barrier = ctx.Barrier(2)
+    procs = [ctx.Process(target=_compute_slowly, args=(str(tmpcache), str(log), barrier))
+             for _ in range(2)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(120)
+    assert [p.exitcode for p in procs] == [0, 0]
+    assert len(log.read_text().split()) == 1, log.read_text()
+    assert not list(tmpcache.rglob("*.lock"))
