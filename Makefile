@@ -11,7 +11,7 @@ SCALE ?= standard
 KERNEL_ENV := GENSSS_SCALE=$(SCALE) PYTHONPATH=$(CURDIR)$${PYTHONPATH:+:$$PYTHONPATH} \
 	MPLBACKEND=module://matplotlib_inline.backend_inline
 
-.PHONY: test book check-book lab bench data llvm clean clean-book lint
+.PHONY: test book check-book lab bench data llvm clean clean-book lint strip
 
 $(STAMP): pyproject.toml
 	@command -v $(PY) >/dev/null || { echo "error: $(PY) not found; set PY=python3.x (>= 3.10)"; exit 1; }
@@ -57,8 +57,16 @@ data: $(STAMP)
 bench: $(STAMP)
 	for b in bench/*.py; do $(BIN)/python $$b || exit 1; done
 
+# Notebooks are stored without outputs (nbstripout; cell ids kept): `make strip` strips
+# them, `make lint` fails while one holds outputs or run metadata.
+STRIP := $(BIN)/nbstripout --keep-id --extra-keys "cell.metadata.execution cell.metadata.ExecuteTime"
+
 lint: $(STAMP)
 	$(BIN)/python -m ruff check gensss tests bench book/build.py book/check.py
+	$(STRIP) --verify book/*.ipynb || { echo "notebooks hold outputs: make strip"; exit 1; }
+
+strip: $(STAMP)
+	$(STRIP) book/*.ipynb
 
 clean-book:
 	rm -rf _book book/.cache

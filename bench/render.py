@@ -86,6 +86,17 @@ def gensss_model(data: gs.ScatteringData, material: str, scale: str) -> gs.GenSS
         m = gs.load_model(path)
         if (m.width, m.height, m.kernel) == (data.width, data.height, data.kernel):
             print(f"  GenSSS K=20 model from {path.relative_to(OUT.parent.parent)}")
+            snapped = np.array([m.transform.snap(g) for g in m.genes])
+            if (snapped == m.genes).all():
+                return m
+            # a fit stored before gensss.fit snapped near-identity optima: the same search
+            # gives the same GA genes, so refitting the K terms with them snapped is the fit
+            print(f"  its genes snapped to the identity (Transform.snap): {snapped.tolist()};"
+                  " refitting the K terms with them", flush=True)
+            t0 = time.perf_counter()
+            m = gs.fit(data, K=20, transform=14, genes=snapped)
+            m.save(path)
+            print(f"  refitted in {time.perf_counter() - t0:.0f} s")
             return m
     print("  fitting GenSSS K=20 (transform 14, rng 0, search_rows 1024) ...", flush=True)
     t0 = time.perf_counter()

@@ -6,8 +6,6 @@ Usage::
     python book/build.py [--scale smoke|standard|paper] [--chapters NAME ...] [--force]
                          [--out _book] [--project DIR] [--cache DIR]
                          [--renderer auto|quarto|nbconvert] [--timeout SECONDS] [--jobs N]
-    python book/build.py --strip            # remove outputs from the notebooks in book/
-    python book/build.py --check-stripped   # exit 1 if a notebook in book/ holds outputs
 
 Scale: ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook of ``_quarto.yml``
 runs in its own ``python3`` kernel (nbclient) with ``GENSSS_SCALE`` set, in the notebook's
@@ -707,25 +705,6 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     return report
 
 
-def notebooks_with_outputs(folder: Path) -> list[Path]:
-    return [p for p in sorted(folder.glob("*.ipynb")) if any(
-        c.cell_type == "code" and (c.outputs or c.execution_count)
-        for c in nbformat.read(p, as_version=4).cells)]
-
-
-def strip_notebook(path: Path) -> bool:
-    """Remove outputs, counts and run metadata (nbstripout); True when the file changed."""
-    from nbstripout import strip_output
-
-    before = path.read_text()
-    after = nbformat.writes(strip_output(
-        nbformat.reads(before, as_version=4), keep_output=False, keep_count=False,
-        keep_id=True, extra_keys=["cell.metadata.execution", "cell.metadata.ExecuteTime"]))
-    if after != before:
-        _write(path, after)
-    return after != before
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -743,23 +722,11 @@ def main(argv=None) -> int:
     add("--jobs", type=int, help="chapters executed at once (default: one per core, at most 4)")
     add("--report", type=Path, help="write a JSON build report here")
     add("--no-progress", action="store_true")
-    add("--strip", action="store_true", help="remove outputs from PROJECT/book/*.ipynb, exit")
-    add("--check-stripped", action="store_true", help="exit 1 if a notebook holds outputs")
     args = ap.parse_args(argv)
     project = args.project.resolve()
     if args.jobs is not None and args.jobs < 1:
         print(f"error: --jobs {args.jobs}: give 1 or more chapters at once", file=sys.stderr)
         return 2
-    if args.strip:
-        for p in filter(strip_notebook, sorted((project / "book").glob("*.ipynb"))):
-            print(f"stripped {p.relative_to(project)}")
-        return 0
-    if args.check_stripped:
-        bad = notebooks_with_outputs(project / "book")
-        for p in bad:
-            print(f"{p.relative_to(project)} holds outputs: run python book/build.py --strip",
-                  file=sys.stderr)
-        return 1 if bad else 0
     scale = args.scale or os.environ.get("GENSSS_SCALE", "").strip() or DEFAULT_SCALE
     if scale not in SCALES:
         print(f"error: GENSSS_SCALE={scale!r} is not one of {', '.join(SCALES)}", file=sys.stderr)

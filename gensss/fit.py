@@ -18,6 +18,11 @@ Fast path (what makes a day-long MATLAB run take minutes):
   searched as carefully as any other;
 - the search computes in float32 unless the data leave float32's normal range
   (:func:`search_dtype`); a search that never finds a finite fitness warns.
+
+The GA's optimum is snapped to the identity where it moves no normalized value by more
+than 1e-6 of the channel maximum (:meth:`gensss.transforms.Transform.snap`; the GA's own
+genes stay in ``model.ga``, with ``snapped``): the same model to that tolerance, and one a
+renderer transports with K convolutions instead of evaluating it at every offset.
 """
 
 from __future__ import annotations
@@ -391,6 +396,13 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
         if bar is not None:
             bar.close()
         del As, sample
+        # an optimum within 1e-6 of the identity is the identity (Transform.snap): the
+        # model is the same to that tolerance, and a renderer convolves where it applies
+        for info in ga_info:
+            snapped = t.snap(info["x"])
+            info["snapped"] = bool((snapped != np.asarray(info["x"])).any())
+            for c in info["channels"]:
+                genes_out[c] = snapped
         search_rows_used = len(rows)
     else:
         genes_out = np.asarray(genes, dtype=np.float64)

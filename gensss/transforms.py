@@ -56,6 +56,9 @@ READINGS = ("power", "log")
 DEFAULT_READING = "power"
 
 _ALPHA_POW = (0.02, 3.0)     # exponent of the power operator
+#: A fraction of the channel maximum: genes that move no normalized value by more are the
+#: identity (:meth:`Transform.snap`).
+IDENTITY_TOL = 1e-6
 _LOG10_RATE = (-3.0, 6.0)    # log10 of the rate of log / saturating-exp operators
 _LOG10_OFFSET = (-8.0, 0.0)  # log10 of the offset of the offset power
 _BETA = (0.1, 1.0)           # exponent inside the log-power
@@ -133,11 +136,40 @@ class Transform:
 
     def is_identity(self, genes: Any) -> bool:
         """True where these genes make the operator the identity: the power with exponent
-        exactly 1 (the GA's lower bound of ``alpha`` for ID 14's power reading). A ranged
+        exactly 1 (:meth:`snap` sets an exponent that close to 1 to exactly 1). A ranged
         transformation is then the same inside its range as outside, so a renderer can
         treat the whole kernel as linear (:mod:`gensss.render.transport` does)."""
         g = np.asarray(genes, dtype=np.float64).reshape(-1)
         return self.op == "pow" and g.size >= 1 and float(g[0]) == 1.0
+
+    def identity_deviation(self, genes: Any) -> float:
+        """How far these genes are from the identity: for a max-normalized power, the
+        largest |y^p - y| over normalized values y in [0, 1], for p = alpha (forward) and
+        1/alpha (inverse), as a fraction of the channel maximum (closed form: the maximum
+        is at y = p^(1/(1-p)), about 1/e); infinite for every other operator."""
+        if self.op != "pow" or not self.normalized:
+            return math.inf
+        a = float(np.asarray(genes, dtype=np.float64).reshape(-1)[0])
+        dev = 0.0
+        for p in (a, 1.0 / a):
+            if p != 1.0:
+                y = p ** (1.0 / (1.0 - p))
+                dev = max(dev, abs(y ** p - y))
+        return dev
+
+    def snap(self, genes: Any, tol: float = IDENTITY_TOL) -> np.ndarray:
+        """The genes with a power exponent set to exactly 1 where they move no normalized
+        value by more than ``tol`` of the channel maximum (:meth:`identity_deviation`).
+
+        The GA's optimum often lies on a flat plateau around alpha = 1 (an exponent of
+        0.9999984 on the paper-scale chessboard 4x4), which changes no value by more than
+        6e-7 of the maximum but makes a renderer evaluate the transformation at every offset
+        of its range instead of K convolutions. The default tolerance, 1e-6 of the maximum,
+        is 8 float32 steps at the maximum and far below the error of any K-term fit."""
+        g = np.array(genes, dtype=np.float64, copy=True)
+        if self.identity_deviation(g) <= tol:
+            g.reshape(-1)[0] = 1.0
+        return g
 
     def bounds(self, data: Any = None, *, kernel: int | None = None
                ) -> tuple[np.ndarray, np.ndarray]:

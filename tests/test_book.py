@@ -11,6 +11,7 @@ import importlib.util
 import json
 import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
@@ -419,15 +420,24 @@ def test_chapters_option_and_errors(tiny, tmp_path):
     assert proc.returncode == 1 and "missing.ipynb" in proc.stderr
 
 
-def test_strip_and_check_stripped(rebuilt, tmp_path):
+def _strip(*args):
+    """``make strip`` / ``make lint``'s notebook check: nbstripout with the Makefile's options."""
+    make = (ROOT / "Makefile").read_text()
+    opts = re.search(r"^STRIP := \$\(BIN\)/nbstripout (.*)$", make, re.M).group(1)
+    return subprocess.run([str(Path(sys.executable).parent / "nbstripout"),
+                           *shlex.split(opts), *map(str, args)], capture_output=True, text=True)
+
+
+def test_strip_and_verify_stripped(rebuilt, tmp_path):
     tiny = rebuilt
     executed = nbformat.read(tmp_path / "cache" / "01-a.ipynb", as_version=4)
     nbformat.write(executed, tiny / "book" / "01-a.ipynb")
-    proc, _ = run_build("--project", str(tiny), "--check-stripped", check=False)
-    assert proc.returncode == 1 and "01-a.ipynb holds outputs" in proc.stderr
-    run_build("--project", str(tiny), "--strip")
-    proc, _ = run_build("--project", str(tiny), "--check-stripped", check=False)
-    assert proc.returncode == 0
+    assert _strip("--verify", tiny / "book" / "01-a.ipynb").returncode == 1
+    assert _strip(tiny / "book" / "01-a.ipynb").returncode == 0
+    assert _strip("--verify", tiny / "book" / "01-a.ipynb").returncode == 0
+    nb = nbformat.read(tiny / "book" / "01-a.ipynb", as_version=4)
+    assert not any(c.get("outputs") or c.get("execution_count") for c in nb.cells)
+    assert [c.id for c in nb.cells] == [c.id for c in executed.cells]  # ids kept
 
 
 def test_cell_options_parser():
@@ -446,8 +456,8 @@ def test_scales_match_package():
 
 
 def test_no_notebook_in_book_holds_outputs():
-    bad = build_mod.notebooks_with_outputs(ROOT / "book")
-    assert not bad, f"strip them with `python book/build.py --strip`: {bad}"
+    proc = _strip("--verify", *sorted((ROOT / "book").glob("*.ipynb")))
+    assert proc.returncode == 0, f"strip them with `make strip`: {proc.stdout}{proc.stderr}"
 
 
 def test_quarto_yml_lists_existing_notebooks_in_order():

@@ -126,3 +126,45 @@ def test_bad_reading_and_args():
         t.forward(_x(), [0.5], radius=R, scale=1.0)
     with pytest.raises(ValueError, match="range gene"):
         t.bounds()
+
+
+def test_identity_deviation_is_the_largest_change_and_snap_uses_it():
+    """The closed form equals a dense scan of |y^p - y| over [0, 1]; an exponent within the
+    tolerance snaps to exactly 1, one just beyond does not, other operators never do."""
+    t = tr.get(14, reading="power")
+    y = np.linspace(0.0, 1.0, 200001)
+    for a in (0.9999984, 1.3, 0.5, 2.9):
+        scan = max(np.abs(y ** a - y).max(), np.abs(y ** (1 / a) - y).max())
+        # the scan's grid step (5e-6) moves the maximum by at most step^2 x curvature
+        assert t.identity_deviation([a, 3.0]) == pytest.approx(scan, rel=1e-6, abs=1e-12)
+    assert t.identity_deviation([1.0, 3.0]) == 0.0
+    assert t.snap([0.9999984, 26.4]).tolist() == [1.0, 26.4]  # deviation 6e-7
+    assert t.snap([1.000003, 26.4]).tolist() == [1.000003, 26.4]  # 1.1e-6 > tol
+    assert t.identity_deviation([1.000003, 3.0]) > tr.IDENTITY_TOL
+    g = [0.9999984, 3.0]
+    assert tr.get(9).snap(g[:1]).tolist() == g[:1]  # not normalized: never snapped
+    assert tr.get(14, reading="log").snap([0.5, 3.0]).tolist() == [0.5, 3.0]
+
+
+def test_fit_snaps_a_near_identity_optimum(monkeypatch):
+    """A GA optimum 1.6e-6 from alpha = 1 becomes exactly 1 in the model (the GA's genes stay
+    in model.ga), and the model reconstructs as the unsnapped one does to 1e-6 of the max."""
+    import gensss as gs
+    from gensss import ga as _ga
+
+    v = np.random.default_rng(1).random((3, 8 * 8, 25)) * 0.05
+    d = gs.ScatteringData(v, width=8, height=8, kernel=5)
+    real = _ga.minimize
+
+    def near_one(fun, lo, hi, **kw):
+        res = real(fun, lo, hi, **kw)
+        res.x = np.array([0.9999984, res.x[-1]])
+        return res
+
+    monkeypatch.setattr(_ga, "minimize", near_one)
+    m = gs.fit(d, K=2, rng=0, ga_options={"max_generations": 2})
+    assert (m.genes[:, 0] == 1.0).all() and all(g["snapped"] for g in m.ga)
+    assert [g["x"][0] for g in m.ga] == [0.9999984] * 3
+    unsnapped = gs.fit(d, K=2, genes=np.array([g["x"] for g in m.ga]))
+    diff = np.abs(m.reconstruct() - unsnapped.reconstruct()).max(axis=(1, 2))
+    assert (diff <= 1e-6 * v.max(axis=(1, 2)) * 10).all(), diff  # 10x: K-term round-off
