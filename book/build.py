@@ -575,7 +575,7 @@ def reproduce_page(project: Project, manifest: dict, scale: str, executed: list[
         platform=platform.platform(), cpus=os.cpu_count(), python=platform.python_version(),
         cpu=(re.findall(r"model name\s*:\s*(.*)", cpuinfo) or [platform.processor()])[0],
         memory=os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30,
-        kernel=KERNEL, versions={p: version(p) for p in PACKAGES})
+        kernel=KERNEL, versions={p: version(p) for p in PACKAGES}, wall=manifest.get("wall"))
 
 
 # --------------------------------------------------------------------------- build
@@ -670,7 +670,9 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     execute([ch for ch, _, _ in todo], scale, timeout or DEFAULT_TIMEOUT[scale], jobs,
             progress, finished)
     if todo:
-        log(f"executed {len(todo)} chapters in {time.perf_counter() - t0:.1f} s, {jobs} at once")
+        manifest["wall"] = {"seconds": round(time.perf_counter() - t0, 1), "jobs": jobs,
+                            "chapters": len(todo)}
+        log(f"executed {len(todo)} chapters in {manifest['wall']['seconds']} s, {jobs} at once")
     executed.sort(key=[ch.rel for ch, _, _ in todo].index)  # chapter order, not finish order
     for ch, _, _ in todo:  # the data as the chapters left it (see the docstring)
         pats = data_patterns(nbformat.read(ch.path, as_version=4))

@@ -366,6 +366,11 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
     assert {e["jobs"] for e in manifest["chapters"].values()} == {2}
     page = (tmp_path / "out" / "_book" / "reproduce.html").read_text()
     assert re.search(r"<td>01-a</td>\s*<td[^>]*>[\d.]+</td>\s*<td[^>]*>2</td>", page)
+    wall = manifest["wall"]
+    seconds = [e["seconds"] for e in manifest["chapters"].values()]
+    assert wall["jobs"] == 2 and wall["chapters"] == 2
+    assert max(seconds) <= wall["seconds"] < sum(seconds)  # side by side, not one after another
+    assert f"ran 2 of them in <strong>{wall['seconds']:.1f} s</strong>" in page
     pidfile = tmp_path / "a.pid"
     _notebook(tiny / "book" / "01-a.ipynb", [("md", "# a"), (
         "code", f"import os, pathlib, time\npathlib.Path({str(pidfile)!r}).write_text("
