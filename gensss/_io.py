@@ -267,7 +267,20 @@ def refuse_part(path: str | os.PathLike) -> None:
                          "the command that writes it if there is none)")
 
 
+#: SHA-256 of files this process has hashed, by (path, inode, size, mtime, ctime).
+_DIGESTS: dict[tuple, str] = {}
+
+
 def sha256_file(path: str | os.PathLike, chunk: int = 1 << 24) -> str:
+    """The file's SHA-256, hashed once per process while the file is unchanged: a chapter
+    that loads the same material forty times reads it once. Any write changes the file's
+    ctime (which no program can set back) or, for an atomic rename, its inode, so a changed
+    file is hashed again. File times tick coarsely (a few ms), so only a file unchanged for
+    over a second is remembered: one written just now is hashed at every call."""
+    st = os.stat(path)
+    key = (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+    if key in _DIGESTS:
+        return _DIGESTS[key]
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while True:
@@ -275,6 +288,8 @@ def sha256_file(path: str | os.PathLike, chunk: int = 1 << 24) -> str:
             if not b:
                 break
             h.update(b)
+    if time.time_ns() - max(st.st_mtime_ns, st.st_ctime_ns) > 1_000_000_000:
+        _DIGESTS[key] = h.hexdigest()
     return h.hexdigest()
 
 

@@ -1,4 +1,5 @@
 import json
+import time
 
 import numpy as np
 import pytest
@@ -152,3 +153,31 @@ def test_exit_index_and_inside_against_a_loop():
             assert o[i, j] == ((y + dy) * W + x + dx if inside else 0)
     np.testing.assert_array_equal(exit_inside(W, H, k), ok)
     np.testing.assert_array_equal(exit_inside(W, H, k, rows=[7, 0]), ok[[7, 0]])
+
+
+def test_sha256_remembered_only_while_the_file_is_unchanged(tmp_path):
+    """A file unchanged for over a second is hashed once per process; writing it (in place
+    or by an atomic rename) gives the new digest; a file written just now is not remembered
+    (file times tick too coarsely to tell two writes in one tick apart)."""
+    import hashlib
+    import os
+
+    from gensss import _io
+
+    p = tmp_path / "a.bin"
+    p.write_bytes(b"x" * 1000)
+    assert _io.sha256_file(p) == hashlib.sha256(b"x" * 1000).hexdigest()
+    assert not [k for k in _io._DIGESTS if k[0] == os.path.realpath(p)]  # too recent
+    old = time.time_ns() - 5_000_000_000
+    os.utime(p, ns=(old, old))  # mtime set back; ctime is now, still too recent
+    assert not [k for k in _io._DIGESTS if k[0] == os.path.realpath(p)]
+    q = tmp_path / "b.bin"
+    q.write_bytes(b"y" * 10)
+    time.sleep(1.1)
+    first = _io.sha256_file(q)
+    assert [k for k in _io._DIGESTS if k[0] == os.path.realpath(q)]  # remembered
+    with open(q, "r+b") as f:  # an in-place write: ctime moves, the digest is recomputed
+        f.write(b"z")
+    assert _io.sha256_file(q) == hashlib.sha256(b"z" + b"y" * 9).hexdigest() != first
+    _io.atomic_write(q, b"w" * 10)  # a rename: a new inode
+    assert _io.sha256_file(q) == hashlib.sha256(b"w" * 10).hexdigest()
