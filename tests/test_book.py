@@ -356,7 +356,7 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
     stamps.mkdir()
     for name in ("01-a", "02-b"):
         _notebook(tiny / "book" / f"{name}.ipynb", [("md", f"# {name}"), (
-            "code", f"import time, pathlib\nt0 = time.time()\ntime.sleep(3)\n"
+            "code", f"import time, pathlib\nt0 = time.time()\ntime.sleep(1.5)\n"
                     f"pathlib.Path({str(stamps / name)!r}).write_text(f'{{t0}} {{time.time()}}')")])
     _, rep = run_build(*_args(tiny, tmp_path), "--jobs", "2")
     assert rep["executed"] == ["book/01-a.ipynb", "book/02-b.ipynb"]  # chapter order
@@ -376,7 +376,7 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
         "code", f"import os, pathlib, time\npathlib.Path({str(pidfile)!r}).write_text("
                 "str(os.getpid()))\ntime.sleep(600)")])
     _notebook(tiny / "book" / "02-b.ipynb", [("md", "# b"), (
-        "code", "import time\ntime.sleep(5)\nraise ValueError('b exploded')")])
+        "code", "import time\ntime.sleep(3)\nraise ValueError('b exploded')")])
     proc, _ = run_build(*_args(tiny, tmp_path), "--jobs", "2", check=False)
     assert proc.returncode == 1 and "chapter book/02-b.ipynb raised" in proc.stderr
     t0 = time.monotonic()

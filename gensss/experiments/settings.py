@@ -133,9 +133,14 @@ SECTIONS: dict[str, dict[str, dict]] = {
     },
     # Chapters 6-11 (see the module docstring for what the standard settings cost).
     "comparison": {
+        # smoke: Table 3 searches fewer sizes (ranks to 12, samples to 8, three blending
+        # sizes): its numbers check the pipeline, and this halves the 44 s it took in make test
         "smoke": dict(_COMMON, crop=None, search_rows=256, ga_options={"max_generations": 30},
                       tucker_kw={}, nmf_kw={"tol": 1e-4, "max_iter": 500, "n_init": 1},
-                      subedit_kw={}, pareto=paper.TABLE3_MATERIALS, threads=1),
+                      subedit_kw={}, pareto=paper.TABLE3_MATERIALS, threads=1,
+                      table3_nmf_ranks=tuple(range(1, 13)),
+                      table3_subedit_samples=tuple(range(1, 9)),
+                      blend_sizes=((8, 1), (16, 3), (32, 5))),
         "standard": dict(_COMMON, crop=None, search_rows=128,
                          ga_options={"max_generations": 40}, tucker_kw={},
                          nmf_kw={"tol": 1e-4, "max_iter": 3000, "n_init": 1}, subedit_kw={},
