@@ -30,8 +30,9 @@ llvm:
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# JOBS=N: chapters executed at once (default one per core, at most 4; JOBS=1 one by one)
 book: $(STAMP)
-	$(KERNEL_ENV) $(BIN)/python book/build.py
+	$(KERNEL_ENV) $(BIN)/python book/build.py $(if $(JOBS),--jobs $(JOBS))
 
 # Every page of _book/ in headless Chromium (Debian's package; installed here when root).
 check-book: $(STAMP)
