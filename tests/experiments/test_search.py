@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from gensss.experiments import search
+from gensss.experiments.settings import settings
 
 
 @pytest.fixture
@@ -18,7 +19,8 @@ def test_variants_and_kwargs():
     assert len(v) == 16 and (14, "power") in v and (14, "log") in v
     assert search.fit_kwargs("smoke", 14)["K"] == 5
     assert search.fit_kwargs("smoke", 14, "log")["K"] == 1
-    assert search.fit_kwargs("smoke", 3)["ga_options"] == {"max_generations": 10}
+    cap = settings("search", "smoke")["max_generations"]
+    assert search.fit_kwargs("smoke", 3)["ga_options"] == {"max_generations": cap}
 
 
 def test_fig4_smoke(tmpcache):
@@ -27,7 +29,7 @@ def test_fig4_smoke(tmpcache):
     assert r["rmse"].shape == (1, 3) and r["rmse_svd"].shape == (1,)
     assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
     np.testing.assert_allclose(r["change_pct"], 100 * (r["rmse"] / r["rmse_svd"][:, None] - 1))
-    assert r["capped"].all()  # smoke caps the GA at 10 generations
+    assert r["capped"].all()  # smoke caps the GA (settings: max_generations)
     v = search.reading_verdict(r)
     assert v["closest"] in ("power", "log") and v["paper"] == -3.835
     rows = search.table1(r)
