@@ -165,7 +165,7 @@ class Transform:
         0.9999984 on the paper-scale chessboard 4x4), which changes no value by more than
         6e-7 of the maximum but makes a renderer evaluate the transformation at every offset
         of its range instead of K convolutions. The default tolerance, 1e-6 of the maximum,
-        is 8 float32 steps at the maximum and far below the error of any K-term fit."""
+        is 8 float32 steps at the maximum."""
         g = np.array(genes, dtype=np.float64, copy=True)
         if self.identity_deviation(g) <= tol:
             g.reshape(-1)[0] = 1.0

@@ -134,7 +134,7 @@ SECTIONS: dict[str, dict[str, dict]] = {
     # Chapters 6-11 (see the module docstring for what the standard settings cost).
     "comparison": {
         # smoke: Table 3 searches fewer sizes (ranks to 12, samples to 8, three blending
-        # sizes): its numbers check the pipeline, and this halves the 44 s it took in make test
+        # sizes): its numbers check the pipeline (chapter 9's findings: 29 s -> 15 s)
         "smoke": dict(_COMMON, crop=None, search_rows=256, ga_options={"max_generations": 30},
                       tucker_kw={}, nmf_kw={"tol": 1e-4, "max_iter": 500, "n_init": 1},
                       subedit_kw={}, pareto=paper.TABLE3_MATERIALS, threads=1,
