@@ -65,7 +65,8 @@ PACKAGES = ("numpy", "scipy", "torch", "mitsuba", "matplotlib", "tensorly", "sci
             "pyvista", "colour-science", "nbclient", "nbconvert", "ipykernel", "gensss")
 
 _OPTION = re.compile(r"^#\|\s?(.*)$")
-_HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*(?:\{([^}]*)\})?\s*$")
+_HEADING = re.compile(r"^(#{1,6})[ \t]+(.*?)[ \t]*(?:\{([^}\n]*)\})?[ \t]*$", re.M)
+_FENCE = re.compile(r"^[ \t]*```.*?^[ \t]*```[^\n]*$", re.M | re.S)
 _XREF = re.compile(r"\[?(?<![\w@])@([Ff]ig|[Tt]bl|[Ss]ec)-([A-Za-z0-9_]+(?:[-_][A-Za-z0-9]+)*)\]?")
 _CITE_GROUP = re.compile(r"\[((?:-?@[\w:.\-]+[^\]@;]*;?\s*)+)\]")
 _CITE_BARE = re.compile(r"(?<![\w@\[])@([A-Za-z][\w:\-]*\w)")
@@ -96,6 +97,13 @@ class Chapter:
     link = property(lambda self: (f'<span class="chapter-number">{self.number}</span>'
                                   if self.number else "") + html.escape(self.title))
 
+    def cells(self, nb=None) -> list:
+        """The chapter as notebook cells (a markdown page is one cell)."""
+        if self.is_notebook:
+            return (nb or nbformat.read(self.path, as_version=4)).cells
+        text = self.text if self.text is not None else read_markdown(self.path)
+        return [nbformat.v4.new_markdown_cell(text)]
+
 
 @dataclass
 class Project:
@@ -110,58 +118,44 @@ def load_project(root: Path) -> Project:
     if not (root / "_quarto.yml").is_file():
         raise BuildError(f"no _quarto.yml in {root}: pass --project the folder that holds it")
     cfg = yaml.safe_load((root / "_quarto.yml").read_text()) or {}
-    book, entries = cfg.get("book") or {}, []
+    book, chapters = cfg.get("book") or {}, []
 
     def walk(items, part):
         for item in items or []:
             if isinstance(item, dict) and "part" in item:
                 walk(item.get("chapters"), str(item["part"]))
-            elif isinstance(item, str) or isinstance(item, dict) and "href" in item:
-                entries.append((item if isinstance(item, str) else item["href"], part))
-            else:
+                continue
+            rel = item if isinstance(item, str) else item.get("href") if isinstance(item, dict) \
+                else None
+            if rel is None:
                 raise BuildError(f"_quarto.yml: cannot read chapter entry {item!r}")
+            if not (root / rel).is_file():
+                raise BuildError(f"_quarto.yml lists chapter {rel!r}, but {root / rel} does not "
+                                 "exist")
+            ch = Chapter(rel, root / rel, part=part)
+            heading = next((m for m in _HEADING.finditer(
+                "\n".join(c.source for c in ch.cells() if c.cell_type == "markdown"))
+                if len(m.group(1)) == 1), None)
+            ch.title = heading.group(2) if heading else ch.stem
+            if not heading or ".unnumbered" not in (heading.group(3) or ""):
+                ch.number = 1 + sum(c.number is not None for c in chapters)
+            chapters.append(ch)
 
     walk(book.get("chapters"), None)
     walk(book.get("appendices"), "Appendices")
-    if not entries:
+    if not chapters:
         raise BuildError(f"{root / '_quarto.yml'}: book: chapters: lists no chapter")
-    chapters = []
-    for rel, part in entries:
-        if not (root / rel).is_file():
-            raise BuildError(f"_quarto.yml lists chapter {rel!r}, but {root / rel} does not exist")
-        ch = Chapter(rel, root / rel, part=part)
-        ch.title, unnumbered = _chapter_title(ch)
-        ch.number = None if unnumbered else 1 + sum(c.number is not None for c in chapters)
-        chapters.append(ch)
     if len({c.stem for c in chapters}) < len(chapters):
-        raise BuildError(f"_quarto.yml: two chapters share a file name in {entries}; rename one")
+        raise BuildError("_quarto.yml: two chapters share a file name in "
+                         f"{[c.rel for c in chapters]}; rename one")
     bib = book.get("bibliography", cfg.get("bibliography")) or []
-    title = str(book.get("title") or cfg.get("title") or root.name)
-    return Project(root, cfg, chapters, title,
+    return Project(root, cfg, chapters, str(book.get("title") or cfg.get("title") or root.name),
                    [root / b for b in ([bib] if isinstance(bib, str) else bib)])
-
-
-def _markdown(ch: Chapter) -> list[str]:
-    if ch.text is not None:
-        return [ch.text]
-    if ch.is_notebook:
-        return [c.source for c in nbformat.read(ch.path, 4).cells if c.cell_type == "markdown"]
-    return [read_markdown(ch.path)]
-
-
-def _chapter_title(ch: Chapter) -> tuple[str, bool]:
-    """The first level-1 heading and whether it carries ``.unnumbered``."""
-    for m in filter(None, map(_HEADING.match, "\n".join(_markdown(ch)).splitlines())):
-        if len(m.group(1)) == 1:
-            return m.group(2), ".unnumbered" in (m.group(3) or "")
-    return ch.stem, False
 
 
 def read_markdown(path: Path) -> str:
     """A .md/.qmd page without front matter and comments, ``{{< include >}}`` resolved."""
-    text = path.read_text()
-    if text.startswith("---\n") and text.find("\n---", 4) > 0:
-        text = text[text.find("\n---", 4) + 4:].lstrip("\n")
+    text = re.sub(r"\A---\n.*?\n---[^\n]*\n+", "", path.read_text(), flags=re.S)
 
     def include(m):
         if not (path.parent / m.group(1)).is_file():
@@ -230,44 +224,41 @@ def data_patterns(nb) -> list[str]:
 # --------------------------------------------------------------------------- execution
 
 
-class Execution:
-    """One chapter executing in a fresh kernel (nbclient), driven from a worker thread so
-    that SIGTERM/SIGINT reach our handlers in the main thread (nbclient installs its own on
-    the main thread only), and so that several chapters can run at once (``--jobs``)."""
+class Execution(threading.Thread):
+    """One chapter executing in a fresh kernel (nbclient), in a thread of its own so that
+    SIGTERM/SIGINT reach our handlers in the main thread (nbclient installs its own on the
+    main thread only), and so that several chapters can run at once (``--jobs``)."""
 
     def __init__(self, ch: Chapter, scale: str, timeout: int, progress=True, lane=0,
                  threads: int | None = None):
         from nbclient import NotebookClient
         from tqdm import tqdm
 
-        self.ch, self.scale, self.timeout, self.lane, self.state = ch, scale, timeout, lane, {}
-        self.nb = nbformat.read(ch.path, as_version=4)
+        super().__init__(daemon=True)
+        self.ch, self.scale, self.timeout, self.lane = ch, scale, timeout, lane
+        self.nb, self.cell, self.exc = nbformat.read(ch.path, as_version=4), None, None
         # The inline backend by name: an inherited MPLBACKEND=Agg would make plt.show() silent.
-        env = dict(os.environ, GENSSS_SCALE=scale, JUPYTER_PLATFORM_DIRS="1",
-                   MPLBACKEND="module://matplotlib_inline.backend_inline")
+        self.env = dict(os.environ, GENSSS_SCALE=scale, JUPYTER_PLATFORM_DIRS="1",
+                        MPLBACKEND="module://matplotlib_inline.backend_inline")
         if threads:  # kernels side by side share the cores (a user's own setting stays)
-            env.setdefault("OMP_NUM_THREADS", str(threads))
+            self.env.setdefault("OMP_NUM_THREADS", str(threads))
         self.bar = tqdm(total=sum(c.cell_type == "code" for c in self.nb.cells), position=lane,
                         desc=f"{ch.rel} [{scale}]", unit="cell", file=sys.stderr,
                         disable=not progress, dynamic_ncols=True)
         self.client = NotebookClient(
             self.nb, kernel_name=KERNEL, timeout=timeout, allow_errors=False,
             record_timing=True, resources={"metadata": {"path": str(ch.path.parent)}},
-            on_cell_start=lambda cell_index, **_: self.state.update(index=cell_index),
+            on_cell_start=lambda cell_index, **_: setattr(self, "cell", cell_index),
             on_cell_executed=lambda **_: self.bar.update(1))
-        self.worker = threading.Thread(target=self._run, args=(env,), daemon=True)
         self.t0 = time.perf_counter()
-        self.worker.start()
+        self.start()
 
-    def _run(self, env):
+    def run(self):
         try:
-            self.client.execute(env=env)
+            self.client.execute(env=self.env)
         except BaseException as exc:  # handed to the main thread
-            self.state["exc"] = exc
-        self.state["seconds"] = time.perf_counter() - self.t0
-
-    def done(self) -> bool:
-        return not self.worker.is_alive()
+            self.exc = exc
+        self.seconds = time.perf_counter() - self.t0
 
     def kill(self):
         """End the kernel and its children (jupyter_client gives it its own session)."""
@@ -276,34 +267,32 @@ class Execution:
             os.killpg(proc.pid, signal.SIGKILL) if proc is not None else None
         except ProcessLookupError:  # already gone, or not a group leader
             proc.kill()
-        self.worker.join(10)
+        self.join(10)
         self.bar.close()
 
     def result(self):
-        """The executed notebook and its seconds, or a :class:`BuildError` naming the cell."""
+        """The executed notebook and its seconds, or a :class:`BuildError` naming the cell
+        (nbclient's message of a failed cell holds the cell's source and traceback)."""
         from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
 
         self.bar.close()
-        exc, ch, nb = self.state.get("exc"), self.ch, self.nb
-        if isinstance(exc, (CellExecutionError, CellTimeoutError, DeadKernelError)):
-            kind = {CellTimeoutError: f"timed out (limit {self.timeout} s per cell)",
-                    DeadKernelError: "lost its kernel"}.get(type(exc), "raised")
-            where = "start"
-            if "index" in self.state:
-                i = self.state["index"]
-                opts, src = split_options(nb.cells[i].source)
-                label = f" ({opts['label']})" if "label" in opts else ""
-                code_no = sum(c.cell_type == "code" for c in nb.cells[: i + 1])
-                where = f"cell {i} (code cell {code_no}){label}:\n" + "\n".join(
-                    "    " + s for s in src.splitlines()[:6])
-            tb = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(exc))
-            raise BuildError(f"chapter {ch.rel} {kind} in {where}\n{'-' * 70}\n{tb}\n"
-                             f"{'-' * 70}\nFix the chapter or the code it calls; run it alone "
-                             f"with `python book/build.py --scale {self.scale} --chapters "
-                             f"{ch.stem}`.")
-        if exc is not None:  # the kernel could not start, and the like
-            raise BuildError(f"chapter {ch.rel}: could not execute: {type(exc).__name__}: {exc}")
-        return nb, self.state["seconds"]
+        kind = {CellExecutionError: "raised", DeadKernelError: "lost its kernel",
+                CellTimeoutError: f"timed out (limit {self.timeout} s per cell)"}
+        if self.exc is None:
+            return self.nb, self.seconds
+        if type(self.exc) not in kind:  # the kernel could not start, and the like
+            raise BuildError(f"chapter {self.ch.rel}: could not execute: "
+                             f"{type(self.exc).__name__}: {self.exc}")
+        where = "start"
+        if self.cell is not None:
+            label = split_options(self.nb.cells[self.cell].source)[0].get("label")
+            n = sum(c.cell_type == "code" for c in self.nb.cells[: self.cell + 1])
+            where = f"cell {self.cell} (code cell {n})" + (f" ({label})" if label else "")
+        tb = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(self.exc))
+        raise BuildError(f"chapter {self.ch.rel} {kind[type(self.exc)]} in {where}\n{'-' * 70}\n"
+                         f"{tb}\n{'-' * 70}\nFix the chapter or the code it calls; run it alone "
+                         f"with `python book/build.py --scale {self.scale} --chapters "
+                         f"{self.ch.stem}`.")
 
 
 def execute(todo: list[Chapter], scale: str, timeout: int, jobs: int, progress, finished):
@@ -318,11 +307,10 @@ def execute(todo: list[Chapter], scale: str, timeout: int, jobs: int, progress, 
     try:
         while pending or running:
             while pending and len(running) < jobs:
-                lanes = {r.lane for r in running}
-                running.append(Execution(pending.pop(0), scale, timeout, progress, threads=threads,
-                                         lane=min(set(range(jobs)) - lanes)))
+                lane = min(set(range(jobs)) - {r.lane for r in running})
+                running.append(Execution(pending.pop(0), scale, timeout, progress, lane, threads))
             time.sleep(0.2)
-            for run in [r for r in running if r.done()]:
+            for run in [r for r in running if not r.is_alive()]:
                 running.remove(run)
                 finished(run.ch, *run.result())
     finally:
@@ -333,35 +321,26 @@ def execute(todo: list[Chapter], scale: str, timeout: int, jobs: int, progress, 
 # --------------------------------------------------------------------------- markdown
 
 
-@dataclass
-class Ref:
-    page: str
-    text: str  # "Figure 1.2"
-
-
-def collect_refs(project: Project, notebooks: dict) -> dict[str, Ref]:
-    """Every label's page and text: figures and tables numbered per chapter, sections."""
+def collect_refs(project: Project, notebooks: dict) -> dict[str, tuple[str, str]]:
+    """Every label's (page, text): figures and tables numbered per chapter, sections."""
     refs = {}
     for ch in project.chapters:
         counts = {"fig": 0, "tbl": 0}
-        cells = notebooks[ch.rel].cells if ch.is_notebook else \
-            [nbformat.v4.new_markdown_cell(t) for t in _markdown(ch)]
-        for cell in cells:
+        for cell in ch.cells(notebooks.get(ch.rel)):
             if cell.cell_type == "code":
-                opts, _ = split_options(cell.source)
+                opts = split_options(cell.source)[0]
                 label = str(opts.get("label", ""))
                 kind = label.split("-", 1)[0]
                 if kind in counts and opts.get("include", True) is not False:
                     counts[kind] += 1
                     n = f"{ch.number}.{counts[kind]}" if ch.number else str(counts[kind])
-                    refs[label] = Ref(ch.page, ("Figure " if kind == "fig" else "Table ") + n)
+                    refs[label] = (ch.page, ("Figure " if kind == "fig" else "Table ") + n)
                 continue
-            for m in filter(None, map(_HEADING.match, cell.source.splitlines())):
+            for m in _HEADING.finditer(cell.source):
                 for tok in (m.group(3) or "").split():
                     if tok.startswith("#sec-"):  # Quarto calls a chapter's heading "Chapter N"
-                        text = f"Chapter {ch.number}" if len(m.group(1)) == 1 and ch.number \
-                            else f"Section {m.group(2)}"
-                        refs[tok[1:]] = Ref(ch.page, text)
+                        refs[tok[1:]] = (ch.page, f"Chapter {ch.number}" if len(m.group(1)) == 1
+                                         and ch.number else f"Section {m.group(2)}")
     return refs
 
 
@@ -398,37 +377,38 @@ class Resolver:
         self.refs, self.bib, self.ch, self.warn, self.cited = refs, bib, ch, warn, []
 
     def __call__(self, text: str) -> str:
-        out, fence = [], False
-        for line in text.splitlines():
-            fence ^= line.lstrip().startswith("```")
-            m = None if fence or line.lstrip().startswith("```") else _HEADING.match(line)
-            if m:  # ids as empty spans, so that the heading stays markdown
-                ids = [a[1:] for a in (m.group(3) or "").split() if a.startswith("#")]
-                line = m.group(1) + " " + "".join(f'<span id="{html.escape(i)}"></span>'
-                                                  for i in ids) + m.group(2)
-            out.append(line if fence else self.inline(line))
-        return "\n".join(out)
+        """Outside code fences: heading ids as empty spans (the heading stays markdown)."""
+        def heading(m):
+            ids = [a[1:] for a in (m.group(3) or "").split() if a.startswith("#")]
+            return m.group(1) + " " + "".join(f'<span id="{html.escape(i)}"></span>'
+                                              for i in ids) + m.group(2)
 
-    def inline(self, line: str) -> str:
+        parts, end = [], 0
+        for m in [*_FENCE.finditer(text), None]:
+            parts.append(self.inline(_HEADING.sub(heading, text[end:m.start() if m else None])))
+            parts.append(m.group(0) if m else "")
+            end = m and m.end()
+        return "".join(parts)
+
+    def inline(self, text: str) -> str:
         def xref(m):
             label = f"{m.group(1).lower()}-{m.group(2)}"
             if label not in self.refs:
                 self.warn(f"{self.ch.page}: unresolved cross-reference @{label}")
                 return f"**?@{label}**"
-            ref = self.refs[label]
-            text = ref.text[0].upper() + ref.text[1:] if m.group(1)[0].isupper() else ref.text
-            return f"[{text}]({'' if ref.page == self.ch.page else ref.page}#{label})"
+            page, ref = self.refs[label]
+            ref = ref[0].upper() + ref[1:] if m.group(1)[0].isupper() else ref
+            return f"[{ref}]({'' if page == self.ch.page else page}#{label})"
 
         def group(m):
             keys = re.findall(r"-?@([\w:.\-]*\w)", m.group(1))
-            missing = [k for k in keys if k not in self.bib.entries]
-            for k in missing:
+            for k in (missing := [k for k in keys if k not in self.bib.entries]):
                 self.warn(f"{self.ch.page}: citation @{k} is not in the bibliography")
             return m.group(0) if missing else "(" + "; ".join(map(self._cite, keys)) + ")"
 
-        line = _CITE_GROUP.sub(group, _XREF.sub(xref, line))
+        text = _CITE_GROUP.sub(group, _XREF.sub(xref, text))
         return _CITE_BARE.sub(lambda m: self._cite(m.group(1), True)
-                              if m.group(1) in self.bib.entries else m.group(0), line)
+                              if m.group(1) in self.bib.entries else m.group(0), text)
 
     def _cite(self, key, narrative=False):
         self.cited += [key] if key not in self.cited else []
@@ -438,31 +418,30 @@ class Resolver:
 # --------------------------------------------------------------------------- rendering
 
 
-def prepare_notebook(nb, ch: Chapter, refs, resolver, warn, fold):
-    """The executed notebook with the Quarto cell options applied, for the template."""
+def prepare_notebook(cells, ch: Chapter, refs, resolver, warn, fold):
+    """The chapter's cells with the Quarto cell options applied, for the template."""
     from nbconvert.filters import markdown2html
 
-    cells = []
-    for cell in copy.deepcopy(nb).cells:
+    out = []
+    for cell in copy.deepcopy(cells):
         if cell.cell_type == "markdown":
             cell.source = resolver(cell.source)
         if cell.cell_type != "code":
-            cells.append(cell)
+            out.append(cell)
             continue
         opts, cell.source = split_options(cell.source)
         if opts.get("include", True) is False:
             continue
         if opts.get("echo", True) is False:
             cell.metadata.setdefault("transient", {})["remove_source"] = True
-        if opts.get("output", True) is False:
-            cell.outputs = []
+        cell.outputs = cell.outputs if opts.get("output", True) is not False else []
         meta = {"fold": opts.get("code-fold", fold), "summary": opts.get("code-summary", "Code")}
         label = str(opts.get("label", ""))
         kind = {"fig": "figure", "tbl": "table"}.get(label.split("-")[0])
         if kind:
             cap = str(opts.get(label[:3] + "-cap", "")).strip()
             body = markdown2html(resolver.inline(cap)).strip()
-            meta.update(kind=kind, label=label, number=refs[label].text + (":" if cap else ""),
+            meta.update(kind=kind, label=label, number=refs[label][1] + (":" if cap else ""),
                         caption=re.sub(r"^<p>(.*)</p>$", r"\1", body, flags=re.S))
             media = {"image/png", "image/jpeg", "image/svg+xml"} if kind == "figure" else None
             shown = [o for o in cell.outputs if o.output_type != "error"
@@ -472,9 +451,8 @@ def prepare_notebook(nb, ch: Chapter, refs, resolver, warn, fold):
             if not shown:
                 warn(f"{ch.rel}: cell {label} made no {'image' if media else 'table output'}")
         cell.metadata["book"] = meta  # NotebookNode copies a dict: set it once complete
-        if cell.source.strip() or cell.outputs:
-            cells.append(cell)
-    return nbformat.v4.new_notebook(cells=cells, metadata=nb.metadata)
+        out += [cell] if cell.source.strip() or cell.outputs else []
+    return out
 
 
 def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, warn,
@@ -489,13 +467,13 @@ def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, 
     chs, stamp = project.chapters, dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     for i, ch in enumerate(chs):
         resolver = Resolver(refs, bib, ch, warn)
-        nb = prepare_notebook(notebooks[ch.rel], ch, refs, resolver, warn, fold) \
-            if ch.is_notebook else nbformat.v4.new_notebook(cells=[
-                nbformat.v4.new_markdown_cell(resolver("\n\n".join(_markdown(ch))))])
+        cells = prepare_notebook(ch.cells(notebooks.get(ch.rel)), ch, refs, resolver, warn, fold)
         book = {"scale": scale, "project": project, "chapter": ch, "chapters": chs,
                 "prev": chs[i - 1] if i else None, "next": chs[i + 1] if i + 1 < len(chs)
                 else None, "stamp": stamp, "mathjax": MATHJAX, "notice": notices.get(ch.rel),
                 "references": bib.references(resolver.cited)}
+        nb = nbformat.v4.new_notebook(cells=cells, metadata=notebooks[ch.rel].metadata
+                                      if ch.is_notebook else {})
         body, _ = exporter.from_notebook_node(nb, resources={"book": book})
         body = _NUM_TD.sub(r'<td class="num">\1</td>', body)
         body = _DOTTED_TD.sub(lambda m: f"<td>{m.group(1).replace('.', '.<wbr>')}</td>", body)
@@ -516,18 +494,17 @@ def copy_mathjax(dest: Path):
 
 
 def render_quarto(quarto: str, project: Project, notebooks: dict, scale: str, dest: Path):
-    """Stage the executed notebooks in a copy of the project and let Quarto render it."""
+    """Stage the executed notebooks in a copy of the project and let Quarto render it: the
+    folders of the chapters and the bibliography, and of the project root only its chapters."""
     with tempfile.TemporaryDirectory(prefix="gensss-quarto-") as tmp:
         stage, cfg = Path(tmp), copy.deepcopy(project.config)
         cfg.setdefault("execute", {})["enabled"] = False
         cfg.setdefault("project", {})["output-dir"] = "_stage_out"
-        dirs = {Path(c.rel).parent for c in project.chapters if c.text is None} | {
-            b.parent.relative_to(project.root) for b in project.bibliography
-            if b.is_relative_to(project.root)}
-        for d in dirs - {Path(".")}:  # chapter folders, with their images and includes
+        for d in {Path(c.rel).parent for c in project.chapters if c.text is None} - {Path(".")} | \
+                {b.parent.relative_to(project.root) for b in project.bibliography} - {Path(".")}:
             shutil.copytree(project.root / d, stage / d, dirs_exist_ok=True,
                             ignore=shutil.ignore_patterns(".cache", "*.pyc", "__pycache__"))
-        for ch in project.chapters:  # of the project root itself, only the listed files
+        for ch in project.chapters:
             (stage / ch.rel).parent.mkdir(parents=True, exist_ok=True)
             if ch.is_notebook:
                 nbformat.write(notebooks[ch.rel], stage / ch.rel)
@@ -619,6 +596,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     if not force and manifest_path.is_file():  # --force forgets it; --cache may be any folder
         stored = json.loads(manifest_path.read_text())
         manifest = stored if stored.get("version") == EXEC_VERSION else manifest
+    save = lambda: _write(manifest_path, json.dumps(manifest, indent=1))  # noqa: E731
     pkg = pkg or package_dir()
     data_dir = data_dir or pkg.parent / "data-synth" / "cache" / scale
     # Recipes are inputs too: a chapter building its material on demand rewrites the
@@ -631,7 +609,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
         warnings.append(msg)
         print(f"warning: {msg}", file=sys.stderr)
 
-    notebooks, notices, executed, cached, why, todo = {}, {}, [], [], {}, []
+    notebooks, notices, cached, why, todo = {}, {}, [], {}, {}
     for ch in filter(lambda c: c.is_notebook, project.chapters):
         src = nbformat.read(ch.path, as_version=4)
         key = {"notebook": notebook_hash(src), **common,
@@ -648,40 +626,35 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
             why[ch.rel] = "--force" if force else "not in the cache" if entry is None or \
                 not stored.is_file() else "changed: " + ", ".join(
                     k for k in key if entry.get("key", {}).get(k) != key[k])
-            todo.append((ch, key, stored))
-    _TODO.update(chapters=[ch.rel for ch, _, _ in todo], out=out)
-    for ch, _, _ in todo:
-        manifest["chapters"].pop(ch.rel, None)
-    _write(manifest_path, json.dumps(manifest, indent=1))
-    keys = {ch.rel: (key, stored) for ch, key, stored in todo}
+            todo[ch.rel] = (ch, key, stored, data_patterns(src))
+            manifest["chapters"].pop(ch.rel, None)
+    _TODO.update(chapters=list(todo), out=out)
+    save()
 
     def finished(ch, nb, seconds):
-        key, stored = keys[ch.rel]
         notebooks[ch.rel] = nb
-        _write(stored, nb=nb)
-        manifest["chapters"][ch.rel] = {"key": key, "seconds": round(seconds, 2), "jobs": jobs,
+        _write(todo[ch.rel][2], nb=nb)
+        manifest["chapters"][ch.rel] = {"key": todo[ch.rel][1], "seconds": round(seconds, 2),
+                                        "jobs": jobs,
                                         "executed": dt.datetime.now().isoformat("T", "seconds")}
-        _write(manifest_path, json.dumps(manifest, indent=1))
-        executed.append(ch.rel)
+        save()
         _TODO["chapters"].remove(ch.rel)
         log(f"executed {ch.rel} in {seconds:.1f} s ({why[ch.rel]})")
 
     jobs, t0 = min(jobs or default_jobs(), max(1, len(todo))), time.perf_counter()
-    execute([ch for ch, _, _ in todo], scale, timeout or DEFAULT_TIMEOUT[scale], jobs,
+    execute([t[0] for t in todo.values()], scale, timeout or DEFAULT_TIMEOUT[scale], jobs,
             progress, finished)
     if todo:
         manifest["wall"] = {"seconds": round(time.perf_counter() - t0, 1), "jobs": jobs,
                             "chapters": len(todo)}
         log(f"executed {len(todo)} chapters in {manifest['wall']['seconds']} s, {jobs} at once")
-    executed.sort(key=[ch.rel for ch, _, _ in todo].index)  # chapter order, not finish order
-    for ch, _, _ in todo:  # the data as the chapters left it (see the docstring)
-        pats = data_patterns(nbformat.read(ch.path, as_version=4))
-        manifest["chapters"][ch.rel]["key"]["data"] = data_hash(data_dir, pats)
-    _write(manifest_path, json.dumps(manifest, indent=1))
+    for rel, (_, _, _, pats) in todo.items():  # the data as the chapters left it (docstring)
+        manifest["chapters"][rel]["key"]["data"] = data_hash(data_dir, pats)
+    save()
 
     project.chapters.append(Chapter("reproduce.md", project.root / "reproduce.md",
                                     title="Reproduce this book", part="Appendices",
-                                    text=reproduce_page(project, manifest, scale, executed)))
+                                    text=reproduce_page(project, manifest, scale, list(todo))))
     quarto = shutil.which("quarto") if renderer in ("auto", "quarto") else None
     if renderer == "quarto" and not quarto:
         raise BuildError("--renderer quarto: no `quarto` command on PATH")
@@ -700,9 +673,9 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     finally:
         shutil.rmtree(tmp_out, ignore_errors=True)
     _TODO.clear()
-    report = {"scale": scale, "out": str(out), "executed": executed, "cached": cached,
+    report = {"scale": scale, "out": str(out), "executed": list(todo), "cached": cached,
               "why": why, "renderer": "quarto" if quarto else "nbconvert", "warnings": warnings}
-    log(f"book: {len(executed)} executed, {len(cached)} cached, "
+    log(f"book: {len(todo)} executed, {len(cached)} cached, "
         f"rendered with {report['renderer']} -> {out / 'index.html'}")
     return report
 
@@ -725,11 +698,10 @@ def main(argv=None) -> int:
     add("--report", type=Path, help="write a JSON build report here")
     add("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    project = args.project.resolve()
+    scale = args.scale or os.environ.get("GENSSS_SCALE", "").strip() or DEFAULT_SCALE
     if args.jobs is not None and args.jobs < 1:
         print(f"error: --jobs {args.jobs}: give 1 or more chapters at once", file=sys.stderr)
         return 2
-    scale = args.scale or os.environ.get("GENSSS_SCALE", "").strip() or DEFAULT_SCALE
     if scale not in SCALES:
         print(f"error: GENSSS_SCALE={scale!r} is not one of {', '.join(SCALES)}", file=sys.stderr)
         return 2
@@ -740,6 +712,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     try:
+        project = args.project.resolve()
         report = build(project, scale, args.out or project / "_book", cache=args.cache,
                        chapters=args.chapters, force=args.force, renderer=args.renderer,
                        timeout=args.timeout, progress=not args.no_progress, jobs=args.jobs,
