@@ -21,7 +21,9 @@ k = 39):
   fitted (fitting NMF and SubEdit at paper scale takes many minutes); the GenSSS timing uses
   the real fit, because its cost depends on the fitted range and on how many entries clip.
 
-Times are medians of ``--repeat`` calls after one warm-up call (the warm-up also builds what
+The K sweep is timed in rounds (each round times every K once, in turn), so that a drift of
+the machine's speed falls on every K alike. Times are medians of ``--repeat`` calls after
+one warm-up call (the warm-up also builds what
 a renderer precomputes once per model: kernel spectra, the GenSSS clip correction; its
 seconds are printed separately). The machine is shared with other jobs: the medians are
 what to quote, and the spread is printed. ``--check`` also runs the oracle
@@ -225,24 +227,36 @@ def cmd_transport(args: argparse.Namespace) -> None:
               f"offsets within the range, {clip}")
     Ks = np.array([int(x) for x in args.ks.split(",")]) if args.ks else \
         np.arange(1, model.K + 1)
-    meds, firsts, lins = [], [], []
-    for K in Ks:
-        mk = model.truncate(int(K))
-        f, md, ts_k = timed(run(mk), args.repeat)
-        meds.append(md)
-        firsts.append(f)
-        line = (f"  GenSSS K={K:2d}: {md:.3f} s {spread(ts_k)}  (first call incl. precompute "
-                f"{f:.2f} s)")
+    # Timed in rounds (every K once a round), as gensss.experiments.renders.sweep_transport
+    # does: a drift of the machine's speed then falls on every K alike.
+    models = [model.truncate(int(K)) for K in Ks]
+    fns = {"exact": [run(mk) for mk in models]}
+    if args.linear:
+        fns["no clip"] = [lambda mk=mk: T.gensss_transport(mk, E, area=area, dtype=dt,
+                                                           clip=False) for mk in models]
+    def first(f):
+        t0 = time.perf_counter()
+        f()
+        return time.perf_counter() - t0
+
+    firsts = {k: [first(f) for f in v] for k, v in fns.items()}
+    ts = {k: [[] for _ in Ks] for k in fns}
+    for k, v in fns.items():     # each form its own rounds: a second-long exact call would
+        for _ in range(args.repeat):         # disturb the millisecond one timed after it
+            for i in range(len(Ks)):
+                t0 = time.perf_counter()
+                v[i]()
+                ts[k][i].append(time.perf_counter() - t0)
+    med = {k: [statistics.median(x) for x in v] for k, v in ts.items()}
+    for i, K in enumerate(Ks):
+        line = (f"  GenSSS K={K:2d}: {med['exact'][i]:.3f} s {spread(ts['exact'][i])}  (first "
+                f"call incl. precompute {firsts['exact'][i]:.2f} s)")
         if args.linear:
-            T.clear_cache()
-            _, ml, ts_m = timed(lambda mk=mk: T.gensss_transport(mk, E, area=area, dtype=dt,
-                                                                 clip=False), args.repeat)
-            lins.append(ml)
-            line += f"; without the clip {ml:.3f} s {spread(ts_m)}"
+            line += f"; without the clip {med['no clip'][i]:.4f} s {spread(ts['no clip'][i])}"
         print(line, flush=True)
-        del mk
-        T.clear_cache()
-    meds = np.array(meds)
+    meds, lins = np.array(med["exact"]), med.get("no clip", [])
+    del models, fns
+    T.clear_cache()
     a, b, r2 = linear_fit(Ks.astype(float), meds)
     t5 = float(meds[list(Ks).index(5)])
     print(f"GenSSS K=5: {t5:.3f} s (target <= 0.2 s)")
@@ -300,7 +314,8 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--material", default="chessboard_4x4")
     t.add_argument("--scale", default="paper")
     t.add_argument("--repeat", type=int, default=5)
-    t.add_argument("--dtype", choices=("float64", "float32"), default="float64")
+    t.add_argument("--dtype", choices=("float64", "float32"), default="float32",
+                   help="the data's own dtype and Mitsuba's (default float32)")
     t.add_argument("--ks", default="", help="comma-separated K of the sweep (default 1..20)")
     t.add_argument("--check", action="store_true", help="also run the oracle once")
     t.add_argument("--linear", action="store_true",

@@ -71,7 +71,7 @@ from .settings import settings
 
 __all__ = ["render_settings", "scene_for", "representation", "rendered", "metrics",
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
-           "linear_fit", "fig10", "fig11", "fig14", "fig16_renders", "table4",
+           "sweep_transport", "linear_fit", "fig10", "fig11", "fig14", "fig16_renders", "table4",
            "table2_images", "render_cost", "findings", "table4_ordering",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
            "HOMOGENEOUS_PSNR"]
@@ -413,30 +413,81 @@ def linear_fit(x, y) -> dict:
     return {"intercept": float(a), "slope": float(b), "r2": r2}
 
 
+def sweep_transport(scale: str | None = None) -> dict:
+    """Fig. 9d's transport seconds: GenSSS at every K of the sweep transporting the sweep
+    scene's irradiance, exact (:func:`gensss.render.transport.transport`) and without the
+    clip (the paper's renderer), each timed in rounds (``sweep_rounds`` of them; in each
+    round every K once, in turn; the median per K), each model's precomputation done first.
+
+    Rounds, not one K after another: a drift of the machine's speed during the sweep (other
+    jobs, the clock) then falls on every K alike instead of bending the line; and each form
+    its own rounds, since a second-long exact call disturbs a millisecond one timed after
+    it. ``bench/render.py transport --linear --repeat 15`` (paper-scale chessboard 4x4,
+    float32, 2 threads) measured R² = 0.962 for the line without the clip this way, 0.81
+    with both forms in the same rounds."""
+    from ..render.transport import transport
+
+    sc = _scale.current(scale)
+    s = render_settings(sc)
+    scene, mat = s["sweep"]
+    Ks = [int(k) for k in s["sweep_K"]]
+    key = {"kind": "render.sweep_transport", "data": dkey(mat, sc), "gensss": gensss_kwargs(sc),
+           "K": Ks, "scene": list(scene_for(mat, sc, scene).key()), "seed": s["seed"],
+           "rounds": s["sweep_rounds"]}
+
+    def compute():
+        scn = scene_for(mat, sc, scene)
+        irr = _irradiance(scene, mat, sc, tuple(scn.effects))
+        pieces = irr.layout.to_sample(irr.E, irr.area)
+        reps = [representation(mat, "gensss", sc, K=K) for K in Ks]
+        fns = {"transport": transport, "transport_linear": _linear_gensss}
+
+        def once(fn, rep):
+            t0 = time.perf_counter()
+            for Es, As, _put in pieces:
+                fn(rep, Es, area=As)
+            return time.perf_counter() - t0
+
+        for rep in reps:                      # what a renderer precomputes once per model
+            for fn in fns.values():
+                once(fn, rep)
+        ts = {k: np.zeros((s["sweep_rounds"], len(Ks))) for k in fns}
+        for k, fn in fns.items():    # each form its own rounds: a slow exact call would
+            for r in range(s["sweep_rounds"]):      # disturb a fast one timed after it
+                for i, rep in enumerate(reps):
+                    ts[k][r, i] = once(fn, rep)
+        return {"K": np.array(Ks), **{k: np.median(v, axis=0) for k, v in ts.items()},
+                **{f"{k}_rounds": v for k, v in ts.items()}}
+
+    return cached(key, limited(sc, compute), _save_npz, _load_npz,
+                  name=f"sweep-transport-{scene}-{mat}", scale=sc)
+
+
 def k_sweep_renders(scale: str | None = None) -> dict:
     """Figs 9b and 9d: GenSSS K = ``sweep_K`` rendered in the sweep scene (settings'
     ``sweep``: the sphere stands in for the paper's dragon, not available offline): image
-    PSNR, RMSE and CIEDE2000 against the measured reference, the stage seconds per K, and
-    straight-line fits of the transport seconds and of the total against K."""
+    PSNR, RMSE and CIEDE2000 against the measured reference, the stage seconds per K (the
+    transport's from :func:`sweep_transport`, timed in rounds), and straight-line fits of
+    the transport seconds and of the total against K."""
     sc = _scale.current(scale)
     s = render_settings(sc)
     scene, mat = s["sweep"]
     ref = rendered(mat, "measured", sc, scene=scene)
     rows = [_row(mat, "gensss", sc, ref, K=K) for K in s["sweep_K"]]
     K = np.array(s["sweep_K"])
-    st = {k: np.array([r["seconds"][k] for r in rows])
-          for k in ("irradiance", "transport_median", "final", "total")}
+    tt = sweep_transport(sc)
+    st = {k: np.array([r["seconds"][k] for r in rows]) for k in ("irradiance", "final")}
+    st["transport_median"] = tt["transport"]
+    st["total"] = st["irradiance"] + st["transport_median"] + st["final"]
     return {"scale": sc, "scene": scene, "material": mat, "K": K,
             "psnr": np.array([r["psnr"] for r in rows]),
             "rmse": np.array([r["rmse"] for r in rows]),
             "delta_e_mean": np.array([r["delta_e_mean"] for r in rows]),
             "seconds": st, "reference_seconds": ref["seconds"],
             "fit_transport": linear_fit(K, st["transport_median"]),
-            "transport_linear": np.array([r["seconds"]["transport_linear"]
-                                          for r in rows]),
-            "fit_transport_linear": linear_fit(K, [r["seconds"]["transport_linear"]
-                                                   for r in rows]),
-            "fit_total": linear_fit(K, st["total"]),
+            "transport_linear": tt["transport_linear"],
+            "fit_transport_linear": linear_fit(K, tt["transport_linear"]),
+            "fit_total": linear_fit(K, st["total"]), "rounds": int(s["sweep_rounds"]),
             "reference": ref["image"],
             "images": {int(k): r["image"] for k, r in zip(K, rows, strict=True)}}
 

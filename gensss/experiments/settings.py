@@ -157,19 +157,20 @@ SECTIONS: dict[str, dict[str, dict]] = {
     # scene and material of Figs 9b/9d and of accuracy against time, ``sweep_K`` its K.
     # ``effects_scenes``: scenes rendered with each declared effect switched off in turn.
     # ``transport_repeat``: transports timed per render (the median is reported).
+    # ``sweep_rounds``: rounds of Fig. 9d's transport timing (every K once a round).
     "render": {
         "smoke": dict(_RENDER, size=None, sweep_K=(1, 2, 5, 10, 20),
                       effects_scenes=("sphere", "torus"), fig16=("artificial_stone",
                                                                  "yellow_wax"),
-                      transport_repeat=3),
+                      transport_repeat=3, sweep_rounds=5),
         "standard": dict(_RENDER, size=(192, 192), sweep_K=tuple(range(1, 21)),
                          effects_scenes=("sphere", "torus", "ellipsoid", "cylinder", "globe",
                                          "plane"),
-                         fig16=tuple(paper.FIG16), transport_repeat=5),
+                         fig16=tuple(paper.FIG16), transport_repeat=5, sweep_rounds=15),
         "paper": dict(_RENDER, size=None, sweep_K=tuple(range(1, 21)),
                       effects_scenes=("sphere", "torus", "ellipsoid", "cylinder", "globe",
                                       "plane"),
-                      fig16=tuple(paper.FIG16), transport_repeat=5),
+                      fig16=tuple(paper.FIG16), transport_repeat=5, sweep_rounds=15),
     },
 }
 

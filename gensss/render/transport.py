@@ -464,6 +464,8 @@ class _Conv:
     stays below r, i.e. Hp >= H + r (and the kernel must fit, Hp >= k).
     """
 
+    CHUNK = 2  # terms transformed at once (see __call__)
+
     def __init__(self, H: int, W: int, k: int) -> None:
         self.H, self.W, self.r = H, W, k // 2
         self.s = (_good_size(max(H + self.r, k)), _good_size(max(W + self.r, k)))
@@ -474,10 +476,21 @@ class _Conv:
 
     def __call__(self, X: torch.Tensor, Kf: torch.Tensor, sum_dims: tuple[int, ...]
                  ) -> torch.Tensor:
-        """Σ over ``sum_dims`` of X * K; X (..., H, W), Kf broadcastable spectra."""
-        Y = torch.fft.rfft2(X, s=self.s) * Kf
-        if sum_dims:
-            Y = Y.sum(dim=sum_dims)
+        """Σ over ``sum_dims`` of X * K; X (..., H, W), Kf broadcastable spectra.
+
+        A sum over the terms (dim 1) is taken ``CHUNK`` terms at a time into one spectrum:
+        the memory a call allocates then stays the same whatever the number of terms, and
+        its time grows linearly with them (one batched transform of all K terms allocated
+        a new buffer per call, whose page faults made the time jump with K)."""
+        if sum_dims == (1,) and X.shape[1] > self.CHUNK and Kf.dim() == X.dim():
+            Y = None
+            for i in range(0, X.shape[1], self.CHUNK):
+                j = slice(i, i + self.CHUNK)
+                part = (torch.fft.rfft2(X[:, j], s=self.s) * Kf[:, j]).sum(dim=1)
+                Y = part if Y is None else Y.add_(part)
+        else:
+            Y = torch.fft.rfft2(X, s=self.s) * Kf
+            Y = Y.sum(dim=sum_dims) if sum_dims else Y
         y = torch.fft.irfft2(Y, s=self.s)
         return y[..., self.r:self.r + self.H, self.r:self.r + self.W].contiguous()
 

@@ -307,6 +307,21 @@ def test_K_1_and_20(K):
         assert rel(T.transport(rep, E), T.gather(rep, E)) < F64_TOL
 
 
+@pytest.mark.parametrize("terms", [1, 2, 3, 7])
+def test_convolution_sums_the_terms_in_chunks_exactly(terms):
+    """_Conv sums the terms CHUNK at a time into one spectrum: the same sum as one batch
+    of all terms, to float64 rounding (a few ulps of the largest output)."""
+    import torch
+
+    g = np.random.default_rng(terms)
+    H, W, k = 11, 13, 5
+    conv, r = T._Conv(H, W, k), k // 2
+    X = torch.as_tensor(g.random((3, terms, H, W)))
+    Kf = conv.spectrum(torch.as_tensor(g.random((3, terms, k, k))))
+    one = torch.fft.irfft2((torch.fft.rfft2(X, s=conv.s) * Kf).sum(dim=1), s=conv.s)
+    assert rel(conv(X, Kf, (1,)).numpy(), one[..., r:r + H, r:r + W].numpy()) < 1e-13
+
+
 def test_cache_follows_the_model():
     """A model changed in place is not served a stale precomputation."""
     d = make_data(9, 8, 5)
