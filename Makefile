@@ -27,8 +27,11 @@ $(STAMP): pyproject.toml
 llvm:
 	bash scripts/ensure-llvm.sh
 
+# TEST_JOBS: pytest-xdist workers (default one per core); whole files go to one worker, and
+# the workers share the smoke result cache (tests/conftest.py), so nothing is computed twice
+TEST_JOBS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 # JOBS=N: chapters executed at once (default one per core, at most 4; JOBS=1 one by one)
 book: $(STAMP)

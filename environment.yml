@@ -31,5 +31,6 @@ dependencies:
       - playwright>=1.40
       - jupyterlab>=4
       - pytest>=8
+      - pytest-xdist>=3.5
       - ruff>=0.5
       - hypothesis>=6.100

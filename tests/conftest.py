@@ -19,8 +19,16 @@ def smoke_results(tmp_path_factory):
 
     The cache is keyed by everything a result depends on (data, settings, code), so sharing
     it is exact; the book build then reuses the fits and renders the experiment tests made
-    instead of computing them a second time (minutes of make test)."""
-    return tmp_path_factory.mktemp("smoke-results")
+    instead of computing them a second time (minutes of make test). Under pytest-xdist
+    (``make test``) the workers of one run share it: it lies beside their own temporary
+    folders, and the result cache computes a result once when two workers need it at the
+    same moment (a lock per result)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent                    # the run's folder, above each worker's own
+    path = base / "smoke-results"
+    path.mkdir(exist_ok=True)
+    return path
 
 
 @pytest.fixture
