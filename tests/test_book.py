@@ -1,13 +1,12 @@
 """book/build.py: executes chapters (cached), renders the HTML book, fails loudly.
 
 The pipeline tests build a tiny project made in a tmp dir (its own _quarto.yml), so they
-check the builder without depending on any chapter's science; ``test_real_book_smoke``
+check the builder without depending on any chapter's science; ``book/test_smoke_book.py``
 builds the real chapters listed in _quarto.yml at smoke scale.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import re
@@ -22,47 +21,9 @@ from pathlib import Path
 import nbformat
 import pytest
 import yaml
-
-ROOT = Path(__file__).resolve().parents[1]
-BUILD = ROOT / "book" / "build.py"
-CHECK = ROOT / "book" / "check.py"
+from book_testing import BUILD, ROOT, build_mod, check_mod, chromium_or_skip, run_build
 
 pytestmark = pytest.mark.book
-
-
-def _load(path, name):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
-
-
-build_mod = _load(BUILD, "gensss_book_build")
-check_mod = _load(CHECK, "gensss_book_check")
-
-
-def run_build(*args, env=None, check=True):
-    """Run book/build.py as a reader would; returns (CompletedProcess, report or None)."""
-    report = None
-    if "--report" not in args:
-        report_path = Path(args[args.index("--out") + 1]).parent / "report.json" \
-            if "--out" in args else None
-        if report_path is not None:
-            args = (*args, "--report", str(report_path))
-    else:
-        report_path = Path(args[args.index("--report") + 1])
-    if report_path is not None and report_path.exists():
-        report_path.unlink()
-    e = dict(os.environ, GENSSS_SCALE="smoke")
-    e.update(env or {})
-    proc = subprocess.run([sys.executable, str(BUILD), "--no-progress", *args], env=e,
-                          capture_output=True, text=True, timeout=900)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"build failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
-    if report_path is not None and report_path.exists():
-        report = json.loads(report_path.read_text())
-    return proc, report
 
 
 # --------------------------------------------------------------------------- a tiny project
@@ -505,58 +466,8 @@ def test_quarto_yml_chapters_are_the_notebooks_and_refs_have_labels():
     assert refs <= labels, f"references without a label: {sorted(refs - labels)}"
 
 
-@pytest.fixture(scope="module")
-def smoke_book(tmp_path_factory, smoke_results):
-    """The real book at smoke scale, built once: (project, folder). It shares the smoke
-    experiment tests' result cache (:func:`conftest.smoke_results`), as a reader's
-    ``make book`` shares data-synth/cache with the experiments run before it."""
-    if not (ROOT / "gensss" / "experiments" / "method.py").is_file():
-        pytest.skip("gensss.experiments.method (chapter 1's computation) not written yet")
-    tmp = tmp_path_factory.mktemp("smoke")
-    _, rep = run_build("--project", str(ROOT), "--out", str(tmp / "_book"),
-                       "--cache", str(tmp / "cache"), "--renderer", "nbconvert",
-                       env={"GENSSS_RESULT_CACHE": str(smoke_results)})
-    assert rep["warnings"] == []
-    return build_mod.load_project(ROOT), tmp / "_book"
-
-
-def test_real_book_smoke(smoke_book):
-    """Every chapter of _quarto.yml at smoke scale: figures, captions, no warnings."""
-    project, out = smoke_book
-    assert (out / "index.html").is_file() and (out / "reproduce.html").is_file()
-    for ch in project.chapters:
-        if not ch.is_notebook:
-            continue
-        page = (out / ch.page).read_text()
-        n_fig = sum(1 for c in nbformat.read(ch.path, as_version=4).cells
-                    if c.cell_type == "code" and "#| label: fig-" in c.source)
-        assert len(re.findall(r'<img[^>]+src="data:image/png;base64,', page)) >= n_fig
-        for k in range(1, n_fig + 1):
-            assert f"Figure {ch.number}.{k}:" in page
-        assert "scale: <b>smoke</b>" in page
-
-
-def _chromium():
-    if importlib.util.find_spec("playwright") is None:
-        pytest.skip("the playwright package is not installed (pip install -e '.[book]')")
-    chromium = check_mod.find_chromium()
-    if chromium is None:
-        pytest.skip("no chromium on PATH (Debian: apt-get install -y chromium; .ci/run does)")
-    return chromium
-
-
-def test_browser_check_passes_on_smoke_book(smoke_book):
-    """make check-book on the smoke book: every page loads clean (screenshots: see below)."""
-    chromium = _chromium()
-    _, out = smoke_book
-    # Full-page screenshots of 14 long pages cost ~12 s here; the next test takes its own.
-    problems, n = check_mod.check_site(out, chromium, screenshots=False)
-    assert problems == []
-    assert n == len(list(out.glob("*.html"))) >= 14
-
-
 def test_browser_check_finds_each_problem(tmp_path):
-    chromium = _chromium()
+    chromium = chromium_or_skip()
     site = tmp_path / "site"
     site.mkdir()
     (site / "other.html").write_text('<html><body><main><p id="ok">fine</p></main></body></html>')
