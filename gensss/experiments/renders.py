@@ -178,21 +178,23 @@ def _load_npz(path) -> dict:
     return out
 
 
-def _transport_seconds(rep, irr, repeat: int, fn=None) -> float:
-    """Median seconds of ``repeat`` transports of the irradiance ``irr`` (after the render's
-    own call, so what a renderer precomputes once is built): ``fn(rep, E, area=A)``,
-    default :func:`gensss.render.transport.transport`."""
+def _transport_once(rep, pieces, fn) -> float:
+    """Seconds of one transport ``fn(rep, E, area=A)`` of the irradiance's pieces."""
+    t0 = time.perf_counter()
+    for Es, As, _put in pieces:
+        fn(rep, Es, area=As)
+    return time.perf_counter() - t0
+
+
+def _transport_seconds(rep, irr, repeat: int) -> float:
+    """Median seconds of ``repeat`` transports (:func:`gensss.render.transport.transport`)
+    of the irradiance ``irr``, after the render's own call, so what a renderer precomputes
+    once is built."""
     from ..render.transport import transport
 
-    fn = fn or transport
     pieces = irr.layout.to_sample(irr.E, irr.area)
-    ts = []
-    for _ in range(max(1, int(repeat))):
-        t0 = time.perf_counter()
-        for Es, As, _put in pieces:
-            fn(rep, Es, area=As)
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
+    return float(np.median([_transport_once(rep, pieces, transport)
+                            for _ in range(max(1, int(repeat)))]))
 
 
 def _linear_gensss(rep, E, area=None):
@@ -233,8 +235,8 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
     dict
         ``image`` (h, w, 3) float32 linear radiance, ``E`` and ``B`` (3, Hc, Wc) float32,
         ``seconds`` {irradiance, transport, transport_median, final, total} (total =
-        irradiance + transport_median + final; GenSSS also ``transport_linear``, the
-        median without the clip outside the range), ``log`` (shadow_rays, indirect_rays,
+        irradiance + transport_median + final; GenSSS without the clip:
+        :func:`sweep_transport`), ``log`` (shadow_rays, indirect_rays,
         plugins, max_depth, indirect_max_depth, spp, texels, transport_method), ``bytes``
         (the representation's storage), ``scene``, ``effects``, ``size``.
     """
@@ -263,10 +265,6 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
         tm = _transport_seconds(rep, irr, s["transport_repeat"])
         sec = {k: float(v) for k, v in res.log.seconds.items()}
         sec["transport_median"] = tm
-        if method == "gensss":
-            _transport_seconds(rep, irr, 1, _linear_gensss)       # its precompute, once
-            sec["transport_linear"] = _transport_seconds(rep, irr, s["transport_repeat"],
-                                                         _linear_gensss)
         sec["total"] = sec["irradiance"] + tm + sec["final"]
         lg = res.log
         b = int(rep.storage_bytes()) if hasattr(rep, "storage_bytes") else int(
@@ -441,21 +439,14 @@ def sweep_transport(scale: str | None = None) -> dict:
         pieces = irr.layout.to_sample(irr.E, irr.area)
         reps = [representation(mat, "gensss", sc, K=K) for K in Ks]
         fns = {"transport": transport, "transport_linear": _linear_gensss}
-
-        def once(fn, rep):
-            t0 = time.perf_counter()
-            for Es, As, _put in pieces:
-                fn(rep, Es, area=As)
-            return time.perf_counter() - t0
-
         for rep in reps:                      # what a renderer precomputes once per model
             for fn in fns.values():
-                once(fn, rep)
+                _transport_once(rep, pieces, fn)
         ts = {k: np.zeros((s["sweep_rounds"], len(Ks))) for k in fns}
         for k, fn in fns.items():    # each form its own rounds: a slow exact call would
             for r in range(s["sweep_rounds"]):      # disturb a fast one timed after it
                 for i, rep in enumerate(reps):
-                    ts[k][r, i] = once(fn, rep)
+                    ts[k][r, i] = _transport_once(rep, pieces, fn)
         return {"K": np.array(Ks), **{k: np.median(v, axis=0) for k, v in ts.items()},
                 **{f"{k}_rounds": v for k, v in ts.items()}}
 
