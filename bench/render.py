@@ -23,10 +23,10 @@ k = 39):
 
 The K sweep is timed in rounds (each round times every K once, in turn), so that a drift of
 the machine's speed falls on every K alike. Times are medians of ``--repeat`` calls after
-one warm-up call (the warm-up also builds what
-a renderer precomputes once per model: kernel spectra, the GenSSS clip correction; its
-seconds are printed separately). The machine is shared with other jobs: the medians are
-what to quote, and the spread is printed. ``--check`` also runs the oracle
+one warm-up call (the warm-up also builds what a renderer precomputes once per model:
+kernel spectra, the GenSSS clip correction; its seconds are printed separately). The
+machine is shared with other jobs: the medians are what to quote, and the spread is
+printed. ``--check`` also runs the oracle
 (``transport.gather`` through ``reconstruct``) once for the data and GenSSS K = 5 and prints
 the agreement. ``--svd-sweep`` times only the FFT machinery (plain SVD, random factors,
 K = 1..20) on the material's geometry.
@@ -65,16 +65,17 @@ TABLE4 = {
 TABLE4_MATERIALS = ("blue wax", "chessboard 4x4", "jade", "yellow wax")
 
 
-def timed(fn, repeat: int) -> tuple[float, float, list[float]]:
-    """(first call seconds, median of ``repeat`` further calls, those calls)."""
+def once(fn) -> float:
+    """Seconds of one call."""
     t0 = time.perf_counter()
     fn()
-    first = time.perf_counter() - t0
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
+    return time.perf_counter() - t0
+
+
+def timed(fn, repeat: int) -> tuple[float, float, list[float]]:
+    """(first call seconds, median of ``repeat`` further calls, those calls)."""
+    first = once(fn)
+    ts = [once(fn) for _ in range(repeat)]
     return first, statistics.median(ts), ts
 
 
@@ -133,9 +134,11 @@ def random_baselines(data: gs.ScatteringData, rng: int = 0) -> dict:
         g.random((C, 3, D)), g.integers(0, C, N), g.random((3, N, rk)), g.random((3, rk, D)),
         width=W, height=H, kernel=k), p)
     p = baselines.match_storage("subedit", data, budget).params
-    S = len(baselines.subedit_knots(k, p["n_samples"]))
+    per_channel = np.broadcast_to(p["n_samples"], 3)     # one count, or one per channel
+    S = max(len(baselines.subedit_knots(k, int(n))) for n in per_channel)
     out["SubEdit"] = (baselines.SubEditModel(np.log(g.uniform(1e-3, 1.0, (3, N, S))),
-                                             width=W, height=H, kernel=k), p)
+                                             width=W, height=H, kernel=k,
+                                             n_samples=tuple(int(n) for n in per_channel)), p)
     out["homogeneous"] = (baselines.HomogeneousModel(g.random((3, D)), width=W, height=H,
                                                      kernel=k), {})
     return out
@@ -234,19 +237,12 @@ def cmd_transport(args: argparse.Namespace) -> None:
     if args.linear:
         fns["no clip"] = [lambda mk=mk: T.gensss_transport(mk, E, area=area, dtype=dt,
                                                            clip=False) for mk in models]
-    def first(f):
-        t0 = time.perf_counter()
-        f()
-        return time.perf_counter() - t0
-
-    firsts = {k: [first(f) for f in v] for k, v in fns.items()}
+    firsts = {k: [once(f) for f in v] for k, v in fns.items()}
     ts = {k: [[] for _ in Ks] for k in fns}
     for k, v in fns.items():     # each form its own rounds: a second-long exact call would
         for _ in range(args.repeat):         # disturb the millisecond one timed after it
             for i in range(len(Ks)):
-                t0 = time.perf_counter()
-                v[i]()
-                ts[k][i].append(time.perf_counter() - t0)
+                ts[k][i].append(once(v[i]))
     med = {k: [statistics.median(x) for x in v] for k, v in ts.items()}
     for i, K in enumerate(Ks):
         line = (f"  GenSSS K={K:2d}: {med['exact'][i]:.3f} s {spread(ts['exact'][i])}  (first "

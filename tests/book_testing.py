@@ -29,6 +29,8 @@ def _load(path, name):
 
 build_mod = _load(BUILD, "gensss_book_build")
 check_mod = _load(CHECK, "gensss_book_check")
+
+
 def run_build(*args, env=None, check=True):
     """Run book/build.py as a reader would; returns (CompletedProcess, report or None)."""
     report = None
