@@ -87,8 +87,9 @@ def scale_badge(fig: Figure, scale: str | None = None) -> Figure:
         if t.get_gid() == "gensss-scale":
             t.set_text(text)
             return fig
-    fig.text(0.995, 0.003, text, ha="right", va="bottom", fontsize=7, color="0.45",
-             gid="gensss-scale")
+    # a figure-level x label, so that constrained layout keeps it clear of the axes' labels
+    fig.supxlabel(text, x=0.995, ha="right", fontsize=7, color="0.45",
+                  gid="gensss-scale")
     return fig
 
 
