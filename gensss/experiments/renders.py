@@ -415,14 +415,17 @@ def sweep_transport(scale: str | None = None) -> dict:
     """Fig. 9d's transport seconds: GenSSS at every K of the sweep transporting the sweep
     scene's irradiance, exact (:func:`gensss.render.transport.transport`) and without the
     clip (the paper's renderer), each timed in rounds (``sweep_rounds`` of them; in each
-    round every K once, in turn; the median per K), each model's precomputation done first.
+    round every K once, in turn), each model's precomputation done first. Per K: the
+    minimum over the rounds (``transport``, ``transport_linear``; the estimator of
+    :mod:`timeit`: on a shared machine other jobs only ever add time, so the fastest round
+    is the closest to the work itself) and the median (``*_median``, what a frame costs
+    typically); ``*_rounds`` hold every round.
 
     Rounds, not one K after another: a drift of the machine's speed during the sweep (other
     jobs, the clock) then falls on every K alike instead of bending the line; and each form
     its own rounds, since a second-long exact call disturbs a millisecond one timed after
-    it. ``bench/render.py transport --linear --repeat 15`` (paper-scale chessboard 4x4,
-    float32, 2 threads) measured R² = 0.962 for the line without the clip this way, 0.81
-    with both forms in the same rounds."""
+    it. In the standard book built cold (another chapter on the second core), the line
+    without the clip had R² = 0.964 on the medians of 15 rounds and 0.986 on their minima."""
     from ..render.transport import transport
 
     sc = _scale.current(scale)
@@ -447,7 +450,8 @@ def sweep_transport(scale: str | None = None) -> dict:
             for r in range(s["sweep_rounds"]):      # disturb a fast one timed after it
                 for i, rep in enumerate(reps):
                     ts[k][r, i] = _transport_once(rep, pieces, fn)
-        return {"K": np.array(Ks), **{k: np.median(v, axis=0) for k, v in ts.items()},
+        return {"K": np.array(Ks), **{k: v.min(axis=0) for k, v in ts.items()},
+                **{f"{k}_median": np.median(v, axis=0) for k, v in ts.items()},
                 **{f"{k}_rounds": v for k, v in ts.items()}}
 
     return cached(key, limited(sc, compute), _save_npz, _load_npz,
@@ -458,8 +462,10 @@ def k_sweep_renders(scale: str | None = None) -> dict:
     """Figs 9b and 9d: GenSSS K = ``sweep_K`` rendered in the sweep scene (settings'
     ``sweep``: the sphere stands in for the paper's dragon, not available offline): image
     PSNR, RMSE and CIEDE2000 against the measured reference, the stage seconds per K (the
-    transport's from :func:`sweep_transport`, timed in rounds), and straight-line fits of
-    the transport seconds and of the total against K."""
+    transport's median from :func:`sweep_transport`, timed in rounds; the total adds it to
+    the irradiance and the final image), and straight-line fits against K of the total and
+    of the transport's minimum over the rounds (``transport_min``, ``transport_linear``:
+    exact and without the clip)."""
     sc = _scale.current(scale)
     s = render_settings(sc)
     scene, mat = s["sweep"]
@@ -468,14 +474,15 @@ def k_sweep_renders(scale: str | None = None) -> dict:
     K = np.array(s["sweep_K"])
     tt = sweep_transport(sc)
     st = {k: np.array([r["seconds"][k] for r in rows]) for k in ("irradiance", "final")}
-    st["transport_median"] = tt["transport"]
+    st["transport_median"] = tt["transport_median"]
+    st["transport_min"] = tt["transport"]
     st["total"] = st["irradiance"] + st["transport_median"] + st["final"]
     return {"scale": sc, "scene": scene, "material": mat, "K": K,
             "psnr": np.array([r["psnr"] for r in rows]),
             "rmse": np.array([r["rmse"] for r in rows]),
             "delta_e_mean": np.array([r["delta_e_mean"] for r in rows]),
             "seconds": st, "reference_seconds": ref["seconds"],
-            "fit_transport": linear_fit(K, st["transport_median"]),
+            "fit_transport": linear_fit(K, st["transport_min"]),
             "transport_linear": tt["transport_linear"],
             "fit_transport_linear": linear_fit(K, tt["transport_linear"]),
             "fit_total": linear_fit(K, st["total"]), "rounds": int(s["sweep_rounds"]),

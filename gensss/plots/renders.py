@@ -131,7 +131,7 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
         b.set_ylim(0, 1.7 * float(np.max(bottom)) if len(K) else 1.0)
         b.legend(fontsize=7, loc="upper left")
         c = axes[0, 2]
-        t = 1e3 * np.asarray(st["transport_median"])
+        t = 1e3 * np.asarray(st.get("transport_min", st["transport_median"]))
         ft = ks["fit_transport"]
         c.plot(K, t, "o", color="C1", ms=4)
         c.plot(K, 1e3 * (ft["intercept"] + ft["slope"] * K), "--", color="C1", lw=1,
@@ -145,7 +145,8 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
                    label=f"no clip: {1e3 * fl['slope']:.2g} ms/term, R² = {fl['r2']:.2f}")
             top = max(top, float(tl.max()) if len(tl) else top)
         c.set_xlabel("number of terms K")
-        c.set_ylabel("transport ms (median)")
+        c.set_ylabel("transport ms (fastest of " + (f"{ks['rounds']} rounds)" if "rounds" in ks
+                                                    else "its rounds)"))
         c.set_title("transport")
         c.set_ylim(0, 1.45 * top)
         c.legend(fontsize=7, loc="upper left")

@@ -130,10 +130,14 @@ def test_k_sweep_renders():
     assert (ks["transport_linear"] > 0).all() and len(ks["transport_linear"]) == len(K)
     for f in (ks["fit_transport"], ks["fit_total"], ks["fit_transport_linear"]):
         assert f["r2"] <= 1.0 and np.isfinite(f["slope"])
-    # Fig. 9d's transport seconds are the ones timed in rounds
+    # Fig. 9d's transport seconds are the ones timed in rounds: the stages add the median,
+    # the lines are fitted to the fastest round
     st = R.sweep_transport(SC)
-    np.testing.assert_array_equal(ks["seconds"]["transport_median"], st["transport"])
+    np.testing.assert_array_equal(ks["seconds"]["transport_median"], st["transport_median"])
+    np.testing.assert_array_equal(ks["seconds"]["transport_min"], st["transport"])
     np.testing.assert_array_equal(ks["transport_linear"], st["transport_linear"])
+    assert ks["fit_transport"] == R.linear_fit(ks["K"], st["transport"])
+    assert ks["fit_transport_linear"] == R.linear_fit(ks["K"], st["transport_linear"])
 
 
 def test_sweep_transport_times_every_K_in_rounds():
@@ -142,7 +146,8 @@ def test_sweep_transport_times_every_K_in_rounds():
     for k in ("transport", "transport_linear"):
         rounds = st[f"{k}_rounds"]
         assert rounds.shape == (s["sweep_rounds"], len(s["sweep_K"])) and (rounds > 0).all()
-        np.testing.assert_array_equal(st[k], np.median(rounds, axis=0))
+        np.testing.assert_array_equal(st[k], rounds.min(axis=0))
+        np.testing.assert_array_equal(st[f"{k}_median"], np.median(rounds, axis=0))
 
 
 def test_fig10_11_14():
