@@ -181,63 +181,6 @@ def svd_sweep(W: int, H: int, k: int, repeat: int, dt: type) -> None:
     print(f"SVD FFT sweep {W}x{H}, k={k}: t = {a:.4f} + {b:.4f} K s, R^2 = {r2:.4f}")
 
 
-def clip_floor(m, E: np.ndarray, area: np.ndarray, dt: type, repeat: int, t_lin: float
-               ) -> None:
-    """What the exact GenSSS transport would cost at best with its clip correction fully
-    precomputed: every non-zero entry of s (clip(T) - T) outside the range as a sparse
-    (source, exit, value) triple built once (int64 indices, as torch's ``index_add_``
-    needs), for the channels transported by FFT, so that a call is the transport without
-    the clip plus one scatter-add of Φ over the triples. Prints the triples' count and
-    memory, the scatter-add's median and the sum with the measured no-clip time; checks
-    the sum against the exact transport."""
-    import torch
-
-    from gensss.data import exit_index
-
-    inside, W, H, k = T._gensss_inside(m), m.width, m.height, m.kernel
-    N, D = W * H, k * k
-    scale = np.asarray(m.scale) if m.transform.normalized else np.ones(3)
-    tdt = torch.float32 if dt is np.float32 else torch.float64
-    phi = torch.as_tensor(E * area[None], dtype=tdt).reshape(3, -1)
-    trip, step = [], max(1, (32 << 20) // (8 * D))
-    fft = [c for c, pc in enumerate(T.gensss_plan(m)) if pc["mode"] in ("fft", "fft+clip")]
-    for c in fft:  # an evaluated channel ("eval") is exact already
-        F, Hc = torch.as_tensor(np.asarray(m.F[c])), torch.as_tensor(np.asarray(m.H[c]))
-        out = np.ones(D, dtype=bool)
-        out[inside[c]] = False
-        src, dst, val = [], [], []
-        for s0 in range(0, N, step):
-            rows = np.arange(s0, min(N, s0 + step))
-            corr = T._clip_correction(F[:, rows].T @ Hc, m.transform.normalized, scale[c])
-            o, ok = exit_index(W, H, k, rows)
-            ii, jj = torch.nonzero(torch.as_tensor(ok & out[None]) & (corr != 0),
-                                   as_tuple=True)
-            src.append(torch.as_tensor(rows)[ii] + c * N)
-            dst.append(torch.as_tensor(o)[ii, jj] + c * N)
-            val.append(corr[ii, jj].to(tdt))
-        trip.append((torch.cat(src), torch.cat(dst), torch.cat(val)))
-    src, dst, val = (torch.cat([t[i] for t in trip]) for i in range(3))
-    nbytes = src.element_size() * len(src) * 2 + val.element_size() * len(val)
-    acc = torch.zeros(3 * N, dtype=tdt)
-
-    def scatter():
-        acc.zero_()
-        acc.index_add_(0, dst, phi.reshape(-1)[src] * val)
-
-    _, md, ts = timed(scatter, repeat)
-    lin = T.gensss_transport(m, E, area=area, dtype=dt, clip=False)
-    exact = T.transport(m, E, area=area, dtype=dt)
-    corr = (acc.reshape(3, H, W).numpy() / area[None]).astype(lin.dtype)
-    err = float(np.abs(np.maximum(lin + corr, 0) - exact).max() / np.abs(exact).max())
-    print(f"floor of the exact transport (clip correction precomputed): {len(src)} non-zero "
-          f"entries ({len(src) / (3 * N * D):.1%} of 3·N·D; "
-          + ", ".join(f"{'RGB'[c]} {len(t[0]) / (N * D):.1%}"
-                      for c, t in zip(fft, trip, strict=True))
-          + f"), {nbytes / 2**30:.2f} GiB of triples; scatter-add {md:.3f} s {spread(ts)}; "
-          f"with the no-clip transport {t_lin + md:.3f} s (target <= 0.2 s); against the "
-          f"exact transport {err:.1e} of max B")
-
-
 def cmd_transport(args: argparse.Namespace) -> None:
     import torch
 
@@ -284,7 +227,7 @@ def cmd_transport(args: argparse.Namespace) -> None:
         clip = ("model evaluated at every (x_i, d), clip included" if pc["mode"] == "eval"
                 else "clip correction recomputed per call (more than "
                 f"{T.SPARSE_FRACTION:.0%} of N*D clip)" if pc["n_clip"] is None else
-                f"{pc['n_clip']} sparse clip corrections")
+                f"{pc['n_clip']} clip corrections in a sparse matrix")
         print(f"  channel {'RGB'[c]}: {pc['mode']}, {pc['n_inside']} of {data.n_offsets} "
               f"offsets within the range, {clip}")
     Ks = np.array([int(x) for x in args.ks.split(",")]) if args.ks else \
@@ -334,8 +277,6 @@ def cmd_transport(args: argparse.Namespace) -> None:
           f"{tl:.3f} s {spread(ts_l)}; differs from the exact transport by {dev:.2e} of max B "
           f"(energy {den:.2e}); min B {lin.min():.3g}")
     T.clear_cache()
-    if args.floor:
-        clip_floor(m5, E, area, dt, args.repeat, tl)
 
     for name, (rep, p) in random_baselines(data).items():
         f, md, ts_b = timed(run(rep), args.repeat)
@@ -378,9 +319,6 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--check", action="store_true", help="also run the oracle once")
     t.add_argument("--linear", action="store_true",
                    help="also time every K without the clip (gensss_transport(clip=False))")
-    t.add_argument("--floor", action="store_true",
-                   help="also time K = 5's exact transport with its clip correction "
-                   "precomputed (sparse triples): the best the exact form could do here")
     t.add_argument("--svd-sweep", action="store_true",
                    help="only the FFT machinery: SVD with random factors, K = 1..20")
     t.set_defaults(fn=cmd_transport)

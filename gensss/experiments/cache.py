@@ -3,9 +3,10 @@
 Everything a chapter computes that takes more than a moment goes through :func:`cached`:
 its key is a SHA-256 of JSON-encoded *key parts* (what the result depends on), and the
 file lives in ``data-synth/cache/<scale>/models/<name>-<hash>.<ext>``. The key always
-includes :func:`code_version`, a hash of the source of every module that computes (all of
-``gensss`` and its sub-packages except plotting and the command line), so a change to any
-of them invalidates every stored result; no key carries a hand-bumped version.
+includes :func:`code_version`, a hash of the code of every module that computes (all of
+``gensss`` and its sub-packages except plotting and the command line), so a change to the
+code of any of them invalidates every stored result (an edit of a comment or docstring
+does not); no key carries a hand-bumped version.
 
 - :func:`cached_fit` stores :class:`gensss.model.GenSSSModel` fits (``model.save``, atomic),
   keyed by the data's SHA-256 (from its sidecar for memory-mapped data written by
@@ -22,6 +23,7 @@ are still written), or ``GENSSS_CACHE=readonly`` to use but never write the cach
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import json
 import os
@@ -65,22 +67,43 @@ def computing_sources(package: str | os.PathLike | None = None) -> list[Path]:
     return out
 
 
+def _code_of(path: Path) -> bytes:
+    """What of a module can change a result: its syntax tree without docstrings
+    (``ast.dump``, no line numbers), so that comments, docstrings and layout are not in
+    the key; a file that does not parse counts as its bytes."""
+    src = path.read_bytes()
+    try:
+        tree = ast.parse(src)
+    except SyntaxError:
+        return src
+    scopes = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
+    for node in ast.walk(tree):
+        first = node.body[0] if isinstance(node, scopes) and node.body else None
+        if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
+                and isinstance(first.value.value, str):
+            node.body[0] = ast.Pass()
+    return ast.dump(tree).encode()
+
+
 def _source_hash(package: str | os.PathLike | None = None) -> str:
     root = Path(package) if package is not None else _PKG
     h = hashlib.sha256()
     for p in computing_sources(root):
         h.update(p.relative_to(root).as_posix().encode())
         h.update(b"\0")
-        h.update(p.read_bytes())
+        h.update(_code_of(p))
     return h.hexdigest()[:16]
 
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """SHA-256 (16 hex digits) of the source of every computing module of ``gensss``, its
-    sub-packages included (:func:`computing_sources`), so editing any of them invalidates
-    every stored result. Computed once per process: the source does not change under a
-    running kernel, and a reloaded module is a new process in the book build."""
+    """SHA-256 (16 hex digits) of the code of every computing module of ``gensss``, its
+    sub-packages included (:func:`computing_sources`), so editing the code of any of them
+    invalidates every stored result; comments, docstrings and layout do not (the hash is
+    of each module's syntax tree without docstrings, which the Python version prints: a
+    result cached under another Python minor version is recomputed). Computed once per
+    process: the source does not change under a running kernel, and a reloaded module is
+    a new process in the book build."""
     return _source_hash()
 
 

@@ -50,7 +50,7 @@ def paper_sizes(name: str, K: int = 5) -> dict:
 
 
 def _row(name: str, sc: str, rng: int) -> dict:
-    from ..metrics import model_rmse, psnr  # noqa: F401 - psnr waits for the renderer
+    from ..metrics import model_rmse
     from ..synth import load_material
 
     data = load_material(name, sc, progress=False)
@@ -76,14 +76,14 @@ def table2(scale: str | None = None, materials=None, rng: int = 0) -> dict:
 
     Returns ``{"scale", "rows": [{"material", "paper": paper_sizes(...), "ours": {...}}],
     "rmse_note"}``; ``ours`` has our geometry, K, sizes, ``cr_inv``, data-space ``rmse``
-    and fit seconds. PSNR and render time are None until the renderer exists.
+    and fit seconds. Table 2's image columns (image RMSE, PSNR, render time) come from
+    renders: :func:`gensss.experiments.renders.table2_images`.
     """
     sc = _scale.current(scale)
     names = list(materials) if materials is not None else list(ORDER)
     rows = []
     for n in names:
         ours = _row(n, sc, rng)
-        ours.update(psnr=None, render_minutes=None)
         rows.append({"material": n, "paper": paper_sizes(n, K=ours["K"]), "ours": ours})
     return {"scale": sc, "rows": rows,
             "rmse_note": "ours: data space, all 3*N*D entries of R'; paper: the RMSE column "

@@ -35,8 +35,9 @@ Fast transports (each equals :func:`gather` to round-off; tests/render/test_tran
 - GenSSS (ranged transformations 14, 15): per channel, K FFT convolutions of Φ f_j with
   s h_j restricted to the offsets outside the range (there R' = s clip(Σ_j f_j h_j, 0, 1)
   is linear but for the clip), a direct sum over the offsets within the range through
-  ``Transform.inverse``, and the clip's correction s (clip(T) − T), kept sparse where at
-  most ``SPARSE_FRACTION`` of the entries clip, else recomputed per call (an N·D·K pass).
+  ``Transform.inverse``, and the clip's correction s (clip(T) − T), kept as a sparse
+  matrix where at most ``SPARSE_FRACTION`` of the entries clip, else recomputed per call
+  (an N·D·K pass).
   A channel whose range holds more than ``EVAL_FRACTION`` of the offsets, and every
   channel of a transformation without a range (IDs 1-13), is evaluated per entry (matmul,
   inverse, fold): there is no linear part to convolve;
@@ -64,6 +65,7 @@ dtype)``. Without either, :func:`transport` falls back to :func:`gather`.
 from __future__ import annotations
 
 import numbers
+import warnings
 import weakref
 from typing import Any, Callable
 
@@ -517,11 +519,21 @@ def _direct(phi: torch.Tensor, R: torch.Tensor, offs: np.ndarray) -> torch.Tenso
     return out[0, 0, q:q + H, q:q + W]
 
 
-def _scatter_sparse(acc: torch.Tensor, phi: torch.Tensor, sp: tuple) -> None:
-    """acc[o] += Φ[i] v for the (i, o, v) entries of a precomputed sparse correction."""
-    src, dst, val = sp
-    if len(src):
-        acc.view(-1).index_add_(0, dst, phi.reshape(-1)[src] * val)
+def _clip_matrix(src: torch.Tensor, dst: torch.Tensor, val: torch.Tensor, n: int,
+                 device: Any) -> torch.Tensor:
+    """The (entry i, exit o, value v) triples of a sparse correction as an n × n CSR matrix,
+    row o, column i, int32 indices (8 or 12 bytes an entry): applying it is one
+    matrix-vector product, parallel over the exits and without atomics. Measured on the
+    paper-scale chessboard 4x4 fit at K = 5 (14 M entries in a channel, float32, 2
+    threads): 0.020 s against 0.126 s for a scatter-add (``index_add_``) of the triples."""
+    order = torch.argsort(dst, stable=True)
+    crow = torch.zeros(n + 1, dtype=torch.int64)
+    crow[1:] = torch.bincount(dst.to(torch.int64), minlength=n).cumsum(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
+        return torch.sparse_csr_tensor(crow.to(torch.int32), src[order].to(torch.int32),
+                                       val[order], size=(n, n),
+                                       check_invariants=False).to(device)
 
 
 # ---- GenSSS ---------------------------------------------------------------------------------
@@ -547,8 +559,12 @@ def _gensss_inside(m: Any) -> list[np.ndarray]:
 #: full (matmul, inverse transformation, direct gather): the direct sum over the range
 #: would cost as much, and the FFT and the clip correction would be wasted.
 EVAL_FRACTION = 0.25
-#: Keep the clip correction of a channel as sparse triples only up to this fraction of N·D.
-SPARSE_FRACTION = 0.02
+#: Keep the clip correction of a channel as a sparse matrix (:func:`_clip_matrix`,
+#: precomputed once per model, 8 bytes an entry in float32) only up to this fraction of
+#: N·D, so it never outweighs a float32 channel of the measured data; above it the
+#: correction is recomputed per call (an N·D·K pass). On the paper-scale chessboard 4x4
+#: fit 12 % (K = 5) to 47 % (K = 10) of a channel's entries clip.
+SPARSE_FRACTION = 0.5
 
 
 def _clip_correction(Tm: torch.Tensor, normalized: bool, s: float) -> torch.Tensor:
@@ -580,10 +596,9 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
         if fft else None
     # Outside the range reconstruct returns s * clip(T, 0, 1) (clip(T, 0) without the
     # normalization), not s * T: the difference is non-zero where a factorized value
-    # leaves [0, 1]. Where few entries clip (at most SPARSE_FRACTION of N·D) they are kept
-    # as sparse (i, o, value) triples; else ("fft+clip" mode) the correction is recomputed
-    # per call, block by block (the triples would take 24 bytes an entry: 1.6 GB for the
-    # 40 % of the entries that clip in one channel of the paper-scale chessboard fit).
+    # leaves [0, 1]. Where at most SPARSE_FRACTION of N·D clip they are kept as sparse
+    # (i, o, value) triples, one scatter-add a call; else ("fft+clip" mode) the correction
+    # is recomputed per call, block by block (an N·D·K pass).
     Ft = torch.as_tensor(np.asarray(m.F))
     Ht = torch.as_tensor(np.asarray(m.H))
     step = int(max(1, min(N, (32 << 20) // (8 * D))))
@@ -602,14 +617,16 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
             n_nz += len(ii)
             if n_nz > budget:
                 break
-            srcs.append(torch.as_tensor(rows)[ii])
-            dsts.append(torch.as_tensor(o)[ii, jj])
-            vals.append(corr[ii, jj])
+            srcs.append(torch.as_tensor(rows, dtype=torch.int32)[ii])
+            dsts.append(torch.as_tensor(o)[ii, jj].to(torch.int32))
+            vals.append(corr[ii, jj].to(dt))
+            del corr, sel, ii, jj
         if n_nz > budget:
             mode[c] = "fft+clip"
             continue
-        sparse[c] = (torch.cat(srcs).to(device), torch.cat(dsts).to(device),
-                     torch.cat(vals).to(device=device, dtype=dt))
+        sparse[c] = _clip_matrix(torch.cat(srcs), torch.cat(dsts), torch.cat(vals), N,
+                                 device)
+        del srcs, dsts, vals
     F4 = torch.as_tensor(np.asarray(m.F), dtype=dt, device=device).reshape(3, K, H, W)
     return {"conv": conv, "Kf": Kf, "inside": inside, "mode": mode, "fft": fft,
             "offs": offsets(k), "sparse": sparse, "F": F4[fft], "scale": scale}
@@ -625,7 +642,7 @@ def gensss_plan(m: Any) -> list[dict]:
         return [{"mode": "eval-all", "n_inside": m.n_offsets, "n_clip": 0}] * 3
     p = _gensss_prepare(m, None, torch.float64)
     return [{"mode": p["mode"][c], "n_inside": len(p["inside"][c]),
-             "n_clip": len(p["sparse"][c][0]) if c in p["sparse"] else
+             "n_clip": int(p["sparse"][c].values().numel()) if c in p["sparse"] else
              (0 if p["mode"][c] == "eval" else None)}
             for c in range(3)]
 
@@ -680,7 +697,7 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
         if not clip:
             continue
         if c in p["sparse"]:
-            _scatter_sparse(acc[c], phi[c], p["sparse"][c])
+            acc[c] += (p["sparse"][c] @ phi[c].reshape(-1, 1)).reshape(phi.shape[1:])
         else:
             acc[c] += _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1] * p["scale"][c],
                                  _clip_rows(m, device, c, idx), fresh=True)[0]

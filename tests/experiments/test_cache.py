@@ -128,9 +128,10 @@ def pkg_copy(tmp_path, monkeypatch):
     cache.code_version.cache_clear()
 
 
-def _edit(path):
+def _edit(path, text="\n_AN_EDIT = 1\n"):
+    """Append ``text`` (default: a statement, an edit of the code) to ``path``."""
     with open(path, "a") as f:
-        f.write("\n# an edit\n")
+        f.write(text)
     cache.code_version.cache_clear()
 
 
@@ -178,6 +179,30 @@ def test_editing_presentation_keeps_results(tmpcache, pkg_copy, rel):
     assert cache.code_version() == before
     cache.cached_json(key, lambda: calls.append(1) or {"x": 1}, name="cv")
     assert len(calls) == 1
+
+
+@pytest.mark.parametrize("rel", COMPUTING[:3])
+def test_comments_docstrings_and_layout_keep_results(tmpcache, pkg_copy, rel):
+    """Only code is in the key: a comment, a docstring or blank lines change no result,
+    a changed constant does."""
+    import re
+
+    calls = []
+    key = {"kind": "test", "n": 3}
+    cache.cached_json(key, lambda: calls.append(1) or {"x": 1}, name="cv")
+    before = cache.code_version()
+    path = pkg_copy / rel
+    src = path.read_text()
+    doc = re.search(r'^def \w+\(.*?\)[^:\n]*:\n    """', src, flags=re.M | re.S)
+    assert doc, f"{rel}: no function with a docstring to edit"
+    at = doc.end()
+    path.write_text(src[:at] + "An edited docstring. " + src[at:] + "\n\n# a comment\n\n")
+    cache.code_version.cache_clear()
+    assert cache.code_version() == before
+    cache.cached_json(key, lambda: calls.append(1) or {"x": 1}, name="cv")
+    assert len(calls) == 1
+    _edit(path, "\n_A_CONSTANT = 2\n")
+    assert cache.code_version() != before
 
 
 def test_no_hand_bumped_versions_in_cache_keys():

@@ -18,6 +18,6 @@ def test_table2_smoke(smoke_results, monkeypatch):
     t = table2.table2("smoke", materials=["blue_wax"])
     (r,) = t["rows"]
     o = r["ours"]
-    assert o["K"] == 5 and o["psnr"] is None and np.isfinite(o["rmse"]) and o["rmse"] > 0
+    assert o["K"] == 5 and "psnr" not in o and np.isfinite(o["rmse"]) and o["rmse"] > 0
     assert o["cr_inv"] == pytest.approx(o["measured_bytes"] / o["factored_bytes"])
     assert r["paper"]["paper_rmse"] == 0.0192

@@ -252,6 +252,7 @@ def test_random_gensss_clips_both_ways(monkeypatch):
     out = np.array([d.radius > m.genes[c, -1] for c in range(3)])[:, None, :]
     assert ((T_ < 0) & out).mean() > 0.1 and ((T_ > 1) & out).mean() > 0.03
     E = np.random.default_rng(0).random((3, 8, 9))
+    monkeypatch.setattr(T, "SPARSE_FRACTION", 0.0)
     plan = T.gensss_plan(m)
     assert all(c["mode"] == "fft+clip" and c["n_clip"] is None for c in plan), plan
     assert rel(T.transport(m, E), T.gather(m, E)) < F64_TOL
