@@ -435,6 +435,9 @@ def prepare_notebook(cells, ch: Chapter, refs, resolver, warn, fold):
         if opts.get("echo", True) is False:
             cell.metadata.setdefault("transient", {})["remove_source"] = True
         cell.outputs = cell.outputs if opts.get("output", True) is not False else []
+        for o in cell.outputs:  # Markdown a cell displays is the page's text, as in Quarto
+            if "text/markdown" in o.get("data", {}):
+                o.data["text/markdown"] = resolver(o.data["text/markdown"])
         meta = {"fold": opts.get("code-fold", fold), "summary": opts.get("code-summary", "Code")}
         label = str(opts.get("label", ""))
         kind = {"fig": "figure", "tbl": "table"}.get(label.split("-")[0])

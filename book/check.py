@@ -8,7 +8,8 @@ Usage::
 For each ``*.html`` (outside ``_check/``) it fails on: an image that does not load, a console
 error or uncaught exception, a request that fails or leaves the machine (the book must work
 offline: no CDN), a link to a missing page or to a missing ``#id`` (cross-references and
-citations are links), an unresolved Quarto reference (``?@label``), maths MathJax did not
+citations are links), an unresolved Quarto reference (``?@label``, or ``@fig-…``,
+``@tbl-…``, ``@sec-…`` left as text), maths MathJax did not
 typeset (TeX delimiters left in the text, or a MathJax error), and content wider than its
 column that neither wraps nor scrolls inside an ``overflow`` box. It saves a full-page
 screenshot per page to ``_check/<page>.png`` and exits 1 listing the problems.
@@ -49,19 +50,21 @@ PROBE = r"""async () => {
                  `${Math.round(r.right - right)} px past the column: ` +
                  el.textContent.replace(/\s+/g, ' ').trim().slice(0, 60)});
   }
-  const tex = [];
+  const tex = [], raw = [];
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
   for (let n; (n = walker.nextNode());) {
     if (n.parentElement.closest('pre, code, script, style, mjx-container, .highlight')) continue;
     const m = n.textContent.match(/\$[^$\s][^$]*\$|\\\(|\\\[|\\begin\{|\$\$/);
     if (m) tex.push(m[0].slice(0, 60));
+    // a reference the builder never saw (e.g. in a cell's Markdown output) stays raw text
+    raw.push(...[...n.textContent.matchAll(/(?<![\w?@])@(?:fig|tbl|sec)-[\w-]+/g)].map(r => r[0]));
   }
   return {
     images: [...document.images].filter(i => !(i.complete && i.naturalWidth > 0))
       .map(i => (i.getAttribute('src') || '').slice(0, 80)),
     links: [...document.querySelectorAll('a[href]')].map(a => a.href),
     ids: [...document.querySelectorAll('[id]')].map(e => e.id),
-    unresolved: [...document.body.innerText.matchAll(/\?@[\w-]+/g)].map(m => m[0]),
+    unresolved: [...document.body.innerText.matchAll(/\?@[\w-]+/g)].map(m => m[0]).concat(raw),
     math: document.querySelectorAll('mjx-container').length,
     matherrors: [...document.querySelectorAll('mjx-merror')].map(e => e.textContent),
     tex, wide: wide.map(w => w.text),

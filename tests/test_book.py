@@ -75,6 +75,8 @@ def _make_tiny(root: Path) -> Path:
         ("code", "#| output: false\nprint('OUTPUT-FALSE-MARK')"),
         ("code", "#| code-fold: false\nprint('UNFOLDED-MARK')"),
         ("code", "#| code-fold: show\n#| code-summary: Show me\nprint('SHOWN-MARK')"),
+        ("code", "from IPython.display import Markdown\n"
+                 "Markdown('MD-OUTPUT-MARK: see @fig-line, @Tbl-costs and @kurt2021.')"),
     ])
     _notebook(proj / "book" / "02-b.ipynb", [
         ("md", "# Beta\n\nBack to @fig-line."),
@@ -139,6 +141,10 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     assert '<a href="#tbl-costs">Table 1.1</a>' in a
     assert '<a href="01-a.html#fig-line">Figure 1.1</a>' in b
     assert '<a href="01-a.html#fig-line">Figure 1.1</a>' in index
+    # ... also in the Markdown a cell displays (Quarto reads it as the page's text)
+    md = re.search(r"MD-OUTPUT-MARK: see (.*?)</p>", a).group(1)
+    assert md.startswith('<a href="#fig-line">Figure 1.1</a>, <a href="#tbl-costs">Table 1.1</a>')
+    assert re.search(r'<a [^>]*href="#ref-kurt2021"[^>]*>Kurt \(2021\)</a>', md), md
     # citations resolved against the bibliography
     assert "Kurt (2021)" in a and 'id="ref-kurt2021"' in a
     # echo: false hides the source, include: false drops the cell, output: false its output
@@ -473,7 +479,7 @@ def test_browser_check_finds_each_problem(tmp_path):
     (site / "other.html").write_text('<html><body><main><p id="ok">fine</p></main></body></html>')
     (site / "index.html").write_text(
         "<html><head><style>main { width: 600px; padding: 10px }</style></head><body><main>"
-        "<p>Raw maths $x^2$.</p><img src='missing.png'><p>See ?@fig-lost.</p>"
+        "<p>Raw maths $x^2$.</p><img src='missing.png'><p>See ?@fig-lost and @tbl-raw.</p>"
         "<a href='other.html#nope'>a</a><a href='gone.html'>b</a><a href='other.html#ok'>c</a>"
         "<div style='width: 900px'>wide block</div>"
         "<div style='overflow-x: auto'><div style='width: 900px'>scrolls</div></div>"
@@ -487,6 +493,7 @@ def test_browser_check_finds_each_problem(tmp_path):
     assert n == 2 and all(p.startswith("index.html: ") for p in problems), text
     for expected in ("requests https://cdn.example/x.js", "console error: boom",
                      "image does not load: missing.png", "unresolved cross-reference ?@fig-lost",
+                     "unresolved cross-reference @tbl-raw",
                      "maths left untypeset: '$x^2$'", "wider than its column: <div",
                      "other.html#nope (no id 'nope' there)", "gone.html (no file"):
         assert expected in text, f"{expected!r} not reported:\n{text}"

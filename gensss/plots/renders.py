@@ -135,14 +135,14 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
         ft = ks["fit_transport"]
         c.plot(K, t, "o", color="C1", ms=4)
         c.plot(K, 1e3 * (ft["intercept"] + ft["slope"] * K), "--", color="C1", lw=1,
-               label=f"exact: {1e3 * ft['slope']:.2g} ms/term, R² = {ft['r2']:.2f}")
+               label=f"exact: {1e3 * ft['slope']:.2g} ms/term, R² = {ft['r2']:.3f}")
         top = float(t.max()) if len(t) else 1.0
         if "transport_linear" in ks:
             tl = 1e3 * np.asarray(ks["transport_linear"])
             fl = ks["fit_transport_linear"]
             c.plot(K, tl, "s", color="C4", ms=4)
             c.plot(K, 1e3 * (fl["intercept"] + fl["slope"] * K), "--", color="C4", lw=1,
-                   label=f"no clip: {1e3 * fl['slope']:.2g} ms/term, R² = {fl['r2']:.2f}")
+                   label=f"no clip: {1e3 * fl['slope']:.2g} ms/term, R² = {fl['r2']:.3f}")
             top = max(top, float(tl.max()) if len(tl) else top)
         c.set_xlabel("number of terms K")
         c.set_ylabel("transport ms (fastest of " + (f"{ks['rounds']} rounds)" if "rounds" in ks
