@@ -424,8 +424,9 @@ def sweep_transport(scale: str | None = None) -> dict:
     Rounds, not one K after another: a drift of the machine's speed during the sweep (other
     jobs, the clock) then falls on every K alike instead of bending the line; and each form
     its own rounds, since a second-long exact call disturbs a millisecond one timed after
-    it. In the standard book built cold (another chapter on the second core), the line
-    without the clip had R² = 0.964 on the medians of 15 rounds and 0.986 on their minima."""
+    it. In the standard book built cold at 683b171 (another chapter on the second core),
+    the line without the clip had R² = 0.964 on the medians of 15 rounds and 0.986 on
+    their minima; at 7213b32, 0.996 on the minima."""
     from ..render.transport import transport
 
     sc = _scale.current(scale)

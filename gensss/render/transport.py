@@ -596,9 +596,9 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
         if fft else None
     # Outside the range reconstruct returns s * clip(T, 0, 1) (clip(T, 0) without the
     # normalization), not s * T: the difference is non-zero where a factorized value
-    # leaves [0, 1]. Where at most SPARSE_FRACTION of N·D clip they are kept as sparse
-    # (i, o, value) triples, one scatter-add a call; else ("fft+clip" mode) the correction
-    # is recomputed per call, block by block (an N·D·K pass).
+    # leaves [0, 1]. Where at most SPARSE_FRACTION of N·D clip they are kept as a sparse
+    # matrix (_clip_matrix), one matrix-vector product a call; else ("fft+clip" mode) the
+    # correction is recomputed per call, block by block (an N·D·K pass).
     Ft = torch.as_tensor(np.asarray(m.F))
     Ht = torch.as_tensor(np.asarray(m.H))
     step = int(max(1, min(N, (32 << 20) // (8 * D))))
