@@ -51,6 +51,7 @@ import render_frame  # noqa: E402  (the ``frame`` sub-command)
 
 import gensss as gs  # noqa: E402
 from gensss import baselines  # noqa: E402
+from gensss.experiments.renders import linear_fit  # noqa: E402
 from gensss.render import transport as T  # noqa: E402
 from gensss.storage import gensss_bytes  # noqa: E402
 
@@ -155,12 +156,11 @@ def copy_time(data: gs.ScatteringData, repeat: int) -> tuple[float, list[float]]
     return med, ts
 
 
-def linear_fit(K: np.ndarray, t: np.ndarray) -> tuple[float, float, float]:
-    A = np.stack([np.ones_like(K), K], axis=1)
-    (a, b), *_ = np.linalg.lstsq(A, t, rcond=None)
-    res = t - (a + b * K)
-    r2 = 1.0 - float((res ** 2).sum() / ((t - t.mean()) ** 2).sum())
-    return float(a), float(b), r2
+def fit_line(K, t) -> tuple[float, float, float]:
+    """(intercept, slope, R²) of the least-squares line t = a + b K: the book's fit
+    (:func:`gensss.experiments.renders.linear_fit`)."""
+    f = linear_fit(K, t)
+    return f["intercept"], f["slope"], f["r2"]
 
 
 def svd_sweep(W: int, H: int, k: int, repeat: int, dt: type) -> None:
@@ -177,7 +177,7 @@ def svd_sweep(W: int, H: int, k: int, repeat: int, dt: type) -> None:
         print(f"  SVD K={K:2d} (K FFT convolutions a channel): {md:.3f} s {spread(ts)}",
               flush=True)
         T.clear_cache()
-    a, b, r2 = linear_fit(Ks.astype(float), np.array(meds))
+    a, b, r2 = fit_line(Ks, meds)
     print(f"SVD FFT sweep {W}x{H}, k={k}: t = {a:.4f} + {b:.4f} K s, R^2 = {r2:.4f}")
 
 
@@ -261,8 +261,8 @@ def cmd_transport(args: argparse.Namespace) -> None:
     for k in ts:
         what = ("exact" if k == "exact" else "without the clip (the paper's renderer: K FFT "
                 "convolutions, the direct sum within the range)")
-        a, b, r2 = linear_fit(Ks.astype(float), low[k])
-        r2m = linear_fit(Ks.astype(float), np.array(med[k]))[2]
+        a, b, r2 = fit_line(Ks, low[k])
+        r2m = fit_line(Ks, med[k])[2]
         print(f"linear fit over K = {','.join(map(str, Ks))}, {what}: fastest of "
               f"{args.repeat} rounds t = {a:.4f} + {b:.4f} K s, R^2 = {r2:.4f} (target >= "
               f"0.98); on the medians R^2 = {r2m:.4f}")
