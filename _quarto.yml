@@ -26,8 +26,9 @@ book:
     - book/10-homogeneous.ipynb
     - book/11-cost.ipynb
     - book/12-rendering.ipynb
-    - book/13-renders.ipynb
-    - book/14-when-gensss-wins.ipynb
+    - book/13-render-times.ipynb
+    - book/14-renders.ipynb
+    - book/15-when-gensss-wins.ipynb
     - book/90-claims.ipynb
 
 bibliography: book/references.bib

@@ -19,11 +19,12 @@ NOTE_SECTION = {"04-transformation-search": "search", "05-table2": "table2",
                 "06-baselines": "comparison", "07-k-sweep": "comparison",
                 "08-responses": "comparison", "09-storage": "comparison",
                 "10-homogeneous": "comparison", "11-cost": "comparison",
-                "12-rendering": "render", "13-renders": "render",
-                "14-when-gensss-wins": "when"}
+                "12-rendering": "render", "13-render-times": "render",
+                "14-renders": "render",
+                "15-when-gensss-wins": "when"}
 #: The comparison chapters: their numbers and verdicts come from ``findings``.
 COMPARISON = ("06-baselines", "07-k-sweep", "08-responses", "09-storage", "10-homogeneous",
-              "11-cost", "14-when-gensss-wins")
+              "11-cost", "15-when-gensss-wins")
 
 
 def _cells(path):

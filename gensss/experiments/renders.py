@@ -1,6 +1,6 @@
-"""Chapters 12 ("Rendering") and 13 ("Renders"): the texture-space renderer on the book's
-scenes, and the paper's rendered figures (Figs 9b, 9d, 10, 11, 14, 16), Table 4 and Table 2's
-image columns.
+"""Chapters 12 ("Rendering"), 13 ("Render time and accuracy against K") and 14 ("Renders"):
+the texture-space renderer on the book's scenes, and the paper's rendered figures (Figs 9b,
+9d, 10, 11, 14, 16), Table 4 and Table 2's image columns.
 
 Every render is of the comparison chapters' data and fits (:mod:`.comparison.common`: the
 same crop, the same cached models, so no model is fitted twice), in the scene that shows the
@@ -22,11 +22,16 @@ those of the run that filled the cache, on a machine shared with other jobs.
 Experiment functions (plain numbers and arrays):
 
 - chapter 12: :func:`pipeline`, :func:`scene_objects`, :func:`effects`;
-- chapter 13: :func:`k_sweep_renders` (Figs 9b, 9d), :func:`fig10`, :func:`fig11`,
-  :func:`fig14`, :func:`fig16_renders`, :func:`table4`, :func:`table2_images`,
-  :func:`render_cost` (accuracy against render time);
-- :func:`findings` (chapter 13's statements and verdicts; the chapter and the claims
-  ledger both read it) and :func:`effects_findings` (chapter 12's).
+- chapter 13: :func:`k_sweep_renders` (Figs 9b, 9d), :func:`table4`, :func:`render_cost`
+  (accuracy against render time);
+- chapter 14: :func:`fig10`, :func:`fig11`, :func:`fig14`, :func:`fig16_renders`,
+  :func:`table2_images`;
+- :func:`time_findings` (chapter 13's statements and verdicts), :func:`findings` (chapter
+  14's) and :func:`effects_findings` (chapter 12's): each chapter and the claims ledger
+  read the same function.
+
+Two chapters, not one, so that a build with two kernels computes Table 3's size search
+(chapter 13's Table 4) beside the fits of Figs 11 and 14 (chapter 14).
 """
 
 from __future__ import annotations
@@ -71,8 +76,8 @@ from .settings import settings
 
 __all__ = ["render_settings", "scene_for", "representation", "rendered", "metrics",
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
-           "sweep_transport", "linear_fit", "fig10", "fig11", "fig14", "fig16_renders", "table4",
-           "table2_images", "render_cost", "findings", "table4_ordering",
+           "sweep_transport", "linear_fit", "cost_fit", "fig10", "fig11", "fig14",
+           "fig16_renders", "table4", "table2_images", "render_cost", "findings", "time_findings", "table4_ordering",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
            "HOMOGENEOUS_PSNR"]
 
@@ -411,6 +416,21 @@ def linear_fit(x, y) -> dict:
     return {"intercept": float(a), "slope": float(b), "r2": r2}
 
 
+def cost_fit(columns: dict, y) -> dict:
+    """Least-squares y ≈ c + Σ_j a_j x_j over the named ``columns`` (a column that is zero
+    everywhere is left out, its coefficient 0), and its R² (as :func:`linear_fit`)."""
+    y = np.asarray(y, float)
+    names = [n for n, x in columns.items() if np.any(np.asarray(x, float) != 0)]
+    X = np.column_stack([np.ones_like(y)] + [np.asarray(columns[n], float) for n in names])
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    res = y - X @ coef
+    tot = float(((y - y.mean()) ** 2).sum())
+    return {"intercept": float(coef[0]),
+            "coef": {n: float(coef[1 + names.index(n)]) if n in names else 0.0
+                     for n in columns},
+            "r2": 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0}
+
+
 def sweep_transport(scale: str | None = None) -> dict:
     """Fig. 9d's transport seconds: GenSSS at every K of the sweep transporting the sweep
     scene's irradiance, exact (:func:`gensss.render.transport.transport`) and without the
@@ -419,7 +439,10 @@ def sweep_transport(scale: str | None = None) -> dict:
     minimum over the rounds (``transport``, ``transport_linear``; the estimator of
     :mod:`timeit`: on a shared machine other jobs only ever add time, so the fastest round
     is the closest to the work itself) and the median (``*_median``, what a frame costs
-    typically); ``*_rounds`` hold every round.
+    typically); ``*_rounds`` hold every round. Also per K, the exact transport's extra
+    work (:func:`gensss.render.transport.gensss_plan`): ``n_clip``, the entries of its
+    sparse clip correction over the three channels, and ``n_recomputed``, the channels whose
+    correction is recomputed per call instead (an N·D·K pass each).
 
     Rounds, not one K after another: a drift of the machine's speed during the sweep (other
     jobs, the clock) then falls on every K alike instead of bending the line; and each form
@@ -427,7 +450,7 @@ def sweep_transport(scale: str | None = None) -> dict:
     it. In the standard book built cold at 683b171 (another chapter on the second core),
     the line without the clip had R² = 0.964 on the medians of 15 rounds and 0.986 on
     their minima; at 7213b32, 0.996 on the minima."""
-    from ..render.transport import transport
+    from ..render.transport import gensss_plan, transport
 
     sc = _scale.current(scale)
     s = render_settings(sc)
@@ -451,7 +474,11 @@ def sweep_transport(scale: str | None = None) -> dict:
             for r in range(s["sweep_rounds"]):      # disturb a fast one timed after it
                 for i, rep in enumerate(reps):
                     ts[k][r, i] = _transport_once(rep, pieces, fn)
+        plans = [gensss_plan(rep) for rep in reps]     # transport's own, already built
         return {"K": np.array(Ks), **{k: v.min(axis=0) for k, v in ts.items()},
+                "n_clip": np.array([sum(c["n_clip"] or 0 for c in p) for p in plans]),
+                "n_recomputed": np.array([sum(c["n_clip"] is None for c in p)
+                                          for p in plans]),
                 **{f"{k}_median": np.median(v, axis=0) for k, v in ts.items()},
                 **{f"{k}_rounds": v for k, v in ts.items()}}
 
@@ -466,7 +493,9 @@ def k_sweep_renders(scale: str | None = None) -> dict:
     transport's median from :func:`sweep_transport`, timed in rounds; the total adds it to
     the irradiance and the final image), and straight-line fits against K of the total and
     of the transport's minimum over the rounds (``transport_min``, ``transport_linear``:
-    exact and without the clip)."""
+    exact and without the clip). ``fit_transport_cost``: the exact transport's minimum
+    fitted to its work, K convolutions plus the clip correction's entries (``n_clip``) and
+    any correction recomputed per call (K × ``n_recomputed``) (:func:`cost_fit`)."""
     sc = _scale.current(scale)
     s = render_settings(sc)
     scene, mat = s["sweep"]
@@ -486,6 +515,10 @@ def k_sweep_renders(scale: str | None = None) -> dict:
             "fit_transport": linear_fit(K, st["transport_min"]),
             "transport_linear": tt["transport_linear"],
             "fit_transport_linear": linear_fit(K, tt["transport_linear"]),
+            "n_clip": tt["n_clip"], "n_recomputed": tt["n_recomputed"],
+            "fit_transport_cost": cost_fit(
+                {"K": K, "n_clip": tt["n_clip"], "K_recomputed": K * tt["n_recomputed"]},
+                st["transport_min"]),
             "fit_total": linear_fit(K, st["total"]), "rounds": int(s["sweep_rounds"]),
             "reference": ref["image"],
             "images": {int(k): r["image"] for k, r in zip(K, rows, strict=True)}}
@@ -672,35 +705,34 @@ def render_cost(scale: str | None = None) -> dict:
             "front": [p["label"] for p in front]}
 
 
-def findings(scale: str | None = None) -> dict:
-    """Chapter 13's statements and the render rows of the claims ledger (one decision per
-    claim): render time linear in K, Table 4's ordering, GenSSS beats SubEdit (Fig. 11)
-    and NMF (Fig. 14) in image RMSE at comparable size, K = 1 already plausible, and the
-    homogeneous renders."""
+def time_findings(scale: str | None = None) -> dict:
+    """Chapter 13's statements and its rows of the claims ledger (one decision per claim):
+    render time linear in K (the paper's Fig. 9d, on the transport as the paper describes
+    it), what the exact transport's time follows (ours), and Table 4's ordering."""
     sc = _scale.current(scale)
     src = "gensss.experiments.renders."
-    ks = k_sweep_renders(sc)
-    f10, f11, f14 = fig10(sc), fig11(sc), fig14(sc)
-    f16, t4 = fig16_renders(sc), table4(sc)
+    ks, t4 = k_sweep_renders(sc), table4(sc)
     order = table4_ordering(t4["rows"])
-    ft = ks["fit_transport"]
+    fl, ft, fc = ks["fit_transport_linear"], ks["fit_transport"], ks["fit_transport_cost"]
     rows = [_ledger.row(
         "Fig. 9d: render time grows linearly with K", "linear (no fit printed)",
-        f"transport {1e3 * ft['slope']:.3g} ms per term, R² = {ft['r2']:.3f}; total "
-        f"R² = {ks['fit_total']['r2']:.3f}", verdict(ft["r2"] >= LINEAR_R2),
-        src + "k_sweep_renders",
-        f"verdict on the transport stage (R² ≥ {LINEAR_R2}), the only one whose work grows "
-        "with K; irradiance and the final image do the same work for every K; the exact "
-        "transport (= reconstruct, clipped to [0, max] outside the range)")]
-    fl = ks["fit_transport_linear"]
-    rows.append(_ledger.row(
-        "Fig. 9d with the paper's transport: time linear in K without the clip",
-        "linear (no fit printed)",
         f"{1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f}",
         verdict(fl["r2"] >= LINEAR_R2), src + "k_sweep_renders",
-        "GenSSS transported as the paper describes its renderer: K FFT convolutions plus "
-        "the direct sum within the range, no per-entry clip outside it "
-        "(gensss.render.transport.gensss_transport(clip=False))"))
+        f"R² ≥ {LINEAR_R2} on the transport, the only stage whose work grows with K, "
+        "computed as the paper describes its renderer: K FFT convolutions plus the direct "
+        "sum within the range (gensss.render.transport.gensss_transport(clip=False)); "
+        f"the whole frame: R² = {ks['fit_total']['r2']:.3f}")]
+    c = fc["coef"]
+    rows.append(_ledger.row(
+        "Ours: the exact transport's time is K convolutions plus its clipped entries",
+        "— (the paper's renderer has no clip)",
+        f"{1e3 * c['K']:.3g} ms per term + {1e9 * c['n_clip']:.3g} ns per clipped entry, "
+        f"R² = {fc['r2']:.3f} (K alone: R² = {ft['r2']:.3f})",
+        verdict(fc["r2"] >= LINEAR_R2), src + "k_sweep_renders",
+        "the exact transport (= reconstruct, clipped to [0, max] outside the range) adds a "
+        "product with a sparse matrix of the entries where the model clips; their number "
+        f"({int(np.min(ks['n_clip']))}–{int(np.max(ks['n_clip']))} over K here) does not grow "
+        f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both"))
     m = order["mean_ratio"]
     pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
     rows.append(_ledger.row(
@@ -711,6 +743,19 @@ def findings(scale: str | None = None) -> dict:
         + " (× GenSSS transport, mean)", verdict(order["ok"]), src + "table4",
         f"transport seconds (the stage that differs); ≈ means within {SIMILAR_TIME}×; "
         + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in order["checks"].items())))
+    return {"scale": sc, "k_sweep": ks, "table4": t4, "ordering": order,
+            "paper_ratio_mean": pm, "verdicts": rows}
+
+
+def findings(scale: str | None = None) -> dict:
+    """Chapter 14's statements and its rows of the claims ledger (one decision per claim):
+    GenSSS beats SubEdit (Fig. 11) and NMF (Fig. 14) in image RMSE at comparable size,
+    K = 1 already plausible (Fig. 10), and the homogeneous renders (Fig. 16)."""
+    sc = _scale.current(scale)
+    src = "gensss.experiments.renders."
+    f10, f11, f14 = fig10(sc), fig11(sc), fig14(sc)
+    f16 = fig16_renders(sc)
+    rows = []
     for fig, key, lab in ((f11, "subedit", "SubEdit (Fig. 11)"),
                           (f14, "nmf", "Peers et al. (Fig. 14)")):
         ms = fig["materials"]
@@ -745,12 +790,17 @@ def findings(scale: str | None = None) -> dict:
         verdict(worst >= HOMOGENEOUS_PSNR), src + "fig16_renders",
         f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB; against the heterogeneous reference "
         f"{min(far):.1f}–{max(far):.1f} dB ({', '.join(hm)})"))
-    return {"scale": sc, "k_sweep": ks, "fig10": f10, "fig11": f11, "fig14": f14,
-            "fig16": f16, "table4": t4, "ordering": order, "paper_ratio_mean": pm,
+    return {"scale": sc, "fig10": f10, "fig11": f11, "fig14": f14, "fig16": f16,
             "k1_median_psnr": med_psnr, "k1_median_de": med_de, "verdicts": rows}
 
 
-@_ledger.claim("renders", order=70)
+@_ledger.claim("render-times", order=70)
+def _time_claims(scale: str) -> list[dict]:
+    """Chapter 13's rows of the claims ledger (:func:`time_findings`)."""
+    return time_findings(scale)["verdicts"]
+
+
+@_ledger.claim("renders", order=71)
 def _claims(scale: str) -> list[dict]:
-    """The render chapter's rows of the claims ledger (:func:`findings`)."""
+    """Chapter 14's rows of the claims ledger (:func:`findings`)."""
     return findings(scale)["verdicts"]

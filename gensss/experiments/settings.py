@@ -8,7 +8,7 @@ Every experiment reads its work size from :func:`settings` (``section``, ``scale
 - ``comparison`` -- chapters 6-11: crop, solver settings, size grids of every baseline;
 - ``render`` -- chapters 12-13: which scene shows which material, the image size and
   samples, the K values rendered, the scenes whose effects are switched off in turn.
-- ``when`` -- chapter 14: the sweeps' sample size, GenSSS's fit, solver settings and the
+- ``when`` -- chapter 15: the sweeps' sample size, GenSSS's fit, solver settings and the
   values of every knob.
 
 ``smoke`` is sized for seconds (the test suite and CI: the numbers check the pipeline,
@@ -175,7 +175,7 @@ SECTIONS: dict[str, dict[str, dict]] = {
 }
 
 
-# Chapter 14's sweeps on jade: the sample side (texels; the kernel and pitch of the scale),
+# Chapter 15's sweeps on jade: the sample side (texels; the kernel and pitch of the scale),
 # GenSSS's K and GA, solver settings of the baselines and the values of each knob.
 _WHEN_FIT = {"nmf": {"rng": 0, "tol": 1e-4, "max_iter": 100}, "subedit": {"tol": 1e-6},
              "tucker": {"n_iter_max": 20}, "blend": {"rng": 0}}
@@ -303,9 +303,9 @@ def render_note(scale: str | None = None) -> str:
 
 
 def when_note(scale: str | None = None) -> str:
-    """One Markdown paragraph: what chapter 14's sweeps are fitted on at ``scale``."""
+    """One Markdown paragraph: what chapter 15's sweeps are fitted on at ``scale``."""
     from ..synth.recipes import recipe, scaled_geometry
-    from .comparison.ch14_when import BASE
+    from .comparison.ch15_when import BASE
     from .comparison.common import cut_fraction
 
     s = settings("when", scale)

@@ -76,6 +76,7 @@ from .renders import (
     psnr_vs_time,
     render_images,
     render_rows,
+    transport_cost_figure,
 )
 from .scatter import accuracy_vs_time, cost_scatter
 from .tables import markdown_table
@@ -108,6 +109,7 @@ __all__ = [
     "method_colour",
     "METHOD_MARKERS",
     "pipeline_maps",
+    "transport_cost_figure",
     "profile_lines",
     "psnr_vs_time",
     "render_images",

@@ -153,6 +153,40 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
     return scale_badge(fig, scale)
 
 
+def transport_cost_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
+    """What the exact transport's time follows, from
+    :func:`gensss.experiments.renders.k_sweep_renders`: the entries of its sparse clip
+    correction per K (left) and its fastest-round milliseconds per K beside the fit
+    c + a·K + b·(clipped entries) (+ any per-call correction) and the line in K alone
+    (right)."""
+    K = np.asarray(ks["K"], float)
+    n = np.asarray(ks["n_clip"], float)
+    t = 1e3 * np.asarray(ks["seconds"]["transport_min"], float)
+    fc, ft = ks["fit_transport_cost"], ks["fit_transport"]
+    c = fc["coef"]
+    model = 1e3 * (fc["intercept"] + c["K"] * K + c["n_clip"] * n
+                   + c.get("K_recomputed", 0.0) * K * np.asarray(ks["n_recomputed"], float))
+    fig, axes = figure(2, height=3.0)
+    with _rc():
+        a = axes[0, 0]
+        a.bar(K, n / 1e3, color="C1", width=0.8)
+        a.set_xlabel("number of terms K")
+        a.set_ylabel("clipped entries (thousands)")
+        a.set_title("the exact transport's clip correction")
+        b = axes[0, 1]
+        b.plot(K, t, "o", color="C1", ms=4, label="exact transport, fastest round")
+        b.plot(K, model, "-", color="k", lw=1,
+               label=f"fit to K and clipped entries: R² = {fc['r2']:.3f}")
+        b.plot(K, 1e3 * (ft["intercept"] + ft["slope"] * K), "--", color="0.5", lw=1,
+               label=f"line in K alone: R² = {ft['r2']:.3f}")
+        b.set_xlabel("number of terms K")
+        b.set_ylabel("transport ms")
+        b.set_title("time against its work")
+        b.set_ylim(0, 1.45 * float(max(t.max(), model.max())) if len(t) else 1.0)
+        b.legend(fontsize=7, loc="upper left")
+    return scale_badge(fig, scale)
+
+
 def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
                  xlabel: str = "transport seconds per frame", front: Sequence[str] = (),
                  title: str | None = None, scale: str | None = None) -> Figure:

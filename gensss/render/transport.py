@@ -632,15 +632,16 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
             "offs": offsets(k), "sparse": sparse, "F": F4[fft], "scale": scale}
 
 
-def gensss_plan(m: Any) -> list[dict]:
+def gensss_plan(m: Any, *, device: Any = None, dtype: Any = None) -> list[dict]:
     """Per channel, how :func:`transport` computes a GenSSS model: ``mode`` ("fft": K FFT
     convolutions + direct sum over the range + clip correction; "eval": the model evaluated
     per texel; "eval-all": a transformation without an identity region), ``n_inside``
     (offsets within the range) and ``n_clip`` (entries of the sparse clip correction; None
-    where it is recomputed per call, mode "fft+clip")."""
+    where it is recomputed per call, mode "fft+clip"). The precomputation is the one
+    :func:`transport` keeps for the same ``device`` and ``dtype``: after a call, free."""
     if not m.transform.ranged:
         return [{"mode": "eval-all", "n_inside": m.n_offsets, "n_clip": 0}] * 3
-    p = _gensss_prepare(m, None, torch.float64)
+    p = _prepared(m, device, _torch_dtype(dtype), True)
     return [{"mode": p["mode"][c], "n_inside": len(p["inside"][c]),
              "n_clip": int(p["sparse"][c].values().numel()) if c in p["sparse"] else
              (0 if p["mode"][c] == "eval" else None)}
@@ -662,6 +663,14 @@ def gensss_transport(m: Any, E: Any, *, area: Any = None, device: Any = None,
     return _gensss(m, e, a, device, _torch_dtype(dtype), clip=bool(clip))
 
 
+def _prepared(m: Any, device: Any, dt: torch.dtype, clip: bool) -> dict:
+    """:func:`_gensss_prepare`, kept with the model while its arrays are unchanged."""
+    t = m.transform
+    key = ("gensss", str(device), dt, _fingerprint(m.F, m.H, m.genes, m.scale), t.id,
+           t.reading, clip)
+    return _cached(m, key, lambda: _gensss_prepare(m, device, dt, clip))
+
+
 def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.dtype,
             clip: bool = True) -> np.ndarray:
     """GenSSS: K FFT convolutions where the transformation is the identity, a direct sum over
@@ -671,9 +680,7 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
     t = m.transform
     if not t.ranged:
         return _gensss_eval(m, e, a, device, dt)
-    key = ("gensss", str(device), dt, _fingerprint(m.F, m.H, m.genes, m.scale), t.id,
-           t.reading, clip)
-    p = _cached(m, key, lambda: _gensss_prepare(m, device, dt, clip))
+    p = _prepared(m, device, dt, clip)
     phi = _phi(e, a, device, dt)                                           # (3, H, W)
     acc = torch.zeros_like(phi)
     fft = p["fft"]

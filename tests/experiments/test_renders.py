@@ -138,6 +138,17 @@ def test_k_sweep_renders():
     np.testing.assert_array_equal(ks["transport_linear"], st["transport_linear"])
     assert ks["fit_transport"] == R.linear_fit(ks["K"], st["transport"])
     assert ks["fit_transport_linear"] == R.linear_fit(ks["K"], st["transport_linear"])
+    # the exact transport's work: its clip entries per K, from the plan transport built
+    from gensss.render.transport import gensss_plan
+    for i, K in enumerate(ks["K"]):
+        plan = gensss_plan(R.representation(ks["material"], "gensss", SC, K=int(K)))
+        assert st["n_clip"][i] == sum(c["n_clip"] or 0 for c in plan)
+        assert st["n_recomputed"][i] == sum(c["n_clip"] is None for c in plan)
+    fc = ks["fit_transport_cost"]
+    assert fc == R.cost_fit({"K": ks["K"], "n_clip": st["n_clip"],
+                             "K_recomputed": ks["K"] * st["n_recomputed"]}, st["transport"])
+    # two predictors explain at least what K alone does (least squares, nested models)
+    assert fc["r2"] >= ks["fit_transport"]["r2"] - 1e-12
 
 
 def test_sweep_transport_times_every_K_in_rounds():
@@ -204,16 +215,30 @@ def test_render_cost_front():
             assert not (p["transport"] < pts[f]["transport"] and p["rmse"] < pts[f]["rmse"])
 
 
-def test_findings_rows_and_ledger():
-    rows = R.findings(SC)["verdicts"]
-    assert len(rows) == 7
+@pytest.mark.parametrize("fn, section, n", [("time_findings", "render-times", 3),
+                                             ("findings", "renders", 4)])
+def test_findings_rows_and_ledger(fn, section, n):
+    rows = getattr(R, fn)(SC)["verdicts"]
+    assert len(rows) == n
     assert all(r["verdict"] in ledger.VERDICTS for r in rows)
     assert all(r["source"].startswith("gensss.experiments.renders.") for r in rows)
-    led = ledger.ledger(SC, sections=["renders"])
+    led = ledger.ledger(SC, sections=[section])
     assert [r["claim"] for r in led] == [r["claim"] for r in rows]
 
 
 # --------------------------------------------------------------------------- decisions
+
+
+def test_cost_fit():
+    K = np.arange(1, 21)
+    n = np.array([0, 5, 9, 9, 8, 7, 7, 6, 5, 5, 4, 3, 3, 3, 3, 2, 2, 2, 2, 2]) * 1e5
+    t = 5e-3 + 4e-4 * K + 2e-8 * n
+    f = R.cost_fit({"K": K, "n_clip": n, "K_recomputed": 0 * K}, t)
+    assert f["r2"] == pytest.approx(1.0)
+    assert f["coef"]["K"] == pytest.approx(4e-4) and f["coef"]["n_clip"] == pytest.approx(2e-8)
+    assert f["coef"]["K_recomputed"] == 0.0 and f["intercept"] == pytest.approx(5e-3)
+    # the same times against K alone: the clip term bends the line
+    assert R.linear_fit(K, t)["r2"] < 0.9
 
 
 def test_linear_fit():
@@ -249,10 +274,13 @@ def _img(v):
 
 def test_findings_decisions_on_constructed_inputs(monkeypatch):
     K = np.arange(1, 21)
+    n = 1e5 * (K % 3)
     ks = {"K": K, "fit_transport": R.linear_fit(K, 1e-3 * K),
           # no clip: a time that does not follow K (alternating), R² far below 0.98
           "fit_transport_linear": R.linear_fit(K, 1e-3 * (1 + (K % 2))),
-          "fit_total": R.linear_fit(K, 1 + 1e-3 * K)}
+          "fit_total": R.linear_fit(K, 1 + 1e-3 * K), "n_clip": n,
+          # exact: a time that follows K and its clipped entries
+          "fit_transport_cost": R.cost_fit({"K": K, "n_clip": n}, 1e-3 * K + 1e-9 * n)}
 
     def pair(key, base_rmse, g_rmse):
         return {"scene": "s", "reference": _img(1.0),
@@ -273,9 +301,9 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
                       ("fig14", f14), ("fig16_renders", f16), ("table4", t4)):
         monkeypatch.setattr(R, name, lambda scale=None, val=val: val)
     v = {r["claim"].split(":")[0].split(" beats")[0]: r["verdict"]
-         for r in R.findings(SC)["verdicts"]}
-    assert v["Fig. 9d"] == ledger.REPRODUCED                       # exact line, R² = 1
-    assert v["Fig. 9d with the paper's transport"] == ledger.NOT_REPRODUCED
+         for r in R.time_findings(SC)["verdicts"] + R.findings(SC)["verdicts"]}
+    assert v["Fig. 9d"] == ledger.NOT_REPRODUCED                   # the paper's form bends
+    assert v["Ours"] == ledger.REPRODUCED                          # fit to K and clips
     assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax

@@ -1,4 +1,4 @@
-"""Chapter 14's sweeps at smoke scale: every sweep runs, the variants really change their
+"""Chapter 15's sweeps at smoke scale: every sweep runs, the variants really change their
 knob, and the findings logic on constructed inputs."""
 
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gensss.experiments import ledger
-from gensss.experiments.comparison import ch14_when as W
+from gensss.experiments.comparison import ch15_when as W
 from gensss.experiments.settings import settings
 
 SC = "smoke"
@@ -133,4 +133,4 @@ def test_findings_registers_a_ledger_row_per_sweep(monkeypatch):
     monkeypatch.setattr(W, "findings", lambda scale=None: W.findings_from(fake, SC))
     rows = ledger.CLAIMS["when"][1](SC)
     assert len(rows) == len(W.SWEEPS) and all(r["verdict"] == ledger.REPRODUCED for r in rows)
-    assert C.CHAPTERS["14-when-gensss-wins"] is W
+    assert C.CHAPTERS["15-when-gensss-wins"] is W

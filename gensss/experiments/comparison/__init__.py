@@ -16,7 +16,7 @@ the chapter's notebook and the claims ledger both call it, so a verdict is decid
 - :mod:`.ch10_homogeneous` -- :func:`homogeneous` (Fig. 16).
 - :mod:`.ch11_cost` -- :func:`accuracy_cost` (every representation as storage, seconds,
   RMSE).
-- :mod:`.ch14_when` -- controlled sweeps of one material's structure (contrast, veins,
+- :mod:`.ch15_when` -- controlled sweeps of one material's structure (contrast, veins,
   anisotropy, orientation, noise): every baseline's RMSE as a ratio to GenSSS's at equal
   storage, and its fit time.
 
@@ -35,7 +35,7 @@ from . import (
     ch09_storage,
     ch10_homogeneous,
     ch11_cost,
-    ch14_when,
+    ch15_when,
     common,
 )
 from .ch06_baselines import fig7, fig8, rank1_vs_svd
@@ -62,13 +62,13 @@ __all__ = ["METHOD_LABELS", "crop", "comparison_data", "nmf_rank_at_paper_geomet
            "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "albedos", "table3",
            "homogeneous", "accuracy_cost", "CHAPTERS", "common", "ch06_baselines",
            "ch07_ksweep", "ch08_responses", "ch09_storage", "ch10_homogeneous", "ch11_cost",
-           "ch14_when", "LEDGER_SECTIONS"]
+           "ch15_when", "LEDGER_SECTIONS"]
 
 #: Notebook stem -> the chapter's module (each has ``findings(scale)``).
 CHAPTERS = {"06-baselines": ch06_baselines, "07-k-sweep": ch07_ksweep,
             "08-responses": ch08_responses, "09-storage": ch09_storage,
             "10-homogeneous": ch10_homogeneous, "11-cost": ch11_cost,
-            "14-when-gensss-wins": ch14_when}
+            "15-when-gensss-wins": ch15_when}
 
 
 def _register(section: str, order: int, mod) -> None:
@@ -93,5 +93,5 @@ del _i, _sec, _mod
 
 @_ledger.claim("when", order=66)
 def _when_claims(scale: str) -> list[dict]:
-    """Chapter 14's rows: one per sweep (:func:`.ch14_when.findings`)."""
-    return ch14_when.findings(scale)["verdicts"]
+    """Chapter 15's rows: one per sweep (:func:`.ch15_when.findings`)."""
+    return ch15_when.findings(scale)["verdicts"]

@@ -1,4 +1,4 @@
-"""Chapter 14, "When does GenSSS win?": controlled sweeps of one material's structure.
+"""Chapter 15, "When does GenSSS win?": controlled sweeps of one material's structure.
 
 The paper's claim is that GenSSS represents measured heterogeneous scattering more
 accurately than the baselines at equal storage. Whether that holds depends on what the
@@ -502,7 +502,7 @@ def findings(scale: str | None = None) -> dict:
 
 def findings_from(sweeps: dict, sc: str) -> dict:
     """:func:`findings` from already computed sweeps (the logic, testable on its own)."""
-    src = "gensss.experiments.comparison.ch14_when."
+    src = "gensss.experiments.comparison.ch15_when."
     summ = {n: summarize(sw) for n, sw in sweeps.items()}
     sent = {n: sweep_sentence(sweeps[n], summ[n]) for n in sweeps}
     rows = []
