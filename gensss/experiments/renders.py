@@ -77,7 +77,8 @@ from .settings import settings
 __all__ = ["render_settings", "scene_for", "representation", "rendered", "metrics",
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
            "sweep_transport", "linear_fit", "cost_fit", "fig10", "fig11", "fig14",
-           "fig16_renders", "table4", "table2_images", "render_cost", "findings", "time_findings", "table4_ordering",
+           "fig16_renders", "table4", "table2_images", "render_cost", "findings",
+           "time_findings", "table4_ordering",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
            "HOMOGENEOUS_PSNR"]
 
