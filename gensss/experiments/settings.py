@@ -6,7 +6,7 @@ Every experiment reads its work size from :func:`settings` (``section``, ``scale
 - ``search`` -- chapters 4-5: GA rows, generation cap, the optimizer comparison's grid;
 - ``validation`` -- chapter 2: photons, bins and Mitsuba's work in the physics check;
 - ``comparison`` -- chapters 6-11: crop, solver settings, size grids of every baseline;
-- ``render`` -- chapters 12-13: which scene shows which material, the image size and
+- ``render`` -- chapters 12-14: which scene shows which material, the image size and
   samples, the K values rendered, the scenes whose effects are switched off in turn.
 - ``when`` -- chapter 15: the sweeps' sample size, GenSSS's fit, solver settings and the
   values of every knob.
@@ -50,7 +50,7 @@ five SubEdit sizes and five blending sizes, about 2-5 min a material) and chapte
 Two threads do not help these fits: NMF's products are memory-bound (measured on the
 standard chessboard 8x8: rank 4 in 27.7 s on one thread, 25.3 s on two).
 
-Render settings (chapters 12-13) render the comparison chapters' data and fits, so no model is
+Render settings (chapters 12-14) render the comparison chapters' data and fits, so no model is
 fitted twice. The whole comparison sample is mapped onto the object (mapping ``scale``): the
 scenes' own ``crop`` mapping keeps k // 2 texels of wrap margin on each periodic side. At
 standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp
@@ -89,7 +89,10 @@ _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                gensss_K_fig13=10,
                # profile blending's (n_bases, subset) sizes for Table 3 and the Pareto
                # fronts: 7, 11, 15, 23 and 35 doubles per texel (GenSSS K = 5: ~15)
-               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)))
+               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)),
+               # Table 3's searches run in this many processes at once (at most one per
+               # core; gensss.experiments.cache.prefetch), one material and method each
+               workers=1)
 
 _RENDER = dict(
     scenes={"artificial_stone": "torus", "chessboard_8x8": "plane", "chessboard_4x4": "plane",
@@ -144,12 +147,12 @@ SECTIONS: dict[str, dict[str, dict]] = {
         "standard": dict(_COMMON, crop=None, search_rows=128,
                          ga_options={"max_generations": 40}, tucker_kw={},
                          nmf_kw={"tol": 1e-4, "max_iter": 3000, "n_init": 1}, subedit_kw={},
-                         pareto=paper.TABLE3_MATERIALS, threads=1),
+                         pareto=paper.TABLE3_MATERIALS, threads=1, workers=2),
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
                       nmf_kw={"tol": 1e-5, "n_init": 1}, subedit_kw={}, pareto=paper.ALL,
                       threads=None),
     },
-    # Chapters 12-13. ``scenes``: material -> the scene that shows it (each scene file names
+    # Chapters 12-14. ``scenes``: material -> the scene that shows it (each scene file names
     # its own material; blue wax and chessboard 4x4 borrow the cylinder and the plane, and
     # marble close-up the sphere: the globe's shipped mesh has texels of almost no area at
     # its poles, whose exitance B = Φ/A makes hot pixels that dominate an image's RMSE).

@@ -1,4 +1,4 @@
-"""Render figures (chapters 12-13): rendered images in sRGB, the paper's ×10 false-colour
+"""Render figures (chapters 12-14): rendered images in sRGB, the paper's ×10 false-colour
 differences on ``jet``, the pipeline's maps, image PSNR and stage seconds against K, and
 image PSNR against render time with the Pareto front.
 

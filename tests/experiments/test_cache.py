@@ -250,3 +250,48 @@ def test_two_processes_compute_a_result_once(tmpcache):
     assert [p.exitcode for p in procs] == [0, 0]
     assert len(log.read_text().split()) == 1, log.read_text()
     assert not list(tmpcache.rglob("*.lock"))
+
+
+def _square_cached(x, log):
+    """A :func:`cache.prefetch` task: stores x² under key x, logging the pid that computed
+    it."""
+    import os
+
+    def compute():
+        with open(log, "a") as f:
+            f.write(f"{os.getpid()} {x}\n")
+        return {"v": x * x}
+
+    cache.cached_json({"prefetch": x}, compute, name="square")
+
+
+def _fail(x, log):
+    if x == 1:
+        raise ValueError(f"task {x} failed")
+    _square_cached(x, log)
+
+
+def test_prefetch_fills_the_cache_in_worker_processes(tmpcache, monkeypatch):
+    """The tasks run in other processes, and the caller then finds every result stored (it
+    computes nothing); an error in a task reaches the caller; nothing runs where nothing
+    would be stored or nothing may be computed."""
+    import os
+
+    log = tmpcache / "computed.log"
+    assert cache.prefetch(_square_cached, [(x, str(log)) for x in range(4)], 2) == 2
+    rows = [line.split() for line in log.read_text().splitlines()]
+    assert sorted(int(x) for _, x in rows) == [0, 1, 2, 3]
+    assert str(os.getpid()) not in {pid for pid, _ in rows}
+    for x in range(4):
+        hit = cache.cached_json({"prefetch": x}, lambda: pytest.fail("recomputed"),
+                                name="square")
+        assert hit["v"] == x * x
+    with pytest.raises(ValueError, match="task 1 failed"):
+        cache.prefetch(_fail, [(1, str(log)), (5, str(log))], 2)
+    n = len(log.read_text().splitlines())
+    assert cache.prefetch(_square_cached, [(7, str(log)), (8, str(log))], 1) == 0
+    with cache.lookup_only():
+        assert cache.prefetch(_square_cached, [(7, str(log)), (8, str(log))], 2) == 0
+    monkeypatch.setenv("GENSSS_CACHE", "readonly")
+    assert cache.prefetch(_square_cached, [(7, str(log)), (8, str(log))], 2) == 0
+    assert len(log.read_text().splitlines()) == n

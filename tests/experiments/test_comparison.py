@@ -257,6 +257,28 @@ def test_albedos_fig12():
 # --------------------------------------------------------------------------- Table 3
 
 
+def test_table3_searches_in_worker_processes_give_the_same_table(tmp_path, monkeypatch):
+    """Table 3 with its searches in two worker processes (the standard settings' workers)
+    equals the table of the module's one-process run: the workers fill an empty result cache
+    and the table is then read from it, each fit computed once."""
+    serial = C.table3(SC, materials=[M1])["rows"][0]
+    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(tmp_path))
+    calls = []
+    real = C.ch09_storage.prefetch
+    monkeypatch.setattr(C.ch09_storage, "prefetch",
+                        lambda *a: calls.append(real(*a)) or calls[-1])
+    monkeypatch.setattr(C.ch09_storage, "comparison_settings",
+                        lambda sc: dict(C.common.comparison_settings(sc), workers=2))
+    row = C.table3(SC, materials=[M1])["rows"][0]
+    assert calls == [2]
+    for m in ("nmf", "subedit", "blend"):
+        for a, b in ((row[m], serial[m]), (row[m]["interior"], serial[m]["interior"])):
+            assert (a["value"], a["reached"]) == (b["value"], b["reached"]), m
+            assert a["rmse"] == pytest.approx(b["rmse"], rel=1e-12), m   # same fits
+    locks = list(tmp_path.rglob("*.lock"))
+    assert not locks, locks
+
+
 def test_table3_comparable_accuracy_rule():
     t = C.table3(SC, materials=[M1])
     (row,) = t["rows"]
