@@ -54,10 +54,13 @@ Render settings (chapters 12-14) render the comparison chapters' data and fits, 
 fitted twice. The whole comparison sample is mapped onto the object (mapping ``scale``): the
 scenes' own ``crop`` mapping keeps k // 2 texels of wrap margin on each periodic side. At
 standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp
-(121 images, each cached). Measured, on the crop-era comparison data (48 × 48 texels, k = 35
-or 39), for ``book/build.py --chapters 12-rendering 13-renders --force`` with the comparison
-fits already in the result cache and no render in it: 2 min 26 s wall (chapter 12 47 s,
-chapter 13 97 s) with the two cores nearly free (load 1-3). Paper scale uses the scene
+(121 images, each cached). Measured at 15f6617, ``book/build.py --chapters 12 13 14``
+(two kernels): with the comparison fits in the result cache and no render in it, 1 min 58 s
+wall (chapter 12 69 s, 13 107 s, 14 45 s); from an empty result cache (materials built),
+11 min 16 s (13: 672 s, most of it Table 3's size search for Table 4, in two worker
+processes; 14: 442 s, the fits of Figs 11 and 14), with both cores busy throughout (1,282
+CPU seconds). Before chapter 13 was split off chapter 14's figures, the same run took
+13 min 16 s, one core idle for 12 of them. Paper scale uses the scene
 files' 512 × 512.
 """
 
