@@ -40,7 +40,7 @@ from .._io import NotCached, atomic_write, computing_once, looking_up, lookup_on
 
 __all__ = ["CacheWarning", "NotCached", "lookup_only", "looking_up", "cached", "cached_fit",
            "cached_json", "cache_dir", "code_version", "computing_sources", "data_key",
-           "key_hash", "prefetch", "MODELS_SUBDIR", "PRESENTATION"]
+           "key_hash", "MODELS_SUBDIR", "PRESENTATION"]
 
 _PKG = Path(__file__).resolve().parents[1]
 _ROOT = _PKG.parent
@@ -299,36 +299,3 @@ def cached_fit(data: Any, *, scale: str | None = None,
     return cached(key, lambda: fit(data, **fit_kwargs), lambda m, p: m.save(p), load_model,
                   name=getattr(data, "name", "") or "data", suffix=".npz",
                   scale=_data_scale(data, scale), directory=directory)
-
-
-def prefetch(fn: Callable[..., Any], tasks, workers: int) -> int:
-    """Run ``fn(*task)`` for every task in ``workers`` processes at once, for the results
-    they leave in the result cache: a caller that then computes the same results in its own
-    process finds them stored. Return values are dropped; an exception in a task is raised
-    here, and the tasks not yet started are cancelled. Returns the number of processes used.
-
-    Does nothing (returns 0) for ``workers`` <= 1, a single task, ``GENSSS_CACHE`` other
-    than ``on`` (nothing would be stored) or inside :func:`lookup_only` (nothing may be
-    computed). ``fn`` must be importable (a module-level function): the processes are
-    spawned, not forked (a forked torch or BLAS thread pool can hang), and inherit the
-    environment, so the scale, the cache folder and the thread limits are the caller's.
-    Results computed at once by two processes are computed once (the cache's lock), so the
-    tasks may overlap. Put the longest tasks first: they are started in the order given.
-    """
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    tasks = [tuple(t) for t in tasks]
-    n = min(int(workers), len(tasks))
-    if n <= 1 or looking_up() or _mode() != "on":
-        return 0
-    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = [pool.submit(fn, *t) for t in tasks]
-        try:
-            for f in futures:
-                f.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
-    return n

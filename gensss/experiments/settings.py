@@ -54,13 +54,15 @@ Render settings (chapters 12-14) render the comparison chapters' data and fits, 
 fitted twice. The whole comparison sample is mapped onto the object (mapping ``scale``): the
 scenes' own ``crop`` mapping keeps k // 2 texels of wrap margin on each periodic side. At
 standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp
-(121 images, each cached). Measured at 15f6617, ``book/build.py --chapters 12 13 14``
-(two kernels): with the comparison fits in the result cache and no render in it, 1 min 58 s
-wall (chapter 12 69 s, 13 107 s, 14 45 s); from an empty result cache (materials built),
-11 min 16 s (13: 672 s, most of it Table 3's size search for Table 4, in two worker
-processes; 14: 442 s, the fits of Figs 11 and 14), with both cores busy throughout (1,282
-CPU seconds). Before chapter 13 was split off chapter 14's figures, the same run took
-13 min 16 s, one core idle for 12 of them. Paper scale uses the scene
+(121 images, each cached). Measured with ``book/build.py --chapters 12 13 14`` (two
+kernels): from an empty result cache (materials built), 11 min 10 s at c3b9e7d (chapter 12
+62 s, 13 667 s, most of it Table 3's size search for Table 4, 14 407 s, the fits of Figs 11
+and 14), both cores busy throughout (1,125 CPU seconds); before chapter 13 was split off
+chapter 14's figures, 13 min 16 s, one core idle for 12 of them (850 CPU seconds). Running
+Table 3's searches in two worker processes as well (tried at 15f6617, since removed) gave
+11 min 16 s: the cores were already busy; the work itself takes the time. With the
+comparison fits in the result cache and no render in it: 1 min 58 s (chapter 12 69 s, 13
+107 s, 14 45 s). Paper scale uses the scene
 files' 512 × 512.
 """
 
@@ -92,10 +94,7 @@ _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                gensss_K_fig13=10,
                # profile blending's (n_bases, subset) sizes for Table 3 and the Pareto
                # fronts: 7, 11, 15, 23 and 35 doubles per texel (GenSSS K = 5: ~15)
-               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)),
-               # Table 3's searches run in this many processes at once (at most one per
-               # core; gensss.experiments.cache.prefetch), one material and method each
-               workers=1)
+               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)))
 
 _RENDER = dict(
     scenes={"artificial_stone": "torus", "chessboard_8x8": "plane", "chessboard_4x4": "plane",
@@ -150,7 +149,7 @@ SECTIONS: dict[str, dict[str, dict]] = {
         "standard": dict(_COMMON, crop=None, search_rows=128,
                          ga_options={"max_generations": 40}, tucker_kw={},
                          nmf_kw={"tol": 1e-4, "max_iter": 3000, "n_init": 1}, subedit_kw={},
-                         pareto=paper.TABLE3_MATERIALS, threads=1, workers=2),
+                         pareto=paper.TABLE3_MATERIALS, threads=1),
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
                       nmf_kw={"tol": 1e-5, "n_init": 1}, subedit_kw={}, pareto=paper.ALL,
                       threads=None),

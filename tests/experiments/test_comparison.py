@@ -257,47 +257,6 @@ def test_albedos_fig12():
 # --------------------------------------------------------------------------- Table 3
 
 
-def test_table3_worker_tasks_compute_the_whole_table(tmp_path, monkeypatch):
-    """Table 3's worker tasks (``prefetch``: one per material and method, as many processes
-    as the settings' workers and the cores allow) compute all that the table needs: after
-    them the table is read from the result cache alone (lookup_only: a missing result would
-    raise) and equals the module's one-process table. The tasks run here in this process;
-    ``prefetch``'s own test runs tasks in worker processes."""
-    import os
-
-    from gensss.experiments.cache import lookup_only
-
-    serial = C.table3(SC, materials=[M1])["rows"]
-    monkeypatch.setenv("GENSSS_RESULT_CACHE", str(tmp_path))
-
-    class Stop(Exception):
-        pass
-
-    def record(fn, tasks, workers):
-        record.call = (fn, list(tasks), workers)
-        raise Stop
-
-    real = C.ch09_storage.prefetch
-    monkeypatch.setattr(C.ch09_storage, "prefetch", record)
-    monkeypatch.setattr(C.ch09_storage, "comparison_settings",
-                        lambda sc: dict(C.common.comparison_settings(sc), workers=3))
-    with pytest.raises(Stop):
-        C.table3(SC, materials=[M1])
-    fn, tasks, workers = record.call
-    assert workers == min(3, os.cpu_count() or 1)
-    assert sorted(t[:2] for t in tasks) == [(M1, m) for m in ("blend", "nmf", "subedit")]
-    for t in tasks:
-        fn(*t)
-    monkeypatch.setattr(C.ch09_storage, "prefetch", real)   # inside lookup_only: runs nothing
-    with lookup_only():
-        rows = C.table3(SC, materials=[M1])["rows"]
-    for row, ser in zip(rows, serial, strict=True):
-        for m in ("nmf", "subedit", "blend"):
-            for a, b in ((row[m], ser[m]), (row[m]["interior"], ser[m]["interior"])):
-                assert (a["value"], a["reached"]) == (b["value"], b["reached"]), m
-                assert a["rmse"] == pytest.approx(b["rmse"], rel=1e-12), m   # same fits
-
-
 def test_table3_comparable_accuracy_rule():
     t = C.table3(SC, materials=[M1])
     (row,) = t["rows"]

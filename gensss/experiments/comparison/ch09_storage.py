@@ -9,15 +9,12 @@ comparable accuracy, on our data and at the paper's geometry, and of profile ble
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from ... import scale as _scale
 from ...baselines.subedit import subedit_knots
 from ...storage import gensss_bytes
 from .. import ledger as _ledger
-from ..cache import prefetch
 from ..paper import GEOMETRY, TABLE3, TABLE3_MATERIALS, TABLE3_RATIOS, parse_size
 from .common import comparison_data, comparison_settings, evaluated, screen_settings, verdict
 
@@ -123,14 +120,6 @@ def _comparable(name: str, method: str, sc: str, target: float, key: str = "rmse
             "grid": {lab(q): ee[key] for q, ee in seen}}
 
 
-def _search(name: str, method: str, sc: str, K: int) -> None:
-    """Table 3's two searches (data-space and interior RMSE) of one material and method, for
-    the result cache (:func:`table3` runs them in parallel processes)."""
-    g = evaluated(name, "gensss", sc, K=K)
-    _comparable(name, method, sc, g["rmse"])
-    _comparable(name, method, sc, g["rmse_interior"], key="rmse_interior")
-
-
 def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> dict:
     """Table 3: storage of Peers et al., SubEdit and GenSSS K = 5 at comparable accuracy.
 
@@ -156,13 +145,6 @@ def table3(scale: str | None = None, materials=TABLE3_MATERIALS, K: int = 5) -> 
 
     sc = _scale.current(scale)
     s = comparison_settings(sc)
-    # the searches of the materials and methods in parallel processes (settings' workers),
-    # the largest data first; the loop below then finds their fits in the result cache
-    size = {n: comparison_data(n, sc).n_texels * comparison_data(n, sc).n_offsets
-            for n in materials}
-    tasks = sorted(((n, m, sc, K) for n in materials for m in ("blend", "subedit", "nmf")),
-                   key=lambda t: -size[t[0]])
-    prefetch(_search, tasks, min(s["workers"], os.cpu_count() or 1))
     rows = []
     for n in materials:
         g = evaluated(n, "gensss", sc, K=K)
