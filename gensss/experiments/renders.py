@@ -732,7 +732,7 @@ def time_findings(scale: str | None = None) -> dict:
         verdict(fc["r2"] >= LINEAR_R2), src + "k_sweep_renders",
         "the exact transport (= reconstruct, clipped to [0, max] outside the range) adds a "
         "product with a sparse matrix of the entries where the model clips; their number "
-        f"({int(np.min(ks['n_clip']))}–{int(np.max(ks['n_clip']))} over K here) does not grow "
+        f"({int(np.min(ks['n_clip'])):,}–{int(np.max(ks['n_clip'])):,} over K here) does not grow "
         f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both"))
     m = order["mean_ratio"]
     pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
