@@ -406,20 +406,10 @@ def effects_findings(scale: str | None = None) -> dict:
 # =========================================================================== chapter 13
 
 
-def linear_fit(x, y) -> dict:
-    """Least-squares line y ≈ a + b x and its R² (1 − SS_res / SS_tot; 1 for a constant
-    y fitted exactly)."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    b, a = np.polyfit(x, y, 1)
-    res = y - (a + b * x)
-    tot = float(((y - y.mean()) ** 2).sum())
-    r2 = 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0
-    return {"intercept": float(a), "slope": float(b), "r2": r2}
-
-
 def cost_fit(columns: dict, y) -> dict:
     """Least-squares y ≈ c + Σ_j a_j x_j over the named ``columns`` (a column that is zero
-    everywhere is left out, its coefficient 0), and its R² (as :func:`linear_fit`)."""
+    everywhere is left out, its coefficient 0), and its R² (1 − SS_res / SS_tot; 1 for a
+    constant y fitted exactly)."""
     y = np.asarray(y, float)
     names = [n for n, x in columns.items() if np.any(np.asarray(x, float) != 0)]
     X = np.column_stack([np.ones_like(y)] + [np.asarray(columns[n], float) for n in names])
@@ -430,6 +420,12 @@ def cost_fit(columns: dict, y) -> dict:
             "coef": {n: float(coef[1 + names.index(n)]) if n in names else 0.0
                      for n in columns},
             "r2": 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0}
+
+
+def linear_fit(x, y) -> dict:
+    """Least-squares line y ≈ a + b x and its R² (:func:`cost_fit` with one column)."""
+    f = cost_fit({"x": x}, y)
+    return {"intercept": f["intercept"], "slope": f["coef"]["x"], "r2": f["r2"]}
 
 
 def sweep_transport(scale: str | None = None) -> dict:
