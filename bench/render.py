@@ -51,7 +51,7 @@ import render_frame  # noqa: E402  (the ``frame`` sub-command)
 
 import gensss as gs  # noqa: E402
 from gensss import baselines  # noqa: E402
-from gensss.experiments.renders import cost_fit, linear_fit  # noqa: E402
+from gensss.experiments.renders import exact_transport_fit, linear_fit  # noqa: E402
 from gensss.render import transport as T  # noqa: E402
 from gensss.storage import gensss_bytes  # noqa: E402
 
@@ -254,9 +254,7 @@ def cmd_transport(args: argparse.Namespace) -> None:
             line += f"; without the clip {med['no clip'][i]:.4f} s {spread(ts['no clip'][i])}"
         print(line, flush=True)
     meds = np.array(med["exact"])
-    plans = [T.gensss_plan(mk, dtype=dt) for mk in models]   # transport's own, already built
-    n_clip = np.array([sum(c["n_clip"] or 0 for c in p) for p in plans])
-    n_rec = np.array([sum(c["n_clip"] is None for c in p) for p in plans])
+    n_clip, n_rec = np.array([T.clip_work(mk, dtype=dt) for mk in models]).T  # plans built
     del models, fns
     T.clear_cache()
     t5 = float(meds[list(Ks).index(5)])
@@ -269,7 +267,7 @@ def cmd_transport(args: argparse.Namespace) -> None:
         print(f"linear fit over K = {','.join(map(str, Ks))}, {what}: fastest of "
               f"{args.repeat} rounds t = {a:.4f} + {b:.4f} K s, R^2 = {r2:.4f} (target >= "
               f"0.98); on the medians R^2 = {r2m:.4f}")
-    fc = cost_fit({"K": Ks, "n_clip": n_clip, "K_recomputed": Ks * n_rec}, low["exact"])
+    fc = exact_transport_fit(Ks, n_clip, n_rec, low["exact"])
     print(f"exact, fitted to its work (fastest rounds): t = {fc['intercept']:.4f} s + "
           f"{fc['coef']['K']:.4f} s per term + {1e9 * fc['coef']['n_clip']:.3g} ns per clipped "
           f"entry + {fc['coef']['K_recomputed']:.4f} s per term and recomputed channel, "

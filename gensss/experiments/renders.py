@@ -76,7 +76,8 @@ from .settings import settings
 
 __all__ = ["render_settings", "scene_for", "representation", "rendered", "metrics",
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
-           "sweep_transport", "linear_fit", "cost_fit", "fig10", "fig11", "fig14",
+           "sweep_transport", "linear_fit", "cost_fit", "exact_transport_fit", "fig10",
+           "fig11", "fig14",
            "fig16_renders", "table4", "table2_images", "render_cost", "findings",
            "time_findings", "table4_ordering",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
@@ -422,6 +423,15 @@ def cost_fit(columns: dict, y) -> dict:
             "r2": 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0}
 
 
+def exact_transport_fit(K, n_clip, n_recomputed, seconds) -> dict:
+    """The exact transport's seconds fitted to its work (:func:`cost_fit`): K convolutions,
+    the entries of its sparse clip correction, and K per channel whose correction is
+    recomputed per call (:func:`gensss.render.transport.clip_work`)."""
+    K = np.asarray(K)
+    return cost_fit({"K": K, "n_clip": n_clip, "K_recomputed": K * np.asarray(n_recomputed)},
+                    seconds)
+
+
 def linear_fit(x, y) -> dict:
     """Least-squares line y ≈ a + b x and its R² (:func:`cost_fit` with one column)."""
     f = cost_fit({"x": x}, y)
@@ -447,7 +457,7 @@ def sweep_transport(scale: str | None = None) -> dict:
     it. In the standard book built cold at 683b171 (another chapter on the second core),
     the line without the clip had R² = 0.964 on the medians of 15 rounds and 0.986 on
     their minima; at 7213b32, 0.996 on the minima."""
-    from ..render.transport import gensss_plan, transport
+    from ..render.transport import clip_work, transport
 
     sc = _scale.current(scale)
     s = render_settings(sc)
@@ -471,11 +481,9 @@ def sweep_transport(scale: str | None = None) -> dict:
             for r in range(s["sweep_rounds"]):      # disturb a fast one timed after it
                 for i, rep in enumerate(reps):
                     ts[k][r, i] = _transport_once(rep, pieces, fn)
-        plans = [gensss_plan(rep) for rep in reps]     # transport's own, already built
+        work = np.array([clip_work(rep) for rep in reps])  # transport's own plan, built
         return {"K": np.array(Ks), **{k: v.min(axis=0) for k, v in ts.items()},
-                "n_clip": np.array([sum(c["n_clip"] or 0 for c in p) for p in plans]),
-                "n_recomputed": np.array([sum(c["n_clip"] is None for c in p)
-                                          for p in plans]),
+                "n_clip": work[:, 0], "n_recomputed": work[:, 1],
                 **{f"{k}_median": np.median(v, axis=0) for k, v in ts.items()},
                 **{f"{k}_rounds": v for k, v in ts.items()}}
 
@@ -513,9 +521,8 @@ def k_sweep_renders(scale: str | None = None) -> dict:
             "transport_linear": tt["transport_linear"],
             "fit_transport_linear": linear_fit(K, tt["transport_linear"]),
             "n_clip": tt["n_clip"], "n_recomputed": tt["n_recomputed"],
-            "fit_transport_cost": cost_fit(
-                {"K": K, "n_clip": tt["n_clip"], "K_recomputed": K * tt["n_recomputed"]},
-                st["transport_min"]),
+            "fit_transport_cost": exact_transport_fit(K, tt["n_clip"], tt["n_recomputed"],
+                                                      st["transport_min"]),
             "fit_total": linear_fit(K, st["total"]), "rounds": int(s["sweep_rounds"]),
             "reference": ref["image"],
             "images": {int(k): r["image"] for k, r in zip(K, rows, strict=True)}}

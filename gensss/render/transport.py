@@ -76,7 +76,7 @@ from ..data import ScatteringData, exit_index, offsets
 from ..runtime import as_tensor
 
 __all__ = ["transport", "gather", "scatter", "register_transport", "transport_method",
-           "check_irradiance", "gensss_plan", "gensss_transport", "clear_cache"]
+           "check_irradiance", "gensss_plan", "clip_work", "gensss_transport", "clear_cache"]
 
 #: representation class -> (fast transport function, one-line description of the method).
 _REGISTRY: dict[type, tuple[Callable, str]] = {}
@@ -646,6 +646,14 @@ def gensss_plan(m: Any, *, device: Any = None, dtype: Any = None) -> list[dict]:
              "n_clip": int(p["sparse"][c].values().numel()) if c in p["sparse"] else
              (0 if p["mode"][c] == "eval" else None)}
             for c in range(3)]
+
+
+def clip_work(m: Any, *, device: Any = None, dtype: Any = None) -> tuple[int, int]:
+    """The exact transport's work beyond its K convolutions, from :func:`gensss_plan`: the
+    entries of the sparse clip correction over the three channels, and the number of
+    channels whose correction is recomputed per call instead (an N·D·K pass each)."""
+    plan = gensss_plan(m, device=device, dtype=dtype)
+    return (sum(c["n_clip"] or 0 for c in plan), sum(c["n_clip"] is None for c in plan))
 
 
 def gensss_transport(m: Any, E: Any, *, area: Any = None, device: Any = None,
