@@ -108,34 +108,52 @@ def _nnls_offset(G: np.ndarray, h: np.ndarray, *, tol: float, n_iter_max: int
                  ) -> tuple[np.ndarray, int]:
     """min cᵀGc − 2hᵀc with c[..., 0] free and c[..., 1:] >= 0, batched over leading axes.
 
-    The unconstrained solution where it is feasible (exact); elsewhere cyclic coordinate
-    descent from it clipped at 0, each coordinate minimized exactly in turn (the objective
-    never increases), until no coordinate moves by more than ``tol`` times the largest
-    coefficient of its problem.
+    Block principal pivoting (Kim and Park 2011, "Fast nonnegative matrix factorization: an
+    active-set-like method and comparisons"), every problem at once: each iteration solves
+    the unconstrained problem on each problem's passive set (one batched solve) and moves
+    the variables that break the optimality conditions (a passive coefficient below zero,
+    an active one whose gradient pulls it up) across, all of them while that lowers their
+    number, else one (the rule that makes it terminate). A problem stops when none breaks
+    them by more than ``tol`` (coefficients relative to its largest, gradients relative to
+    its largest |h|), so the result is the exact minimizer up to round-off. Returns the
+    coefficients and the iterations of the slowest problem (0: every unconstrained solution
+    was feasible). On the standard jade (64 bases, 8 a texel) it replaced a coordinate
+    descent that ran its 500 sweeps in 16 s without meeting its tolerance.
     """
-    q = G.shape[-1]
-    c = np.linalg.solve(G, h[..., None])[..., 0]
-    bad = (c[..., 1:] < 0).any(axis=-1)
-    if not bad.any():
-        return c, 0
-    Gb, hb = G[bad], h[bad]
-    cb = c[bad]
-    cb[:, 1:] = np.maximum(cb[:, 1:], 0.0)
-    diag = np.einsum("bqq->bq", Gb)
+    shape, q = h.shape, h.shape[-1]
+    G2, h2 = G.reshape(-1, q, q), h.reshape(-1, q)
+    c = np.linalg.solve(G2, h2[..., None])[..., 0]
+    n = len(h2)
+    passive = np.ones((n, q), dtype=bool)
+    ninf, alpha = np.full(n, q + 1), np.full(n, 3)
+    eye = np.eye(q)
+    todo = np.arange(n)
     it = 0
-    for it in range(1, n_iter_max + 1):  # noqa: B007 (it is returned)
-        delta = np.zeros(len(cb))
-        for j in range(q):
-            r = hb[:, j] - np.einsum("bq,bq->b", Gb[:, j], cb) + diag[:, j] * cb[:, j]
-            new = r / diag[:, j]
-            if j > 0:
-                new = np.maximum(new, 0.0)
-            delta = np.maximum(delta, np.abs(new - cb[:, j]))
-            cb[:, j] = new
-        if (delta <= tol * np.maximum(np.abs(cb).max(axis=1), 1e-300)).all():
+    while todo.size:
+        Pa, ca, Ga, ha = passive[todo], c[todo], G2[todo], h2[todo]
+        y = np.einsum("bqr,br->bq", Ga, ca) - ha                       # half the gradient
+        ctol = tol * np.maximum(np.abs(ca).max(axis=1, keepdims=True), 1e-300)
+        ytol = tol * np.maximum(np.abs(ha).max(axis=1, keepdims=True), 1e-300)
+        bad = np.where(Pa, ca < -ctol, y < -ytol)
+        bad[:, 0] = False                                               # the free offset
+        nbad = bad.sum(axis=1)
+        left = nbad > 0
+        if not left.any() or it == n_iter_max:
             break
-    c[bad] = cb
-    return c, it
+        it += 1
+        todo, Pa, Ga, ha, bad, nbad = (x[left] for x in (todo, Pa, Ga, ha, bad, nbad))
+        fewer, a0 = nbad < ninf[todo], alpha[todo]
+        block = fewer | (a0 >= 1)
+        ninf[todo] = np.where(fewer, nbad, ninf[todo])
+        alpha[todo] = np.where(fewer, 3, np.where(a0 >= 1, a0 - 1, a0))
+        last = q - 1 - np.argmax(bad[:, ::-1], axis=1)                # the backup rule
+        flip = np.where(block[:, None], bad, np.arange(q)[None] == last[:, None])
+        Pa = Pa ^ flip
+        M = np.where(Pa[:, :, None] & Pa[:, None, :], Ga, eye)
+        cn = np.linalg.solve(M, np.where(Pa, ha, 0.0)[..., None])[..., 0]
+        passive[todo], c[todo] = Pa, np.where(Pa, cn, 0.0)
+    c[:, 1:] = np.maximum(c[:, 1:], 0.0)   # round-off (or n_iter_max reached): stay feasible
+    return c.reshape(shape), it
 
 
 def _select_exhaustive(beta: np.ndarray, tt: np.ndarray, Gam: np.ndarray, m: int,
@@ -227,8 +245,8 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
         without data (e.g. behind a vein) by linear interpolation in the log and biases the
         others by about as much as its weight.
     tol, n_iter_max : float, int
-        Stop of the coordinate descent for the non-negative weights (largest change of a
-        coefficient relative to the largest one), and its sweeps.
+        Tolerance of the optimality conditions of the non-negative weights (relative; see
+        :func:`_nnls_offset`, block principal pivoting) and its iterations.
     n_init : int
         k-means restarts.
     rng : seed or Generator
@@ -245,7 +263,8 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
     offset : ndarray of shape (3, N)
         a_{x,c}, the log-profile at r = 0 in the units of the data.
     info : dict
-        Knots, subset search ('exhaustive' or 'greedy'), coordinate-descent sweeps, the
+        Knots, subset search ('exhaustive' or 'greedy'), the pivoting iterations of the
+        non-negative weights (``nnls_sweeps``), the
         RMSE of the radial fit (incident form) and any warnings k-means raised (recorded,
         not silenced).
 
@@ -288,7 +307,7 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
       texel's subset: the m bases whose span with the constant fits log p_x best in that
       weighting, over all C(n, m) subsets when there are at most 512, else by forward
       selection among the 24 bases that fit the texel best alone; (4) per texel and
-      channel a, w by non-negative least squares (coordinate descent, a free) on
+      channel a, w by non-negative least squares (block principal pivoting, a free) on
       log p_x with the weights p M_x p (the Gauss-Newton step from log p), then
       ``n_gauss_newton`` Gauss-Newton steps on (p − e^L)ᵀ M_x (p − e^L);
     - incident and exit point: the fit is the incident form's. On the smoke-scale
@@ -531,13 +550,15 @@ class BlendModel(BaseRepresentation):
     def reconstruct(self, rows: Any = None) -> np.ndarray:
         r = check_rows(rows, self.n_texels)
         out = np.zeros((3, len(r), self.n_offsets))
+        # Every texel's profile once (N·m·S): an exit texel's is then gathered, not blended
+        # again for each of the D offsets that reach it (14 % of the cold book's CPU time).
+        L = self.log_profiles() if self.combine == "geometric" else None
         for s in range(0, len(r), _RCHUNK):
             rr = r[s:s + _RCHUNK]
             o, ok = exit_index(self.width, self.height, self.kernel, rr)
-            Li = self.log_profiles(rr) @ self._phi.T
+            Li = (L[:, rr] if L is not None else self.log_profiles(rr)) @ self._phi.T
             if self.combine == "geometric":
-                Lo = np.einsum("cnds,ds->cnd", self.log_profiles(o.ravel()).reshape(
-                    3, len(rr), self.n_offsets, -1), self._phi)
+                Lo = np.einsum("cnds,ds->cnd", L[:, o], self._phi)
                 Li = 0.5 * (Li + Lo)
             out[:, s:s + _RCHUNK] = np.where(ok, np.exp(np.where(ok, Li, 0.0)), 0.0)
         return out
