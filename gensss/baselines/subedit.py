@@ -16,6 +16,7 @@ import time
 from typing import Any
 
 import numpy as np
+import scipy.fft as sfft
 
 from ..data import ScatteringData, exit_index, offsets, radius
 from ..model import BaseRepresentation, check_rows
@@ -120,6 +121,11 @@ def _log_blocks(v: Any, width: int, height: int, kernel: int, scale: float, floo
     return b, yy, n_valid
 
 
+def _blockmul(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Σ_t A[n, s, t] v[c, n, t] as one batched matmul (twice einsum's speed here)."""
+    return np.matmul(A, v.transpose(1, 2, 0)).transpose(2, 0, 1)
+
+
 class _NormalOperator:
     """AᵀA for the SubEdit least squares on an H x W sample, in image form.
 
@@ -153,19 +159,24 @@ class _NormalOperator:
         Kx[h, h] = 0.0
         self.shape = (height + kernel - 1, width + kernel - 1)
         kf = np.moveaxis(Kx[::-1, ::-1], (2, 3), (0, 1))                # (S, S, k, k)
-        self.Khat = np.fft.rfft2(kf, s=self.shape)                     # (S, S, Hp, Wf)
+        Khat = sfft.rfft2(kf, s=self.shape)                             # (S, S, Hp, Wf)
+        self.freq = Khat.shape[2:]
+        # one S x S matrix per frequency, for a batched matmul (einsum's complex loop took
+        # as long as the FFTs)
+        self.Khat = np.ascontiguousarray(Khat.reshape(S, S, -1).transpose(2, 0, 1))
 
     def offdiag(self, l: np.ndarray) -> np.ndarray:
         B, n, S = l.shape
         img = np.moveaxis(l, 2, 1).reshape(B, S, self.H, self.W)
-        L = np.fft.rfft2(img, s=self.shape)                             # (B, S, Hp, Wf)
-        O = np.einsum("stij,btij->bsij", self.Khat, L)
+        L = sfft.rfft2(img, s=self.shape).reshape(B, S, -1)            # (B, S, F)
+        O = np.matmul(self.Khat, L.transpose(2, 1, 0))                  # (F, S, B)
+        O = O.transpose(2, 1, 0).reshape(B, S, *self.freq)
         h = self.k // 2
-        out = np.fft.irfft2(O, s=self.shape)[:, :, h:h + self.H, h:h + self.W]
+        out = sfft.irfft2(O, s=self.shape)[:, :, h:h + self.H, h:h + self.W]
         return np.moveaxis(out.reshape(B, S, n), 1, 2)
 
     def __call__(self, l: np.ndarray) -> np.ndarray:
-        return np.einsum("nst,cnt->cns", self.blocks, l) + 2.0 * self.offdiag(l)
+        return _blockmul(self.blocks, l) + 2.0 * self.offdiag(l)
 
 
 def _solve(data: ScatteringData, channels: list[int], knots: np.ndarray, scale: float,
@@ -194,7 +205,7 @@ def _solve(data: ScatteringData, channels: list[int], knots: np.ndarray, scale: 
         return op(l) + l @ reg
 
     def precond(r: np.ndarray) -> np.ndarray:
-        return np.einsum("nst,cnt->cns", pinv, r)
+        return _blockmul(pinv, r)
 
     x = 0.5 * precond(b)
     r = b - normal(x)
