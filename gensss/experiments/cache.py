@@ -6,7 +6,9 @@ file lives in ``data-synth/cache/<scale>/models/<name>-<hash>.<ext>``. The key a
 includes :func:`code_version`, a hash of the code of every module that computes (all of
 ``gensss`` and its sub-packages except plotting and the command line), so a change to the
 code of any of them invalidates every stored result (an edit of a comment or docstring
-does not); no key carries a hand-bumped version.
+does not); no key carries a hand-bumped version. Each module's code hash is remembered by
+the SHA-256 of its bytes in ``<cache>/code-hashes.json`` (:data:`CODE_MEMO`), so a new
+process parses only the modules that changed.
 
 - :func:`cached_fit` stores :class:`gensss.model.GenSSSModel` fits (``model.save``, atomic),
   keyed by the data's SHA-256 (from its sidecar for memory-mapped data written by
@@ -85,13 +87,52 @@ def _code_of(path: Path) -> bytes:
     return ast.dump(tree).encode()
 
 
+#: File (in the result cache's base folder) that remembers each module's code hash by the
+#: SHA-256 of its bytes, so a process parses only the modules that changed: parsing and
+#: dumping the syntax trees of the whole package took 1.1 s, once in every chapter's kernel.
+CODE_MEMO = "code-hashes.json"
+_MEMO_SIZE = 4096  # entries kept (each edit of a module adds one)
+_SEEN: dict[str, str] = {}  # this process's hashes (a memo elsewhere may lack them)
+
+
+def _code_hashes(files: list[Path]) -> list[str]:
+    """SHA-256 of :func:`_code_of` per file, through :data:`CODE_MEMO` (keyed by the bytes'
+    SHA-256 and the Python version, which prints the trees; a memo that cannot be read is
+    rebuilt, one that cannot be written is skipped)."""
+    import sys
+
+    memo_path = _base() / CODE_MEMO
+    try:
+        memo = json.loads(memo_path.read_text())
+        memo = memo if isinstance(memo, dict) else {}
+    except (OSError, ValueError):
+        memo = {}
+    py = "py%d.%d|" % sys.version_info[:2]
+    out, new = [], {}
+    for p in files:
+        raw = hashlib.sha256(py.encode() + p.read_bytes()).hexdigest()
+        code = memo.get(raw)
+        if not isinstance(code, str):
+            code = new[raw] = _SEEN.get(raw) or hashlib.sha256(_code_of(p)).hexdigest()
+        out.append(_SEEN.setdefault(raw, code))
+    if new and _mode() != "readonly":
+        memo.update(new)
+        try:
+            memo_path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(memo_path, json.dumps(dict(list(memo.items())[-_MEMO_SIZE:])).encode())
+        except OSError:  # a read-only cache: the hashes are recomputed next time
+            pass
+    return out
+
+
 def _source_hash(package: str | os.PathLike | None = None) -> str:
     root = Path(package) if package is not None else _PKG
+    files = computing_sources(root)
     h = hashlib.sha256()
-    for p in computing_sources(root):
+    for p, code in zip(files, _code_hashes(files), strict=True):
         h.update(p.relative_to(root).as_posix().encode())
         h.update(b"\0")
-        h.update(_code_of(p))
+        h.update(code.encode())
     return h.hexdigest()[:16]
 
 
@@ -174,11 +215,15 @@ def key_hash(key_parts: Any) -> str:
 
 def cache_dir(scale: str | None = None, root: str | os.PathLike | None = None) -> Path:
     """``data-synth/cache/<scale>/models`` (created), or ``<root>/<scale>/models``."""
-    base = Path(root) if root is not None else Path(
-        os.environ.get("GENSSS_RESULT_CACHE", _ROOT / "data-synth" / "cache"))
+    base = Path(root) if root is not None else _base()
     d = base / _scale.current(scale) / MODELS_SUBDIR
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+def _base() -> Path:
+    """The result cache's base folder: ``$GENSSS_RESULT_CACHE``, else data-synth/cache."""
+    return Path(os.environ.get("GENSSS_RESULT_CACHE", _ROOT / "data-synth" / "cache"))
 
 
 def _mode() -> str:

@@ -205,6 +205,37 @@ def test_comments_docstrings_and_layout_keep_results(tmpcache, pkg_copy, rel):
     assert cache.code_version() != before
 
 
+def test_code_memo_parses_only_what_changed(tmpcache, pkg_copy, monkeypatch):
+    """The code hashes are remembered by each module's bytes (cache.CODE_MEMO): a second
+    process parses nothing, an edit parses that one module, and the version is the same as
+    without the memo, or with a memo that cannot be read."""
+    parsed = []
+    real = cache._code_of
+    monkeypatch.setattr(cache, "_code_of", lambda p: parsed.append(p.name) or real(p))
+    monkeypatch.setattr(cache, "_SEEN", {})  # the process's own memo: as a new process
+    n = len(cache.computing_sources())
+    v0 = cache.code_version()
+    assert len(parsed) == n and (tmpcache / cache.CODE_MEMO).is_file()
+    cache.code_version.cache_clear()  # as a new process (a chapter's kernel) sees it
+    cache._SEEN.clear()
+    parsed.clear()
+    assert cache.code_version() == v0 and parsed == []
+    _edit(pkg_copy / "baselines" / "svd.py")
+    parsed.clear()
+    v1 = cache.code_version()
+    assert v1 != v0 and parsed == ["svd.py"]
+    for junk in ("{not json", "[1, 2]", '{"x": 3}'):  # unreadable, not a dict, unrelated
+        (tmpcache / cache.CODE_MEMO).write_text(junk)
+        cache.code_version.cache_clear()
+        cache._SEEN.clear()
+        assert cache.code_version() == v1
+    (tmpcache / cache.CODE_MEMO).unlink()
+    cache.code_version.cache_clear()
+    cache._SEEN.clear()
+    monkeypatch.setenv("GENSSS_CACHE", "readonly")  # readonly: computed, never written
+    assert cache.code_version() == v1 and not (tmpcache / cache.CODE_MEMO).exists()
+
+
 def test_no_hand_bumped_versions_in_cache_keys():
     """The code version covers every computing module, so no key carries a "version"."""
     import ast
