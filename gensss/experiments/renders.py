@@ -611,6 +611,7 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
     Table 3's comparable-accuracy rule
     (:func:`gensss.experiments.comparison.table3`), per stage, and as ratios to GenSSS
     K = 5's beside the paper's ratios (its minutes over GenSSS's)."""
+    from ..render.transport import range_modes
     from .comparison.ch09_storage import table3
 
     sc = _scale.current(scale)
@@ -630,6 +631,10 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
             r["seconds"][key] = img["seconds"]
             r["psnr"][key] = (float("inf") if meth == "measured"
                               else metrics(ref, img)["psnr"])
+        # what GenSSS's transport time follows: channels whose GA-chosen range covers much
+        # of the kernel are evaluated at every (x_i, d), not convolved
+        gm = representation(n, "gensss", sc, K=K)
+        r["gensss_range"], r["n_offsets"] = range_modes(gm), gm.n_offsets
         g = r["seconds"]["gensss"]
         r["ratio_transport"] = {k: v["transport_median"] / g["transport_median"]
                                 for k, v in r["seconds"].items()}
@@ -713,6 +718,8 @@ def time_findings(scale: str | None = None) -> dict:
     """Chapter 13's statements and its rows of the claims ledger (one decision per claim):
     render time linear in K (the paper's Fig. 9d, on the transport as the paper describes
     it), what the exact transport's time follows (ours), and Table 4's ordering."""
+    from ..render.transport import EVAL_FRACTION
+
     sc = _scale.current(scale)
     src = "gensss.experiments.renders."
     ks, t4 = k_sweep_renders(sc), table4(sc)
@@ -739,6 +746,10 @@ def time_findings(scale: str | None = None) -> dict:
         f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both"))
     m = order["mean_ratio"]
     pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
+    evaluated = {r["material"]: [f"{'RGB'[c]} {p['n_inside']}/{r['n_offsets']}"
+                                 for c, p in enumerate(r["gensss_range"]) if p["mode"] == "eval"]
+                 for r in t4["rows"]}
+    evaluated = {k: v for k, v in evaluated.items() if v}
     rows.append(_ledger.row(
         "Table 4: measured < GenSSS ≈ SubEdit < Peers et al. in render time",
         ", ".join(f"{k} {pm[k]:.2f}" for k in ("measured", "gensss", "subedit", "nmf"))
@@ -746,9 +757,14 @@ def time_findings(scale: str | None = None) -> dict:
         ", ".join(f"{k} {m[k]:.2f}" for k in ("measured", "gensss", "subedit", "nmf"))
         + " (× GenSSS transport, mean)", verdict(order["ok"]), src + "table4",
         f"transport seconds (the stage that differs); ≈ means within {SIMILAR_TIME}×; "
-        + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in order["checks"].items())))
+        + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in order["checks"].items())
+        + "; GenSSS channels evaluated at every (x_i, d) because the GA's range holds more "
+        f"than {100 * EVAL_FRACTION:.0f} % of the kernel's offsets: "
+        + ("; ".join(f"{k} {', '.join(v)}" for k, v in evaluated.items()) or "none")))
     return {"scale": sc, "k_sweep": ks, "table4": t4, "ordering": order,
-            "paper_ratio_mean": pm, "verdicts": rows}
+            "paper_ratio_mean": pm, "evaluated": evaluated, "eval_fraction": EVAL_FRACTION,
+            "verdicts": rows}
+
 
 
 def findings(scale: str | None = None) -> dict:

@@ -76,7 +76,8 @@ from ..data import ScatteringData, exit_index, offsets
 from ..runtime import as_tensor
 
 __all__ = ["transport", "gather", "scatter", "register_transport", "transport_method",
-           "check_irradiance", "gensss_plan", "clip_work", "gensss_transport", "clear_cache"]
+           "check_irradiance", "range_modes", "gensss_plan", "clip_work", "gensss_transport",
+           "clear_cache"]
 
 #: representation class -> (fast transport function, one-line description of the method).
 _REGISTRY: dict[type, tuple[Callable, str]] = {}
@@ -575,6 +576,17 @@ def _clip_correction(Tm: torch.Tensor, normalized: bool, s: float) -> torch.Tens
     return (clipped - Tm) * float(s)
 
 
+def range_modes(m: Any) -> list[dict]:
+    """Per channel of a ranged GenSSS model, how the transport treats its range, before any
+    clip work (cheap: no product of the factors): ``n_inside``, the offsets within the
+    range, and ``mode``, "eval" where they are more than :data:`EVAL_FRACTION` of the
+    kernel (the model is then evaluated at every (x_i, d), dearer than the measured data's
+    gather), else "fft" (K FFT convolutions plus the direct sum over the range)."""
+    D = m.kernel * m.kernel
+    return [{"mode": "eval" if len(i) > EVAL_FRACTION * D else "fft", "n_inside": len(i)}
+            for i in _gensss_inside(m)]
+
+
 def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> dict:
     """What a renderer computes once per GenSSS model: per channel the mode ("fft" or
     "eval"), the offsets within the range, kernel spectra of the linear part, and the sparse
@@ -583,7 +595,7 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
     N, D, K = W * H, k * k, m.K
     t = m.transform
     inside = _gensss_inside(m)
-    mode = ["eval" if len(inside[c]) > EVAL_FRACTION * D else "fft" for c in range(3)]
+    mode = [r["mode"] for r in range_modes(m)]
     fft = [c for c in range(3) if mode[c] == "fft"]
     conv = _Conv(H, W, k)
     scale = np.where(np.asarray(m.scale) > 0, np.asarray(m.scale), 1.0) \

@@ -12,6 +12,7 @@ from gensss.experiments import ledger
 from gensss.experiments import renders as R
 from gensss.experiments.paper import FIG10, FIG11, FIG14, TABLE3_MATERIALS, TABLE4
 from gensss.render import EFFECTS, list_scenes
+from gensss.render import transport as T
 
 SC = "smoke"
 
@@ -194,6 +195,19 @@ def test_table4_and_table2():
         assert r["paper_ratio"]["gensss"] == 1.0
         # profile blending is rendered too, at Table 3's comparable size; no paper value
         assert "blend" in r["seconds"] and "blend" not in r["paper_ratio"]
+        # GenSSS's channels as its transport treats them (the text names the evaluated ones)
+        gm = R.representation(r["material"], "gensss", SC, K=5)
+        assert r["n_offsets"] == gm.n_offsets and len(r["gensss_range"]) == 3
+        assert r["gensss_range"] == T.range_modes(gm)
+    # the findings name exactly the materials with an evaluated channel, each channel with
+    # a range over more than EVAL_FRACTION of the offsets
+    f = R.time_findings(SC)
+    assert set(f["evaluated"]) == {r["material"] for r in t4["rows"]
+                                   if any(p["mode"] == "eval" for p in r["gensss_range"])}
+    for chans in f["evaluated"].values():
+        for ch in chans:
+            n_in, D = map(int, ch.split()[1].split("/"))
+            assert n_in > f["eval_fraction"] * D
     t2 = R.table2_images(SC)
     assert len(t2["rows"]) == 8
     for r in t2["rows"]:
@@ -296,7 +310,9 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 59.0},
                                   "vs_measured": {"psnr": 30.0}}}}
     paper4 = {k: TABLE4["jade"][k] / TABLE4["jade"]["gensss"] for k in TABLE4["jade"]}
-    t4 = {"rows": [{"ratio_transport": paper4, "paper_ratio": paper4}]}
+    t4 = {"rows": [{"material": "jade", "ratio_transport": paper4, "paper_ratio": paper4,
+                    "gensss_range": [{"mode": "eval", "n_inside": 357}] + 2 * [
+                        {"mode": "fft", "n_inside": 9}], "n_offsets": 361}]}
     for name, val in (("k_sweep_renders", ks), ("fig10", f10), ("fig11", f11),
                       ("fig14", f14), ("fig16_renders", f16), ("table4", t4)):
         monkeypatch.setattr(R, name, lambda scale=None, val=val: val)
@@ -305,6 +321,9 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     assert v["Fig. 9d"] == ledger.NOT_REPRODUCED                   # the paper's form bends
     assert v["Ours"] == ledger.REPRODUCED                          # fit to K and clips
     assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
+    (row4,) = [r for r in R.time_findings(SC)["verdicts"] if r["claim"].startswith("Table 4")]
+    assert row4["note"].endswith("(x_i, d) because the GA's range holds more than 25 % of "
+                                 "the kernel's offsets: jade R 357/361")
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax
     assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 25 but ΔE 1.5 ≤ 2

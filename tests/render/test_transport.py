@@ -279,6 +279,24 @@ def test_identity_genes_need_no_evaluation():
     assert not gs.transforms.get(14, reading="log").is_identity([1.0, rmax])
 
 
+def test_range_modes_is_the_plan_without_its_clip_work(monkeypatch):
+    """range_modes (what Table 4's text reads) gives the plan's modes and offsets within
+    the range, without building the clip correction; a channel is evaluated in full
+    exactly when its range holds more than EVAL_FRACTION of the offsets."""
+    d = make_data(9, 8, 5)
+    rmax = gs.transforms.get(14).bounds(kernel=5)[1][-1]
+    for r in (0.0, 1.0, 1.5, 2.0, rmax):  # 1, 5, 9, 13, 25 of the 25 offsets
+        m = gs.fit(d, K=2, transform=14, genes=np.array([0.7, r]))
+        modes, plan = T.range_modes(m), T.gensss_plan(m)
+        assert [c["n_inside"] for c in modes] == [c["n_inside"] for c in plan]
+        n = modes[0]["n_inside"]
+        assert n == int(np.sum(d.radius <= r))
+        assert modes[0]["mode"] == ("eval" if n > T.EVAL_FRACTION * 25 else "fft"), (r, n)
+        assert [c["mode"] for c in modes] == [c["mode"] if c["mode"] == "eval" else "fft"
+                                              for c in plan]
+    T.clear_cache()
+
+
 @pytest.fixture(scope="module")
 def smoke_material():
     from gensss.synth import load_material
