@@ -23,7 +23,7 @@ def slab_pair(request):
     from gensss.render import variants
     from gensss.render.slab import render_slab
 
-    out = {}
+    out, mc = {}, {}
 
     def get(variant):
         if variant not in out:
@@ -32,11 +32,17 @@ def slab_pair(request):
             m = render_slab(SIGMA_A, SIGMA_S, 0.0, n_bins=8, r_max=R_MAX, resolution=RES,
                             spp=8, irr_spp=1 << 11, seeds=12, beam_radius=1.0,
                             variant=variant, rng=0)
-            kw = dict(photons=100_000, r_edges=m.r_edges, thickness=m.settings["depth_mm"],
-                      beam_radius=1.0, normal_cone_deg=10.0, forced_detection=True, rng=1)
-            p = simulate_profile(SIGMA_A, SIGMA_S, 0.0, pixel_grid=(RES, R_MAX), **kw)
-            q = simulate_profile(SIGMA_A, SIGMA_S, 0.0, **kw)        # exact annuli
-            out[variant] = (m, p, q)
+            # The Monte Carlo depends on the slab's bins and depth, not on the variant: both
+            # variants are compared with the same photons (simulated once, ~10 s).
+            where = (m.r_edges.tobytes(), m.settings["depth_mm"])
+            if where not in mc:
+                kw = dict(photons=100_000, r_edges=m.r_edges,
+                          thickness=m.settings["depth_mm"], beam_radius=1.0,
+                          normal_cone_deg=10.0, forced_detection=True, rng=1)
+                mc[where] = (simulate_profile(SIGMA_A, SIGMA_S, 0.0, pixel_grid=(RES, R_MAX),
+                                              **kw),
+                             simulate_profile(SIGMA_A, SIGMA_S, 0.0, **kw))  # exact annuli
+            out[variant] = (m, *mc[where])
         return out[variant]
     return get
 
