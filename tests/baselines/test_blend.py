@@ -103,6 +103,42 @@ def test_nnls_offset_matches_brute_force():
     assert np.all(f <= best + 1e-8 * np.abs(best).max())
 
 
+def test_nnls_offset_exact_on_ill_conditioned_problems():
+    """Block principal pivoting on what blending meets: 8 nearly collinear atoms (log
+    profiles that differ by a few per cent) and a free offset, 200 problems against all
+    2^8 active sets: optimal to round-off, feasible, and in few iterations; with no
+    iteration allowed the result is still feasible."""
+    from gensss.baselines.blend import _nnls_offset
+
+    g = np.random.default_rng(7)
+    S, q, n = 16, 9, 200
+    r = np.linspace(0, 1, S)
+    base = -3 * r
+    atoms = np.stack([np.ones(S)] + [base * (1 + 0.03 * g.normal()) + 0.01 * g.normal(size=S)
+                                     for _ in range(q - 1)])                  # (q, S)
+    A = np.broadcast_to(atoms.T, (n, S, q)) * (1 + 1e-3 * g.normal(size=(n, S, q)))
+    t = base[None] * g.uniform(0.5, 2, (n, 1)) + 0.05 * g.normal(size=(n, S))
+    G = np.einsum("bsq,bsr->bqr", A, A)
+    h = np.einsum("bsq,bs->bq", A, t)
+    assert np.linalg.cond(G).max() > 1e6                     # hard: nearly collinear
+    c, it = _nnls_offset(G, h, tol=1e-10, n_iter_max=500)
+    assert (c[:, 1:] >= 0).all() and 0 < it < 100
+    f = np.einsum("bq,bqr,br->b", c, G, c) - 2 * np.einsum("bq,bq->b", h, c)
+    best = np.full(n, np.inf)
+    for mask in range(1 << (q - 1)):
+        act = [0] + [j + 1 for j in range(q - 1) if mask >> j & 1]
+        sol = np.linalg.solve(G[:, act][:, :, act], h[:, act][..., None])[..., 0]
+        full = np.zeros((n, q))
+        full[:, act] = sol
+        feas = (full[:, 1:] >= 0).all(axis=1)
+        val = np.einsum("bq,bqr,br->b", full, G, full) - 2 * np.einsum("bq,bq->b", h, full)
+        best = np.where(feas & (val < best), val, best)
+    # exact: within 1e-9 of the optimum's magnitude (round-off of nearly singular solves)
+    assert np.all(f <= best + 1e-9 * np.abs(best))
+    c0, it0 = _nnls_offset(G, h, tol=1e-10, n_iter_max=0)
+    assert it0 == 0 and (c0[:, 1:] >= 0).all() and np.isfinite(c0).all()
+
+
 def test_knots():
     assert blend_knots(1).tolist() == [0.0]
     np.testing.assert_allclose(blend_knots(5), [0, 1, 2 ** .5, 2, 5 ** .5, 8 ** .5])
