@@ -38,24 +38,29 @@ converge in seconds since they were rewritten). What standard still pays:
 - BLAS and torch on one thread: with another process on the two cores, two threads made
   Tucker and GenSSS fits 5-7x slower.
 
-Measured, `make book` from a fresh clone (both runs with the second core mostly free):
-chapters 6-11 took 17.4 min before NMF was chosen by its own RMSE and Table 3 searched
-every size, and 28.6 min after (chapter 6 8.0 min: Tucker, blending and NMF candidates;
-chapter 9 17.5 min). Two costs of that run are gone: every NMF size was fitted twice (quick
-and chapter fits under two file names), and SubEdit was searched up to 24 samples per
-profile (3.4 min for that one fit on the chessboard and on jade, which never reach GenSSS's
-RMSE). Chapter 9 alone then took 11.3 min, the other core running the test suite. What
-remains is chapter 9's search (each of the four materials fits about five NMF ranks,
-five SubEdit sizes and five blending sizes, about 2-5 min a material) and chapter 6's fits.
-Two threads do not help these fits: NMF's products are memory-bound (measured on the
-standard chessboard 8x8: rank 4 in 27.7 s on one thread, 25.3 s on two).
+Measured, `make book` from a fresh clone at 02a3511 (two chapters at once, the environment
+made by `make test` before): 13 min 1 s, chapter execution 778.5 s, 1,313 CPU seconds; of
+the chapters' own seconds, 6 took 354 s (Tucker, blending and NMF candidates), 4 312 s
+(the GA search), 9 217 s (Table 3's size search), 11 142 s and 8 96 s. At 0707c7e the same
+build took 17 min 32 s (1,050 s of execution): since then profile blending's NNLS is solved
+by block principal pivoting (16.4 s -> 0.88 s on the standard jade at 64 bases, subset 8,
+and exact where coordinate descent stopped 1e-3 short of the optimum), its reconstruction
+evaluates each texel's profile once, and SubEdit's normal operator runs as batched matrix
+products (the 16-sample chessboard 4x4 fit 86.5 s -> 68.5 s). Earlier costs gone before
+that: every NMF size fitted twice under two file names, SubEdit searched up to 24 samples
+per profile (3.4 min a fit on the chessboard and on jade, which never reach GenSSS's
+RMSE). What remains is chapter 9's search (each of the four materials fits about five NMF
+ranks, five SubEdit sizes and five blending sizes) and chapter 6's fits. Two threads do not
+help these fits: NMF's products are memory-bound (measured on the standard chessboard 8x8:
+rank 4 in 27.7 s on one thread, 25.3 s on two).
 
 Render settings (chapters 12-14) render the comparison chapters' data and fits, so no model is
 fitted twice. The whole comparison sample is mapped onto the object (mapping ``scale``): the
 scenes' own ``crop`` mapping keeps k // 2 texels of wrap margin on each periodic side. At
 standard scale images are 192 × 192 (the scene files say 256 × 256) at the paper's 16 spp
 (121 images, each cached). Measured with ``book/build.py --chapters 12 13 14`` (two
-kernels): from an empty result cache (materials built), 11 min 10 s at c3b9e7d (chapter 12
+kernels): from an empty result cache (materials built), 6 min 30 s at 02a3511 (chapter 12
+58 s, 13 388 s, 14 313 s; 735 CPU seconds), and 11 min 10 s at c3b9e7d (chapter 12
 62 s, 13 667 s, most of it Table 3's size search for Table 4, 14 407 s, the fits of Figs 11
 and 14), both cores busy throughout (1,125 CPU seconds); before chapter 13 was split off
 chapter 14's figures, 13 min 16 s, one core idle for 12 of them (850 CPU seconds). Running

@@ -180,12 +180,17 @@ def _oriented_maps(H=10, W=11, rng=0):
 def test_heterogeneous_oriented_data_are_reciprocal(mixing, model):
     # Random orientation and ratio per texel: the pair's tensor is the log-Euclidean mean of
     # the endpoints' (or along the segment), symmetric in (x_i, x_o), so R(x_i, x_o) =
-    # R(x_o, x_i) to float64 round-off (1e-12 of the peak).
+    # R(x_o, x_i) to float64 round-off. Tolerance 1e-10 of the peak: run alone the two agree
+    # to 1e-16 of it, but in one make test worker (after other test files) 22 of 36,300
+    # entries differed by up to 1.7e-12 of the peak (not reproduced alone, with other thread
+    # counts or heap states; most likely a summation order in the quadrature's BLAS
+    # products, amplified by the dipole's real-minus-virtual difference). A pair rule that
+    # is not reciprocal differs by percent, like the > 10 % the orientation makes below.
     maps = _oriented_maps()
     d = synthesize(maps, 7, 0.4, mixing=mixing, model=model)
     assert d.meta["rows_capped"] == 0 and d.meta["anisotropic"]
     f = d.to_full()
-    np.testing.assert_allclose(f, f.transpose(0, 2, 1), rtol=0, atol=1e-12 * f.max())
+    np.testing.assert_allclose(f, f.transpose(0, 2, 1), rtol=0, atol=1e-10 * f.max())
     # ... and the orientation matters (not vacuous): the isotropic data differ by > 10 %.
     iso = MaterialMaps(maps.sigma_a, maps.sigma_s, maps.eta, maps.vein, maps.tau)
     e = synthesize(iso, 7, 0.4, mixing=mixing, model=model).values
