@@ -149,7 +149,7 @@ def _verdict_pct(ours: float, paper: float, tol_pp: float = 1.0) -> str:
 def _transform_gains(scale: str) -> list[dict]:
     from .. import transforms
     from .paper import MEAN_CHANGE as PAPER_MEAN_CHANGE
-    from .search import fig4, mean_change
+    from .search import channel_sharing, fig4, mean_change
 
     res = fig4(scale)
     M = len(res["materials"])
@@ -166,15 +166,19 @@ def _transform_gains(scale: str) -> list[dict]:
     rows.append(row("ID 15 lowers the mean rank-1 RMSE vs plain SVD",
                     _pct(PAPER_MEAN_CHANGE[15]), _pct(ours),
                     _verdict_pct(ours, PAPER_MEAN_CHANGE[15]), src, note))
-    i1, i2 = res["labels"].index("1"), res["labels"].index("2")
-    e1, e2 = res["rmse"][:, i1], res["rmse"][:, i2]
-    better = int(np.sum(e1 < e2 * (1 - 1e-6)))
-    worse = int(np.sum(e1 > e2 * (1 + 1e-6)))
+    pairs = channel_sharing(res)
+    decide = [p for p in pairs if p["decides"]]
+    better, worse = sum(p["better"] for p in decide), sum(p["worse"] for p in decide)
     v = REPRODUCED if better > worse else NOT_REPRODUCED
-    rows.append(row("per-channel transformation (ID 1) fits better than shared (ID 2)",
-                    "per channel better", f"better on {better}/{M}, worse on {worse}/{M} "
-                    f"(mean change {mean_change(res, 1):+.3f} % vs {mean_change(res, 2):+.3f} %)",
-                    v, src))
+    rows.append(row("per-channel transformations fit better than shared ones (IDs 1&2)",
+                    "per channel better", "; ".join(
+                        f"{p['op']} (ID {p['per_channel']} vs {p['shared']}): better on "
+                        f"{p['better']}/{p['n']}, worse on {p['worse']}/{p['n']}"
+                        for p in pairs), v, src,
+                    "decided by the log and saturating-exponential pairs: our IDs 1&2 are "
+                    "powers, and a power's rank-1 reconstruction is itself rank 1, so at "
+                    "K = 1 neither can beat plain SVD (Eckart-Young): at best both reach "
+                    "the identity (Table 1 is lost; the family is ours)"))
     i9, i13 = res["labels"].index("9"), res["labels"].index("13")
     g9, g13 = res["generations"][:, i9].mean(), res["generations"][:, i13].mean()
     capped = bool(res["capped"][:, [i9, i13]].any())
@@ -189,7 +193,7 @@ def _transform_gains(scale: str) -> list[dict]:
 
 @claim("ga-optimum", order=30)
 def _ga_optimum(scale: str) -> list[dict]:
-    from .search import optimizer_comparison
+    from .search import ga_sweep_summary, optimizer_comparison
 
     o = optimizer_comparison(scale)
     g = o["grid"]["value"]
@@ -199,11 +203,15 @@ def _ga_optimum(scale: str) -> list[dict]:
         v = REPRODUCED if gap <= 1.0 else NOT_REPRODUCED
         claim_text = ("the GA finds the optimum of the transformation's genes" if name == "GA"
                       else f"(comparison) {name} with the GA's evaluation budget")
+        note = f"{o['material']}, channel {'RGB'[o['channel']]}, ID 14; tolerance 1 %"
+        if name == "GA":
+            note += "; " + ", ".join(
+                f"population {s['population']}: {s['found']}/{s['runs']} runs within 1 % "
+                f"({s['seconds']:.2g} s a run)" for s in ga_sweep_summary(o))
         rows.append(row(claim_text, "converges (no number)",
                         f"{gap:+.2f} % from the all-rows grid optimum in {m['seconds']:.2g} s "
                         f"({m['evaluations']} evaluations)", v,
-                        "gensss.experiments.search.optimizer_comparison",
-                        f"{o['material']}, channel {'RGB'[o['channel']]}, ID 14; tolerance 1 %"))
+                        "gensss.experiments.search.optimizer_comparison", note))
     return rows
 
 

@@ -7,7 +7,9 @@
   generations and seconds; every fit through :func:`gensss.experiments.cache.cached_fit`.
 - :func:`reading_verdict` -- which reading of ID 14 comes closest to the paper's -3.835 %.
 - :func:`optimizer_comparison` -- the GA against a dense grid over the genes (full-data
-  rank-1 fitness) and CMA-ES, in accuracy and seconds.
+  rank-1 fitness) and CMA-ES, in accuracy and seconds, and the GA at several population
+  sizes (:func:`ga_sweep_summary`);
+- :func:`channel_sharing` -- per-channel genes against genes shared by the channels.
 
 Cost: a GA run scores a population of chromosomes per generation; every score is a rank-1
 SVD of a (search_rows, D) matrix. ``settings("search", scale)``
@@ -27,8 +29,9 @@ from .cache import cached_fit, cached_json, data_key
 from .paper import MEAN_CHANGE
 from .settings import settings
 
-__all__ = ["variants", "variant_label", "fit_kwargs", "fig4",
-           "fig4_cell", "svd_rank1", "reading_verdict", "optimizer_comparison", "table1"]
+__all__ = ["variants", "variant_label", "fit_kwargs", "fig4", "fig4_cell", "svd_rank1",
+           "reading_verdict", "optimizer_comparison", "ga_sweep_summary", "channel_sharing",
+           "SHARING_PAIRS", "table1"]
 
 def variants() -> list[tuple[int, str | None]]:
     """(ID, reading) of every transformation variant: IDs 1-15, ID 14 in both readings."""
@@ -240,8 +243,9 @@ def optimizer_comparison(scale: str | None = None, material: str | None = None,
         return _compare(data, channel, kw, cfg, rng)
 
     return cached_json({"kind": "optimizers", "data": data_key(data), "channel": channel,
-                        "fit": kw, "grid": list(cfg["grid"])}, compute,
-                       name=f"{name}-optimizers", scale=sc)
+                        "fit": kw, "grid": list(cfg["grid"]),
+                        "sweep": [list(cfg["ga_populations"]), int(cfg["ga_runs"])]},
+                       compute, name=f"{name}-optimizers", scale=sc)
 
 
 def _compare(data, channel, kw, cfg, rng) -> dict:
@@ -305,4 +309,66 @@ def _compare(data, channel, kw, cfg, rng) -> dict:
                          "evaluations": n_eval, "best": np.asarray(trace),
                          "generations": len(trace)}
     out["methods"] = methods
+
+    # The GA's population against its price: each size run from ``ga_runs`` seeds.
+    opts = dict(kw["ga_options"] or {})
+    opts.pop("population_size", None)
+    sweep, seeds = [], np.random.default_rng(rng + 1).spawn(int(cfg["ga_runs"]))
+    for P in cfg["ga_populations"]:
+        for i, seed in enumerate(seeds):
+            t0 = time.perf_counter()
+            res = ga.minimize(sub, lo, hi, rng=seed, population_size=int(P), **opts)
+            sec = time.perf_counter() - t0
+            sweep.append({"population": int(P), "run": i, "x": np.asarray(res.x),
+                          "value": float(full(np.asarray(res.x)[None])[0]),
+                          "value_search": float(res.fun), "seconds": sec,
+                          "evaluations": int(res.n_evaluations),
+                          "generations": int(res.generations)})
+    out["ga_sweep"] = sweep
+    return out
+
+
+def ga_sweep_summary(cmp: dict, tol_pct: float = 1.0) -> list[dict]:
+    """Per population size of :func:`optimizer_comparison`'s GA sweep: the runs, how many
+    came within ``tol_pct`` % of the grid optimum (all rows), the median and best all-rows
+    value, and the median seconds and evaluations of one run."""
+    g = cmp["grid"]["value"]
+    out = []
+    for P in sorted({r["population"] for r in cmp["ga_sweep"]}):
+        rs = [r for r in cmp["ga_sweep"] if r["population"] == P]
+        out.append({"population": P, "runs": len(rs),
+                    "found": int(sum(100 * (r["value"] / g - 1) <= tol_pct for r in rs)),
+                    "value": float(np.median([r["value"] for r in rs])),
+                    "best": float(min(r["value"] for r in rs)),
+                    "seconds": float(np.median([r["seconds"] for r in rs])),
+                    "evaluations": int(np.median([r["evaluations"] for r in rs])),
+                    "tol_pct": tol_pct})
+    return out
+
+
+#: The family's pairs that differ only in sharing the genes across channels:
+#: (per-channel ID, shared ID, operator).
+SHARING_PAIRS = ((1, 2, "pow"), (4, 5, "log"), (6, 7, "satexp"))
+
+
+def channel_sharing(res: dict, rtol: float = 1e-6) -> list[dict]:
+    """Per-channel genes against genes shared by the three channels, per pair of
+    :data:`SHARING_PAIRS`, over the materials of :func:`fig4`: how often the per-channel
+    variant is lower in rank-1 RMSE (beyond ``rtol``), how often higher, and the mean change
+    against plain SVD of both.
+
+    ``decides`` is False for the power pair: a power's rank-1 reconstruction
+    (s u v^T)^(1/alpha) = s^(1/alpha) u^(1/alpha) (v^(1/alpha))^T is itself a rank-1 matrix
+    (u, v >= 0 for non-negative data, Perron-Frobenius), and no rank-1 matrix has a lower
+    RMSE than the truncated SVD (Eckart-Young), so at K = 1 both IDs can at best equal plain
+    SVD, at alpha = 1, whatever the channels share."""
+    out = []
+    for a, b, op in SHARING_PAIRS:
+        ea = res["rmse"][:, res["labels"].index(str(a))]
+        eb = res["rmse"][:, res["labels"].index(str(b))]
+        out.append({"per_channel": a, "shared": b, "op": op, "decides": op != "pow",
+                    "n": len(ea), "better": int(np.sum(ea < eb * (1 - rtol))),
+                    "worse": int(np.sum(ea > eb * (1 + rtol))),
+                    "change_per_channel": mean_change(res, a),
+                    "change_shared": mean_change(res, b)})
     return out

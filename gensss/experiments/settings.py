@@ -116,15 +116,20 @@ SECTIONS: dict[str, dict[str, dict]] = {
         "paper": dict(width=128, height=128, kernel=39, kmax=20),
     },
     # Chapters 4-5: materials (None = all eight), GA rows, GA generation cap (None =
-    # MATLAB's 100 x n_genes with its stall test), the grid (alpha values x range values)
-    # and the material of the optimizer comparison.
+    # MATLAB's 100 x n_genes with its stall test), the grid (alpha values x range values),
+    # the material of the optimizer comparison, and its GA sweep: the population sizes
+    # (the paper's 10 x n_genes = 20, MATLAB's default 50 for <= 5 genes, more) and the
+    # seeded runs of each (a GA run on the search rows takes about 0.3 s per 20
+    # individuals at standard scale).
     "search": {
         "smoke": dict(materials=None, search_rows=64, max_generations=10, grid=(21, 12),
-                      compare="artificial_stone"),
+                      compare="artificial_stone", ga_populations=(20, 50), ga_runs=2),
         "standard": dict(materials=None, search_rows=128, max_generations=None,
-                         grid=(41, 24), compare="artificial_stone"),
+                         grid=(41, 24), compare="artificial_stone",
+                         ga_populations=(20, 50, 100), ga_runs=5),
         "paper": dict(materials=None, search_rows=1024, max_generations=None, grid=(61, 40),
-                      compare="artificial_stone"),
+                      compare="artificial_stone", ga_populations=(20, 50, 100, 200),
+                      ga_runs=5),
     },
     # Chapter 2's physics check. ``mitsuba`` lists the materials rendered with Mitsuba:
     # marble's ~10^3 scattering events per path are too slow for the scalar variant below

@@ -48,3 +48,57 @@ def test_optimizer_comparison_smoke(tmpcache):
     assert es["evaluations"] <= ga["evaluations"] + 20
     for m in (ga, es):
         assert np.isfinite(m["value"]) and m["seconds"] > 0 and len(m["x"]) == 2
+    # the GA sweep: every population size from the same seeds, scored on all rows
+    cfg = settings("search", "smoke")
+    sw = o["ga_sweep"]
+    assert len(sw) == len(cfg["ga_populations"]) * cfg["ga_runs"]
+    assert all(np.isfinite(r["value"]) and r["value"] > 0 and r["seconds"] > 0 for r in sw)
+    summ = search.ga_sweep_summary(o)
+    assert [s["population"] for s in summ] == sorted(cfg["ga_populations"])
+    for s in summ:
+        rs = [r for r in sw if r["population"] == s["population"]]
+        assert s["runs"] == cfg["ga_runs"] and 0 <= s["found"] <= s["runs"]
+        assert s["best"] == min(r["value"] for r in rs)
+        # a bigger population scores more chromosomes per generation
+        assert s["evaluations"] >= s["population"]
+
+
+def test_channel_sharing_counts_each_pair():
+    labels = [str(i) for i in range(1, 14)] + ["14 (power)", "14 (log)", "15"]
+    rmse = np.ones((3, len(labels)))
+    svd = np.ones(3)
+    col = {lab: i for i, lab in enumerate(labels)}
+    rmse[:, col["4"]] = [0.9, 1.0, 1.2]     # log: per channel better, equal, worse
+    rmse[:, col["6"]] = [0.9, 0.8, 1.0]     # satexp: better twice
+    change = 100 * (rmse / svd[:, None] - 1)
+    res = {"labels": labels, "rmse": rmse, "mean_change_pct": change.mean(0)}
+    by_op = {p["op"]: p for p in search.channel_sharing(res)}
+    assert (by_op["pow"]["better"], by_op["pow"]["worse"], by_op["pow"]["decides"]) == (0, 0,
+                                                                                       False)
+    assert (by_op["log"]["better"], by_op["log"]["worse"]) == (1, 1)
+    assert (by_op["satexp"]["better"], by_op["satexp"]["worse"]) == (2, 0)
+    assert np.isclose(by_op["satexp"]["change_per_channel"], -10.0)
+
+
+@pytest.mark.parametrize("tid", [1, 2])
+def test_a_power_never_beats_rank1_svd(tid):
+    # Why the power pair cannot decide per-channel against shared (channel_sharing): the
+    # rank-1 reconstruction of R^alpha, taken back by the power 1/alpha, is itself rank 1,
+    # and the truncated SVD is the best rank-1 matrix. Through the package's own fit, on
+    # profiles whose width varies per texel (far from rank 1), for powers on both sides of
+    # 1: never below plain SVD beyond float64 round-off (1e-9 relative). The check can
+    # fail: ID 10, a power that clips its reconstruction at the channel maximum (not rank
+    # 1), is 1.6 % below plain SVD on these data at alpha = 0.9.
+    import gensss as gs
+
+    g = np.random.default_rng(3)
+    W, H, k = 10, 9, 7
+    alb, width = 0.3 + 0.6 * g.random((3, W * H)), 0.5 + 2.5 * g.random((3, W * H))
+    v = alb[:, :, None] * np.exp(-gs.data.radius(k)[None, None] / width[:, :, None])
+    data = gs.ScatteringData(v, width=W, height=H, kernel=k)
+    # plain rank-1 SVD: ID 1 at alpha = 1 is the identity
+    svd = gs.metrics.model_rmse(gs.fit(data, K=1, transform=1, genes=np.ones((3, 1))), data)
+    lo, hi = gs.transforms.get(tid).bounds(data)
+    for a in np.linspace(max(lo[0], 0.2), min(hi[0], 3.0), 9):
+        m = gs.fit(data, K=1, transform=tid, genes=np.full((3, 1), a))
+        assert gs.metrics.model_rmse(m, data) >= svd * (1 - 1e-9), a
