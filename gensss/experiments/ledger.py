@@ -193,25 +193,35 @@ def _transform_gains(scale: str) -> list[dict]:
 
 @claim("ga-optimum", order=30)
 def _ga_optimum(scale: str) -> list[dict]:
+    """The GA decided over seeds: the chapter's run and the sweep's runs at the paper's
+    population (10 per gene) are within 1 % of the grid optimum in more than half."""
     from .search import ga_sweep_summary, optimizer_comparison
 
     o = optimizer_comparison(scale)
     g = o["grid"]["value"]
-    rows = []
-    for name, m in o["methods"].items():
-        gap = 100 * (m["value"] / g - 1)
-        v = REPRODUCED if gap <= 1.0 else NOT_REPRODUCED
-        claim_text = ("the GA finds the optimum of the transformation's genes" if name == "GA"
-                      else f"(comparison) {name} with the GA's evaluation budget")
-        note = f"{o['material']}, channel {'RGB'[o['channel']]}, ID 14; tolerance 1 %"
-        if name == "GA":
-            note += "; " + ", ".join(
-                f"population {s['population']}: {s['found']}/{s['runs']} runs within 1 % "
-                f"({s['seconds']:.2g} s a run)" for s in ga_sweep_summary(o))
-        rows.append(row(claim_text, "converges (no number)",
-                        f"{gap:+.2f} % from the all-rows grid optimum in {m['seconds']:.2g} s "
-                        f"({m['evaluations']} evaluations)", v,
-                        "gensss.experiments.search.optimizer_comparison", note))
+    src = "gensss.experiments.search.optimizer_comparison"
+    base = f"{o['material']}, channel {'RGB'[o['channel']]}, ID 14; tolerance 1 %"
+    es = o["methods"]["CMA-ES"]
+    gap = 100 * (es["value"] / g - 1)
+    rows = [row("(comparison) CMA-ES with the GA's evaluation budget", "converges (no number)",
+                f"{gap:+.2f} % from the all-rows grid optimum in {es['seconds']:.2g} s "
+                f"({es['evaluations']} evaluations)", REPRODUCED if gap <= 1.0 else NOT_REPRODUCED,
+                src, base)]
+    m = o["methods"]["GA"]
+    gap = 100 * (m["value"] / g - 1)
+    sweep = ga_sweep_summary(o)
+    own = [s for s in sweep if s["population"] == 10 * len(m["x"])]
+    found = int(gap <= 1.0) + sum(s["found"] for s in own)
+    runs = 1 + sum(s["runs"] for s in own)
+    ours = (f"{gap:+.2f} % from the all-rows grid optimum in the chapter's run "
+            f"({m['seconds']:.2g} s, {m['evaluations']} evaluations); within 1 % in {found} of "
+            f"{runs} runs at the paper's population of {10 * len(m['x'])}")
+    rows.append(row("the GA finds the optimum of the transformation's genes",
+                    "converges (no number)", ours,
+                    REPRODUCED if 2 * found > runs else NOT_REPRODUCED, src,
+                    base + "; decided over the seeded runs; " + ", ".join(
+                        f"population {s['population']}: {s['found']}/{s['runs']} runs within "
+                        f"1 % ({s['seconds']:.2g} s a run)" for s in sweep)))
     return rows
 
 

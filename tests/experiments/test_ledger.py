@@ -77,3 +77,31 @@ def test_lookup_only_refuses_to_build_a_material(tmp_path):
     with lookup_only(), pytest.raises(NotCached, match="jade"):
         synth.build("jade", "smoke", tmp_path)
     assert not list(tmp_path.glob("*.npy"))
+
+
+@pytest.mark.parametrize("hits, verdict", [(3, ledger.NOT_REPRODUCED), (4, ledger.REPRODUCED)])
+def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, verdict):
+    # The chapter's own GA run misses the grid optimum by 50 %; of 5 further runs at the
+    # paper's population (10 per gene = 20) ``hits`` come within 1 %: the verdict needs
+    # more than half of the 6 runs, and the runs at population 50 do not count.
+    import numpy as np
+
+    from gensss.experiments import search
+
+    def run(P, i, gap):
+        return {"population": P, "run": i, "x": np.zeros(2), "value": 1.0 + gap,
+                "value_search": 1.0, "seconds": 0.1, "evaluations": 50 * P, "generations": 50}
+
+    cmp = {"material": "m", "channel": 1, "grid": {"value": 1.0},
+           "methods": {"GA": {"x": np.zeros(2), "value": 1.5, "seconds": 0.2,
+                              "evaluations": 1000},
+                       "CMA-ES": {"x": np.zeros(2), "value": 1.0, "seconds": 0.3,
+                                  "evaluations": 1000}},
+           "ga_sweep": [run(20, i, 0.0 if i < hits else 0.3) for i in range(5)]
+           + [run(50, i, 0.0) for i in range(5)]}
+    monkeypatch.setattr(search, "optimizer_comparison", lambda scale=None: cmp)
+    rows = {r["claim"]: r for r in ledger.CLAIMS["ga-optimum"][1]("smoke")}
+    r = rows["the GA finds the optimum of the transformation's genes"]
+    assert r["verdict"] == verdict
+    assert f"within 1 % in {hits} of 6 runs" in r["ours"]
+    assert "population 50: 5/5" in r["note"]
