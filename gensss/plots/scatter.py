@@ -11,18 +11,38 @@ from matplotlib.figure import Figure
 from ..metrics import pareto_front
 from ._style import METHOD_MARKERS, SERIES_COLOURS, _fig_ax, _rc, method_colour, scale_badge
 
+_POINT_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
+
+
+def _readable_log_ticks(axis, values) -> None:
+    """Tick labels on a log axis as plain numbers: 1-2-5 steps where the data span a decade
+    or more, every 1..9 step where they span less (matplotlib's default then labels minor
+    ticks as 3x10^-1, 4x10^-1, ... that run into each other)."""
+    from matplotlib import ticker
+
+    v = np.asarray([x for x in values if x > 0], dtype=float)
+    if v.size == 0:
+        return
+    span = np.log10(v.max() / v.min()) if v.size > 1 else 0.0
+    subs = (1.0, 2.0, 5.0) if span >= 1 else tuple(np.arange(1.0, 10.0))
+    axis.set_major_locator(ticker.LogLocator(subs=subs))
+    axis.set_major_formatter(ticker.FuncFormatter(lambda x, _: f"{x:.3g}"))
+    axis.set_minor_formatter(ticker.NullFormatter())
+
 
 def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str = "RMSE",
                      logx: bool = True, logy: bool = True, front: bool = True,
                      title: str | None = None, ax=None, scale: str | None = None) -> Figure:
-    """RMSE against seconds, one labelled point per method or setting.
+    """RMSE against seconds, one point per method or setting, named in the legend.
 
     Parameters
     ----------
     points : mapping or sequence
         ``{label: (seconds, rmse)}`` or a sequence of mappings with keys ``label``,
         ``seconds``, ``rmse``. With ``front=True`` the Pareto front (no point both faster
-        and more accurate) is joined by a line.
+        and more accurate) is joined by a line. Each point has its own marker and colour,
+        drawn hollow, so points at the same place stay visible (labels beside the points
+        ran into each other there).
     """
     if isinstance(points, Mapping):
         rows = [(str(k), float(v[0]), float(v[1])) for k, v in points.items()]
@@ -32,17 +52,22 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
     fig, ax = _fig_ax(ax, height=3.4)
     with _rc():
         for i, (lab, t, e) in enumerate(rows):
-            ax.plot([t], [e], "o", color=SERIES_COLOURS[i % len(SERIES_COLOURS)])
-            ax.annotate(lab, (t, e), xytext=(4, 3), textcoords="offset points", fontsize=8)
+            ax.plot([t], [e], ls="", marker=_POINT_MARKERS[i % len(_POINT_MARKERS)], ms=8,
+                    mfc="none", mew=1.6, color=SERIES_COLOURS[i % len(SERIES_COLOURS)],
+                    label=lab)
         if front and len(rows) > 1:
             fr = pareto_front([{"t": t, "e": e} for _, t, e in rows], "t", "e")
             ax.plot([p["t"] for p in fr], [p["e"] for p in fr], "-", color="0.6", lw=0.8,
                     zorder=0, label="Pareto front")
-            ax.legend()
+        if rows:
+            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                      borderaxespad=0.0)
         if logx and rows and all(t > 0 for _, t, _ in rows):
             ax.set_xscale("log")
+            _readable_log_ticks(ax.xaxis, [t for _, t, _ in rows])
         if logy and rows and all(e > 0 for _, _, e in rows):
             ax.set_yscale("log")
+            _readable_log_ticks(ax.yaxis, [e for _, _, e in rows])
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.set_title(title or "accuracy against time")

@@ -152,10 +152,15 @@ def test_accuracy_vs_time_labels_and_front():
     pts = {"GenSSS K=5": (2.0, 0.01), "SVD K=5": (0.5, 0.02), "NMF": (10.0, 0.03)}
     fig = plots.accuracy_vs_time(pts, scale="smoke")
     ax = fig.axes[0]
-    assert {t.get_text() for t in ax.texts} == set(pts)
+    # every point named in the legend, each with its own marker (points at one place stay
+    # apart); the log axis labelled in plain numbers, no minor labels running together
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [*pts, "Pareto front"]
+    assert len({ln.get_marker() for ln in ax.lines if ln.get_label() in pts}) == len(pts)
     front = [ln for ln in ax.lines if ln.get_label() == "Pareto front"][0]
     assert list(front.get_xdata()) == [0.5, 2.0]  # NMF is dominated
     _render(fig)
+    assert "0.5" in {t.get_text() for t in ax.get_xticklabels()}
+    assert not any(t.get_text() for t in ax.get_xminorticklabels())
     rows = [{"label": "a", "seconds": 0.0, "rmse": 0.1}, {"label": "b", "seconds": np.nan,
                                                         "rmse": 1}]
     fig = plots.accuracy_vs_time(rows, scale="smoke")
