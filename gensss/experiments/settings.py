@@ -38,15 +38,16 @@ converge in seconds since they were rewritten). What standard still pays:
 - BLAS and torch on one thread: with another process on the two cores, two threads made
   Tucker and GenSSS fits 5-7x slower.
 
-Measured, `make book` from a fresh clone at 02a3511 (two chapters at once, the environment
-made by `make test` before): 13 min 1 s, chapter execution 778.5 s, 1,313 CPU seconds; of
-the chapters' own seconds, 6 took 354 s (Tucker, blending and NMF candidates), 4 312 s
-(the GA search), 9 217 s (Table 3's size search), 11 142 s and 8 96 s. At 0707c7e the same
-build took 17 min 32 s (1,050 s of execution): since then profile blending's NNLS is solved
-by block principal pivoting (16.4 s -> 0.88 s on the standard jade at 64 bases, subset 8,
-and exact where coordinate descent stopped 1e-3 short of the optimum), its reconstruction
-evaluates each texel's profile once, and SubEdit's normal operator runs as batched matrix
-products (the 16-sample chessboard 4x4 fit 86.5 s -> 68.5 s). Earlier costs gone before
+Measured, `make book` from a fresh clone at 359022d (two chapters at once, the environment
+made by `make test` before): 11 min 1 s, chapter execution 658 s, 1,256 CPU seconds; of
+the chapters' own seconds, 6 took 294 s (Tucker, blending and NMF candidates), 4 272 s
+(the GA search), 9 202 s (Table 3's size search), 11 130 s and 8 70 s (at 02a3511, 13 min
+1 s). At 0707c7e the same build took 17 min 32 s (1,050 s of execution): since then
+profile blending's NNLS is solved by block principal pivoting (16.4 s -> 0.88 s on the
+standard jade at 64 bases, subset 8, and exact where coordinate descent stopped 1e-3 short
+of the optimum), its reconstruction evaluates each texel's profile once, and SubEdit's
+normal operator runs as batched matrix products (the 16-sample chessboard 4x4 fit 86.5 s
+-> 68.5 s). Earlier costs gone before
 that: every NMF size fitted twice under two file names, SubEdit searched up to 24 samples
 per profile (3.4 min a fit on the chessboard and on jade, which never reach GenSSS's
 RMSE). What remains is chapter 9's search (each of the four materials fits about five NMF
