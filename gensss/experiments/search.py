@@ -31,7 +31,7 @@ from .settings import settings
 
 __all__ = ["variants", "variant_label", "fit_kwargs", "fig4", "fig4_cell", "svd_rank1",
            "reading_verdict", "optimizer_comparison", "ga_sweep_summary", "channel_sharing",
-           "SHARING_PAIRS", "table1"]
+           "sharing_pairs", "table1"]
 
 def variants() -> list[tuple[int, str | None]]:
     """(ID, reading) of every transformation variant: IDs 1-15, ID 14 in both readings."""
@@ -346,14 +346,19 @@ def ga_sweep_summary(cmp: dict, tol_pct: float = 1.0) -> list[dict]:
     return out
 
 
-#: The family's pairs that differ only in sharing the genes across channels:
-#: (per-channel ID, shared ID, operator).
-SHARING_PAIRS = ((1, 2, "pow"), (4, 5, "log"), (6, 7, "satexp"))
+def sharing_pairs() -> list[tuple[int, int, str]]:
+    """The family's pairs of transformations that differ only in sharing their genes across
+    the channels: (per-channel ID, shared ID, operator), from :mod:`gensss.transforms`
+    (IDs 1 & 2 power, 4 & 5 log, 6 & 7 saturating exponential)."""
+    fam = [transforms.get(i) for i in transforms.ids()]
+    kind = {t.id: (t.op, t.normalized, t.ranged) for t in fam}
+    return [(a.id, b.id, a.op) for a in fam for b in fam
+            if a.per_channel and not b.per_channel and kind[a.id] == kind[b.id]]
 
 
 def channel_sharing(res: dict, rtol: float = 1e-6) -> list[dict]:
     """Per-channel genes against genes shared by the three channels, per pair of
-    :data:`SHARING_PAIRS`, over the materials of :func:`fig4`: how often the per-channel
+    :func:`sharing_pairs`, over the materials of :func:`fig4`: how often the per-channel
     variant is lower in rank-1 RMSE (beyond ``rtol``), how often higher, and the mean change
     against plain SVD of both.
 
@@ -363,7 +368,7 @@ def channel_sharing(res: dict, rtol: float = 1e-6) -> list[dict]:
     RMSE than the truncated SVD (Eckart-Young), so at K = 1 both IDs can at best equal plain
     SVD, at alpha = 1, whatever the channels share."""
     out = []
-    for a, b, op in SHARING_PAIRS:
+    for a, b, op in sharing_pairs():
         ea = res["rmse"][:, res["labels"].index(str(a))]
         eb = res["rmse"][:, res["labels"].index(str(b))]
         out.append({"per_channel": a, "shared": b, "op": op, "decides": op != "pow",

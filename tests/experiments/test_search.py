@@ -64,6 +64,7 @@ def test_optimizer_comparison_smoke(tmpcache):
 
 
 def test_channel_sharing_counts_each_pair():
+    assert search.sharing_pairs() == [(1, 2, "pow"), (4, 5, "log"), (6, 7, "satexp")]
     labels = [str(i) for i in range(1, 14)] + ["14 (power)", "14 (log)", "15"]
     rmse = np.ones((3, len(labels)))
     svd = np.ones(3)
