@@ -29,6 +29,7 @@ import ast
 import hashlib
 import json
 import os
+import sys
 import warnings
 from collections.abc import Callable, Mapping
 from functools import lru_cache
@@ -99,8 +100,6 @@ def _code_hashes(files: list[Path]) -> list[str]:
     """SHA-256 of :func:`_code_of` per file, through :data:`CODE_MEMO` (keyed by the bytes'
     SHA-256 and the Python version, which prints the trees; a memo that cannot be read is
     rebuilt, one that cannot be written is skipped)."""
-    import sys
-
     memo_path = _base() / CODE_MEMO
     try:
         memo = json.loads(memo_path.read_text())

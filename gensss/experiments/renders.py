@@ -77,9 +77,8 @@ from .settings import settings
 __all__ = ["render_settings", "scene_for", "representation", "rendered", "metrics",
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
            "sweep_transport", "linear_fit", "cost_fit", "exact_transport_fit", "fig10",
-           "fig11", "fig14",
-           "fig16_renders", "table4", "table2_images", "render_cost", "findings",
-           "time_findings", "table4_ordering",
+           "fig11", "fig14", "fig16_renders", "table4", "table2_images", "render_cost",
+           "findings", "time_findings", "table4_ordering",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
            "HOMOGENEOUS_PSNR"]
 
@@ -764,7 +763,6 @@ def time_findings(scale: str | None = None) -> dict:
     return {"scale": sc, "k_sweep": ks, "table4": t4, "ordering": order,
             "paper_ratio_mean": pm, "evaluated": evaluated, "eval_fraction": EVAL_FRACTION,
             "verdicts": rows}
-
 
 
 def findings(scale: str | None = None) -> dict:

@@ -582,9 +582,12 @@ def range_modes(m: Any) -> list[dict]:
     range, and ``mode``, "eval" where they are more than :data:`EVAL_FRACTION` of the
     kernel (the model is then evaluated at every (x_i, d), dearer than the measured data's
     gather), else "fft" (K FFT convolutions plus the direct sum over the range)."""
-    D = m.kernel * m.kernel
+    return _modes(_gensss_inside(m), m.kernel * m.kernel)
+
+
+def _modes(inside: list[np.ndarray], D: int) -> list[dict]:
     return [{"mode": "eval" if len(i) > EVAL_FRACTION * D else "fft", "n_inside": len(i)}
-            for i in _gensss_inside(m)]
+            for i in inside]
 
 
 def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> dict:
@@ -595,7 +598,7 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
     N, D, K = W * H, k * k, m.K
     t = m.transform
     inside = _gensss_inside(m)
-    mode = [r["mode"] for r in range_modes(m)]
+    mode = [r["mode"] for r in _modes(inside, D)]
     fft = [c for c in range(3) if mode[c] == "fft"]
     conv = _Conv(H, W, k)
     scale = np.where(np.asarray(m.scale) > 0, np.asarray(m.scale), 1.0) \
