@@ -30,6 +30,7 @@ a failing chapter, with its traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
 import copy
 import datetime as dt
 import hashlib
@@ -233,6 +234,7 @@ class Execution(threading.Thread):
                  threads: int | None = None):
         from nbclient import NotebookClient
         from tqdm import tqdm
+        from traitlets.config import Config
 
         super().__init__(daemon=True)
         self.ch, self.scale, self.timeout, self.lane = ch, scale, timeout, lane
@@ -245,8 +247,13 @@ class Execution(threading.Thread):
         self.bar = tqdm(total=sum(c.cell_type == "code" for c in self.nb.cells), position=lane,
                         desc=f"{ch.rel} [{scale}]", unit="cell", file=sys.stderr,
                         disable=not progress, dynamic_ncols=True)
+        # The kernel talks over IPC sockets in a folder of its own: a TCP port is picked,
+        # released and only then bound by the kernel, so kernels started at the same moment
+        # (side by side here, another build, a test worker) can take each other's port and die.
+        self.sockets = tempfile.mkdtemp(prefix="gensss-kernel-")
         self.client = NotebookClient(
             self.nb, kernel_name=KERNEL, timeout=timeout, allow_errors=False,
+            config=Config(KernelManager={"transport": "ipc", "ip": f"{self.sockets}/k"}),
             record_timing=True, resources={"metadata": {"path": str(ch.path.parent)}},
             on_cell_start=lambda cell_index, **_: setattr(self, "cell", cell_index),
             on_cell_executed=lambda **_: self.bar.update(1))
@@ -258,6 +265,9 @@ class Execution(threading.Thread):
             self.client.execute(env=self.env)
         except BaseException as exc:  # handed to the main thread
             self.exc = exc
+        finally:  # a kernel that failed to start left nbclient's exit hook behind
+            atexit.unregister(self.client._cleanup_kernel)
+            shutil.rmtree(self.sockets, ignore_errors=True)
         self.seconds = time.perf_counter() - self.t0
 
     def kill(self):

@@ -321,14 +321,20 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
     says so; a failing chapter ends the one beside it and is reported as it is alone."""
     stamps = tmp_path / "stamps"
     stamps.mkdir()
-    for name in ("01-a", "02-b"):
+    for name in ("01-a", "02-b"):  # each notes when it slept and how its kernel is reached
         _notebook(tiny / "book" / f"{name}.ipynb", [("md", f"# {name}"), (
-            "code", f"import time, pathlib\nt0 = time.time()\ntime.sleep(1.5)\n"
-                    f"pathlib.Path({str(stamps / name)!r}).write_text(f'{{t0}} {{time.time()}}')")])
+            "code", "import json, time, pathlib\nfrom ipykernel.connect import get_connection_info"
+                    "\nt0 = time.time()\ntime.sleep(1.5)\n"
+                    f"pathlib.Path({str(stamps / name)!r}).write_text(f'{{t0}} {{time.time()}} '"
+                    " + json.loads(get_connection_info())['transport'])")])
     _, rep = run_build(*_args(tiny, tmp_path), "--jobs", "2")
     assert rep["executed"] == ["book/01-a.ipynb", "book/02-b.ipynb"]  # chapter order
-    (a0, a1), (b0, b1) = (map(float, (stamps / n).read_text().split()) for n in ("01-a", "02-b"))
-    assert max(a0, b0) < min(a1, b1), "the two chapters did not run at the same time"
+    (a0, a1, ta), (b0, b1, tb) = ((stamps / n).read_text().split() for n in ("01-a", "02-b"))
+    assert max(float(a0), float(b0)) < min(float(a1), float(b1)), \
+        "the two chapters did not run at the same time"
+    # Over TCP a kernel binds ports that were picked and released before it started, so two
+    # kernels started at once (here, or in another test worker) could take the same port.
+    assert (ta, tb) == ("ipc", "ipc")
     manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
     assert {e["jobs"] for e in manifest["chapters"].values()} == {2}
     page = (tmp_path / "out" / "_book" / "reproduce.html").read_text()
@@ -345,13 +351,30 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
     _notebook(tiny / "book" / "02-b.ipynb", [("md", "# b"), (
         "code", "import time\ntime.sleep(3)\nraise ValueError('b exploded')")])
     proc, _ = run_build(*_args(tiny, tmp_path), "--jobs", "2", check=False)
-    assert proc.returncode == 1 and "chapter book/02-b.ipynb raised" in proc.stderr
+    assert proc.returncode == 1 and "chapter book/02-b.ipynb raised" in proc.stderr, proc.stderr
     t0 = time.monotonic()
     while _alive(int(pidfile.read_text())) and time.monotonic() - t0 < 10:
         time.sleep(0.2)
     assert not _alive(int(pidfile.read_text())), "the other chapter's kernel outlived the build"
     proc, _ = run_build(*_args(tiny, tmp_path), "--jobs", "0", check=False)
     assert proc.returncode == 2 and "--jobs 0" in proc.stderr
+
+
+def test_kernel_that_cannot_start_is_reported_without_exit_noise(rebuilt, tmp_path):
+    """A kernel that dies at start: the chapter is named, the kernel's own words are kept, and
+    no traceback of nbclient's exit hook follows the report (it ran on a cleaned-up client)."""
+    spec = tmp_path / "jupyter" / "kernels" / build_mod.KERNEL
+    spec.mkdir(parents=True)
+    (spec / "kernel.json").write_text(json.dumps({
+        "argv": [sys.executable, "-c", "import sys; sys.exit('no kernel here')",
+                 "-f", "{connection_file}"], "display_name": "broken", "language": "python"}))
+    (rebuilt / "book" / "02-b.ipynb").write_text(
+        (rebuilt / "book" / "02-b.ipynb").read_text().replace("Beta", "Beta, edited"))
+    proc, _ = run_build(*_args(rebuilt, tmp_path), check=False,
+                        env={"JUPYTER_PATH": str(tmp_path / "jupyter")})
+    assert proc.returncode == 1, proc.stderr
+    assert "chapter book/02-b.ipynb: could not execute: RuntimeError" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr, proc.stderr
 
 
 def test_failing_chapter_reports_chapter_cell_traceback(rebuilt, tmp_path):
