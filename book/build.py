@@ -8,23 +8,23 @@ Usage::
                          [--renderer auto|quarto|nbconvert] [--timeout SECONDS] [--jobs N]
 
 Scale: ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook of ``_quarto.yml``
-runs in its own ``python3`` kernel (nbclient) with ``GENSSS_SCALE`` set, in the notebook's
-folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do), ``--jobs`` kernels at
-once (default one per core, at most 4; each then gets ``OMP_NUM_THREADS`` = its share of the
-cores, and a result two chapters need is computed once, see ``execute``). Executed notebooks are
-cached in ``book/.cache/<scale>/`` and run again when their cells, any file of the package
-(all sub-packages), the recipes, the data they read (the sidecars in ``data-synth/cache/
-<scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default ``**/*.json``; each
-holds its array's SHA-256, hashed after the build so that data a chapter writes does not
-re-run it), the scale or the execution settings changed. Rendering: Quarto where a ``quarto``
-command exists, else nbconvert with the template ``book/templates/book/``, applying the ``#|``
-options (label, fig-cap, tbl-cap, fig-alt, echo, code-fold, code-summary, output, include),
-per-chapter figure/table numbers, ``@fig-``/``@tbl-``/``@sec-`` references, ``[@key]``
-citations (pybtex), MathJax from PyPI (no CDN) and the appendix "Reproduce this book". A
-chapter that raises stops the build (exit 1) naming chapter, cell and traceback; pages are
-swapped in only when all rendered; SIGTERM/SIGINT end the kernel, remove partial files and
-exit 143/130 saying what was not written. No gensss import: a broken package must show up as
-a failing chapter, with its traceback.
+runs in its own ``python3`` kernel (nbclient, over IPC sockets) with ``GENSSS_SCALE`` set, in
+the notebook's folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do),
+``--jobs`` kernels at once (default one per core, at most 4; each then gets ``OMP_NUM_THREADS``
+= its share of the cores, and a result two chapters need is computed once, see ``execute``).
+Executed notebooks are cached in ``book/.cache/<scale>/`` and run again when their cells, any
+file of the package (all sub-packages), the recipes, the data they read (the sidecars in
+``data-synth/cache/<scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default
+``**/*.json``; each holds its array's SHA-256, hashed after the build so that data a chapter
+writes does not re-run it), the scale or the execution settings changed. Rendering: Quarto where
+a ``quarto`` command exists, else nbconvert with the template ``book/templates/book/``, applying
+the ``#|`` options (label, fig-cap, tbl-cap, fig-alt, echo, code-fold, code-summary, output,
+include), per-chapter figure/table numbers, ``@fig-``/``@tbl-``/``@sec-`` references, ``[@key]``
+citations (pybtex), MathJax from PyPI (no CDN) and the appendix "Reproduce this book". A chapter
+that raises stops the build (exit 1) naming chapter, cell and traceback; pages are swapped in
+only when all rendered; SIGTERM/SIGINT end the kernel, remove partial files and exit 143/130
+saying what was not written. No gensss import: a broken package must show up as a failing
+chapter, with its traceback.
 """
 
 from __future__ import annotations
@@ -279,6 +279,7 @@ class Execution(threading.Thread):
             proc.kill()
         self.join(10)
         self.bar.close()
+        shutil.rmtree(self.sockets, ignore_errors=True)
 
     def result(self):
         """The executed notebook and its seconds, or a :class:`BuildError` naming the cell
