@@ -316,25 +316,31 @@ def test_signal_stops_build_cleanly(rebuilt, tmp_path, sig):
     assert list(manifest["chapters"]) == ["book/01-a.ipynb"]  # 02-b is not cached
 
 
+def _meet(mine: Path, other: Path) -> str:
+    """Cell code: note ``mine`` (with the kernel's transport), then wait up to 120 s for
+    ``other``: two chapters that meet were alive at the same time, however slowly each
+    kernel started (fixed sleeps overlapped only while the kernels started alike)."""
+    return ("import json, pathlib, time\nfrom ipykernel.connect import get_connection_info\n"
+            f"pathlib.Path({str(mine)!r}).write_text("
+            "json.loads(get_connection_info())['transport'])\nt0 = time.monotonic()\n"
+            f"while not pathlib.Path({str(other)!r}).exists():\n"
+            "    assert time.monotonic() - t0 < 120, 'no chapter ran beside this one'\n"
+            "    time.sleep(0.05)\n")
+
+
 def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
-    """--jobs 2: both chapters' kernels run at once (their sleeps overlap), the appendix
+    """--jobs 2: both chapters' kernels run at once (each waits for the other), the appendix
     says so; a failing chapter ends the one beside it and is reported as it is alone."""
     stamps = tmp_path / "stamps"
     stamps.mkdir()
-    for name in ("01-a", "02-b"):  # each notes when it slept and how its kernel is reached
+    for name, other in (("01-a", "02-b"), ("02-b", "01-a")):  # 1 s together once both run
         _notebook(tiny / "book" / f"{name}.ipynb", [("md", f"# {name}"), (
-            "code", "import json, time, pathlib\nfrom ipykernel.connect import get_connection_info"
-                    "\nt0 = time.time()\ntime.sleep(1.5)\n"
-                    f"pathlib.Path({str(stamps / name)!r}).write_text(f'{{t0}} {{time.time()}} '"
-                    " + json.loads(get_connection_info())['transport'])")])
+            "code", _meet(stamps / name, stamps / other) + "time.sleep(1)")])
     _, rep = run_build(*_args(tiny, tmp_path), "--jobs", "2")
     assert rep["executed"] == ["book/01-a.ipynb", "book/02-b.ipynb"]  # chapter order
-    (a0, a1, ta), (b0, b1, tb) = ((stamps / n).read_text().split() for n in ("01-a", "02-b"))
-    assert max(float(a0), float(b0)) < min(float(a1), float(b1)), \
-        "the two chapters did not run at the same time"
     # Over TCP a kernel binds ports that were picked and released before it started, so two
     # kernels started at once (here, or in another test worker) could take the same port.
-    assert (ta, tb) == ("ipc", "ipc")
+    assert [(stamps / n).read_text() for n in ("01-a", "02-b")] == ["ipc", "ipc"]
     manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
     assert {e["jobs"] for e in manifest["chapters"].values()} == {2}
     page = (tmp_path / "out" / "_book" / "reproduce.html").read_text()
@@ -344,12 +350,12 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
     assert wall["jobs"] == 2 and wall["chapters"] == 2
     assert max(seconds) <= wall["seconds"] < sum(seconds)  # side by side, not one after another
     assert f"ran 2 of them in <strong>{wall['seconds']:.1f} s</strong>" in page
-    pidfile = tmp_path / "a.pid"
+    pidfile, started = tmp_path / "a.pid", tmp_path / "b.started"
     _notebook(tiny / "book" / "01-a.ipynb", [("md", "# a"), (
         "code", f"import os, pathlib, time\npathlib.Path({str(pidfile)!r}).write_text("
                 "str(os.getpid()))\ntime.sleep(600)")])
-    _notebook(tiny / "book" / "02-b.ipynb", [("md", "# b"), (
-        "code", "import time\ntime.sleep(3)\nraise ValueError('b exploded')")])
+    _notebook(tiny / "book" / "02-b.ipynb", [("md", "# b"), (  # raises once a is running
+        "code", _meet(started, pidfile) + "raise ValueError('b exploded')")])
     proc, _ = run_build(*_args(tiny, tmp_path), "--jobs", "2", check=False)
     assert proc.returncode == 1 and "chapter book/02-b.ipynb raised" in proc.stderr, proc.stderr
     t0 = time.monotonic()
