@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["SMALL_ELEMS", "as_tensor", "limit_threads", "threads_for"]
+__all__ = ["SMALL_ELEMS", "as_tensor", "limit_threads", "threads_for", "tbmm"]
 
 #: Below this many elements per operation, one thread is faster: the parallel region's
 #: start-up and barrier cost more than the work (5x on a loaded 2-core machine, measured).
@@ -69,3 +69,18 @@ def as_tensor(a: Any, device: Any = None, dtype: torch.dtype | None = None) -> t
     if not t.is_floating_point():
         t = t.to(torch.float64)
     return t.to(device) if device is not None else t
+
+
+def tbmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``aᵀ b`` batched over the leading axis: (B, N, r), (B, N, D) -> (B, r, D).
+
+    On the CPU through numpy's BLAS on views of the same memory (no copy): torch's MKL runs
+    products with a transposed operand slowly. For NMF's ``Wᵀ Y`` (3 x 5104 x 361 data by
+    rank 6, one thread, AMD EPYC, ``bench/products.py``): ``torch.bmm(Y.mT, W)`` (its
+    transpose, what the NMF computed before) 31.1 ms, ``torch.bmm(W.mT, Y)`` 17.3 ms, this
+    8.8 ms. Elsewhere (a GPU), and where autograd is on, ``torch.bmm``.
+    """
+    if a.device.type == "cpu" and b.device.type == "cpu" and a.dtype == b.dtype \
+            and not (a.requires_grad or b.requires_grad):
+        return torch.from_numpy(np.matmul(a.numpy().transpose(0, 2, 1), b.numpy()))
+    return torch.bmm(a.transpose(1, 2), b)

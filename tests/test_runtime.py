@@ -5,7 +5,7 @@ import warnings
 import numpy as np
 import torch
 
-from gensss.runtime import SMALL_ELEMS, as_tensor, limit_threads, threads_for
+from gensss.runtime import SMALL_ELEMS, as_tensor, limit_threads, tbmm, threads_for
 
 
 def test_as_tensor_shares_memory_and_converts():
@@ -37,3 +37,25 @@ def test_limit_threads_restores():
         assert torch.get_num_threads() == 1
     with threads_for(SMALL_ELEMS):
         assert torch.get_num_threads() == before
+
+
+def test_tbmm_is_the_transposed_batched_product():
+    # Against torch.bmm: same BLAS-level product, other summation order, so agreement to
+    # 1e-13 of the float64 result's scale (1e-5 in float32), for strided and read-only
+    # inputs (numpy views of torch memory), and through torch.bmm where autograd is on.
+    g = torch.Generator().manual_seed(0)
+    a = torch.rand(3, 50, 9, generator=g, dtype=torch.float64)
+    b = torch.rand(3, 40, 50, generator=g, dtype=torch.float64).transpose(1, 2)  # strided
+    ref = torch.bmm(a.transpose(1, 2), b)
+    out = tbmm(a, b)
+    assert out.shape == (3, 9, 40) and out.dtype == torch.float64
+    assert float((out - ref).abs().max()) <= 1e-13 * float(ref.abs().max())
+    ro = np.array(b.numpy())
+    ro.flags.writeable = False
+    assert torch.allclose(tbmm(a, as_tensor(ro)), ref, rtol=0, atol=1e-13 * float(ref.max()))
+    a32, b32 = a.float(), b.float()
+    assert tbmm(a32, b32).dtype == torch.float32
+    assert torch.allclose(tbmm(a32, b32), ref.float(), rtol=1e-5, atol=0)
+    w = a.clone().requires_grad_(True)
+    tbmm(w, b).sum().backward()  # the torch path: the gradient is b's row sums, per batch
+    assert torch.allclose(w.grad, b.sum(2, keepdim=True).expand_as(w))

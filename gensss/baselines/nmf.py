@@ -110,7 +110,7 @@ def clustered_hals(Y: Any, P: Any, labels: Any, W0: Any, H0: Any, xx: Any, *,
     """
     import torch
 
-    from ..runtime import as_tensor
+    from ..runtime import as_tensor, tbmm
 
     tol = check_float("tol", tol, "clustered_hals", strict=False)
     max_iter = check_int("max_iter", max_iter, "clustered_hals")
@@ -159,7 +159,7 @@ def clustered_hals(Y: Any, P: Any, labels: Any, W0: Any, H0: Any, xx: Any, *,
         A = torch.bmm(Yt, H.transpose(1, 2))                             # (B, N, r)
         Gc = torch.einsum("bcd,bld,bjd->bclj", P2, H, H)                 # (B, C, r, r)
         _cd(A, W, lambda j, G=Gc: G[:, :, :, j][:, lab])
-        Bm = torch.bmm(Yt.transpose(1, 2), W)                            # (B, D, r)
+        Bm = tbmm(W, Yt).transpose(1, 2)                                 # (B, D, r)
         Gw = torch.stack([torch.einsum("bnl,bnj->blj", W[:, m], W[:, m]) for m in members],
                          dim=1)                                          # (B, C, r, r)
         Q = torch.einsum("bcd,bclj->bdlj", P2, Gw)                       # (B, D, r, r)
