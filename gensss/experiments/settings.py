@@ -53,7 +53,10 @@ per profile (3.4 min a fit on the chessboard and on jade, which never reach GenS
 RMSE). What remains is chapter 9's search (each of the four materials fits about five NMF
 ranks, five SubEdit sizes and five blending sizes) and chapter 6's fits. Two threads do not
 help these fits: NMF's products are memory-bound (measured on the standard chessboard 8x8:
-rank 4 in 27.7 s on one thread, 25.3 s on two).
+rank 4 in 27.7 s on one thread, 25.3 s on two). On an AMD EPYC machine torch's MKL ran the
+sweep's product with the transposed data 3.5x slower than numpy's BLAS; it now goes through
+numpy (:func:`gensss.runtime.tbmm`): chapter 6's results from an empty result cache, one
+thread, 504.6 s -> 272.6 s at 5841c45, the same numbers.
 
 Render settings (chapters 12-14) render the comparison chapters' data and fits, so no model is
 fitted twice. The whole comparison sample is mapped onto the object (mapping ``scale``): the
