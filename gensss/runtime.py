@@ -1,5 +1,6 @@
 """Torch runtime helpers shared by every module that computes with torch: tensors from
-numpy without copies, and how many threads an operation runs on.
+numpy without copies, how many threads an operation runs on, and a product torch's CPU
+BLAS runs slowly.
 
 Kept apart from the factorization (:mod:`gensss.factor`) so that the fit, the
 transformations, the synthetic-data builder and the experiments share one thread policy.
@@ -74,8 +75,9 @@ def as_tensor(a: Any, device: Any = None, dtype: torch.dtype | None = None) -> t
 def tbmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``aᵀ b`` batched over the leading axis: (B, N, r), (B, N, D) -> (B, r, D).
 
-    On the CPU through numpy's BLAS on views of the same memory (no copy): torch's MKL runs
-    products with a transposed operand slowly. For NMF's ``Wᵀ Y`` (3 x 5104 x 361 data by
+    On the CPU through numpy's BLAS on views of the same memory (no copy): torch's MKL ran
+    this product at half numpy's speed or less (``Y Hᵀ``, the sweep's other product, it runs
+    as fast as numpy, so that one stays in torch). For NMF's ``Wᵀ Y`` (3 x 5104 x 361 data by
     rank 6, one thread, AMD EPYC, ``bench/products.py``): ``torch.bmm(Y.mT, W)`` (its
     transpose, what the NMF computed before) 31.1 ms, ``torch.bmm(W.mT, Y)`` 17.3 ms, this
     8.8 ms. Elsewhere (a GPU), and where autograd is on, ``torch.bmm``.
