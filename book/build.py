@@ -279,7 +279,7 @@ class Execution(threading.Thread):
             proc.kill()
         self.join(10)
         self.bar.close()
-        shutil.rmtree(self.sockets, ignore_errors=True)
+        shutil.rmtree(self.sockets, ignore_errors=True)  # run() does it too, if it got there
 
     def result(self):
         """The executed notebook and its seconds, or a :class:`BuildError` naming the cell

@@ -367,8 +367,8 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
 
 
 def test_kernel_that_cannot_start_is_reported_without_exit_noise(rebuilt, tmp_path):
-    """A kernel that dies at start: the chapter is named, the kernel's own words are kept, and
-    no traceback of nbclient's exit hook follows the report (it ran on a cleaned-up client)."""
+    """A kernel that dies at start: the chapter is named with nbclient's reason, and no
+    traceback of nbclient's exit hook follows the report (it ran on a cleaned-up client)."""
     spec = tmp_path / "jupyter" / "kernels" / build_mod.KERNEL
     spec.mkdir(parents=True)
     (spec / "kernel.json").write_text(json.dumps({
