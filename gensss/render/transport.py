@@ -274,8 +274,8 @@ def transport_method(rep: Any) -> str:
     if callable(own):
         return f"{type(rep).__name__}.transport (the representation's own)"
     hit = _lookup(rep)
-    if hit is not None:
-        return hit[1].strip().splitlines()[0]
+    if hit is not None:  # the description's first paragraph (a docstring wraps it)
+        return " ".join(hit[1].strip().split("\n\n")[0].split())
     return "generic gather through reconstruct (no fast transport registered)"
 
 

@@ -228,6 +228,17 @@ def representations(d, K=3):
     }
 
 
+def test_transport_method_is_the_whole_first_paragraph_on_one_line():
+    # The built-in descriptions are docstrings wrapped over several lines; the render
+    # command and chapter 12 print them, so a first line alone would stop mid-sentence.
+    for rep in representations(make_data(9, 8, 5)).values():
+        line = T.transport_method(rep)
+        doc = T._lookup(rep)[1].split("\n\n")[0]
+        assert "\n" not in line and "  " not in line, line
+        assert len(doc.strip().splitlines()) == 1 or line.split()[-1] == doc.split()[-1], line
+    assert T.transport_method(make_data(9, 8, 5)).endswith("re-laid out offset-major once")
+
+
 @pytest.mark.parametrize("shape", [(9, 8, 5), (4, 3, 7), (6, 1, 3)],
                          ids=["9x8-k5", "smaller-than-kernel", "one-row"])
 def test_every_fast_transport_equals_the_oracle(shape):
