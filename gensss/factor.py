@@ -165,12 +165,16 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
     E = At if (overwrite_a and At is A) else At.clone()
     # Far from 1 in magnitude, the Gram matrices of the subspace iteration (entries ~ |A|^2)
     # leave the normal range (|A| ~ 1e-80 lost 1e-2 of accuracy, measured): scale E by a
-    # power of two, which is exact, and unscale h at the end.
+    # power of two, which is exact, and unscale h at the end. The window is the dtype's:
+    # float32's normal range is 2^+-126, so |A| beyond 2^+-40 (1e+-12) squares, summed over
+    # N x D entries, overflow or go subnormal (float32 data at 1e36 failed in eigh; at
+    # 1e-40 they fitted to a relative RMSE of 0.88, measured).
     amax = max((float(E[i:i + blk].abs().max()) for i in range(0, N, blk)), default=0.0)
+    lim = 200 if E.dtype == torch.float64 else 40
     shift = 0
-    if amax > 0.0 and not 2.0 ** -200 <= amax <= 2.0 ** 200:
+    if amax > 0.0 and not 2.0 ** -lim <= amax <= 2.0 ** lim:
         shift = -math.frexp(amax)[1]
-        E.mul_(2.0 ** shift)
+        E.mul_(2.0 ** (shift // 2)).mul_(2.0 ** (shift - shift // 2))  # 2**shift may leave float32
     F = torch.zeros((K, N), dtype=torch.float64, device=At.device)
     H = torch.zeros((K, D), dtype=torch.float64, device=At.device)
     b = max(1, min(block, N, D))

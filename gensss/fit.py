@@ -17,7 +17,9 @@ Fast path (what makes a day-long MATLAB run take minutes):
   (:mod:`gensss.ga`), so data the rank-1 term fits almost exactly (fitness 1e-7) are
   searched as carefully as any other;
 - the search computes in float32 unless the data leave float32's normal range
-  (:func:`search_dtype`); a search that never finds a finite fitness warns.
+  (:func:`search_dtype`); for a max-normalized transformation it first divides the data
+  by a power of two near the channel maximum (exact), so data at any scale of float64's
+  range are searched on the same numbers; a search that never finds a finite fitness warns.
 
 The GA's optimum is snapped to the identity where it moves no normalized value by more
 than 1e-6 of the channel maximum (:meth:`gensss.transforms.Transform.snap`; the GA's own
@@ -142,6 +144,26 @@ def channel_max(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def _to_unit_scale(A: torch.Tensor, scales: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+    """``A`` and the channel maxima divided by one power of two near the largest maximum.
+
+    A max-normalized transformation sees only A / max and the fitness is relative, so a
+    common factor changes neither; a power of two divides exactly, so the search sees the
+    same numbers at every data scale, bit for bit, and the cast to float32 that follows
+    neither overflows (raw data above 3.4e38, where every fitness was inf) nor flushes to 0
+    (below 1.2e-38), which :func:`search_dtype` (deciding on A / max) assumes.
+    """
+    top = float(scales.max()) if scales.size else 0.0
+    if not 0 < top < math.inf:
+        return A, scales
+    e = -math.frexp(top)[1]
+    if e == 0:
+        return A, scales
+    half = e // 2  # in two steps: 2**e alone leaves float64 for maxima near 2**-1074
+    A = (A * 2.0 ** half).mul_(2.0 ** (e - half))  # one copy; the caller's A is kept
+    return A, scales * 2.0 ** half * 2.0 ** (e - half)
+
+
 def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.ndarray,
                  scales: np.ndarray, *, chunk_elems: int = _CHUNK_ELEMS, tol: float = 1e-6,
                  dtype: torch.dtype = torch.float32, fast: bool = True):
@@ -165,6 +187,8 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
     Otherwise (and with ``fast=False``, the oracle the tests compare it with) every member's
     transform, rank-1 product and inverse are formed elementwise.
     """
+    if transform.normalized:
+        A, scales = _to_unit_scale(A, np.asarray(scales, dtype=np.float64))
     A = A.to(dtype)
     C, n, D = A.shape
     r = torch.as_tensor(radius, dtype=A.dtype, device=A.device)

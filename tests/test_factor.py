@@ -73,6 +73,22 @@ def test_zero_and_scaled_data():
         np.testing.assert_allclose(Hc / c, H1, rtol=1e-9, atol=1e-12 * np.abs(H1).max())
 
 
+@pytest.mark.parametrize("e", [-130, -60, 60, 120])
+def test_float32_far_from_one_is_factorized_as_at_one(e):
+    # float32's squares leave its normal range for |A| beyond ~2^+-63: at 2^120 the Gram
+    # matrix overflowed (eigh raised), at 2^-130 (subnormal values) the rounds returned a
+    # relative RMSE of 0.88. Scaled by an exact power of two inside, the terms are those of
+    # the unit-scale data times 2^e: the same tolerance as at scale 1 (2e-6 of s_1 = 1).
+    A = (_decaying(400, 49) * 2.0 ** e).astype(np.float32)
+    F, H = rank1_terms(A, 5)
+    assert F.dtype == np.float32 and np.isfinite(F).all() and np.isfinite(H).all()
+    A64 = A.astype(np.float64) * 2.0 ** -e
+    U, s, Vt = np.linalg.svd(A64, full_matrices=False)
+    ref = (U[:, :5] * s[:5]) @ Vt[:5]
+    np.testing.assert_allclose(F.T.astype(np.float64) @ (H.astype(np.float64) * 2.0 ** -e),
+                               ref, atol=2e-6)
+
+
 def test_torch_in_torch_out_and_device():
     A = torch.from_numpy(np.abs(_decaying()))
     F, H = rank1_terms(A, 2, device="cpu")

@@ -1,6 +1,8 @@
 """Hard cases that must stay numerically stable: finite output, reconstruction >= 0, error
 bounded. Each runs the whole GenSSS fit (GA search + K rounds)."""
 
+import warnings
+
 import numpy as np
 import pytest
 import torch
@@ -69,18 +71,62 @@ def test_K_larger_than_rank():
     assert relative_rmse(m.reconstruct(), v) < 1e-12
 
 
-@pytest.mark.parametrize("c", [1e-30, 1e30])
+@pytest.mark.parametrize("c", [1e-150, 1e-30, 1e30, 1e150])
 def test_results_scale_with_the_data(c):
+    # 1e+-150: the float32 search once saw the raw values (inf above 3.4e38, 0 below
+    # 1.2e-38), scored every candidate inf and warned "no finite fitness"
     d = make_data(10, 9, 7, rng=5)
     s = gs.ScatteringData(d.values * c, width=10, height=9, kernel=7)
     m1 = gs.fit(d, K=3, rng=0, ga_options=GA)
-    mc = gs.fit(s, K=3, rng=0, ga_options=GA)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mc = gs.fit(s, K=3, rng=0, ga_options=GA)
+    assert all(np.isfinite(g["fun"]) for g in mc.ga)
     # normalized transformation + relative fitness: the GA sees the same numbers up to
     # rounding; the two models' relative errors agree to 1 %
     e1 = relative_rmse(m1.reconstruct(), d.values)
     ec = relative_rmse(mc.reconstruct(), s.values)
     assert np.isfinite(ec) and abs(ec - e1) <= 0.01 * e1
     assert mc.reconstruct().min() >= 0
+
+
+@pytest.mark.parametrize("transform", [10, 14, 12])
+@pytest.mark.parametrize("e", [-300, 300])
+def test_a_power_of_two_scale_leaves_the_search_bit_identical(transform, e):
+    # max-normalized transformations: the search divides the data by a power of two near
+    # the channel maximum (exact), so data scaled by 2**e (here about 1e+-90, outside
+    # float32's range) are searched on the very same numbers: same genes, same fitness
+    d = make_data(10, 9, 7, rng=5)
+    s = gs.ScatteringData(d.values * 2.0 ** e, width=10, height=9, kernel=7)
+    m1 = gs.fit(d, K=3, transform=transform, rng=0, ga_options={"max_generations": 8})
+    mc = gs.fit(s, K=3, transform=transform, rng=0, ga_options={"max_generations": 8})
+    assert [g["fun"] for g in mc.ga] == [g["fun"] for g in m1.ga]
+    assert mc.genes.tobytes() == m1.genes.tobytes()
+    # the K rounds run in float64 on the raw data: equal to round-off, in units of 2**e
+    np.testing.assert_allclose(mc.reconstruct() * 2.0 ** -e, m1.reconstruct(), rtol=0,
+                               atol=1e-12 * d.values.max())
+
+
+@pytest.mark.parametrize("transform", [1, 14])
+@pytest.mark.parametrize("e", [-130, 120])
+def test_float32_data_near_float32s_limits(transform, e):
+    # float32 data at 2^120 (1.3e36: squares overflow float32) and 2^-130 (7e-40: the values
+    # are subnormal). Measured before: transformation 1 (raw power: the K rounds see values
+    # at the data's scale) raised LinAlgError from eigh at 2^120 and fitted to a relative
+    # RMSE of 0.88 at 2^-130 (0.38 at scale 1); transformation 14 (max-normalized) is the
+    # control. Both fit as at scale 1, within 1 % (test_float32_against_float64's tolerance
+    # for float32 against float64 searches).
+    d = make_data(10, 9, 7, rng=5)
+    f1 = gs.ScatteringData(d.values.astype(np.float32), width=10, height=9, kernel=7)
+    fe = gs.ScatteringData((d.values * 2.0 ** e).astype(np.float32), width=10, height=9,
+                           kernel=7)
+    m1 = gs.fit(f1, K=3, transform=transform, rng=0, ga_options=GA)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        me = gs.fit(fe, K=3, transform=transform, rng=0, ga_options=GA)
+    e1 = relative_rmse(m1.reconstruct(), f1.values)
+    ee = _check(me, fe, 1.0)
+    assert abs(ee - e1) <= 0.01 * e1
 
 
 def test_float32_against_float64():
