@@ -386,7 +386,11 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
                          f"(N={N}, D={D}); got {K}")
     if search_rows is not None and (int(search_rows) <= 0):
         raise ValueError(f"search_rows must be a positive integer or None, got {search_rows!r}")
-    rng = np.random.default_rng(rng)
+    try:
+        rng = np.random.default_rng(rng)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"rng must be None, a non-negative integer seed or a numpy Generator; "
+                        f"got {rng!r} ({e})") from None
     radius = data.radius
     scales = channel_max(data.values)
     ga_kw = _check_ga_options(ga_options)
@@ -435,8 +439,15 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
         if genes_out.shape != (3, t.n_genes):
             raise ValueError(f"genes must have shape (3, {t.n_genes}) for {t.gene_names}; got "
                              f"{genes_out.shape}")
-        if np.any(genes_out < lo - 1e-12) or np.any(genes_out > hi + 1e-12):
-            raise ValueError(f"genes lie outside the bounds {lo.tolist()}..{hi.tolist()}")
+        if not np.isfinite(genes_out).all():  # NaN passed the bounds test and was kept
+            raise ValueError(f"genes must be finite numbers for {t.gene_names}; got "
+                             f"{genes_out.tolist()}")
+        out = (genes_out < lo - 1e-12) | (genes_out > hi + 1e-12)
+        if out.any():
+            c, j = map(int, np.argwhere(out)[0])
+            raise ValueError(f"genes lie outside the bounds {lo.tolist()}..{hi.tolist()}: "
+                             f"{t.gene_names[j]} = {float(genes_out[c, j])!r} on channel "
+                             f"{'RGB'[c]}")
         search_rows_used = 0
     search_seconds = time.perf_counter() - t0
 

@@ -88,8 +88,14 @@ def test_bad_args(small):
         fit(np.ones((3, 4, 9)))
     with pytest.raises(ValueError, match="genes must have shape"):
         fit(small, genes=np.ones((3, 5)))
-    with pytest.raises(ValueError, match="outside the bounds"):
+    with pytest.raises(ValueError, match=r"outside the bounds .*: alpha = 100.0 on channel R"):
         fit(small, genes=np.array([100.0, 1.0]))
+    with pytest.raises(ValueError, match="genes must be finite"):  # NaN compares False
+        fit(small, genes=np.array([np.nan, 1.0]))
+    with pytest.raises(TypeError, match="rng must be None, a non-negative integer seed"):
+        fit(small, rng="abc")
+    with pytest.raises(TypeError, match="rng must be"):
+        fit(small, rng=-1)
     with pytest.raises(ValueError, match="search_rows"):
         fit(small, search_rows=0)
 
