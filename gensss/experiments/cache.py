@@ -25,11 +25,9 @@ are still written), or ``GENSSS_CACHE=readonly`` to use but never write the cach
 
 from __future__ import annotations
 
-import ast
 import hashlib
 import json
 import os
-import sys
 import warnings
 from collections.abc import Callable, Mapping
 from functools import lru_cache
@@ -39,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from .. import scale as _scale
+from .._code import CODE_MEMO, files_hash
 from .._io import NotCached, atomic_write, computing_once, looking_up, lookup_only
 
 __all__ = ["CacheWarning", "NotCached", "lookup_only", "looking_up", "cached", "cached_fit",
@@ -70,69 +69,10 @@ def computing_sources(package: str | os.PathLike | None = None) -> list[Path]:
     return out
 
 
-def _code_of(path: Path) -> bytes:
-    """What of a module can change a result: its syntax tree without docstrings
-    (``ast.dump``, no line numbers), so that comments, docstrings and layout are not in
-    the key; a file that does not parse counts as its bytes."""
-    src = path.read_bytes()
-    try:
-        tree = ast.parse(src)
-    except SyntaxError:
-        return src
-    scopes = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
-    for node in ast.walk(tree):
-        first = node.body[0] if isinstance(node, scopes) and node.body else None
-        if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) \
-                and isinstance(first.value.value, str):
-            node.body[0] = ast.Pass()
-    return ast.dump(tree).encode()
-
-
-#: File (in the result cache's base folder) that remembers each module's code hash by the
-#: SHA-256 of its bytes, so a process parses only the modules that changed: parsing and
-#: dumping the syntax trees of the whole package took 1.1 s, once in every chapter's kernel.
-CODE_MEMO = "code-hashes.json"
-_MEMO_SIZE = 4096  # entries kept (each edit of a module adds one)
-_SEEN: dict[str, str] = {}  # this process's hashes (a memo elsewhere may lack them)
-
-
-def _code_hashes(files: list[Path]) -> list[str]:
-    """SHA-256 of :func:`_code_of` per file, through :data:`CODE_MEMO` (keyed by the bytes'
-    SHA-256 and the Python version, which prints the trees; a memo that cannot be read is
-    rebuilt, one that cannot be written is skipped)."""
-    memo_path = _base() / CODE_MEMO
-    try:
-        memo = json.loads(memo_path.read_text())
-        memo = memo if isinstance(memo, dict) else {}
-    except (OSError, ValueError):
-        memo = {}
-    py = "py%d.%d|" % sys.version_info[:2]
-    out, new = [], {}
-    for p in files:
-        raw = hashlib.sha256(py.encode() + p.read_bytes()).hexdigest()
-        code = memo.get(raw)
-        if not isinstance(code, str):
-            code = new[raw] = _SEEN.get(raw) or hashlib.sha256(_code_of(p)).hexdigest()
-        out.append(_SEEN.setdefault(raw, code))
-    if new and _mode() != "readonly":
-        memo.update(new)
-        try:
-            memo_path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write(memo_path, json.dumps(dict(list(memo.items())[-_MEMO_SIZE:])).encode())
-        except OSError:  # a read-only cache: the hashes are recomputed next time
-            pass
-    return out
-
-
 def _source_hash(package: str | os.PathLike | None = None) -> str:
     root = Path(package) if package is not None else _PKG
-    files = computing_sources(root)
-    h = hashlib.sha256()
-    for p, code in zip(files, _code_hashes(files), strict=True):
-        h.update(p.relative_to(root).as_posix().encode())
-        h.update(b"\0")
-        h.update(code.encode())
-    return h.hexdigest()[:16]
+    return files_hash(computing_sources(root), root, _base() / CODE_MEMO,
+                      write=_mode() != "readonly")
 
 
 @lru_cache(maxsize=1)

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .. import scale as _scale
+from .._code import CODE_MEMO, files_hash, import_closure
 from .._io import NotCached, check_output_file, computing_once, looking_up
 from .._toml import check_sections, number
 from ..data import ScatteringData, _read_sidecar, load_data, write_data_file
@@ -39,15 +40,13 @@ from .anisotropy import log_stretch
 from .dipole import JENSEN_COEFFICIENTS, MODELS, total_reflectance
 from .material import MIXINGS, Acquisition, MaterialMaps, iter_blocks
 
-__all__ = ["MATERIALS_DIR", "CACHE_DIR", "SYNTH_VERSION", "RecipeError", "Recipe",
+__all__ = ["MATERIALS_DIR", "CACHE_DIR", "synth_code", "RecipeError", "Recipe",
            "list_materials", "recipe", "parse_recipe", "scaled_geometry", "material_maps",
            "build", "load_material", "cache_path", "albedo_from_colour"]
 
 _ROOT = Path(__file__).resolve().parents[2]
 MATERIALS_DIR = _ROOT / "data-synth" / "materials"
 CACHE_DIR = _ROOT / "data-synth" / "cache"
-#: Bump when the physics or the map generation changes: cached builds then rebuild.
-SYNTH_VERSION = 2
 #: Largest data set a build will write (bytes); the biggest paper set is 1.3 GiB in float32.
 MAX_BYTES = 64 * 2 ** 30
 
@@ -452,6 +451,22 @@ def material_maps(r: Recipe, scale: str | None = None, rng=None) -> MaterialMaps
     return MaterialMaps(sa, ss, eta, vein, tau, stretch)
 
 
+def synth_code(package: str | os.PathLike | None = None,
+               cache_dir: str | os.PathLike | None = None) -> str:
+    """SHA-256 (16 hex digits) of the code that builds a material: this module and every
+    module of the package it imports, directly or through others
+    (:func:`gensss._code.import_closure`: the physics in ``synth/``, the data writer, the
+    package's core), without docstrings and comments. A built material whose sidecar holds
+    another hash is rebuilt, so an edit of the physics can never leave an old material in
+    the book; an edit of the renderer, a baseline or an experiment (none of which the builder
+    imports) rebuilds nothing. ``package``: the package folder (default: this one);
+    ``cache_dir``: where the code hashes are remembered (default ``data-synth/cache``)."""
+    root = Path(package) if package is not None else _ROOT / "gensss"
+    files = import_closure([root / "synth" / "recipes.py"], root)
+    memo = Path(cache_dir if cache_dir is not None else CACHE_DIR) / CODE_MEMO
+    return files_hash(files, root, memo)
+
+
 def cache_path(name: str, scale: str | None = None,
                cache_dir: str | os.PathLike | None = None) -> Path:
     """``<cache_dir>/<scale>/<name>.npy`` (cache_dir default ``data-synth/cache``)."""
@@ -472,7 +487,7 @@ def _up_to_date(npy: Path, meta: dict) -> bool:
         return False
     m = head.get("meta", {})
     return all(m.get(k) == meta[k] for k in ("recipe_sha256", "gensss_version",
-                                              "synth_version", "scale", "seed"))
+                                              "synth_code", "scale", "seed"))
 
 
 def _make_cache_dir(d: Path) -> None:
@@ -496,8 +511,9 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
     :meth:`ScatteringData.save` (memory stays at a few blocks): the ``.npy`` + ``.json`` pair
     is replaced atomically as a pair, so a build killed at any instant leaves the previous
     build (if any) or the new one, loadable, plus at most a ``*.part`` file that the next
-    write in that directory sweeps. "Up to date" means the provenance in the sidecar matches
-    *and* the array's SHA-256 is the sidecar's. float32 on disk at standard/paper scale,
+    write in that directory sweeps. "Up to date" means the provenance in the sidecar (recipe,
+    seed, scale, the builder's code: :func:`synth_code`) matches *and* the array's SHA-256
+    is the sidecar's. float32 on disk at standard/paper scale,
     float64 at smoke.
 
     Parameters
@@ -517,7 +533,7 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
     dtype = np.dtype(np.float64 if s == "smoke" else np.float32)
     meta = {"recipe": r.name, "recipe_file": r.path.name, "recipe_sha256": r.sha256,
             "seed": r.seed, "scale": s, "gensss_version": __version__,
-            "synth_version": SYNTH_VERSION, "model": r.spec["model"],
+            "synth_code": synth_code(cache_dir=cache_dir), "model": r.spec["model"],
             "mixing": r.spec["mixing"], "description": r.spec.get("description", ""),
             "materials": r.materials}
     if not force and _up_to_date(npy, meta):

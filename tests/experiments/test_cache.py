@@ -209,15 +209,17 @@ def test_code_memo_parses_only_what_changed(tmpcache, pkg_copy, monkeypatch):
     """The code hashes are remembered by each module's bytes (cache.CODE_MEMO): a second
     process parses nothing, an edit parses that one module, and the version is the same as
     without the memo, or with a memo that cannot be read."""
+    from gensss import _code
+
     parsed = []
-    real = cache._code_of
-    monkeypatch.setattr(cache, "_code_of", lambda p: parsed.append(p.name) or real(p))
-    monkeypatch.setattr(cache, "_SEEN", {})  # the process's own memo: as a new process
+    real = _code.code_of
+    monkeypatch.setattr(_code, "code_of", lambda p: parsed.append(p.name) or real(p))
+    monkeypatch.setattr(_code, "_SEEN", {})  # the process's own memo: as a new process
     n = len(cache.computing_sources())
     v0 = cache.code_version()
     assert len(parsed) == n and (tmpcache / cache.CODE_MEMO).is_file()
     cache.code_version.cache_clear()  # as a new process (a chapter's kernel) sees it
-    cache._SEEN.clear()
+    _code._SEEN.clear()
     parsed.clear()
     assert cache.code_version() == v0 and parsed == []
     _edit(pkg_copy / "baselines" / "svd.py")
@@ -227,17 +229,20 @@ def test_code_memo_parses_only_what_changed(tmpcache, pkg_copy, monkeypatch):
     for junk in ("{not json", "[1, 2]", '{"x": 3}'):  # unreadable, not a dict, unrelated
         (tmpcache / cache.CODE_MEMO).write_text(junk)
         cache.code_version.cache_clear()
-        cache._SEEN.clear()
+        _code._SEEN.clear()
         assert cache.code_version() == v1
     (tmpcache / cache.CODE_MEMO).unlink()
     cache.code_version.cache_clear()
-    cache._SEEN.clear()
+    _code._SEEN.clear()
     monkeypatch.setenv("GENSSS_CACHE", "readonly")  # readonly: computed, never written
     assert cache.code_version() == v1 and not (tmpcache / cache.CODE_MEMO).exists()
 
 
 def test_no_hand_bumped_versions_in_cache_keys():
-    """The code version covers every computing module, so no key carries a "version"."""
+    """The code version covers every computing module, so no key carries a "version"; and
+    no module keeps a hand-bumped ``*_VERSION`` constant for a cache (the material builder
+    had ``SYNTH_VERSION``, which edits of the physics did not bump; it keys on its code now).
+    ``FORMAT_VERSION`` is a file format's, checked on load, not a cache key."""
     import ast
 
     for p in (cache._PKG / "experiments").rglob("*.py"):
@@ -245,6 +250,12 @@ def test_no_hand_bumped_versions_in_cache_keys():
             if isinstance(node, ast.Dict):
                 keys = [k.value for k in node.keys if isinstance(k, ast.Constant)]
                 assert "version" not in keys, f"{p}: a cache key part named 'version'"
+    for p in cache._PKG.rglob("*.py"):
+        for node in ast.parse(p.read_text()).body:
+            names = [t.id for t in getattr(node, "targets", [getattr(node, "target", None)])
+                     if isinstance(t, ast.Name)]
+            bumped = [n for n in names if n.endswith("_VERSION") and n != "FORMAT_VERSION"]
+            assert not bumped, f"{p}: a hand-bumped {bumped[0]}"
 
 
 def _compute_slowly(cache_dir, log, barrier):

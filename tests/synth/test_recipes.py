@@ -83,6 +83,46 @@ def test_build_load_skip_and_rebuild(tmp_path):
         "seed"] == 1281
 
 
+#: Files of the package by whether the material builder runs their code.
+BUILDER_CODE = ["synth/dipole.py", "synth/footprint.py", "synth/material.py", "data.py",
+                "_io.py", "__init__.py"]
+NOT_BUILDER_CODE = ["render/slab.py", "baselines/svd.py", "experiments/settings.py",
+                    "experiments/cache.py", "plots/images.py", "synth/montecarlo.py"]
+
+
+@pytest.fixture
+def pkg_copy(tmp_path):
+    dst = tmp_path / "gensss"
+    shutil.copytree(R._ROOT / "gensss", dst, ignore=shutil.ignore_patterns("__pycache__"))
+    return dst
+
+
+@pytest.mark.parametrize("rel", BUILDER_CODE + NOT_BUILDER_CODE)
+def test_synth_code_follows_the_builders_code_only(pkg_copy, tmp_path, rel):
+    memo = tmp_path / "memo"
+    before = R.synth_code(pkg_copy, memo)
+    assert R.synth_code(R._ROOT / "gensss", memo) == before      # the copy is the package
+    (pkg_copy / rel).write_text((pkg_copy / rel).read_text() + "\n# a comment\n")
+    assert R.synth_code(pkg_copy, memo) == before                 # comments are not code
+    (pkg_copy / rel).write_text((pkg_copy / rel).read_text() + "\n_AN_EDIT = 1\n")
+    assert (R.synth_code(pkg_copy, memo) != before) == (rel in BUILDER_CODE), rel
+
+
+def test_a_changed_builder_rebuilds_the_material(tmp_path, monkeypatch):
+    # The sidecar records the builder's code (synth_code); a build under other code is not
+    # up to date. (This replaced a hand-bumped SYNTH_VERSION that edits of the physics did
+    # not bump.)
+    p = R.build("jade", "smoke", tmp_path, progress=False)
+    meta = load_data(p).meta
+    assert meta["synth_code"] == R.synth_code(cache_dir=tmp_path) and "synth_version" not in meta
+    mtime = p.stat().st_mtime_ns
+    assert R.build("jade", "smoke", tmp_path, progress=False) == p
+    assert p.stat().st_mtime_ns == mtime
+    monkeypatch.setattr(R, "synth_code", lambda package=None, cache_dir=None: "0" * 16)
+    R.build("jade", "smoke", tmp_path, progress=False)
+    assert p.stat().st_mtime_ns != mtime and load_data(p).meta["synth_code"] == "0" * 16
+
+
 def test_killed_build_leaves_nothing_that_loads(tmp_path, monkeypatch):
     real = R.iter_blocks
 
