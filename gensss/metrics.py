@@ -3,10 +3,17 @@
 RMSE is over all 3*N*D entries unless a figure says otherwise (``per_channel=True``).
 Large arrays are reduced in row blocks with float64 accumulation, so float32 data of
 hundreds of millions of entries keep every digit of the sum.
+
+RMSEs hold at every scale of float64: where the largest |difference| leaves [2^-400, 2^400]
+(squares beyond ~1e154 overflow, below ~1e-154 they lose digits or vanish), the squares are
+summed on the values divided by a power of two and the root multiplied back. A power of two
+divides exactly, so every other RMSE is bit for bit the plain sum's. :func:`sse` itself is
+the plain sum (a true sum of squares beyond 1.8e308 is not a float).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -29,18 +36,38 @@ def sse(a: Any, b: Any, axis: Any = None) -> np.ndarray:
     return np.sum((a.astype(np.float64) - b.astype(np.float64)) ** 2, axis=axis)
 
 
+_SAFE = 400  # |values| in [2^-400, 2^400] square and sum without leaving float64's range
+
+
+def _scaled_sse(d: np.ndarray, axis: Any = None) -> tuple[Any, int]:
+    """``(s, e)`` with ``sum(d**2, axis) = s * 4**e`` (float64); ``e = 0`` unless the largest
+    |d| leaves [2^-400, 2^400], when ``d`` is first divided by 2**e (exact)."""
+    d = np.asarray(d, dtype=np.float64)
+    m = float(np.max(np.abs(d))) if d.size else 0.0
+    e = 0
+    if 0 < m < math.inf and not 2.0 ** -_SAFE <= m <= 2.0 ** _SAFE:
+        e = math.frexp(m)[1]
+        d = np.ldexp(d, -e)
+    return np.sum(d ** 2, axis=axis), e
+
+
 def rmse(a: Any, b: Any, *, per_channel: bool = False) -> Any:
     """Root-mean-square error; with ``per_channel`` one value per entry of axis 0."""
     a, b = _pair(a, b)
+    d = a.astype(np.float64) - b.astype(np.float64)
     if per_channel:
-        return np.sqrt(sse(a, b, axis=tuple(range(1, a.ndim))) / (a.size / a.shape[0]))
-    return float(np.sqrt(sse(a, b) / a.size)) if a.size else 0.0
+        s, e = _scaled_sse(d, axis=tuple(range(1, a.ndim)))
+        return np.ldexp(np.sqrt(s / (a.size / a.shape[0])), e)
+    if not a.size:
+        return 0.0
+    s, e = _scaled_sse(d)
+    return math.ldexp(float(np.sqrt(s / a.size)), e)
 
 
 def relative_rmse(a: Any, reference: Any) -> float:
     """RMSE divided by the RMS of ``reference`` (scale-free)."""
     ref = np.asarray(reference, dtype=np.float64)
-    rms = float(np.sqrt(np.mean(ref ** 2))) if ref.size else 0.0
+    rms = rmse(ref, np.zeros_like(ref)) if ref.size else 0.0
     e = rmse(a, reference)
     return e / rms if rms > 0 else e
 
@@ -70,14 +97,21 @@ def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int =
                ) -> Any:
     """RMSE of a representation against the data, over all rows, reconstructed in blocks."""
     N = data.n_texels
-    acc = np.zeros(3)
+    acc, scale = np.zeros(3), None  # the sums of squares are acc * 4**scale
     for s in range(0, N, block):
         rows = np.arange(s, min(N, s + block))
         rec = model.reconstruct(rows)
         ref = np.asarray(data.values[:, rows])
-        acc += sse(rec, ref, axis=(1, 2))
-    per = np.sqrt(acc / (N * data.n_offsets))
-    return per if per_channel else float(np.sqrt(acc.sum() / (3 * N * data.n_offsets)))
+        part, e = _scaled_sse(rec.astype(np.float64) - ref.astype(np.float64), axis=(1, 2))
+        if not part.any():
+            continue  # an exact block adds nothing (and must not set the scale)
+        if scale is None or e > scale:  # rescale what came before (exact, or negligible)
+            acc, scale = (acc if scale is None else np.ldexp(acc, 2 * (scale - e))), e
+        acc = acc + np.ldexp(part, 2 * (e - scale))
+    scale = scale or 0
+    per = np.ldexp(np.sqrt(acc / (N * data.n_offsets)), scale)
+    return per if per_channel else math.ldexp(
+        float(np.sqrt(acc.sum() / (3 * N * data.n_offsets))), scale)
 
 
 def delta_e2000(rgb_a: Any, rgb_b: Any) -> np.ndarray:

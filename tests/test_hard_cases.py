@@ -71,10 +71,11 @@ def test_K_larger_than_rank():
     assert relative_rmse(m.reconstruct(), v) < 1e-12
 
 
-@pytest.mark.parametrize("c", [1e-150, 1e-30, 1e30, 1e150])
+@pytest.mark.parametrize("c", [1e-250, 1e-150, 1e-30, 1e30, 1e150, 1e250])
 def test_results_scale_with_the_data(c):
-    # 1e+-150: the float32 search once saw the raw values (inf above 3.4e38, 0 below
-    # 1.2e-38), scored every candidate inf and warned "no finite fitness"
+    # 1e+-150 and 1e+-250: the float32 search once saw the raw values (inf above 3.4e38, 0
+    # below 1.2e-38), scored every candidate inf and warned "no finite fitness"; at 1e+-250
+    # the RMSE's squares also left float64 (gensss.metrics rescales them now)
     d = make_data(10, 9, 7, rng=5)
     s = gs.ScatteringData(d.values * c, width=10, height=9, kernel=7)
     m1 = gs.fit(d, K=3, rng=0, ga_options=GA)
