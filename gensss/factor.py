@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .runtime import as_tensor
+from .runtime import as_tensor, mul_pow2
 
 __all__ = ["rank1_terms", "rank1_batched", "reconstruct"]
 
@@ -174,7 +174,7 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
     shift = 0
     if amax > 0.0 and not 2.0 ** -lim <= amax <= 2.0 ** lim:
         shift = -math.frexp(amax)[1]
-        E.mul_(2.0 ** (shift // 2)).mul_(2.0 ** (shift - shift // 2))  # 2**shift may leave float32
+        mul_pow2(E, shift, inplace=True)
     F = torch.zeros((K, N), dtype=torch.float64, device=At.device)
     H = torch.zeros((K, D), dtype=torch.float64, device=At.device)
     b = max(1, min(block, N, D))

@@ -41,7 +41,7 @@ from . import transforms
 from .data import ScatteringData
 from .factor import rank1_batched, rank1_terms
 from .model import GenSSSModel
-from .runtime import as_tensor, threads_for
+from .runtime import as_tensor, mul_pow2, threads_for
 
 __all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS", "check_device",
            "search_dtype"]
@@ -159,9 +159,7 @@ def _to_unit_scale(A: torch.Tensor, scales: np.ndarray) -> tuple[torch.Tensor, n
     e = -math.frexp(top)[1]
     if e == 0:
         return A, scales
-    half = e // 2  # in two steps: 2**e alone leaves float64 for maxima near 2**-1074
-    A = (A * 2.0 ** half).mul_(2.0 ** (e - half))  # one copy; the caller's A is kept
-    return A, scales * 2.0 ** half * 2.0 ** (e - half)
+    return mul_pow2(A, e), np.ldexp(scales, e)  # one copy; the caller's A is kept
 
 
 def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.ndarray,

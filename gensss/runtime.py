@@ -1,6 +1,6 @@
 """Torch runtime helpers shared by every module that computes with torch: tensors from
-numpy without copies, how many threads an operation runs on, and a product torch's CPU
-BLAS runs slowly.
+numpy without copies, how many threads an operation runs on, a product torch's CPU BLAS
+runs slowly, and exact scaling by powers of two.
 
 Kept apart from the factorization (:mod:`gensss.factor`) so that the fit, the
 transformations, the synthetic-data builder and the experiments share one thread policy.
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["SMALL_ELEMS", "as_tensor", "limit_threads", "threads_for", "tbmm"]
+__all__ = ["SMALL_ELEMS", "as_tensor", "limit_threads", "threads_for", "tbmm", "mul_pow2"]
 
 #: Below this many elements per operation, one thread is faster: the parallel region's
 #: start-up and barrier cost more than the work (5x on a loaded 2-core machine, measured).
@@ -86,3 +86,13 @@ def tbmm(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
             and not (a.requires_grad or b.requires_grad):
         return torch.from_numpy(np.matmul(a.numpy().transpose(0, 2, 1), b.numpy()))
     return torch.bmm(a.transpose(1, 2), b)
+
+
+def mul_pow2(t: torch.Tensor, e: int, *, inplace: bool = False) -> torch.Tensor:
+    """``t * 2**e``, exact unless a result leaves the dtype's normal range: in two steps,
+    since 2**e alone may not be a number of ``t``'s dtype (a Python float becomes one: 2**133
+    is inf in float32, 2**1074 in float64); ``torch.ldexp`` forms 2**e in the dtype too.
+    ``inplace`` scales ``t`` itself, else a copy."""
+    half = int(e) // 2
+    t = t.mul_(2.0 ** half) if inplace else t * 2.0 ** half
+    return t.mul_(2.0 ** (int(e) - half))

@@ -59,3 +59,18 @@ def test_tbmm_is_the_transposed_batched_product():
     w = a.clone().requires_grad_(True)
     tbmm(w, b).sum().backward()  # the torch path: the gradient is b's row sums, per batch
     assert torch.allclose(w.grad, b.sum(2, keepdim=True).expand_as(w))
+
+
+def test_mul_pow2_is_exact_where_2_to_the_e_is_no_number_of_the_dtype():
+    from gensss.runtime import mul_pow2
+
+    x = torch.tensor([1.5e-40, 3.0e-39, 1.0e-38], dtype=torch.float32)   # subnormal / tiny
+    assert torch.isinf(torch.tensor(2.0 ** 133, dtype=torch.float32))     # the naive factor
+    y = mul_pow2(x, 133)
+    assert torch.isfinite(y).all() and y.dtype == torch.float32
+    assert torch.equal(mul_pow2(y, -133), x)                               # exact both ways
+    np.testing.assert_array_equal(y.numpy(), np.ldexp(x.numpy(), 133))
+    z = torch.tensor([2.0 ** -1070], dtype=torch.float64)
+    assert mul_pow2(z, 1074).item() == 16.0 and z.item() == 2.0 ** -1070   # a copy
+    w = torch.ones(3)
+    assert mul_pow2(w, 3, inplace=True) is w and (w == 8).all()
