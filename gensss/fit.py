@@ -406,21 +406,28 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
         seeds = rng.spawn(3)
         groups = [[0], [1], [2]] if t.per_channel else [[0, 1, 2]]
         genes_out = np.zeros((3, t.n_genes))
-        bar = _bar(progress, len(groups), ga_kw.get("max_generations", 100 * t.n_genes))
-        for gi, chans in enumerate(groups):
-            sdt = search_dtype(sample[chans], scales[chans] if t.normalized else None)
-            fun = make_fitness(As[chans], t, radius, scales[chans], dtype=sdt)
-            cb = _callback(bar, gi, chans)
-            res = _ga.minimize(fun, lo, hi, rng=seeds[gi], callback=cb, **ga_kw)
-            for c in chans:
-                genes_out[c] = res.x
-            history.append({k: np.asarray(v) for k, v in res.history.items()})
-            ga_info.append({"channels": chans, "x": res.x.tolist(), "fun": res.fun,
-                            "generations": res.generations, "stop_reason": res.stop_reason,
-                            "n_evaluations": res.n_evaluations,
-                            "dtype": str(sdt).replace("torch.", "")})
-        if bar is not None:
-            bar.close()
+        # ga.minimize's default: 100 generations a gene (an explicit None means the same)
+        max_gen = ga_kw.get("max_generations") or 100 * t.n_genes
+        bar = _bar(progress, len(groups), max_gen)
+        try:
+            for gi, chans in enumerate(groups):
+                sdt = search_dtype(sample[chans], scales[chans] if t.normalized else None)
+                fun = make_fitness(As[chans], t, radius, scales[chans], dtype=sdt)
+                cb = _callback(bar, gi, chans)
+                res = _ga.minimize(fun, lo, hi, rng=seeds[gi], callback=cb, **ga_kw)
+                if bar is not None:  # a search that stalled early: the bar ends at 100 %
+                    bar.total -= max_gen - res.generations
+                    bar.refresh()
+                for c in chans:
+                    genes_out[c] = res.x
+                history.append({k: np.asarray(v) for k, v in res.history.items()})
+                ga_info.append({"channels": chans, "x": res.x.tolist(), "fun": res.fun,
+                                "generations": res.generations, "stop_reason": res.stop_reason,
+                                "n_evaluations": res.n_evaluations,
+                                "dtype": str(sdt).replace("torch.", "")})
+        finally:
+            if bar is not None:
+                bar.close()
         del As, sample
         # an optimum within 1e-6 of the identity is the identity (Transform.snap): the
         # model is the same to that tolerance, and a renderer convolves where it applies
@@ -507,7 +514,9 @@ def _callback(bar, gi, chans):
 
     def cb(g, pop, scores):
         bar.update(1)
+        # refresh=False: the bar redraws at tqdm's own pace, not once per generation (a
+        # log file or a notebook got one line or widget update per generation)
         bar.set_postfix(channel="RGB" if len(chans) == 3 else "RGB"[chans[0]],
-                        best=f"{np.min(scores):.4g}")
+                        best=f"{np.min(scores):.4g}", refresh=False)
 
     return cb

@@ -191,3 +191,20 @@ def test_bad_device_refused_first(dev, msg):
         pytest.skip("this torch has CUDA")
     with pytest.raises(ValueError, match=msg):
         gs.fit("not even data", device=dev)
+
+
+@pytest.mark.parametrize("tid", [14, 2])  # per channel (three searches) and one RGB search
+def test_progress_bars_end_full_and_do_not_redraw_per_generation(small, tid, capsys):
+    # max_generations None is ga.minimize's own default (100 a gene); the bar's total used
+    # to multiply it (TypeError). A search that stalls early ended its bar at e.g. 26 %.
+    m = gs.fit(small, K=1, transform=tid, rng=0, progress=True,
+               ga_options={"max_generations": None})
+    gens = sum(g["generations"] for g in m.ga)
+    assert gens < 100 * len(m.ga) * m.genes.shape[1]  # stalled before the limit
+    err = capsys.readouterr().err
+    search = [s for s in err.replace("\n", "\r").split("\r") if s.startswith("GA search")]
+    assert "100%" in search[-1] and f"{gens}/{gens}" in search[-1], search[-1]
+    # set_postfix refreshed the bar once per generation: a log file got a line each. tqdm's
+    # own pace (every 0.1 s) gives a few redraws for these ~1 ms generations; half the
+    # generations is a bound only a machine 50x slower than this one would reach.
+    assert len(search) < gens / 2, (len(search), gens)
