@@ -141,6 +141,8 @@ class ScatteringData:
         v = self.values
         if not isinstance(v, np.ndarray):
             v = np.asarray(v)
+        if v.dtype.byteorder not in "=|" and v.dtype.newbyteorder("=") in _FLOATS:
+            v = v.astype(v.dtype.newbyteorder("="))  # big-endian >f8 (a MATLAB/IDL export)
         if v.dtype not in _FLOATS:
             if np.issubdtype(v.dtype, np.integer) or v.dtype == np.bool_ or v.dtype == np.float16:
                 v = v.astype(np.float64)
@@ -165,13 +167,25 @@ class ScatteringData:
         if d != self.kernel ** 2:
             raise ValueError(f"values has D = {d} columns but kernel {self.kernel} needs "
                              f"k*k = {self.kernel ** 2}")
-        if not (np.isfinite(self.pitch_mm) and self.pitch_mm > 0):
+        if isinstance(self.pitch_mm, (bool, np.bool_)) or not isinstance(
+                self.pitch_mm, (int, float, np.integer, np.floating)) or not (
+                np.isfinite(self.pitch_mm) and self.pitch_mm > 0):
             raise ValueError(f"pitch_mm must be a positive finite number, got {self.pitch_mm!r}")
         self.pitch_mm = float(self.pitch_mm)
         if not isinstance(self.allow_negative, (bool, np.bool_)):
             raise TypeError(f"allow_negative must be True or False, got "
                             f"{self.allow_negative!r}")
         self.allow_negative = bool(self.allow_negative)
+        if not isinstance(self.name, str):
+            raise TypeError(f"name must be a string, got {self.name!r}")
+        if not isinstance(self.meta, dict):
+            raise TypeError(f"meta must be a dict (kept in the JSON sidecar), got "
+                            f"{type(self.meta).__name__}")
+        try:  # refused here, not halfway through save
+            json.dumps(self.meta, default=_json_default)
+        except (TypeError, ValueError) as e:
+            raise TypeError(f"meta must hold JSON values (numbers, strings, lists, dicts, "
+                            f"numpy arrays), for the sidecar: {e}") from None
         _check_values(v, self.allow_negative, "values")
         self.values = v
 
@@ -301,7 +315,7 @@ def _json_default(o: Any) -> Any:
         return o.tolist()
     if isinstance(o, Path):
         return str(o)
-    raise TypeError(f"not JSON serializable: {type(o)}")
+    raise TypeError(f"{type(o).__name__} {o!r:.60} is not JSON serializable")
 
 
 def _check_values(v: np.ndarray, allow_negative: bool, what: str) -> None:
@@ -569,6 +583,9 @@ def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True
     if Path(path).is_dir():
         raise IsADirectoryError(f"{path} is a directory; name a data set's .npy, its .json "
                                 "sidecar or their common stem")
+    if Path(path).suffix == ".npz":
+        raise ValueError(f"{path}: a .npz is a model file, not a data set (a .npy plus its .json "
+                         "sidecar); load it with gensss.load_model")
     npy, js = _paths(path)
     for p in (npy, js):
         if p.is_dir():

@@ -166,13 +166,19 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
         raise FileNotFoundError(f"{p}: no such model file; check the path (models are "
                                 "written by model.save or python -m gensss fit)")
     try:
-        with np.load(p, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        z = np.load(p, allow_pickle=False)
+        arrays = None
+        if isinstance(z, np.lib.npyio.NpzFile):  # else a .npy: one array, not a zip of them
+            with z:
+                arrays = {k: z[k] for k in z.files}
     except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, NotImplementedError,
             RuntimeError, UnicodeDecodeError) as e:
         # (a corrupt zip can also claim an unknown compression method or encryption)
         raise ValueError(f"{p}: not a readable model file ({type(e).__name__}: {e}); it is "
                          "corrupt or truncated") from None
+    if arrays is None:
+        raise ValueError(f"{p}: a single array (.npy), not a model file (.npz); a data set is "
+                         "a .npy plus its .json sidecar: load it with gensss.load_data")
     if "__header__" not in arrays:
         raise ValueError(f"{p}: no gensss header; not a gensss model file")
     try:

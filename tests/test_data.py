@@ -81,6 +81,41 @@ def test_bad_dtype():
         gs.ScatteringData(np.zeros((3, 4, 9), dtype=complex), width=2, height=2, kernel=3)
 
 
+def test_big_endian_values_are_taken_as_their_native_floats(small):
+    # np.load of a big-endian export gives >f8: it is float64, and was refused as "dtype >f8
+    # is not supported; use float32 or float64". The conversion is exact.
+    for dt in (">f8", ">f4"):
+        v = small.values.astype(dt)
+        d = gs.ScatteringData(v, width=9, height=8, kernel=5)
+        assert d.dtype == np.dtype(dt).newbyteorder("=") and d.dtype.isnative
+        np.testing.assert_array_equal(d.values, v)
+
+
+@pytest.mark.parametrize("kw, err, msg", [
+    ({"pitch_mm": "0.2"}, ValueError, "pitch_mm must be a positive finite number, got '0.2'"),
+    ({"pitch_mm": None}, ValueError, "pitch_mm must be a positive finite number, got None"),
+    ({"pitch_mm": True}, ValueError, "pitch_mm"),
+    ({"name": 3}, TypeError, "name must be a string, got 3"),
+    ({"meta": [1]}, TypeError, "meta must be a dict"),
+    ({"meta": {"a": object()}}, TypeError, "meta must hold JSON values.*object"),
+])
+def test_bad_fields_named(small, tmp_path, kw, err, msg):
+    # pitch_mm as text or None raised numpy's "ufunc 'isfinite' not supported"; a meta that
+    # JSON cannot hold was refused only by save, as "not JSON serializable: <class ...>"
+    with pytest.raises(err, match=msg):
+        gs.ScatteringData(small.values, width=9, height=8, kernel=5, **kw).save(tmp_path / "x")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_model_file_is_not_a_data_set(tmp_path, small):
+    gs.fit(small, K=1, genes=np.ones((3, 2))).save(tmp_path / "m.npz")
+    with pytest.raises(ValueError, match="m.npz: a .npz is a model file.*gensss.load_model"):
+        gs.load_data(tmp_path / "m.npz")  # looked for m.npz.npy: "no such file"
+    small.save(tmp_path / "d")
+    with pytest.raises(ValueError, match="d.npy: a single array.*gensss.load_data"):
+        gs.load_model(tmp_path / "d.npy")  # numpy's "ndarray does not support the context ..."
+
+
 def test_missing_corrupt_newer_files(tmp_path, small):
     with pytest.raises(FileNotFoundError, match="no such file"):
         gs.load_data(tmp_path / "nope")
