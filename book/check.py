@@ -10,7 +10,8 @@ error or uncaught exception, a request that fails or leaves the machine (the boo
 offline: no CDN), a link to a missing page or to a missing ``#id`` (cross-references and
 citations are links), an unresolved Quarto reference (``?@label``, or ``@fig-…``,
 ``@tbl-…``, ``@sec-…`` left as text), maths MathJax did not
-typeset (TeX delimiters left in the text, or a MathJax error), and content wider than its
+typeset (TeX delimiters left in the text, or a MathJax error) or TeX markup written without
+delimiters (``A_{x - d}``, ``e^{a}``, ``\\sqrt``: shown as typed), and content wider than its
 column that neither wraps nor scrolls inside an ``overflow`` box. It saves a full-page
 screenshot per page to ``_check/<page>.png`` and exits 1 listing the problems.
 
@@ -28,6 +29,10 @@ from urllib.parse import unquote, urlsplit
 
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]
+
+#: TeX markup written without delimiters (``A_{x - d}``, ``e^{a}``, ``\\sqrt``); the same regex in
+#: JavaScript (the page's text) and Python (tests of the notebooks' own Markdown).
+PLAIN_TEX = r"[\w)'][_^]\{[^}]*\}|\\(?:frac|sqrt|sum|int|cdot|pm|sigma|alpha|mathrm|lVert|rVert)\b"
 
 # Runs in the page once MathJax (if any) has finished. Returns what Python checks.
 PROBE = r"""async () => {
@@ -50,12 +55,16 @@ PROBE = r"""async () => {
                  `${Math.round(r.right - right)} px past the column: ` +
                  el.textContent.replace(/\s+/g, ' ').trim().slice(0, 60)});
   }
-  const tex = [], raw = [];
+  const tex = [], raw = [], plain = [];
+  const PLAIN_TEX = /__PLAIN_TEX__/;
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
   for (let n; (n = walker.nextNode());) {
     if (n.parentElement.closest('pre, code, script, style, mjx-container, .highlight')) continue;
     const m = n.textContent.match(/\$[^$\s][^$]*\$|\\\(|\\\[|\\begin\{|\$\$/);
     if (m) tex.push(m[0].slice(0, 60));
+    // TeX markup with no delimiters at all (A_{x - d}, e^{a}, \sqrt{..}): shown as typed
+    const p = n.textContent.match(PLAIN_TEX);
+    if (p) plain.push(p[0].slice(0, 60));
     // a reference the builder never saw (e.g. in a cell's Markdown output) stays raw text
     raw.push(...[...n.textContent.matchAll(/(?<![\w?@])@(?:fig|tbl|sec)-[\w-]+/g)].map(r => r[0]));
   }
@@ -67,9 +76,9 @@ PROBE = r"""async () => {
     unresolved: [...document.body.innerText.matchAll(/\?@[\w-]+/g)].map(m => m[0]).concat(raw),
     math: document.querySelectorAll('mjx-container').length,
     matherrors: [...document.querySelectorAll('mjx-merror')].map(e => e.textContent),
-    tex, wide: wide.map(w => w.text),
+    tex, plain, wide: wide.map(w => w.text),
   };
-}"""
+}""".replace("__PLAIN_TEX__", PLAIN_TEX)
 
 
 def check_site(site: Path, chromium: str, screenshots=True) -> tuple[list[str], int]:
@@ -119,6 +128,8 @@ def check_site(site: Path, chromium: str, screenshots=True) -> tuple[list[str], 
                 report(f"MathJax error: {err}")
             for tex in got["tex"]:
                 report(f"maths left untypeset: {tex!r}")
+            for tex in got["plain"]:
+                report(f"maths written as plain text (no $...$): {tex!r}")
             for wide in got["wide"]:
                 report(f"wider than its column: {wide}")
             if screenshots:

@@ -508,7 +508,8 @@ def test_browser_check_finds_each_problem(tmp_path):
     (site / "other.html").write_text('<html><body><main><p id="ok">fine</p></main></body></html>')
     (site / "index.html").write_text(
         "<html><head><style>main { width: 600px; padding: 10px }</style></head><body><main>"
-        "<p>Raw maths $x^2$.</p><img src='missing.png'><p>See ?@fig-lost and @tbl-raw.</p>"
+        "<p>Raw maths $x^2$.</p><p>Area A_{x - d}.</p><p>Root \\sqrt 2.</p>"
+        "<code>a_{i}</code><img src='missing.png'><p>See ?@fig-lost and @tbl-raw.</p>"
         "<a href='other.html#nope'>a</a><a href='gone.html'>b</a><a href='other.html#ok'>c</a>"
         "<div style='width: 900px'>wide block</div>"
         "<div style='overflow-x: auto'><div style='width: 900px'>scrolls</div></div>"
@@ -524,9 +525,11 @@ def test_browser_check_finds_each_problem(tmp_path):
                      "image does not load: missing.png", "unresolved cross-reference ?@fig-lost",
                      "unresolved cross-reference @tbl-raw",
                      "maths left untypeset: '$x^2$'", "wider than its column: <div",
+                     "maths written as plain text (no $...$): 'A_{x - d}'",
+                     "maths written as plain text (no $...$): '\\\\sqrt'",
                      "other.html#nope (no id 'nope' there)", "gone.html (no file"):
         assert expected in text, f"{expected!r} not reported:\n{text}"
-    assert "scrolls" not in text and "#ok" not in text
+    assert "scrolls" not in text and "#ok" not in text and "a_{i}" not in text  # code is code
 
 
 def test_make_lab_runs_chapters_as_the_build_does():

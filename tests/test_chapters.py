@@ -98,3 +98,28 @@ def test_settings_notes_render():
             assert note.startswith(f"Scale **{sc}**") and len(note) > 100
     with pytest.raises(ValueError, match="no settings note"):
         settings_note("nope", "smoke")
+
+
+def test_maths_in_the_chapters_text_is_delimited():
+    """TeX markup outside ``$...$`` reaches the reader as typed (chapter 12 showed
+    "A_{x_o − d}", chapter 15 "e^{±a}"): the chapters' Markdown and captions, and the
+    preface, hold none. The browser check looks for the same in every built page (the
+    Markdown cells display included)."""
+    import re
+
+    from book_testing import build_mod, check_mod
+
+    texts = [("index.md", (BOOK / "index.md").read_text())]
+    for path in CHAPTERS:
+        for c in _cells(path):
+            src = "".join(c["source"])
+            if c["cell_type"] == "markdown":
+                texts.append((path.name, src))
+            else:
+                opts = build_mod.split_options(src)[0]
+                texts += [(path.name, str(opts[k])) for k in ("fig-cap", "tbl-cap") if k in opts]
+    found = []
+    for name, text in texts:
+        text = re.sub(r"\$\$.*?\$\$|\$[^$\n]+\$|`[^`\n]*`", "", text, flags=re.S)
+        found += [(name, m.group(0)) for m in re.finditer(check_mod.PLAIN_TEX, text)]
+    assert not found, found
