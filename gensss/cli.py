@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -152,8 +153,9 @@ def _info(a: argparse.Namespace) -> int:
                                 "model (.npz)")
     if p.suffix == ".npz" or (not p.exists() and p.with_name(p.name + ".npz").exists()):
         m = gs.load_model(p)
+        pitch = "" if m.pitch_mm is None else f", pitch {m.pitch_mm:g} mm"
         print(f"{p}: {m.kind} model of {m.name or 'unnamed data'}, {m.width}x{m.height} "
-              f"texels, kernel {m.kernel}")
+              f"texels, kernel {m.kernel}{pitch}")
         print(f"  storage {format_size(m.storage_bytes())}; CR 1/"
               f"{measured_bytes(m.width, m.height, m.kernel) / m.storage_bytes():.0f}")
         print(f"  fit time {m.fit_seconds:.2f} s")
@@ -183,6 +185,16 @@ def _int_at_least(lo: int, note: str = "") -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"must be >= {lo}{note}, got {v}")
         return v
     return parse
+
+
+def _positive_float(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{s!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {s}")
+    return v
 
 
 class Parser(argparse.ArgumentParser):

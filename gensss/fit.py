@@ -487,7 +487,7 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
                         reading=t.reading, width=data.width, height=data.height,
                         kernel=data.kernel, history=history, search_seconds=search_seconds,
                         round_seconds=round_seconds, name=data.name,
-                        search_rows=search_rows_used, ga=ga_info)
+                        search_rows=search_rows_used, ga=ga_info)._of(data)
     model.fit_seconds = time.perf_counter() - t_start
     return model
 

@@ -13,7 +13,7 @@ import json
 import os
 import zipfile
 from pathlib import Path
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, Self, runtime_checkable
 
 import numpy as np
 
@@ -80,6 +80,10 @@ class BaseRepresentation:
     kernel: int
     fit_seconds: float = 0.0
     name: str = ""
+    #: The texel pitch (mm) of the sample it was fitted to, kept in the file so that a renderer
+    #: places the model at its data's scale; None for a model of unknown sample (files written
+    #: before it was kept, hand-built models).
+    pitch_mm: float | None = None
 
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
@@ -104,6 +108,12 @@ class BaseRepresentation:
         raise NotImplementedError
 
     # -- shared ------------------------------------------------------------------------
+    def _of(self, source: Any) -> Self:
+        """The model, keeping what ``source`` (the data fitted, or the model this one derives
+        from) knows of the sample: its texel pitch. Every fit returns ``Model(...)._of(data)``."""
+        self.pitch_mm = None if source.pitch_mm is None else float(source.pitch_mm)
+        return self
+
     @property
     def n_texels(self) -> int:
         return self.width * self.height
@@ -119,6 +129,7 @@ class BaseRepresentation:
             "format_version": self.format_version,
             "width": self.width, "height": self.height, "kernel": self.kernel,
             "name": self.name, "fit_seconds": float(self.fit_seconds),
+            "pitch_mm": self.pitch_mm,
             "storage_bytes": int(self.storage_bytes()),
             "params": self._params(),
         }
@@ -215,6 +226,7 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
         raise ValueError(f"{p}: not a valid {kind!r} model: {e}") from None
     m.fit_seconds = float(header.get("fit_seconds", 0.0))
     m.name = header.get("name", "")
+    m.pitch_mm = None if header.get("pitch_mm") is None else float(header["pitch_mm"])
     return m
 
 
@@ -241,6 +253,10 @@ def _check_model_header(p: Path, header: dict) -> None:
     fs = header.get("fit_seconds", 0.0)
     if isinstance(fs, bool) or not isinstance(fs, (int, float)) or not np.isfinite(fs):
         raise bad("fit_seconds", "a finite number")
+    pitch = header.get("pitch_mm")
+    if pitch is not None and (isinstance(pitch, bool) or not isinstance(pitch, (int, float))
+                              or not (np.isfinite(pitch) and pitch > 0)):
+        raise bad("pitch_mm", "a positive finite number or null")
     if "params" in header and not isinstance(header["params"], dict):
         raise bad("params", "a JSON object")
 
@@ -312,7 +328,7 @@ class GenSSSModel(BaseRepresentation):
                            history=self.history, search_seconds=self.search_seconds,
                            fit_seconds=self.fit_seconds - float(self.round_seconds[K:].sum()),
                            round_seconds=self.round_seconds[:K], name=self.name,
-                           search_rows=self.search_rows, ga=self.ga)
+                           search_rows=self.search_rows, ga=self.ga)._of(self)
 
     def reconstruct(self, rows=None) -> np.ndarray:
         from .data import radius

@@ -87,6 +87,6 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     m = GenSSSModel(F=F.astype(data.dtype), H=H.astype(data.dtype), genes=genes, scale=scales,
                     transform_id=t.id, reading=t.reading, width=data.width,
                     height=data.height, kernel=data.kernel, history=history,
-                    search_seconds=search, name=data.name, search_rows=N, ga=info)
+                    search_seconds=search, name=data.name, search_rows=N, ga=info)._of(data)
     m.fit_seconds = time.perf_counter() - t0
     return m

@@ -61,6 +61,8 @@ def test_bad_arrays_refused(saved, tmp_path, edit, msg):
     (lambda h: {**h, "width": True}, "'width' must be a positive integer"),
     (lambda h: {**h, "fit_seconds": "fast"}, "'fit_seconds' must be a finite number"),
     (lambda h: {**h, "params": []}, "'params' must be a JSON object"),
+    (lambda h: {**h, "pitch_mm": -0.2}, "'pitch_mm' must be a positive finite number or null"),
+    (lambda h: {**h, "pitch_mm": "0.2"}, "'pitch_mm' must be a positive finite number or null"),
     (lambda h: {**h, "params": {**h["params"], "K": "2"}}, "'params.K'"),
     (lambda h: {**h, "params": {**h["params"], "reading": 3}}, "'params.reading'"),
     (lambda h: {**h, "params": {**h["params"], "K": 3}}, "K = 3"),
@@ -165,3 +167,45 @@ def test_allow_negative_must_be_bool():
 def test_directory_is_not_a_data_set(tmp_path):
     with pytest.raises(IsADirectoryError, match="is a directory"):
         gs.load_data(tmp_path)
+
+
+FITS = {"gensss": lambda d: gs.fit(d, K=2, genes=np.ones((3, 2))),
+        "svd": {"K": 2}, "tucker": {"rank": 3, "degree": 3},
+        "nmf": {"rank": 2, "n_clusters": 3, "rng": 0}, "subedit": {"n_samples": 6},
+        "homogeneous": {}, "blend": {"n_bases": 4, "subset": 2, "rng": 0}}
+
+
+@pytest.mark.parametrize("kind", list(FITS))
+def test_every_model_keeps_its_datas_pitch(kind, tmp_path):
+    # A model file held no texel pitch, so `python -m gensss render model.npz` of one's own
+    # data (no recipe to look the pitch up in) failed ("no texel pitch known; pass
+    # pitch_mm=", an option the command did not have) and render_in_scene placed a model at
+    # 1 mm a texel whatever its data's pitch.
+    from gensss import baselines
+
+    d = make_data()
+    d.pitch_mm = 0.35
+    fit = FITS[kind]
+    m = fit(d) if callable(fit) else baselines.fit(kind, d, **fit)
+    assert m.kind == kind and m.pitch_mm == 0.35
+    back = gs.load_model(m.save(tmp_path / "m"))
+    assert back.pitch_mm == 0.35
+    if kind == "gensss":
+        assert m.truncate(1).pitch_mm == 0.35
+
+
+def test_a_model_file_without_a_pitch_still_loads_and_says_what_to_pass(saved, tmp_path):
+    from gensss.render.pipeline import material_geometry
+    from gensss.render.scene import load_scene
+
+    def drop(h):
+        h.pop("pitch_mm", None)
+        return h
+
+    m = gs.load_model(_rewrite(saved, tmp_path / "old.npz", header=drop))
+    assert m.pitch_mm is None
+    sphere = load_scene("sphere")
+    with pytest.raises(ValueError, match="no texel pitch known.*--pitch-mm"):
+        material_geometry(m, sphere)
+    assert material_geometry(m, sphere, 0.2) == (9, 8, 5, 0.2)
+    assert material_geometry(gs.load_model(saved), sphere)[3] == 1.0  # make_data's pitch

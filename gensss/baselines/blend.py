@@ -629,4 +629,4 @@ def fit_blend(data: ScatteringData, n_bases: int = 8, subset: int = 2, **kw: Any
     bases, index, weights, offset, info = blend_fit(data, n_bases, subset, **kw)
     return BlendModel(bases, index, weights, offset, width=data.width, height=data.height,
                       kernel=data.kernel, combine=info["combine"], name=data.name,
-                      fit_seconds=time.perf_counter() - t0, info=info)
+                      fit_seconds=time.perf_counter() - t0, info=info)._of(data)

@@ -108,7 +108,7 @@ def fit_homogeneous(data: ScatteringData, *, include_outside: bool = False) -> H
     g = homogeneous_profile(data, include_outside=include_outside)
     return HomogeneousModel(g, width=data.width, height=data.height, kernel=data.kernel,
                             name=data.name, fit_seconds=time.perf_counter() - t0,
-                            include_outside=include_outside)
+                            include_outside=include_outside)._of(data)
 
 
 def homogeneous_report(data: ScatteringData, model: HomogeneousModel | None = None, *,

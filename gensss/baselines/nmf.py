@@ -426,4 +426,4 @@ def fit_nmf(data: ScatteringData, rank: int = 5, n_clusters: int = 8, **kw: Any)
     profiles, labels, W, H, info = nmf_fit(data, rank, n_clusters, **kw)
     return NMFModel(profiles, labels, W, H, width=data.width, height=data.height,
                     kernel=data.kernel, name=data.name, fit_seconds=time.perf_counter() - t0,
-                    info=info)
+                    info=info)._of(data)

@@ -399,4 +399,4 @@ def fit_subedit(data: ScatteringData, n_samples: Any = 12, **kw: Any) -> SubEdit
     logp, info = subedit_fit(data, n_samples, **kw)
     return SubEditModel(logp, width=data.width, height=data.height, kernel=data.kernel,
                         n_samples=info["n_samples"], name=data.name,
-                        fit_seconds=time.perf_counter() - t0, info=info)
+                        fit_seconds=time.perf_counter() - t0, info=info)._of(data)

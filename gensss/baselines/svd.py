@@ -125,4 +125,4 @@ def fit_svd(data: ScatteringData, K: int = 5, *, device: Any = None) -> SVDModel
     t0 = time.perf_counter()
     F, H = svd_terms(data, K, device=device)
     return SVDModel(F, H, width=data.width, height=data.height, kernel=data.kernel,
-                    name=data.name, fit_seconds=time.perf_counter() - t0)
+                    name=data.name, fit_seconds=time.perf_counter() - t0)._of(data)

@@ -354,4 +354,4 @@ def fit_tucker(data: ScatteringData, rank: int = 20, degree: int = 7, **kw: Any)
     core, factors, coeffs, info = tucker_fit(data, rank, degree, **kw)
     return TuckerModel(core, factors, coeffs, width=data.width, height=data.height,
                        kernel=data.kernel, rank=rank, name=data.name,
-                       fit_seconds=time.perf_counter() - t0, info=info)
+                       fit_seconds=time.perf_counter() - t0, info=info)._of(data)

@@ -23,9 +23,11 @@ __all__ = ["auto_exposure", "render_images", "render_rows", "pipeline_maps",
 
 
 def auto_exposure(image: Any, percentile: float = 99.5) -> float:
-    """The exposure that maps the ``percentile`` of a linear image to 1 (1 if it is 0)."""
-    v = float(np.percentile(np.asarray(image, dtype=np.float64), percentile))
-    return 1.0 / v if v > 0 else 1.0
+    """The exposure that maps the ``percentile`` of a linear image to 1 (1 if it is 0, or so
+    small that its reciprocal overflows)."""
+    a = np.asarray(image, dtype=np.float64)
+    v = float(np.percentile(a, percentile)) if a.size else 0.0
+    return 1.0 / v if v > 0 and np.isfinite(1.0 / v) else 1.0
 
 
 def render_images(images: Mapping[str, Any], *, ncols: int = 4, exposure: float | None = None,

@@ -53,7 +53,7 @@ def run(a: argparse.Namespace) -> int:
           f"{a.spp or scene.spp} spp, effects: {', '.join(scene.effects) or 'none'}",
           flush=True)
     print("[1/3] irradiance per texel ...", end=" ", flush=True)
-    irr = irradiance(scene, ref if ref is not None else rep, seed=a.seed)
+    irr = irradiance(scene, ref if ref is not None else rep, seed=a.seed, pitch_mm=a.pitch_mm)
     dist = distortion(irr)
     print(f"{irr.log.seconds['irradiance']:.2f} s ({irr.log.variant}; "
           f"{irr.log.texels} texels, {irr.log.shadow_rays} shadow rays, "
@@ -94,6 +94,8 @@ def run(a: argparse.Namespace) -> int:
 def add_parser(sub, parents=()) -> None:
     """Add the ``render`` sub-command to an argparse sub-parser collection (``parents``: shared
     options such as ``--debug``)."""
+    from ..cli import _int_at_least, _positive_float
+
     r = sub.add_parser("render", parents=list(parents),
                        help="render a model or data set in a scene (Mitsuba 3)")
     r.add_argument("input", help="model (.npz), data (.npy) or a material name")
@@ -102,9 +104,14 @@ def add_parser(sub, parents=()) -> None:
     r.add_argument("--reference", default=None,
                    help="data (.npy or material name) rendered under the same light and seed")
     r.add_argument("--scale", default=None, help="smoke, standard or paper")
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--spp", type=int, default=None)
+    r.add_argument("--seed", type=_int_at_least(0), default=0)
+    r.add_argument("--spp", type=_int_at_least(1), default=None,
+                   help="samples per pixel (default the scene's)")
     r.add_argument("--effects", default=None,
                    help="comma-separated effects replacing the scene's ('' for none)")
-    r.add_argument("--exposure", type=float, default=1.0, help="PNG exposure (default 1)")
+    r.add_argument("--exposure", type=_positive_float, default=1.0,
+                   help="PNG exposure (default 1)")
+    r.add_argument("--pitch-mm", type=_positive_float, default=None,
+                   help="texel pitch of the sample (mm), for a model file that does not hold "
+                        "it (written before models kept their data's pitch)")
     r.set_defaults(func=run)

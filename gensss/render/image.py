@@ -87,11 +87,10 @@ def save_map_png(path: str | os.PathLike, texture: Any, exposure: float | None =
 
     ``exposure`` defaults to 1 / the map's 99.5th percentile, so the map fills the range.
     """
+    from ..plots import auto_exposure
+
     t = _hwc(texture)
-    if exposure is None:
-        hi = float(np.percentile(t, 99.5)) if t.size else 0.0
-        exposure = 1.0 / hi if hi > 0 else 1.0
-    return write_png(path, t, exposure)
+    return write_png(path, t, auto_exposure(t) if exposure is None else exposure)
 
 
 def difference_x10(reference: Any, test: Any, *, gain: float = 10.0,

@@ -221,10 +221,25 @@ def material_eta(rep: Any, scene: Scene) -> float:
     return float(np.mean([float(m["eta"]) for m in mats.values()]))
 
 
+def _check_count(name: str, v: Any, lo: int, optional: bool = False) -> int | None:
+    """A seed or sample count as Mitsuba takes it (an unsigned 32-bit integer, at least
+    ``lo``); the error names the argument (Mitsuba's own names a plugin property)."""
+    if v is None and optional:
+        return None
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not (
+            lo <= int(v) < 2 ** 32):
+        raise ValueError(f"{name} must be an integer in {lo}..{2 ** 32 - 1}"
+                         f"{' or None' if optional else ''}, got {v!r}")
+    return int(v)
+
+
 def material_geometry(rep: Any, scene: Scene, pitch_mm: float | None = None
                       ) -> tuple[int, int, int, float]:
     """(W, H, k, pitch_mm) of the representation's sample."""
     W, H, k = int(rep.width), int(rep.height), int(rep.kernel)
+    if pitch_mm is not None and (isinstance(pitch_mm, bool) or not isinstance(
+            pitch_mm, (int, float, np.number)) or not (np.isfinite(pitch_mm) and pitch_mm > 0)):
+        raise ValueError(f"pitch_mm must be a positive finite number, got {pitch_mm!r}")
     if pitch_mm is None:
         pitch_mm = getattr(rep, "pitch_mm", None)
     if pitch_mm is None:
@@ -238,7 +253,9 @@ def material_geometry(rep: Any, scene: Scene, pitch_mm: float | None = None
                     break
     if pitch_mm is None:
         raise ValueError(f"{type(rep).__name__} {getattr(rep, 'name', '')!r}: no texel pitch "
-                         f"known; pass pitch_mm=")
+                         "known (a model file written before models kept their data's pitch, "
+                         "or a model built by hand); pass pitch_mm= (python -m gensss render: "
+                         "--pitch-mm MM), or render its data as the reference")
     return W, H, k, float(pitch_mm)
 
 
@@ -363,6 +380,7 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
     Irradiance
     """
     sc = load_scene(scene)
+    seed = _check_count("seed", seed, 0)
     t0 = time.perf_counter()
     mi = use(variant)
     log = RenderLog(variant=mi.variant(), effects=sc.effects)
@@ -657,6 +675,7 @@ def render_with(rep: Any, irr: Irradiance, *, scale: str | None = None, seed: in
     -------
     RenderResult
     """
+    seed, spp = _check_count("seed", seed, 0), _check_count("spp", spp, 1, optional=True)
     log = irr.log.copy()
     if B is None:
         B = _transport(rep, irr, log, device)
@@ -751,6 +770,8 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     """
     import drjit as dr
 
+    seed, spp = _check_count("seed", seed, 0), _check_count("spp", spp, 1, optional=True)
+    light_samples = _check_count("light_samples", light_samples, 1)
     t0 = time.perf_counter()
     mi = use(variant)
     log = RenderLog(variant=mi.variant(), effects=("shadowing",) + (
@@ -803,7 +824,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
             if delta:
                 s2 = mi.Point2f(0.5, 0.5)
             else:
-                sampler.seed(seed * 7919 + j, n)
+                sampler.seed((seed * 7919 + j) % 2 ** 32, n)
                 s2 = sampler.next_2d()
             ds, spec = light.sample_direction(si, s2, valid)
             cos_i = dr.dot(si.sh_frame.n, ds.d)

@@ -171,3 +171,31 @@ def test_exr_written_on_a_single_cpu(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=60, env=dict(os.environ))
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
+
+
+def test_bad_render_arguments_are_refused_by_name(jade, tmp_path):
+    """A negative seed reached Mitsuba as drjit's "seed(): incompatible function arguments",
+    spp = -3 as a sampler plugin's property error, spp = 0 silently meant the scene's count,
+    and an exposure of 0, -1 or NaN wrote a PNG; each is now refused naming the argument."""
+    from gensss.render import render_in_scene, write_png
+
+    sc = load_scene("sphere").with_effects([])
+    for kw, msg in [({"seed": -1}, "seed must be an integer in 0..4294967295"),
+                    ({"seed": 2 ** 32}, "seed"), ({"seed": 1.5}, "seed"),
+                    ({"pitch_mm": 0.0}, "pitch_mm must be a positive finite number"),
+                    ({"pitch_mm": float("nan")}, "pitch_mm")]:
+        with pytest.raises(ValueError, match=msg):
+            irradiance(sc, jade, **kw)
+    irr = irradiance(sc, jade)
+    for kw, msg in [({"spp": 0}, "spp must be an integer in 1..4294967295 or None"),
+                    ({"spp": -3}, "spp"), ({"spp": True}, "spp"), ({"seed": -2}, "seed")]:
+        with pytest.raises(ValueError, match=msg):
+            render_with(jade, irr, size=(8, 8), **kw)
+    with pytest.raises(ValueError, match="spp"):
+        render_in_scene(jade, {"type": "scene"}, "shape", spp=0)
+    with pytest.raises(ValueError, match="light_samples"):
+        render_in_scene(jade, {"type": "scene"}, "shape", light_samples=0)
+    for e in (0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="exposure must be a positive finite number"):
+            write_png(tmp_path / "x.png", np.ones((2, 2, 3)), exposure=e)
+    assert not list(tmp_path.iterdir())
