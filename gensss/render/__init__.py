@@ -13,20 +13,21 @@ Pipeline (see :mod:`gensss.render.pipeline`)::
 
 from .image import compare, difference_x10, read_exr, save_map_png, write_exr, write_png
 from .pipeline import (
-                       Irradiance,
-                       RenderLog,
-                       RenderResult,
-                       describe_scenes,
+    Irradiance,
+    PitchMismatch,
+    RenderLog,
+    RenderResult,
+    describe_scenes,
     distortion,
-                       irradiance,
-                       render,
-                       render_in_scene,
-                       render_with,
+    irradiance,
+    render,
+    render_in_scene,
+    render_with,
 )
 from .scene import EFFECTS, Scene, SceneError, list_scenes, load_scene
 from .variants import SlowVariantWarning, available, choose, use
 
-__all__ = ["SlowVariantWarning", "available", "choose", "use",
+__all__ = ["SlowVariantWarning", "PitchMismatch", "available", "choose", "use",
            "Scene", "SceneError", "EFFECTS", "load_scene", "list_scenes",
            "Irradiance", "RenderLog", "RenderResult", "irradiance", "render_with", "render",
            "render_in_scene", "distortion", "describe_scenes",

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 import xml.etree.ElementTree as ET
 from collections import Counter
 from dataclasses import dataclass, field
@@ -219,6 +220,10 @@ def material_eta(rep: Any, scene: Scene) -> float:
         raise ValueError(f"scene {scene.name!r}: the representation carries no material "
                          f"index of refraction; set interface.eta in the scene")
     return float(np.mean([float(m["eta"]) for m in mats.values()]))
+
+
+class PitchMismatch(UserWarning):
+    """A representation rendered under the irradiance of a sample of another texel pitch."""
 
 
 def _check_count(name: str, v: Any, lo: int, optional: bool = False) -> int | None:
@@ -597,6 +602,13 @@ def _transport(rep, irr: Irradiance, log: RenderLog, device=None) -> np.ndarray:
     from .transport import transport, transport_method
 
     t0 = time.perf_counter()
+    pitch = getattr(rep, "pitch_mm", None)
+    if pitch is not None and not math.isclose(pitch, irr.layout.pitch_mm, rel_tol=1e-9):
+        # the geometry= override of irradiance may mean it; a model of another sample may not
+        warnings.warn(f"{type(rep).__name__} {getattr(rep, 'name', '')!r} is of a sample of "
+                      f"texel pitch {pitch:g} mm, the irradiance of {irr.layout.pitch_mm:g} "
+                      "mm: it is rendered at the irradiance's scale", PitchMismatch,
+                      stacklevel=3)
     Wc, Hc = irr.layout.chart
     B = np.zeros((3, Hc, Wc))
     for Es, As, put in irr.layout.to_sample(irr.E, irr.area):

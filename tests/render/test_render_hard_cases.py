@@ -199,3 +199,23 @@ def test_bad_render_arguments_are_refused_by_name(jade, tmp_path):
         with pytest.raises(ValueError, match="exposure must be a positive finite number"):
             write_png(tmp_path / "x.png", np.ones((2, 2, 3)), exposure=e)
     assert not list(tmp_path.iterdir())
+
+
+def test_a_model_of_another_pitch_is_rendered_with_a_warning(jade):
+    """irradiance(geometry=...) may set any pitch (deliberately); a model of a sample at
+    another pitch is then placed at the irradiance's scale, and says so."""
+    import warnings
+
+    import gensss as gs
+    from gensss.render import PitchMismatch
+
+    sc = load_scene("plane").with_effects([])
+    model = gs.fit(jade, K=1, genes=np.ones((3, 2)))
+    assert model.pitch_mm == jade.pitch_mm
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        render_with(model, irradiance(sc, model), size=(8, 8))  # its own pitch: silent
+    other = irradiance(sc, geometry=(jade.width, jade.height, jade.kernel, 2 * jade.pitch_mm))
+    with pytest.warns(PitchMismatch, match=f"texel pitch {jade.pitch_mm:g} mm, the "
+                                           f"irradiance of {2 * jade.pitch_mm:g} mm"):
+        render_with(model, other, size=(8, 8))
