@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import numbers
 import os
 import re
 from collections.abc import Iterable
@@ -31,7 +32,7 @@ _FLOATS = (np.float32, np.float64)
 
 
 def _check_kernel(kernel: Any) -> int:
-    if isinstance(kernel, bool) or not isinstance(kernel, (int, np.integer)):
+    if not is_int(kernel):
         raise TypeError(f"kernel must be an odd positive integer, got {kernel!r}")
     k = int(kernel)
     if k <= 0 or k % 2 == 0:
@@ -157,7 +158,7 @@ class ScatteringData:
         self.kernel = _check_kernel(self.kernel)
         for nm in ("width", "height"):
             x = getattr(self, nm)
-            if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or int(x) <= 0:
+            if not is_int(x) or int(x) <= 0:
                 raise ValueError(f"{nm} must be a positive integer, got {x!r}")
             setattr(self, nm, int(x))
         n, d = v.shape[1], v.shape[2]
@@ -167,9 +168,7 @@ class ScatteringData:
         if d != self.kernel ** 2:
             raise ValueError(f"values has D = {d} columns but kernel {self.kernel} needs "
                              f"k*k = {self.kernel ** 2}")
-        if isinstance(self.pitch_mm, (bool, np.bool_)) or not isinstance(
-                self.pitch_mm, (int, float, np.integer, np.floating)) or not (
-                np.isfinite(self.pitch_mm) and self.pitch_mm > 0):
+        if not is_positive_real(self.pitch_mm):
             raise ValueError(f"pitch_mm must be a positive finite number, got {self.pitch_mm!r}")
         self.pitch_mm = float(self.pitch_mm)
         if not isinstance(self.allow_negative, (bool, np.bool_)):
@@ -474,8 +473,15 @@ def _type_error(js: Path, key: str, want: str, got: Any) -> ValueError:
                       "program: rewrite it with ScatteringData.save")
 
 
-def _is_int(x: Any) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool)
+def is_int(x: Any) -> bool:
+    """An integer (Python or numpy), not a bool: what a count or size field must be."""
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def is_positive_real(x: Any) -> bool:
+    """A finite real number > 0 (Python or numpy), not a bool: a pitch, an exposure."""
+    return (isinstance(x, numbers.Real) and not isinstance(x, (bool, np.bool_))
+            and math.isfinite(x) and x > 0)
 
 
 def check_header(head: Any, js: Path) -> dict:
@@ -486,7 +492,7 @@ def check_header(head: Any, js: Path) -> dict:
     if head.get("format") != "gensss.ScatteringData":
         raise ValueError(f"{js}: not a gensss data sidecar (format={head.get('format')!r})")
     ver = head.get("format_version")
-    if not _is_int(ver):
+    if not is_int(ver):
         raise _type_error(js, "format_version", "an integer", ver)
     if ver > FORMAT_VERSION:
         raise ValueError(f"{js}: format_version {ver!r} is newer than this gensss reads "
@@ -495,17 +501,16 @@ def check_header(head: Any, js: Path) -> dict:
         if k not in head:
             raise ValueError(f"{js}: the sidecar lacks the field {k!r}; it is truncated or "
                              "was edited")
-        if not _is_int(head[k]) or head[k] <= 0:
+        if not is_int(head[k]) or head[k] <= 0:
             raise _type_error(js, k, "a positive integer", head[k])
     checks = {
-        "pitch_mm": (lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)
-                     and math.isfinite(x) and x > 0, "a positive number"),
+        "pitch_mm": (is_positive_real, "a positive number"),
         "name": (lambda x: isinstance(x, str), "a string"),
         "allow_negative": (lambda x: isinstance(x, bool), "true or false"),
         "meta": (lambda x: isinstance(x, dict), "a JSON object"),
         "zero_outside": (lambda x: isinstance(x, bool), "true or false"),
         "dtype": (lambda x: x in ("float32", "float64"), "'float32' or 'float64'"),
-        "shape": (lambda x: isinstance(x, list) and len(x) == 3 and all(map(_is_int, x)),
+        "shape": (lambda x: isinstance(x, list) and len(x) == 3 and all(map(is_int, x)),
                   "a list of 3 integers"),
         "sha256": (lambda x: isinstance(x, str) and re.fullmatch("[0-9a-f]{64}", x),
                    "a hex SHA-256"),

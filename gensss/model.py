@@ -19,6 +19,7 @@ import numpy as np
 
 from . import _io
 from ._io import atomic_write, check_output_dir
+from .data import is_int, is_positive_real
 
 __all__ = ["Representation", "BaseRepresentation", "GenSSSModel", "load_model", "REGISTRY",
            "check_rows"]
@@ -207,7 +208,7 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
                          "module that defines it")
     cls = REGISTRY[kind]
     ver = header.get("format_version")
-    if not _is_int(ver) or ver > cls.format_version:
+    if not is_int(ver) or ver > cls.format_version:
         raise ValueError(f"{p}: format_version {ver!r} of {kind!r} is newer than this gensss "
                          f"reads ({cls.format_version}); upgrade gensss")
     _check_model_header(p, header)
@@ -230,10 +231,6 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
     return m
 
 
-def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
 def _check_model_header(p: Path, header: dict) -> None:
     """Types of the header fields every model has; errors name the file and the field."""
     def bad(key, want):
@@ -244,7 +241,7 @@ def _check_model_header(p: Path, header: dict) -> None:
     for k in ("width", "height", "kernel"):
         if k not in header:
             raise ValueError(f"{p}: the header lacks the field {k!r}; not a gensss model file")
-        if not _is_int(header[k]) or header[k] <= 0:
+        if not is_int(header[k]) or header[k] <= 0:
             raise bad(k, "a positive integer")
     if header["kernel"] % 2 == 0:
         raise bad("kernel", "an odd positive integer")
@@ -254,8 +251,7 @@ def _check_model_header(p: Path, header: dict) -> None:
     if isinstance(fs, bool) or not isinstance(fs, (int, float)) or not np.isfinite(fs):
         raise bad("fit_seconds", "a finite number")
     pitch = header.get("pitch_mm")
-    if pitch is not None and (isinstance(pitch, bool) or not isinstance(pitch, (int, float))
-                              or not (np.isfinite(pitch) and pitch > 0)):
+    if pitch is not None and not is_positive_real(pitch):
         raise bad("pitch_mm", "a positive finite number or null")
     if "params" in header and not isinstance(header["params"], dict):
         raise bad("params", "a JSON object")
@@ -377,10 +373,10 @@ class GenSSSModel(BaseRepresentation):
             raise ValueError(f"F ({arrays['F'].dtype}) and H ({arrays['H'].dtype}) differ in "
                              "dtype")
         for k, want, ok in (
-                ("K", "a positive integer", lambda x: _is_int(x) and x > 0),
-                ("transform_id", "an integer", _is_int),
+                ("K", "a positive integer", lambda x: is_int(x) and x > 0),
+                ("transform_id", "an integer", is_int),
                 ("reading", "null, 'power' or 'log'", lambda x: x in (None, "power", "log")),
-                ("search_rows", "null or an integer", lambda x: x is None or _is_int(x)),
+                ("search_rows", "null or an integer", lambda x: x is None or is_int(x)),
                 ("search_seconds", "a number",
                  lambda x: isinstance(x, (int, float)) and not isinstance(x, bool)),
                 ("ga", "a list", lambda x: x is None or isinstance(x, list)),

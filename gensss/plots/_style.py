@@ -111,8 +111,9 @@ def srgb(linear: Any, exposure: float = 1.0) -> np.ndarray:
     encode with the sRGB transfer function of colour-science. NaN and inf become 0."""
     import colour
 
-    if isinstance(exposure, bool) or not isinstance(exposure, (int, float, np.number)) or not (
-            np.isfinite(exposure) and exposure > 0):
+    from ..data import is_positive_real
+
+    if not is_positive_real(exposure):
         raise ValueError(f"exposure must be a positive finite number, got {exposure!r}")
     x = np.clip(_finite(linear) * exposure, 0.0, 1.0)
     return np.clip(np.asarray(colour.cctf_encoding(x, function="sRGB")), 0.0, 1.0)

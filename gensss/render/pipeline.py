@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from ..data import is_int, is_positive_real
 from .emitter import emitter_dict as fresnel_emitter
 from .objects import Layout, ObjectMesh, chart_area, layout, make_object
 from .scene import Scene, load_scene
@@ -231,8 +232,7 @@ def _check_count(name: str, v: Any, lo: int, optional: bool = False) -> int | No
     ``lo``); the error names the argument (Mitsuba's own names a plugin property)."""
     if v is None and optional:
         return None
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not (
-            lo <= int(v) < 2 ** 32):
+    if not is_int(v) or not lo <= int(v) < 2 ** 32:
         raise ValueError(f"{name} must be an integer in {lo}..{2 ** 32 - 1}"
                          f"{' or None' if optional else ''}, got {v!r}")
     return int(v)
@@ -242,8 +242,7 @@ def material_geometry(rep: Any, scene: Scene, pitch_mm: float | None = None
                       ) -> tuple[int, int, int, float]:
     """(W, H, k, pitch_mm) of the representation's sample."""
     W, H, k = int(rep.width), int(rep.height), int(rep.kernel)
-    if pitch_mm is not None and (isinstance(pitch_mm, bool) or not isinstance(
-            pitch_mm, (int, float, np.number)) or not (np.isfinite(pitch_mm) and pitch_mm > 0)):
+    if pitch_mm is not None and not is_positive_real(pitch_mm):
         raise ValueError(f"pitch_mm must be a positive finite number, got {pitch_mm!r}")
     if pitch_mm is None:
         pitch_mm = getattr(rep, "pitch_mm", None)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from ..data import ScatteringData, exit_inside
+from ..data import ScatteringData, exit_inside, is_positive_real
 from .dipole import JENSEN_COEFFICIENTS, profile_params
 from .footprint import texel_integrals
 
@@ -70,7 +70,7 @@ def albedo_material(width: int, height: int, kernel: int, *, pitch_mm: float = 0
     for nm, v in (("width", width), ("height", height)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
             raise ValueError(f"albedo_material: {nm} must be a positive integer, got {v!r}")
-    if not (np.isfinite(pitch_mm) and pitch_mm > 0):
+    if not is_positive_real(pitch_mm):
         raise ValueError(f"albedo_material: pitch_mm must be positive, got {pitch_mm!r}")
     g = np.random.default_rng(rng)
     # Smooth variation plus a few sharp-edged patches: heterogeneous but rank 1 per channel.
