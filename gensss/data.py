@@ -181,7 +181,7 @@ class ScatteringData:
             raise TypeError(f"meta must be a dict (kept in the JSON sidecar), got "
                             f"{type(self.meta).__name__}")
         try:  # refused here, not halfway through save
-            json.dumps(self.meta, default=_json_default)
+            json.dumps(self.meta, default=json_default)
         except (TypeError, ValueError) as e:
             raise TypeError(f"meta must hold JSON values (numbers, strings, lists, dicts, "
                             f"numpy arrays), for the sidecar: {e}") from None
@@ -307,7 +307,8 @@ class ScatteringData:
         return write_data_file(path, self.header(), blocks, shape=self.shape, dtype=self.dtype)
 
 
-def _json_default(o: Any) -> Any:
+def json_default(o: Any) -> Any:
+    """numpy scalars and arrays and paths as JSON values (the sidecars and model headers)."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -447,7 +448,7 @@ def _canonical_sha256(head: dict) -> str:
     form, so a change of any value is detected and a change of layout is not."""
     body = {k: v for k, v in head.items() if k != "sidecar_sha256"}
     return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":"),
-                                     default=_json_default).encode()).hexdigest()
+                                     default=json_default).encode()).hexdigest()
 
 
 def _sealed(head: dict) -> dict:
@@ -457,7 +458,7 @@ def _sealed(head: dict) -> dict:
 
 
 def _dumps(head: dict) -> bytes:
-    return json.dumps(head, indent=2, default=_json_default).encode()
+    return json.dumps(head, indent=2, default=json_default).encode()
 
 
 def _read_json(js: Path) -> Any:

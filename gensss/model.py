@@ -19,7 +19,7 @@ import numpy as np
 
 from . import _io
 from ._io import atomic_write, check_output_dir
-from .data import is_int, is_positive_real
+from .data import is_int, is_positive_real, json_default
 
 __all__ = ["Representation", "BaseRepresentation", "GenSSSModel", "load_model", "REGISTRY",
            "check_rows"]
@@ -143,7 +143,7 @@ class BaseRepresentation:
         check_output_dir(p)
         buf = io.BytesIO()
         arrays = {k: np.ascontiguousarray(v) for k, v in self._arrays().items()}
-        head = json.dumps(self.header(), default=_json_default).encode()
+        head = json.dumps(self.header(), default=json_default).encode()
         np.savez(buf, __header__=np.frombuffer(head, dtype=np.uint8), **arrays)
         atomic_write(p, buf.getvalue())
         return p
@@ -158,14 +158,6 @@ class BaseRepresentation:
     def __repr__(self) -> str:
         return (f"<{type(self).__name__} {self.name or ''} {self.width}x{self.height} "
                 f"k={self.kernel} {self.storage_bytes() / 2**20:.2f} MB>")
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serializable: {type(o)}")
 
 
 def load_model(path: str | os.PathLike) -> BaseRepresentation:
