@@ -34,3 +34,4 @@ dependencies:
       - pytest-xdist>=3.5
       - ruff>=0.5
       - hypothesis>=6.100
+      - jupyter_server>=2
