@@ -14,9 +14,10 @@ ErrorFor = Callable[[Any, str, str], Exception]   # (path, key, message) -> the 
 
 
 def number(err: ErrorFor, path, key: str, v: Any, *, lo=None, lo_open: bool = False,
-           hi=None, integer: bool = False):
-    """``v`` if it is a finite number (an integer with ``integer``) within the bounds, else
-    ``err(path, key, ...)`` raised; booleans are not numbers."""
+           hi=None, hi_open: bool = False, integer: bool = False):
+    """``v`` if it is a finite number (an integer with ``integer``) within the bounds (open
+    with ``lo_open``/``hi_open``), else ``err(path, key, ...)`` raised; booleans are not
+    numbers."""
     ok = isinstance(v, int) if integer else isinstance(v, int | float)
     if isinstance(v, bool) or not ok:
         raise err(path, key, f"must be {'an integer' if integer else 'a number'}, got {v!r}")
@@ -24,8 +25,8 @@ def number(err: ErrorFor, path, key: str, v: Any, *, lo=None, lo_open: bool = Fa
         raise err(path, key, f"must be finite, got {v!r}")
     if lo is not None and (v <= lo if lo_open else v < lo):
         raise err(path, key, f"must be {'>' if lo_open else '>='} {lo}, got {v!r}")
-    if hi is not None and v > hi:
-        raise err(path, key, f"must be <= {hi}, got {v!r}")
+    if hi is not None and (v >= hi if hi_open else v > hi):
+        raise err(path, key, f"must be {'<' if hi_open else '<='} {hi}, got {v!r}")
     return v
 
 

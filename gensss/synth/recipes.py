@@ -70,6 +70,8 @@ _SECTIONS = {
 _MATERIAL_KEYS = {"source", "sigma_s", "sigma_a", "albedo_srgb", "albedo_xyY", "eta", "note",
                   "anisotropy"}
 _PATTERNS = ("uniform", "chessboard", "voronoi")
+#: ``[pattern]`` keys that only one kind of pattern reads.
+_PATTERN_KEYS = {"squares": ("chessboard",), "cells": ("voronoi",), "weights": ("voronoi",)}
 #: Orientation fields of ``[anisotropy] field`` (see :func:`_orientation`).
 _FIELDS = ("fixed", "noise", "veins", "cells")
 
@@ -104,19 +106,23 @@ class Recipe:
 
 def list_materials(materials_dir: str | os.PathLike | None = None) -> list[str]:
     """Names of the recipes (``*.toml`` stems), sorted."""
-    d = Path(materials_dir) if materials_dir is not None else MATERIALS_DIR
+    d = Path(materials_dir).expanduser() if materials_dir is not None else MATERIALS_DIR
+    if not d.is_dir():
+        raise RecipeError(f"recipe folder {d} does not exist")
     return sorted(p.stem for p in d.glob("*.toml"))
 
 
 def recipe(name: str | os.PathLike, materials_dir: str | os.PathLike | None = None) -> Recipe:
     """Load and validate a recipe by name (or path to a ``.toml``)."""
-    p = Path(name)
+    p = Path(name).expanduser()
     if p.suffix != ".toml":
-        d = Path(materials_dir) if materials_dir is not None else MATERIALS_DIR
+        d = Path(materials_dir).expanduser() if materials_dir is not None else MATERIALS_DIR
         p = d / f"{name}.toml"
         if not p.exists():
             raise RecipeError(f"no recipe {name!r} in {d} (known: "
-                              f"{', '.join(list_materials(d)) or 'none'})")
+                              f"{', '.join(list_materials(d)) or 'none'}); a recipe of one's "
+                              "own: give its path (NAME.toml) or its folder (--materials DIR, "
+                              "materials_dir=)")
     return parse_recipe(p)
 
 
@@ -151,6 +157,8 @@ def albedo_from_colour(spec: dict, path: Path | str = "<recipe>", key: str = "")
         xyY = spec["albedo_xyY"]
         if not isinstance(xyY, list) or len(xyY) != 3:
             raise _err(path, f"{key}.albedo_xyY", f"must be [x, y, Y], got {xyY!r}")
+        for c, x in enumerate(xyY):
+            _num(path, f"{key}.albedo_xyY[{c}]", x, lo=0, lo_open=True)
         lin = colour.XYZ_to_sRGB(colour.xyY_to_XYZ(np.asarray(xyY, dtype=float)),
                                  apply_cctf_encoding=False)
     lin = np.asarray(lin, dtype=float)
@@ -229,6 +237,7 @@ def parse_recipe(path: str | os.PathLike) -> Recipe:
             raise _err(path, k, "missing")
     if spec["name"] != path.stem:
         raise _err(path, "name", f"{spec['name']!r} differs from the file name {path.stem!r}")
+    _texts(path, "", spec)
     for k in ("width", "height", "kernel"):
         _num(path, k, spec[k], lo=1, integer=True)
     if spec["kernel"] % 2 == 0:
@@ -253,9 +262,16 @@ def parse_recipe(path: str | os.PathLike) -> Recipe:
     if pat["type"] not in _PATTERNS:
         raise _err(path, "pattern.type", f"must be one of {', '.join(_PATTERNS)}, got "
                    f"{pat['type']!r}")
+    for k, types in _PATTERN_KEYS.items():  # a key of another pattern would do nothing
+        if k in pat and pat["type"] not in types:
+            raise _err(path, f"pattern.{k}", f"applies to a {' or '.join(types)} pattern only; "
+                       f"this one is {pat['type']!r} (remove the key or change pattern.type)")
     mats = spec["materials"]
     if not isinstance(mats, dict) or not mats:
         raise _err(path, "materials", "must be a table of at least one material")
+    for mn in mats:
+        if not mn.strip():
+            raise _err(path, f"materials.{mn!r}", "a material needs a name")
     resolved = {mn: _resolve_material(path, f"materials.{mn}", m, spec["model"])
                 for mn, m in mats.items()}
     need = {"uniform": 1, "chessboard": 2, "voronoi": 2}[pat["type"]]
@@ -318,11 +334,35 @@ def parse_recipe(path: str | os.PathLike) -> Recipe:
         a = spec["acquisition"]
         if "photons" in a:
             _num(path, "acquisition.photons", a["photons"], lo=0, lo_open=True)
-        if "mantissa_bits" in a:
-            _num(path, "acquisition.mantissa_bits", a["mantissa_bits"], lo=1, integer=True)
-        if "floor" in a:
-            _num(path, "acquisition.floor", a["floor"], lo=0)
-    return Recipe(spec["name"], path, spec, resolved, hashlib.sha256(raw).hexdigest())
+        if "mantissa_bits" in a:  # a float64 has 52; more would round nothing
+            _num(path, "acquisition.mantissa_bits", a["mantissa_bits"], lo=1, hi=52,
+                 integer=True)
+        if "floor" in a:  # a fraction of each row's peak: at 1 or above nothing would be left
+            _num(path, "acquisition.floor", a["floor"], lo=0, hi=1, hi_open=True)
+    r = Recipe(spec["name"], path, spec, resolved, hashlib.sha256(raw).hexdigest())
+    _check_kernel(r, scaled_geometry(r, "paper"), "paper")
+    return r
+
+
+def _check_kernel(r: Recipe, g: dict, s: str) -> None:
+    """Refuse a kernel whose outer offsets can land in the sample from no texel (at scale
+    ``s``, geometry ``g``): those responses would all be 0."""
+    if g["kernel"] // 2 > min(g["width"], g["height"]) - 1:
+        raise _err(r.path, "kernel", f"{g['kernel']} reaches past the {g['width']}x"
+                   f"{g['height']} sample at scale {s}: an offset of "
+                   f"{min(g['width'], g['height'])} texels or more lands outside it from every "
+                   "texel, so those responses would all be 0; give a smaller kernel or a "
+                   "larger sample")
+
+
+def _texts(path: Path, where: str, table: dict) -> None:
+    """Every ``description`` and ``note`` in the recipe, at any depth, is a string."""
+    for k, v in table.items():
+        key = f"{where}{k}"
+        if k in ("description", "note") and not isinstance(v, str):
+            raise _err(path, key, f"must be a string, got {v!r}")
+        if isinstance(v, dict):
+            _texts(path, f"{key}.", v)
 
 
 def _half_up(x: float) -> int:
@@ -518,10 +558,13 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
 
     Parameters
     ----------
-    name : recipe name (see :func:`list_materials`)
+    name : recipe name (see :func:`list_materials`; in ``materials_dir``) or the path of a
+        ``.toml`` recipe of one's own (see ``data-synth/README.md``, "Your own recipe")
     scale : 'smoke' | 'standard' | 'paper' (default ``$GENSSS_SCALE`` or standard)
     cache_dir : root of the cache (default ``data-synth/cache``)
-    force : rebuild even if up to date
+    force : rebuild even if up to date, and replace a material of the same name that
+        another recipe file built (refused otherwise)
+    materials_dir : folder of the recipes named by ``name`` (default ``data-synth/materials``)
     progress : show a tqdm bar
     threads : torch intra-op threads (1 is fastest for the cache-sized blocks used here)
     """
@@ -529,9 +572,10 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
     s = _scale.current(scale)
     r = recipe(name, materials_dir)
     geo = scaled_geometry(r, s)
+    _check_kernel(r, geo, s)
     npy = cache_path(r.name, s, cache_dir)
     dtype = np.dtype(np.float64 if s == "smoke" else np.float32)
-    meta = {"recipe": r.name, "recipe_file": r.path.name, "recipe_sha256": r.sha256,
+    meta = {"recipe": r.name, "recipe_file": _recipe_file(r.path), "recipe_sha256": r.sha256,
             "seed": r.seed, "scale": s, "gensss_version": __version__,
             "synth_code": synth_code(cache_dir=cache_dir), "model": r.spec["model"],
             "mixing": r.spec["mixing"], "description": r.spec.get("description", ""),
@@ -544,7 +588,34 @@ def build(name: str, scale: str | None = None, cache_dir: str | os.PathLike | No
     with computing_once(npy):  # a parallel chapter may be building it right now
         if not force and _up_to_date(npy, meta):
             return npy
+        if not force:
+            _refuse_other_recipe(npy, meta)
         return _build(r, s, geo, npy, dtype, meta, progress, threads)
+
+
+def _recipe_file(path: Path) -> str:
+    """The recipe's file as the sidecar records it: relative to the repository for the
+    shipped recipes (a moved checkout keeps its cache), else the absolute path."""
+    p = path.resolve()
+    return p.relative_to(_ROOT).as_posix() if p.is_relative_to(_ROOT) else str(p)
+
+
+def _refuse_other_recipe(npy: Path, meta: dict) -> None:
+    """Refuse to replace a cached material that another recipe file of the same name built
+    (a user's own ``yellow_wax.toml`` beside the shipped one): each would silently rebuild
+    over the other."""
+    try:
+        old = _read_sidecar(npy, npy.with_suffix(".json"), verify=False).get("meta", {})
+    except (OSError, ValueError):  # nothing there, or nothing loadable: nothing to keep
+        return
+    had = old.get("recipe_file")
+    # (a sidecar written before this check holds the file's name alone: nothing to compare)
+    if isinstance(had, str) and Path(had).name != had and had != meta["recipe_file"]:
+        raise RecipeError(f"{npy} holds the material built from the recipe {had}; building "
+                          f"{meta['recipe_file']} (the same name, {meta['recipe']!r}) would "
+                          "replace it. Rename one of the two recipes (file and 'name'), "
+                          "build into another cache (--cache DIR, cache_dir=), or replace it "
+                          "on purpose (--force, force=True)")
 
 
 def _build(r, s, geo, npy, dtype, meta, progress, threads) -> Path:

@@ -72,13 +72,17 @@ def test_build_load_skip_and_rebuild(tmp_path):
     h = json.loads(p.with_suffix(".json").read_text())["sha256"]
     R.build("marble_closeup", "smoke", tmp_path, force=True, progress=False)
     assert json.loads(p.with_suffix(".json").read_text())["sha256"] == h
-    # A changed recipe rebuilds.
+    # A changed recipe rebuilds (a recipe of one's own, edited in place between builds).
     mdir = tmp_path / "mats"
     mdir.mkdir()
-    src = R.MATERIALS_DIR / "marble_closeup.toml"
-    (mdir / src.name).write_text(src.read_text().replace("seed = 1281", "seed = 7"))
-    R.build("marble_closeup", "smoke", tmp_path, progress=False, materials_dir=mdir)
-    assert load_data(p).meta["seed"] == 7
+    src = (R.MATERIALS_DIR / "marble_closeup.toml").read_text()
+    (mdir / "marble_closeup.toml").write_text(src)
+    own = R.build("marble_closeup", "smoke", tmp_path / "own", progress=False,
+                  materials_dir=mdir)
+    assert load_data(own).meta["seed"] == 1281
+    (mdir / "marble_closeup.toml").write_text(src.replace("seed = 1281", "seed = 7"))
+    R.build("marble_closeup", "smoke", tmp_path / "own", progress=False, materials_dir=mdir)
+    assert load_data(own).meta["seed"] == 7
     assert R.load_material("marble_closeup", "smoke", tmp_path, progress=False).meta[
         "seed"] == 1281
 
@@ -160,6 +164,26 @@ def _bad(tmp_path, edit, name="yellow_wax"):
     (lambda s: s.replace("kernel = 39", "kernel = 38"), "kernel"),
     (lambda s: s.replace("[variation]", "[variation]\nwobble = 2"), "variation.wobble"),
     (lambda s: s.replace('mixing = "endpoints"', 'mixing = "max"'), "mixing"),
+    # Accepted before, and nonsense: a floor of a row's peak at or above 1 zeroed every
+    # value (an all-zero material); 100000 mantissa bits overflowed inside the build.
+    (lambda s: s.replace("floor = 1e-7", "floor = 2.0"), "acquisition.floor"),
+    (lambda s: s.replace("floor = 1e-7", "floor = 1.0"), "acquisition.floor"),
+    (lambda s: s.replace("mantissa_bits = 10", "mantissa_bits = 100000"),
+     "acquisition.mantissa_bits"),
+    (lambda s: s.replace("albedo_srgb = [0.93, 0.78, 0.28]", 'albedo_xyY = ["a", 0.3, 0.4]'),
+     "materials.wax.albedo_xyY[0]"),
+    (lambda s: s.replace("albedo_srgb = [0.93, 0.78, 0.28]", "albedo_xyY = [0.4, nan, 0.4]"),
+     "materials.wax.albedo_xyY[1]"),
+    # Keys that would do nothing: another pattern's, a number for a text, a nameless material
+    (lambda s: s.replace("[variation]", '[pattern]\ntype = "uniform"\nsquares = 4\n\n'
+                         "[variation]"), "pattern.squares"),
+    (lambda s: s.replace("[variation]", "[pattern]\ncells = 5\n\n[variation]"),
+     "pattern.cells"),
+    (lambda s: s.replace('description = "yellow', 'description = 3 # "'), "description"),
+    (lambda s: s.replace("scale_px = 25", "scale_px = 25\nnote = 1"), "variation.note"),
+    (lambda s: s.replace("[materials.wax]", '[materials.""]'), "materials.''"),
+    # offsets of 110 texels or more land outside a 110 x 110 sample from every texel
+    (lambda s: s.replace("kernel = 39", "kernel = 221"), "kernel"),
 ])
 def test_bad_recipe_names_file_and_key(tmp_path, edit, key):
     p = _bad(tmp_path, edit)
@@ -209,3 +233,61 @@ def test_standard_scale_cuts_like_the_paper(name):
     assert 0.05 < fp < 0.2        # the paper's 7-17 %: the count is not trivially 0
     # and the shrunk kernel matters: the paper's kernel on the halved sample is far off
     assert _cut_fraction_by_count(s["width"], s["height"], p["kernel"]) - fp > 0.05
+
+
+def test_the_largest_kernel_that_reaches_the_sample_is_accepted(tmp_path):
+    # 219 = 2 * 110 - 1: the outermost offsets (109 texels) still land inside from an edge.
+    assert R.parse_recipe(_bad(tmp_path, lambda s: s.replace("kernel = 39", "kernel = 219")))
+
+
+def test_a_kernel_past_the_sample_at_the_scale_built_is_refused(tmp_path):
+    # 3 x 110 at the paper's scale with k = 5 is fine; at smoke scale the sample is 1 texel
+    # high and k stays 5, so rows d_y = +-1, +-2 never land inside: refused, nothing written.
+    p = _bad(tmp_path, lambda s: s.replace("height = 110", "height = 3")
+             .replace("kernel = 39", "kernel = 5"))
+    assert R.parse_recipe(p).kernel == 5
+    with pytest.raises(R.RecipeError, match=r"'kernel': 5 reaches past the 32x1 sample at "
+                                            r"scale smoke"):
+        R.build(str(p), "smoke", tmp_path / "c", progress=False)
+    assert not (tmp_path / "c" / "smoke" / "yellow_wax.npy").exists()
+
+
+def test_own_recipe_with_a_shipped_name_does_not_replace_the_shipped_material(tmp_path):
+    """A changed yellow_wax.toml elsewhere and the shipped one share cache/<scale>/
+    yellow_wax.npy: each build silently replaced the other. Now the second is refused,
+    naming both files and the ways out; --force replaces on purpose."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    own = _bad(mine, lambda s: s.replace("seed = 1101", "seed = 7"))
+    cache = tmp_path / "c"
+    npy = R.build(str(own), "smoke", cache, progress=False)
+    before = npy.read_bytes()
+    with pytest.raises(R.RecipeError) as e:
+        R.build("yellow_wax", "smoke", cache, progress=False)
+    msg = str(e.value)
+    assert str(own) in msg and "data-synth/materials/yellow_wax.toml" in msg
+    assert "--cache" in msg and "--force" in msg
+    assert npy.read_bytes() == before  # nothing replaced
+    assert R.build(str(own), "smoke", cache, progress=False) == npy  # its own: up to date
+    R.build("yellow_wax", "smoke", cache, progress=False, force=True)
+    assert npy.read_bytes() != before
+    with pytest.raises(R.RecipeError, match="holds the material built from the recipe "
+                                            "data-synth/materials/yellow_wax.toml"):
+        R.build(str(own), "smoke", cache, progress=False)
+
+
+def test_own_recipes_build_from_their_folder_on_the_command_line(tmp_path, capsys):
+    from gensss.synth.__main__ import main as cli
+
+    mine = tmp_path / "recipes"
+    mine.mkdir()
+    src = (R.MATERIALS_DIR / "yellow_wax.toml").read_text()
+    (mine / "my_wax.toml").write_text(src.replace('name = "yellow_wax"', 'name = "my_wax"'))
+    assert cli(["list", "--materials", str(mine)]) == 0
+    assert capsys.readouterr().out.split() == ["my_wax"]
+    assert cli(["build", "all", "--materials", str(mine), "--scale", "smoke", "--cache",
+                str(tmp_path / "c"), "--no-progress"]) == 0
+    assert (tmp_path / "c" / "smoke" / "my_wax.npy").is_file()
+    assert cli(["build", "my_wax", "--scale", "smoke", "--cache", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert "no recipe 'my_wax'" in err and "--materials DIR" in err
