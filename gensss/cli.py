@@ -106,7 +106,7 @@ def _fit(a: argparse.Namespace) -> int:
 
     import gensss as gs
     from gensss.metrics import model_rmse
-    from gensss.storage import format_size, measured_bytes
+    from gensss.storage import format_cr, format_size, measured_bytes
 
     data = gs.load_data(a.data)
     if not 1 <= a.K <= min(data.n_texels, data.n_offsets):
@@ -136,7 +136,7 @@ def _fit(a: argparse.Namespace) -> int:
         print(f"    {c}: " + ", ".join(f"{x:.4g}" for x in g))
     print(f"  RMSE {tot:.4g} (R {err[0]:.4g}, G {err[1]:.4g}, B {err[2]:.4g})")
     print(f"  storage {format_size(model.storage_bytes())} vs measured {format_size(meas)}: "
-          f"CR 1/{meas / model.storage_bytes():.0f}")
+          f"CR {format_cr(model.storage_bytes(), meas)}")
     print(f"  time {model.fit_seconds:.1f} s (search {model.search_seconds:.1f} s)")
     return 0
 
@@ -145,7 +145,7 @@ def _info(a: argparse.Namespace) -> int:
     import json
 
     import gensss as gs
-    from gensss.storage import format_size, measured_bytes
+    from gensss.storage import format_cr, format_size, measured_bytes
 
     p = Path(a.file)
     if p.is_dir():
@@ -156,8 +156,8 @@ def _info(a: argparse.Namespace) -> int:
         pitch = "" if m.pitch_mm is None else f", pitch {m.pitch_mm:g} mm"
         print(f"{p}: {m.kind} model of {m.name or 'unnamed data'}, {m.width}x{m.height} "
               f"texels, kernel {m.kernel}{pitch}")
-        print(f"  storage {format_size(m.storage_bytes())}; CR 1/"
-              f"{measured_bytes(m.width, m.height, m.kernel) / m.storage_bytes():.0f}")
+        print(f"  storage {format_size(m.storage_bytes())}; CR "
+              f"{format_cr(m.storage_bytes(), measured_bytes(m.width, m.height, m.kernel))}")
         print(f"  fit time {m.fit_seconds:.2f} s")
         if hasattr(m, "K"):
             print(f"  K = {m.K}, transformation {m.transform.id}, genes "
@@ -225,18 +225,21 @@ def debug_parent(top: bool = False) -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     dbg = debug_parent()
     ap = Parser(prog="python -m gensss", parents=[debug_parent(top=True)],
-                                 description=__doc__.split("\n\n")[0])
+                description="Fit GenSSS to a data set (fit), describe a data set or model "
+                            "file (info), render a model in a scene (render).")
     sub = ap.add_subparsers(dest="cmd", required=True)
     f = sub.add_parser("fit", parents=[dbg],
                        help="fit GenSSS to a data set (.npy + .json sidecar)")
-    f.add_argument("data")
+    f.add_argument("data", help="the data set: its .npy, its .json sidecar or their common "
+                                "stem (written by ScatteringData.save)")
     f.add_argument("-o", "--output", required=True, help="model file (.npz)")
     f.add_argument("--K", type=_int_at_least(1), default=5,
                    help="rank-1 rounds per channel (default 5)")
     f.add_argument("--transform", type=int, default=14, help="transformation ID 1..15")
     f.add_argument("--reading", choices=["power", "log"], default=None,
                    help="reading of transformation 14")
-    f.add_argument("--seed", type=int, default=0)
+    f.add_argument("--seed", type=int, default=0,
+                   help="seed of the GA and the sampled rows (default 0; same seed, same model)")
     f.add_argument("--search-rows", type=_int_at_least(0, " (0: all rows)"), default=1024,
                    help="rows sampled for the GA search (0: all)")
     f.add_argument("--max-generations", type=_int_at_least(0, " (0: the default, 100 per gene)"),
@@ -245,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     f.set_defaults(func=_fit)
     i = sub.add_parser("info", parents=[dbg], help="describe a data set or a model file")
-    i.add_argument("file")
+    i.add_argument("file", help="a data set (.npy/.json) or a model file (.npz)")
     i.set_defaults(func=_info)
     from .render.command import add_parser as _add_render  # the render sub-command
 

@@ -14,7 +14,7 @@ numbers are in :mod:`gensss.experiments.paper`; ``tests/test_storage.py`` and
 from __future__ import annotations
 
 __all__ = ["DOUBLE", "measured_bytes", "gensss_bytes", "homogeneous_bytes", "format_size",
-           "mib"]
+           "format_cr", "mib"]
 
 DOUBLE = 8
 #: Transformation parameters GenSSS stores with transformation 14: max, alpha, range per channel.
@@ -57,3 +57,19 @@ def format_size(nbytes: float) -> str:
         if nbytes >= 2 ** p:
             return f"{nbytes / 2 ** p:.2f} {unit}"
     return f"{int(nbytes)} B"
+
+
+def format_cr(factored: float, measured: float) -> str:
+    """The compression ratio factored / measured as the paper prints it, ``1/x`` (x to the
+    unit from 10 on, else to 2 significant digits: ``1/298``, ``1/3.5``), and a model that
+    is not smaller than its data said so (``1/0.76: the model is 1.3x the data's size``)."""
+    if not (factored > 0 and measured > 0):
+        raise ValueError(f"sizes must be positive, got factored={factored!r}, "
+                         f"measured={measured!r}")
+    x = measured / factored
+    cr = f"1/{x:.0f}" if x >= 10 else f"1/{x:.2g}"
+    if x < 1:
+        cr += f": the model is {factored / measured:.2g}x the data's size"
+    elif cr == "1/1":
+        cr += ": the model is about the data's size"
+    return cr

@@ -54,6 +54,17 @@ def test_fit_and_info(tmp_path, saved, capsys):
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".part")] == []
 
 
+def test_fit_says_when_the_model_is_larger_than_its_data(tmp_path, capsys):
+    # 6 x 5 texels, k = 3, K = 9: 9 * 3 * (30 + 9) + 9 = 1062 doubles against 30 * 9 * 3 =
+    # 810: the model is 1.3x the data, which "CR 1/1" hid.
+    make_data(6, 5, 3).save(tmp_path / "d")
+    assert main(["fit", str(tmp_path / "d.npy"), "--K", "9", "-o", str(tmp_path / "m"), "-q",
+                 "--max-generations", "3"]) == 0
+    assert "CR 1/0.76: the model is 1.3x the data's size" in capsys.readouterr().out
+    assert main(["info", str(tmp_path / "m.npz")]) == 0
+    assert "CR 1/0.76: the model is 1.3x" in capsys.readouterr().out
+
+
 def _err(capsys, rc, code, msg):
     line = _one_line(capsys.readouterr().err)
     assert rc == code, line
@@ -274,3 +285,17 @@ def test_sigterm_exit_status_of_a_real_process(saved, tmp_path):
     assert r.returncode == 143, r.stderr
     assert _one_line(r.stderr) == f"interrupted by SIGTERM: {out} was not written"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.json", "d.npy"]
+
+
+def test_help_explains_every_argument(capsys):
+    """--help is read on a terminal: no reST markup, and every argument says what it is."""
+    assert main(["--help"]) == 0
+    top = capsys.readouterr().out
+    assert "``" not in top and "fit" in top and "render" in top
+    assert main(["fit", "--help"]) == 0
+    fit = capsys.readouterr().out.split("positional arguments:")[1]
+    for arg in ("data ", "--seed SEED ", "--K K "):
+        line = next(s for s in fit.splitlines() if s.strip().startswith(arg.strip()))
+        assert len(line.split()) > len(arg.split()), f"{arg.strip()} has no help: {line!r}"
+    assert main(["info", "--help"]) == 0
+    assert "a model file (.npz)" in capsys.readouterr().out

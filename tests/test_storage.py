@@ -71,3 +71,18 @@ def test_bad(args):
 def test_format():
     assert storage.format_size(2.61 * 2 ** 30) == "2.61 GB"
     assert storage.format_size(29 * 1024) == "29.00 KB"
+
+
+@pytest.mark.parametrize("factored, measured, shown", [
+    (1, 298.4, "1/298"), (1, 12.4, "1/12"), (1, 3.46, "1/3.5"),
+    # a model about the data's size, or larger: printed "1/1" before, which hid it
+    (1, 1.02, "1/1: the model is about the data's size"),
+    (8.30, 6.33, "1/0.76: the model is 1.3x the data's size"),
+])
+def test_format_cr(factored, measured, shown):
+    assert storage.format_cr(factored, measured) == shown
+
+
+def test_format_cr_refuses_empty_sizes():
+    with pytest.raises(ValueError, match="sizes must be positive"):
+        storage.format_cr(0, 10)
