@@ -632,6 +632,13 @@ def _build(r, s, geo, npy, dtype, meta, progress, threads) -> Path:
         raise RecipeError(f"{r.path}: keys 'width', 'height', 'kernel': the {s} build needs "
                           f"{nbytes / 2 ** 30:.2f} GiB but {npy.parent} has "
                           f"{free / 2 ** 30:.2f} GiB free")
+    need, avail = N * _map_bytes_per_texel(r), _available_memory()
+    if avail is not None and need > avail:
+        raise RecipeError(f"{r.path}: keys 'width', 'height': the {s} build holds the "
+                          f"coefficient maps of its {geo['width']}x{geo['height']} texels in "
+                          f"memory, about {need / 2 ** 30:.1f} GiB, and this machine has "
+                          f"{avail / 2 ** 30:.1f} GiB available; build a smaller sample or at "
+                          "a smaller scale")
     maps = material_maps(r, s)
     acq = None
     if "acquisition" in r.spec:
@@ -673,6 +680,28 @@ def _build(r, s, geo, npy, dtype, meta, progress, threads) -> Path:
         if bar is not None:
             bar.close()
     return npy
+
+
+def _map_bytes_per_texel(r: Recipe) -> int:
+    """Peak bytes per texel of :func:`material_maps` (the build's only memory that grows
+    with the sample; the data are streamed): 121-169 B measured with tracemalloc on the
+    shipped recipes at standard scale, so 200, plus 16 B per cell of a Voronoi pattern (its
+    texel-to-seed distances: 703 B for artificial_stone's 40 cells)."""
+    pat = r.spec["pattern"]
+    return 200 + (16 * pat.get("cells", 30) if pat["type"] == "voronoi" else 0)
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux's MemAvailable), or None where
+    unknown: then no check."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
 
 
 def load_material(name: str, scale: str | None = None,

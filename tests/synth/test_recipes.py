@@ -291,3 +291,38 @@ def test_own_recipes_build_from_their_folder_on_the_command_line(tmp_path, capsy
     assert cli(["build", "my_wax", "--scale", "smoke", "--cache", str(tmp_path / "c")]) == 2
     err = capsys.readouterr().err
     assert "no recipe 'my_wax'" in err and "--materials DIR" in err
+
+
+def test_a_sample_too_large_for_memory_is_refused_before_the_build(tmp_path, monkeypatch):
+    # 5e7 x 5 texels at k = 3 fit the 64 GiB data cap (25 GiB in float32), but its maps
+    # (~200 B a texel) would not fit this machine: such a build was killed by the kernel.
+    p = _bad(tmp_path, lambda s: s.replace("width = 110", "width = 50000000")
+             .replace("height = 110", "height = 5").replace("kernel = 39", "kernel = 3"))
+    monkeypatch.setattr(R.shutil, "disk_usage",
+                        lambda d: shutil._ntuple_diskusage(10 ** 14, 0, 10 ** 14))
+    monkeypatch.setattr(R, "_available_memory", lambda: 24 * 2 ** 30)
+    with pytest.raises(R.RecipeError, match=r"'width', 'height': the paper build holds the "
+                                            r"coefficient maps .* about 46\.6 GiB, and this "
+                                            r"machine has 24\.0 GiB available"):
+        R.build(str(p), "paper", tmp_path / "c", progress=False)
+    assert not list((tmp_path / "c" / "paper").glob("yellow_wax*"))
+
+
+def test_the_memory_estimate_bounds_the_maps_peak():
+    # The estimate must not be below what material_maps takes (measured, tracemalloc);
+    # a factor 2 above it at most, so that no buildable sample is refused for nothing.
+    import tracemalloc
+
+    for name in ("artificial_stone", "jade", "yellow_wax"):
+        r = R.recipe(name)
+        g = R.scaled_geometry(r, "smoke")
+        tracemalloc.start()
+        R.material_maps(r, "smoke")
+        peak = tracemalloc.get_traced_memory()[1] / (g["width"] * g["height"])
+        tracemalloc.stop()
+        assert peak <= R._map_bytes_per_texel(r) <= 2 * peak + 100, (name, peak)
+
+
+def test_available_memory_is_read():
+    avail = R._available_memory()
+    assert avail is None or 2 ** 20 < avail < 2 ** 50
