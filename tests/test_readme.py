@@ -1,5 +1,6 @@
-"""The README's "Fitting your own measured data" runs as written: its Python block on a small
-data set, then its shell commands (fit, info, render) on the files the block wrote."""
+"""The README's "Fitting your own measured data" runs as written: its Python blocks on a small
+data set (the fit, then the baselines at its storage and the accuracy-time plot), then its
+shell commands (fit, info, render) on the files the first block wrote."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def test_readme_own_data_flow_runs_as_written(tmp_path, monkeypatch):
     python = [b for lang, b in blocks if lang == "python"]
     shell = [line for lang, b in blocks if lang == "bash" for line in b.splitlines()
              if line.strip()]
-    assert len(python) >= 1 and len(shell) >= 3, blocks  # the section still has its examples
+    assert len(python) >= 2 and len(shell) >= 3, blocks  # the section still has its examples
     d = make_data()
     monkeypatch.chdir(tmp_path)
     ns = {"values": np.asarray(d.values), "full": d.to_full(), "W": d.width, "H": d.height,
@@ -35,6 +36,10 @@ def test_readme_own_data_flow_runs_as_written(tmp_path, monkeypatch):
     exec(compile(python[0], "README.md (own data)", "exec"), ns)
     assert ns["rows"].shape == (3, 3, d.kernel ** 2)
     assert {"my-jade.npy", "my-jade.json", "my-jade-K5.npz"} <= {p.name for p in tmp_path.iterdir()}
+    exec(compile(python[1], "README.md (baselines)", "exec"), ns)  # in the same session
+    assert set(ns["points"]) == {"GenSSS K=5", "svd", "tucker", "nmf", "subedit", "blend"}
+    assert all(t > 0 and e > 0 for t, e in ns["points"].values()), ns["points"]
+    assert (tmp_path / "my-jade-cost.png").read_bytes()[:4] == b"\x89PNG"
     for line in shell:
         argv = shlex.split(line.split(" #")[0])
         assert argv[0] == ".venv/bin/python", line  # the README's interpreter, replaced here
