@@ -3,11 +3,13 @@ and the stages of the paper's Figs 1, 5 and 6 from that one fit.
 
 - :func:`run_method` -- the chapter's fit and what its first figures plot;
 - :func:`stages` -- the framework (Fig. 1), the rank-1 step (Fig. 5) and the error-modeling
-  chain (Fig. 6) as arrays taken from the same fit;
+  chain (Fig. 6) as arrays taken from the same fit, or from a fit of one's own data
+  (``stages(data=...)``);
 - :func:`k_sweep` -- RMSE, fit time and size of the K-term models nested in a fit.
 
 The fit goes through the result cache (:func:`gensss.experiments.cache.cached_fit`), so the
-chapter's functions share one fit per scale (book/01-method.ipynb).
+chapter's functions share one fit per scale (book/01-method.ipynb); one's own data given to
+:func:`stages` are fitted without it.
 """
 
 from __future__ import annotations
@@ -86,23 +88,40 @@ def run_method(scale: str | None = None, rng: int = 0, transform: int = 14,
 
 
 def stages(scale: str | None = None, rng: int = 0, transform: int = 14,
-           reading: str | None = None, K: int = 5, channel: int = 1) -> dict:
+           reading: str | None = None, K: int = 5, channel: int = 1, *,
+           data=None, model=None) -> dict:
     """Every stage of the method on the chapter's material, from its one cached fit
-    (:func:`method_fit`): the paper's Fig. 1 (framework), Fig. 5 (the rank-1 step) and
-    Fig. 6 (the error-modeling chain) as data.
+    (:func:`method_fit`), or on one's own data (``data=``): the paper's Fig. 1
+    (framework), Fig. 5 (the rank-1 step) and Fig. 6 (the error-modeling chain) as data,
+    for :func:`gensss.plots.framework`, :func:`~gensss.plots.rank1_step` and
+    :func:`~gensss.plots.error_chain`.
 
     Parameters
     ----------
+    scale, rng, transform, reading :
+        The chapter's scale and its fit's arguments (:func:`method_fit`). With ``data``,
+        ``scale`` must be left out (one's own data are at no scale; a figure's badge takes
+        ``scale=``) and ``rng``, ``transform``, ``reading`` are the fit's, unless ``model``
+        is given.
     K : int
         Terms shown (Table 2 uses K = 5 on every material); the model is the K-term
-        truncation of the chapter's K_max fit, which is exactly a K-term fit.
+        truncation of the chapter's K_max fit (or of ``model``), which is exactly a K-term
+        fit.
     channel : int
         The colour channel whose matrices, terms and residuals are returned (1: green).
+    data : ScatteringData, optional
+        One's own data instead of the chapter's material. They are fitted here with K terms
+        (:func:`gensss.fit.fit`, not through the result cache: nothing is written), unless
+        ``model`` is given.
+    model : GenSSSModel, optional
+        A fit of ``data`` (same width, height and kernel) with at least K terms, to show
+        instead of fitting again.
 
     Returns
     -------
     dict with
-        ``scale``, ``data``, ``model`` (the K-term GenSSSModel), ``channel``, ``K``,
+        ``scale`` (the chapter's; None for ``data``), ``data``, ``model`` (the K-term
+        GenSSSModel), ``channel``, ``K``,
         ``width``, ``height``, ``kernel``;
         ``measured`` : (N, D) R'(x_i, d) of the channel;
         ``transformed`` : (N, D) R''(x_i, d), the channel after the GA's transformation;
@@ -126,12 +145,42 @@ def stages(scale: str | None = None, rng: int = 0, transform: int = 14,
     error never grows. In the original domain the model is T^{-1}(Σ_{l≤j} f_l h_l), where
     that holds only approximately (T^{-1} is non-linear and clipped at 0).
     """
-    s, data, full = method_fit(scale, rng, transform, reading)
-    K = int(K)
-    if not 1 <= K <= full.K:
-        raise ValueError(f"K: the chapter's fit has 1..{full.K} terms; got K={K}")
     if channel not in (0, 1, 2):
         raise ValueError(f"channel must be 0, 1 or 2 (R, G, B); got {channel!r}")
+    if data is None:
+        if model is not None:
+            raise ValueError("model: pass the data it was fitted to as data= (without data, "
+                             "stages shows the chapter's own fit)")
+        s, data, full = method_fit(scale, rng, transform, reading)
+        return _stages(data, full, K, channel, s["scale"], "the chapter's fit")
+    from ..data import ScatteringData
+
+    if not isinstance(data, ScatteringData):
+        raise TypeError(f"data must be a gensss.ScatteringData, got {type(data).__name__}")
+    if scale is not None:
+        raise ValueError(f"scale={scale!r} with data=: a scale names the chapter's material, "
+                         "not one's own data; leave it out (a figure's badge takes scale=)")
+    if model is None:
+        from ..fit import fit
+
+        return _stages(data, fit(data, K=K, transform=transform, reading=reading, rng=rng),
+                       K, channel, None, "the fit")
+    from ..model import GenSSSModel
+
+    if not isinstance(model, GenSSSModel):
+        raise TypeError(f"model must be a gensss GenSSSModel, got {type(model).__name__}")
+    if (model.width, model.height, model.kernel) != (data.width, data.height, data.kernel):
+        raise ValueError(f"model: fitted to {model.width} x {model.height} texels, kernel "
+                         f"{model.kernel}, not to data of {data.width} x {data.height}, "
+                         f"kernel {data.kernel}")
+    return _stages(data, model, K, channel, None, "the model")
+
+
+def _stages(data, full, K, channel: int, scale: str | None, who: str) -> dict:
+    """:func:`stages` of ``data`` and its fit ``full`` (``who`` names it in errors)."""
+    K = int(K)
+    if not 1 <= K <= full.K:
+        raise ValueError(f"K: {who} has 1..{full.K} terms; got K={K}")
     model = full.truncate(K)
     W, H, k = data.width, data.height, data.kernel
     N, D, r = data.n_texels, data.n_offsets, data.radius
@@ -163,7 +212,7 @@ def stages(scale: str | None = None, rng: int = 0, transform: int = 14,
     hc = model.H[c]
     sv = np.linalg.norm(hc, axis=1)
     v = np.divide(hc, sv[:, None], out=np.zeros_like(hc), where=sv[:, None] > 0)
-    return {"scale": s["scale"], "data": data, "model": model, "channel": c, "K": K,
+    return {"scale": scale, "data": data, "model": model, "channel": c, "K": K,
             "width": W, "height": H, "kernel": k,
             "measured": measured, "transformed": transformed,
             "genes": model.genes[c].copy(), "gene_names": tuple(model.transform.gene_names),

@@ -2,14 +2,30 @@
 
 Every helper returns a :class:`matplotlib.figure.Figure` built without pyplot, so it works
 headless under any backend (Agg renders it) and a notebook shows it exactly once when the
-cell returns it. Every figure carries a footer ``scale: <name>`` naming the
-``GENSSS_SCALE`` that made it.
+cell returns it.
+
+A figure carries a footer ``scale: <name>`` where a scale is known: ``scale=<name>``, else
+the scale its input carries (a result dict's ``"scale"``; ``None`` there, as for one's own
+data, means none), else ``$GENSSS_SCALE`` where it is set (the book sets it, so every
+chapter's figure names its scale). A figure of one's own data with none of these has no
+footer; ``scale=False`` leaves it off in any case (:func:`scale_badge`).
+
+RGB maps and images may be channels first, (3, H, W), or last, (H, W, 3): the axis of
+length 3 holds the channels. Where both the first and the last axis are 3, an input is
+read in the layout the package gives it: texel maps (albedo, irradiance E, exitance B) as
+(3, H, W), like :class:`gensss.ScatteringData`; rendered images as (h, w, 3), like
+:func:`gensss.render.render`.
+
+False-colour maps of values (:func:`value_map`, :func:`matrix_image`,
+:func:`difference_image`, :func:`delta_e_image`) show NaN and inf in a colour the colour
+map lacks, with a note counting them, and scale their colours to the finite values;
+display images (:func:`srgb`) show them black.
 
 One module per kind of figure, every public name re-exported here (``plots.albedo_image``):
 
 - :mod:`._style` -- :class:`BookFigure`, :func:`figure`, the rc ``STYLE``, colours
   (``CHANNEL_COLOURS``, ``SERIES_COLOURS``, :func:`method_colour`, ``METHOD_MARKERS``),
-  :func:`scale_badge` and :func:`srgb`;
+  :func:`scale_badge`, the RGB layout rule and :func:`srgb`;
 - :mod:`.images` -- albedo maps, matrices, difference and CIEDE2000 images, landscapes,
   response grids, value maps;
 - :mod:`.lines` -- GA convergence, RMSE against K, profiles, validation, series, CDFs;
@@ -29,6 +45,8 @@ Examples
 >>> fig = plots.albedo_image(np.full((3, 4, 5), 0.5), scale="smoke")
 >>> fig.axes[0].images[0].get_array().shape
 (4, 5, 3)
+>>> [t.get_text() for t in fig.texts]
+['scale: smoke']
 """
 
 from __future__ import annotations

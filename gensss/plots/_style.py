@@ -1,5 +1,5 @@
-"""The book's figure style: the Figure class, rc settings, sizes, colours, the scale badge
-and the sRGB encoding every image helper shares.
+"""The book's figure style: the Figure class, rc settings, sizes, colours, the scale badge,
+the RGB layout rule and the sRGB encoding every image helper shares.
 
 Colour rules: linear RGB is encoded for display with ``colour.cctf_encoding(x, "sRGB")``,
 never an ad-hoc gamma; colour differences are CIEDE2000 (:func:`gensss.metrics.delta_e2000`).
@@ -74,19 +74,56 @@ def figure(ncols: int = 1, nrows: int = 1, *, width: float = WIDTH, height: floa
     return fig, axes
 
 
-def _scale_name(scale: str | None) -> str:
-    from ..scale import current
+def _known_scale(scale: str | bool | None = None) -> str | None:
+    """The scale a figure's badge names, or None for no badge.
 
-    return current(scale)
+    ``scale`` if it is a name (checked against :data:`gensss.scale.SCALES`); ``False``: no
+    badge; ``None``: ``$GENSSS_SCALE`` where that is set (the book sets it for every
+    chapter), else no badge -- a figure of one's own data made at no scale says none.
+    """
+    import os
+
+    from ..scale import check, current
+
+    if scale is False:
+        return None
+    if scale is None:
+        # only a set variable names a scale; unset, current() would say its default
+        return current(None) if os.environ.get("GENSSS_SCALE", "").strip() else None
+    if not isinstance(scale, str):
+        raise TypeError(f"scale must be a scale name, False or None; got {scale!r}")
+    return check(scale)
 
 
-def scale_badge(fig: Figure, scale: str | None = None) -> Figure:
-    """Write ``scale: <name>`` in the figure's bottom-right corner (once)."""
-    text = f"scale: {_scale_name(scale)}"
-    for t in fig.texts:
-        if t.get_gid() == "gensss-scale":
-            t.set_text(text)
-            return fig
+def _input_scale(scale: str | bool | None, result: Any) -> str | bool | None:
+    """The ``scale=`` a figure of ``result`` passes to :func:`scale_badge`: ``scale`` where
+    given, else the scale ``result`` carries under its ``"scale"`` key (one that holds None
+    -- data of no scale, e.g. a user's own -- gives no badge), else None (the environment)."""
+    if scale is not None:
+        return scale
+    if hasattr(result, "get") and "scale" in result:
+        return result["scale"] if result["scale"] is not None else False
+    return None
+
+
+def scale_badge(fig: Figure, scale: str | bool | None = None) -> Figure:
+    """Write ``scale: <name>`` in the figure's bottom-right corner (once), where a scale is
+    known (:func:`_known_scale`: ``scale``, else ``$GENSSS_SCALE``); ``scale=False`` hides
+    a badge the figure has. A figure with no known scale is left as it is."""
+    name = _known_scale(scale)
+    badge = [t for t in fig.texts if t.get_gid() == "gensss-scale"]
+    if name is None:
+        for t in badge if scale is False else ():
+            t.set_text("")          # hidden and out of the layout: no room kept for it
+            t.set_visible(False)
+            t.set_in_layout(False)
+        return fig
+    text = f"scale: {name}"
+    if badge:
+        badge[0].set_text(text)
+        badge[0].set_visible(True)
+        badge[0].set_in_layout(True)
+        return fig
     # a figure-level x label, so that constrained layout keeps it clear of the axes' labels
     fig.supxlabel(text, x=0.995, ha="right", fontsize=7, color="0.45",
                   gid="gensss-scale")
@@ -94,16 +131,31 @@ def scale_badge(fig: Figure, scale: str | None = None) -> Figure:
 
 
 def _finite(a: Any) -> np.ndarray:
+    """``a`` as float64 with NaN and inf replaced by 0: for display values (:func:`srgb`)
+    and exposure peaks only; false-colour maps of values show them (images._false_colour)."""
     a = np.asarray(a, dtype=np.float64)
     return np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
 
 
-def _hwc(image: Any) -> np.ndarray:
-    """(3, H, W) or (H, W, 3) -> (H, W, 3). A (3, H, 3) array is read as channels first."""
+#: How :func:`_hwc` reads a (3, H, 3) array: "first" for texel maps (albedo, E, B: the
+#: package's (3, H, W), as :class:`gensss.ScatteringData` and the renderer's transport
+#: give them), "last" for rendered images ((h, w, 3), as :func:`gensss.render.render`).
+LAYOUTS = ("first", "last")
+
+
+def _hwc(image: Any, ambiguous: str = "first", name: str = "image") -> np.ndarray:
+    """An RGB array as (H, W, 3). The axis of length 3 holds the channels: (3, H, W) is
+    channels first, (H, W, 3) channels last; a (3, H, 3) array, where both could, is read
+    as ``ambiguous`` says (:data:`LAYOUTS`): channels first for texel maps (the package's
+    layout), last for rendered images. ``name`` names the input in the error."""
+    if ambiguous not in LAYOUTS:
+        raise ValueError(f"ambiguous must be one of {LAYOUTS}, got {ambiguous!r}")
     a = np.asarray(image)
     if a.ndim != 3 or 3 not in (a.shape[0], a.shape[-1]):
-        raise ValueError(f"expected an RGB image of shape (3, H, W) or (H, W, 3), got {a.shape}")
-    return np.moveaxis(a, 0, -1) if a.shape[0] == 3 else a
+        raise ValueError(f"{name}: expected an RGB image of shape (3, H, W) or (H, W, 3), "
+                         f"got {a.shape}")
+    first = a.shape[0] == 3 and (a.shape[-1] != 3 or ambiguous == "first")
+    return np.moveaxis(a, 0, -1) if first else a
 
 
 def srgb(linear: Any, exposure: float = 1.0) -> np.ndarray:
@@ -117,6 +169,15 @@ def srgb(linear: Any, exposure: float = 1.0) -> np.ndarray:
         raise ValueError(f"exposure must be a positive finite number, got {exposure!r}")
     x = np.clip(_finite(linear) * exposure, 0.0, 1.0)
     return np.clip(np.asarray(colour.cctf_encoding(x, function="sRGB")), 0.0, 1.0)
+
+
+def _panel_note(ax, text: str):
+    """A note in the middle of a panel (e.g. "all zero"), black on a white box: readable
+    on any colour map."""
+    return ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center",
+                   fontsize=8, color="black", zorder=5,
+                   bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "alpha": 0.85,
+                         "edgecolor": "0.5", "linewidth": 0.5})
 
 
 def _fig_ax(ax, *, width=WIDTH, height=None):

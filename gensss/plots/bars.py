@@ -15,7 +15,7 @@ from ._style import SERIES_COLOURS, _fig_ax, _finite, _rc, _wrap, figure, scale_
 
 def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
                      labels: Sequence[str], *, highlight: Sequence[str] = (),
-                     scale: str | None = None) -> Figure:
+                     scale: str | bool | None = None) -> Figure:
     """The paper's Fig. 4: per material (sorted by the RMSE of plain SVD), the rank-1 RMSE
     of plain SVD (black) and with each transformation (one marker each; ``highlight``
     labels are drawn as lines), log scale."""
@@ -46,7 +46,7 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
                  annotate: bool = True, colors: Sequence[str] | None = None,
                  legend: bool = True, xlabel: str | None = "material", ax=None,
-                 scale: str | None = None) -> Figure:
+                 scale: str | bool | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
     ``xlabel`` (under the group names) also keeps the scale badge clear of them.
 

@@ -1,13 +1,17 @@
 """The paper's method diagrams drawn from a real fit: the framework (Fig. 1), the rank-1 step
 (Fig. 5) and the error-modeling chain (Fig. 6).
 
-Each helper takes the dict of :func:`gensss.experiments.method.stages` and draws its arrays
-only; nothing is computed here but display scalings. Signed quantities (f_j, h_j, v_j, the
-residuals e_j and the error) use a diverging colour map symmetric about zero, one scale per
-panel (the colour bar or the title gives its maximum): linear for f_j, symmetric-log for
-h_j, v_j, e_j and the error, linear within :data:`LOG_FLOOR` of the maximum, since their
-peak at d = 0 is orders of magnitude above the rest; matrices with more than ``max_rows`` rows show
-every n-th row, as :func:`gensss.plots.matrix_image` does.
+Each helper takes the dict of :func:`gensss.experiments.method.stages` (of the chapter's
+material, or of one's own data with ``stages(data=...)``) and draws its arrays only; nothing
+is computed here but display scalings. The scale badge names ``scale=`` where given, else
+the dict's ``"scale"``: the chapter's, or none for one's own data (``"scale": None``).
+
+Signed quantities (f_j, h_j, v_j, the residuals e_j and the error) use a diverging colour
+map symmetric about zero, one scale per panel (the colour bar or the title gives its
+maximum): linear for f_j, symmetric-log for h_j, v_j, e_j and the error, linear within
+:data:`LOG_FLOOR` of the maximum, since their peak at d = 0 is orders of magnitude above
+the rest; matrices with more than ``max_rows`` rows show every n-th row, as
+:func:`gensss.plots.matrix_image` does.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import ConnectionPatch
 from matplotlib.ticker import MaxNLocator
 
-from ._style import WIDTH, _finite, _rc, figure, scale_badge, srgb
+from ._style import WIDTH, _finite, _hwc, _input_scale, _rc, figure, scale_badge, srgb
 from .images import _image_axes, _row_sample
 
 __all__ = ["framework", "rank1_step", "error_chain"]
@@ -93,7 +97,7 @@ def _exposure(albedo: np.ndarray) -> float:
     return 1.0 / peak if 0 < peak < 0.05 else 1.0
 
 
-def framework(st: dict, *, scale: str | None = None) -> Figure:
+def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
     """Fig. 1 from data: R' → (GA-chosen transformation) → R'' → K rank-1 terms → the
     reconstruction and its error.
 
@@ -152,16 +156,16 @@ def framework(st: dict, *, scale: str | None = None) -> Figure:
                      labels=[f"{t:.1g}" for t in (-m, -LOG_FLOOR * m, 0.0, LOG_FLOOR * m, m)])
         cb.ax.tick_params(labelsize=6)
         ex = _exposure(st["albedo"])
-        a_ad.imshow(srgb(np.moveaxis(st["albedo"], 0, -1), ex))
+        a_ad.imshow(srgb(_hwc(st["albedo"], name="albedo"), ex))
         _image_axes(a_ad, "albedo, data")
-        a_am.imshow(srgb(np.moveaxis(st["albedo_after"][K - 1], 0, -1), ex))
+        a_am.imshow(srgb(_hwc(st["albedo_after"][K - 1], name="albedo_after"), ex))
         _image_axes(a_am, f"albedo, K = {K}")
         a_am.set_xlabel(f"RMSE {float(st['rmse'][K - 1]):.3g}", fontsize=7)
         _arrow(fig, ha[min(K - 1, ncol // 2)], a_rec, xy_a=(0.5, 0.0), xy_b=(0.5, 1.0))
-    return scale_badge(fig, scale or st.get("scale"))
+    return scale_badge(fig, _input_scale(scale, st))
 
 
-def rank1_step(st: dict, *, scale: str | None = None) -> Figure:
+def rank1_step(st: dict, *, scale: str | bool | None = None) -> Figure:
     """Fig. 5 from data: R'' ≈ f_1(x_i) s_1 v_1(d) = f_1 h_1.
 
     Top: R'' of one channel, f_1 as an H × W image, v_1 as a k × k image with s_1 written
@@ -194,16 +198,16 @@ def rank1_step(st: dict, *, scale: str | None = None) -> Figure:
         a_ad = fig.add_subplot(gs[1, 1])
         a_am = fig.add_subplot(gs[1, 2])
         ex = _exposure(st["albedo"])
-        a_ad.imshow(srgb(np.moveaxis(st["albedo"], 0, -1), ex))
+        a_ad.imshow(srgb(_hwc(st["albedo"], name="albedo"), ex))
         _image_axes(a_ad, "albedo of the data")
-        a_am.imshow(srgb(np.moveaxis(st["albedo_after"][0], 0, -1), ex))
+        a_am.imshow(srgb(_hwc(st["albedo_after"][0], name="albedo_after"), ex))
         _image_axes(a_am, "albedo of $T^{-1}(f_1 h_1)$, RGB")
         a_am.set_xlabel(f"RMSE {float(st['rmse'][0]):.3g} (all channels)", fontsize=7)
         _arrow(fig, a_p, a_am, xy_a=(0.08, -0.02), xy_b=(1.0, 0.5), rad=-0.3)
-    return scale_badge(fig, scale or st.get("scale"))
+    return scale_badge(fig, _input_scale(scale, st))
 
 
-def error_chain(st: dict, n_terms: int | None = None, *, scale: str | None = None) -> Figure:
+def error_chain(st: dict, n_terms: int | None = None, *, scale: str | bool | None = None) -> Figure:
     """Fig. 6 from data: each round fits the residual of the rounds before it.
 
     Row j: f_j(x_i), h_j(d) and the residual e_j = e_{j-1} − f_j h_j (e_0 = R''; signed,
@@ -242,4 +246,4 @@ def error_chain(st: dict, n_terms: int | None = None, *, scale: str | None = Non
         ar.set_xticks(js)
         ar.legend(fontsize=7, loc="lower left")
         ar.set_title("RMSE")
-    return scale_badge(fig, scale or st.get("scale"))
+    return scale_badge(fig, _input_scale(scale, st))

@@ -11,7 +11,64 @@ from matplotlib import patheffects
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
-from ._style import WIDTH, _fig_ax, _finite, _hwc, _rc, figure, scale_badge, srgb
+from ._style import (
+    WIDTH,
+    _fig_ax,
+    _finite,
+    _hwc,
+    _panel_note,
+    _rc,
+    figure,
+    scale_badge,
+    srgb,
+)
+
+#: Colours for NaN and inf in a false-colour map, by name: :func:`_bad_cmap` takes the one
+#: farthest from every colour of the map, so a non-finite value never reads as a value.
+_BAD_COLOURS = {"magenta": "#ff00ff", "cyan": "#00ffff", "grey": "#808080",
+                "green": "#00ff00"}
+
+
+def _bad_cmap(cmap: Any):
+    """``cmap`` (a name or a Colormap) with its "bad" colour, the one NaN and inf show in,
+    set to the colour of :data:`_BAD_COLOURS` farthest (RGB distance) from all the map's
+    colours; returns (colour map, that colour's name)."""
+    import matplotlib as mpl
+    from matplotlib.colors import to_rgb
+
+    cm = mpl.colormaps[cmap] if isinstance(cmap, str) else cmap
+    lut = cm(np.linspace(0.0, 1.0, 256))[:, :3]
+    name = max(_BAD_COLOURS, key=lambda n: float(
+        np.min(np.linalg.norm(lut - np.array(to_rgb(_BAD_COLOURS[n])), axis=1))))
+    return cm.with_extremes(bad=_BAD_COLOURS[name]), name
+
+
+def _false_colour(ax, values: np.ndarray, cmap: Any, *, noun: str = "values",
+                  whole: np.ndarray | None = None, **imshow_kw):
+    """``ax.imshow`` of a scalar map whose NaN and inf show in the colour map's bad colour
+    (:func:`_bad_cmap`), not as a value, with a note counting them (in ``whole``, the
+    array ``values`` shows a sample of, where given) added under the panel's x label (set
+    that first), where it hides no value; the colour scale is the finite values' (pass
+    ``norm`` or ``vmin``/``vmax`` to set it). Returns the image."""
+    a = np.asarray(values, dtype=np.float64)
+    cm, colour = _bad_cmap(cmap)
+    im = ax.imshow(np.where(np.isfinite(a), a, np.nan), cmap=cm, **imshow_kw)
+    w = a if whole is None else np.asarray(whole, dtype=np.float64)
+    n = int((~np.isfinite(w)).sum())
+    if n:
+        what = f"all {w.size} {noun}" if n == w.size else f"{n} of {w.size} {noun}"
+        note = f"{what}\nNaN or inf ({colour})"     # two short lines: fits a small panel
+        ax.set_xlabel(f"{ax.get_xlabel()}\n{note}" if ax.get_xlabel() else note)
+    return im
+
+
+def _finite_range(a: np.ndarray, vmin: float | None, vmax: float | None):
+    """``vmin``, ``vmax`` where given, else the finite values' minimum and maximum ((0, 1)
+    where there are none)."""
+    fin = a[np.isfinite(a)]
+    lo = float(fin.min()) if fin.size else 0.0
+    hi = float(fin.max()) if fin.size else 1.0
+    return (lo if vmin is None else vmin), (hi if vmax is None else vmax)
 
 
 def _image_axes(ax, title):
@@ -25,19 +82,22 @@ def _image_axes(ax, title):
 
 
 def albedo_image(albedo: Any, *, exposure: float | None = None, title: str | None = None,
-                 ax=None, scale: str | None = None) -> Figure:
+                 ax=None, scale: str | bool | None = None) -> Figure:
     """Show a linear-RGB albedo map as an sRGB image.
 
     Parameters
     ----------
     albedo : ndarray of shape (3, H, W) or (H, W, 3)
-        Linear diffuse albedo, e.g. ``data.albedo()`` (sum over d of R'(x_i, d)).
+        Linear diffuse albedo, e.g. ``data.albedo()`` (sum over d of R'(x_i, d)). The axis
+        of length 3 holds the channels; a (3, H, 3) array, where both ends could, is read
+        as (3, H, W), the package's layout of texel maps (give a 3-row (H, W, 3) image as
+        ``np.moveaxis(a, -1, 0)``). NaN and inf show black (:func:`srgb`).
     exposure : float, optional
         Multiplier before encoding. Default: 1 (albedo is at most 1 by construction); where
         the map is dark (max < 0.05), it is scaled so its maximum shows at 1 and the title
         says so, since an all-black panel tells nothing.
     """
-    rgb = _hwc(albedo)
+    rgb = _hwc(albedo, name="albedo")
     peak = float(_finite(rgb).max(initial=0.0))
     note = ""
     if exposure is None:
@@ -63,36 +123,44 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
                  title: str | None = None, xlabel: str = "offset d (row-major index)",
                  ylabel: str = "incident texel $x_i$", cmap: str = "magma",
                  max_rows: int = 2048, colorbar: bool = True, ax=None,
-                 scale: str | None = None) -> Figure:
+                 scale: str | bool | None = None) -> Figure:
     """One (N, D) matrix, e.g. R'(x_i, d) of one channel, as an image.
 
     With ``log=True`` the colour scale is logarithmic from ``floor`` (default: max · 1e-6)
     to the maximum; entries at or below the floor (zeros: x_o outside the sample) show in
     the lowest colour. More than ``max_rows`` rows are shown as every k-th row (the label
-    says so). An all-zero or non-finite matrix gives a blank panel saying so.
+    says so). NaN and inf entries show in a colour not in ``cmap`` and a note counts them
+    (over the whole matrix); the colour scale is the finite entries'. A matrix with no
+    non-zero finite entry gives a panel saying so.
     """
-    a = _finite(matrix)
-    if a.ndim != 2:
-        raise ValueError(f"matrix_image expects an (N, D) matrix, got shape {a.shape}")
-    a, step = _row_sample(a, max_rows)
+    raw = np.asarray(matrix, dtype=np.float64)
+    if raw.ndim != 2:
+        raise ValueError(f"matrix_image expects an (N, D) matrix, got shape {raw.shape}")
+    n_bad = int((~np.isfinite(raw)).sum())
+    a, step = _row_sample(raw, max_rows)
+    ok = np.isfinite(a)
+    fin = a[ok]
     fig, ax = _fig_ax(ax, height=3.2)
     with _rc():
-        peak = float(np.abs(a).max(initial=0.0))
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel + (f" (every {step}th row)" if step > 1 else ""))
+        peak = float(np.abs(fin).max(initial=0.0))
+        kw = {"noun": "entries", "whole": raw, "aspect": "auto"}
         if peak == 0.0:
-            ax.imshow(np.zeros_like(a), cmap=cmap, aspect="auto", vmin=0, vmax=1)
-            ax.text(0.5, 0.5, "all zero", transform=ax.transAxes, ha="center", va="center")
+            im = _false_colour(ax, np.where(ok, 0.0, np.nan), cmap, vmin=0, vmax=1, **kw)
+            if n_bad < raw.size:       # else the bad-value note says it all
+                _panel_note(ax, "all zero" if not n_bad else "finite entries all zero")
             norm = None
-        elif log and (a > 0).any():
+        elif log and (fin > 0).any():
             lo = floor if floor is not None else peak * 1e-6
             lo = max(lo, np.finfo(float).tiny)
             norm = LogNorm(vmin=lo, vmax=max(peak, lo * 10))
-            im = ax.imshow(np.clip(a, lo, None), cmap=cmap, norm=norm, aspect="auto")
+            im = _false_colour(ax, np.where(ok, np.clip(a, lo, None), np.nan), cmap,
+                               norm=norm, **kw)
         else:
-            norm = Normalize(vmin=float(a.min()), vmax=float(a.max()) or 1.0)
-            im = ax.imshow(a, cmap=cmap, norm=norm, aspect="auto")
+            norm = Normalize(vmin=float(fin.min()), vmax=float(fin.max()) or 1.0)
+            im = _false_colour(ax, a, cmap, norm=norm, **kw)
         ax.grid(False)
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel + (f" (every {step}th row)" if step > 1 else ""))
         if title:
             ax.set_title(title)
         if norm is not None and colorbar:
@@ -102,7 +170,7 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
 
 def matrix_pair(before: Any, after: Any, *, titles: Sequence[str] = (
         "measured $R'(x_i, d)$", "transformed $R''(x_i, d)$"), log: Sequence[bool] = (True, True),
-        max_rows: int = 2048, scale: str | None = None) -> Figure:
+        max_rows: int = 2048, scale: str | bool | None = None) -> Figure:
     """Two (N, D) matrices side by side: the data before and after the transformation."""
     fig, axes = figure(2, 1, height=3.4)
     for ax, m, t, lg in zip(axes[0], (before, after), titles, log, strict=True):
@@ -112,54 +180,69 @@ def matrix_pair(before: Any, after: Any, *, titles: Sequence[str] = (
 
 
 def _abs_difference(reference: Any, test: Any, gain: float) -> np.ndarray:
-    """(H, W): ``gain · max_c |reference − test|`` clipped to [0, 1] (linear RGB inputs)."""
-    ref, tst = _hwc(reference), _hwc(test)
+    """(H, W): ``gain · max_c |reference − test|`` clipped to [0, 1] (linear RGB inputs);
+    NaN where a channel of either is NaN or inf (a difference that is not a number)."""
+    ref = _hwc(reference, name="reference").astype(np.float64)
+    tst = _hwc(test, name="test").astype(np.float64)
     if ref.shape != tst.shape:
         raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
-    return np.clip(gain * np.abs(_finite(ref) - _finite(tst)).max(axis=-1), 0, 1)
+    bad = ~(np.isfinite(ref) & np.isfinite(tst)).all(axis=-1)
+    d = np.clip(gain * np.abs(_finite(ref) - _finite(tst)).max(axis=-1), 0, 1)
+    return np.where(bad, np.nan, d)
 
 
 def difference_image(reference: Any, test: Any, *, gain: float = 10.0, cmap: str = "inferno",
-                     title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+                     title: str | None = None, ax=None, scale: str | bool | None = None) -> Figure:
     """False-colour absolute difference ×``gain`` (the paper's ×10 images).
 
-    Both images are linear RGB, (3, H, W) or (H, W, 3). The panel shows
-    ``gain · max_c |reference − test|`` clipped to [0, 1] on ``cmap``.
+    Both images are linear RGB, (3, H, W) or (H, W, 3) (a (3, H, 3) array is read as
+    (3, H, W), the package's layout of texel maps). The panel shows
+    ``gain · max_c |reference − test|`` clipped to [0, 1] on ``cmap``; a pixel with a NaN
+    or inf channel shows in a colour not in ``cmap``, counted in a note.
     """
     diff = _abs_difference(reference, test, gain)
     fig, ax = _fig_ax(ax, width=4.0, height=4.0 * diff.shape[0] / max(diff.shape[1], 1) + 0.5)
     with _rc():
-        im = ax.imshow(diff, cmap=cmap, vmin=0, vmax=1)
+        im = _false_colour(ax, diff, cmap, noun="pixels", vmin=0, vmax=1)
         _image_axes(ax, title or f"|difference| ×{gain:g}")
         fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01, label=f"|difference| × {gain:g}")
     return scale_badge(fig, scale)
 
 
 def delta_e_image(reference: Any, test: Any, *, vmax: float | None = None, cmap: str = "viridis",
-                  title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+                  title: str | None = None, ax=None, scale: str | bool | None = None) -> Figure:
     """CIEDE2000 colour difference per pixel between two linear-RGB images.
 
-    The title gives the mean and the 95th percentile; ΔE00 ≈ 1 is a just noticeable
-    difference, which makes ``vmax`` default to max(5, 95th percentile).
+    Images as :func:`difference_image` takes them. The title gives the mean and the 95th
+    percentile (of the pixels whose channels are all finite; the others show in a colour
+    not in ``cmap``, counted in a note); ΔE00 ≈ 1 is a just noticeable difference, which
+    makes ``vmax`` default to max(5, 95th percentile).
     """
     from ..metrics import delta_e2000
 
-    ref, tst = _hwc(reference), _hwc(test)
+    ref = _hwc(reference, name="reference").astype(np.float64)
+    tst = _hwc(test, name="test").astype(np.float64)
     if ref.shape != tst.shape:
         raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
+    bad = ~(np.isfinite(ref) & np.isfinite(tst)).all(axis=-1)
     de = _finite(delta_e2000(np.clip(_finite(ref), 0, None), np.clip(_finite(tst), 0, None)))
-    p95 = float(np.percentile(de, 95)) if de.size else 0.0
+    de = np.where(bad, np.nan, de)
+    fin = de[~bad]
+    p95 = float(np.percentile(fin, 95)) if fin.size else 0.0
+    mean = float(fin.mean()) if fin.size else 0.0
     vmax = vmax if vmax is not None else max(5.0, p95)
     fig, ax = _fig_ax(ax, width=4.0, height=4.0 * de.shape[0] / max(de.shape[1], 1) + 0.5)
     with _rc():
-        im = ax.imshow(de, cmap=cmap, vmin=0, vmax=vmax)
-        _image_axes(ax, title or f"ΔE00: mean {de.mean():.2f}, 95th pct. {p95:.2f}")
+        im = _false_colour(ax, de, cmap, noun="pixels", vmin=0, vmax=vmax)
+        _image_axes(ax, title or f"ΔE00: mean {mean:.2f}, 95th pct. {p95:.2f}")
         fig.colorbar(im, ax=ax, shrink=0.85, pad=0.01, label="ΔE00 (CIEDE2000)")
     return scale_badge(fig, scale)
 
 
-def albedo_grid(maps: Mapping[str, Any], *, ncols: int = 4, scale: str | None = None) -> Figure:
-    """Several albedo maps (name -> (3, H, W) linear RGB) as sRGB images in a grid."""
+def albedo_grid(maps: Mapping[str, Any], *, ncols: int = 4,
+                scale: str | bool | None = None) -> Figure:
+    """Several albedo maps (name -> (3, H, W) or (H, W, 3) linear RGB, read as
+    :func:`albedo_image` reads them) as sRGB images in a grid."""
     names = list(maps)
     nrows = max(1, int(np.ceil(len(names) / ncols)))
     fig, axes = figure(ncols, nrows, height=1.9 * nrows + 0.3)
@@ -173,7 +256,7 @@ def albedo_grid(maps: Mapping[str, Any], *, ncols: int = 4, scale: str | None = 
 def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | None = None,
                    xlabel: str = "range (texels)", ylabel: str = "alpha",
                    title: str = "fitness over the genes (all rows)",
-                   scale: str | None = None) -> Figure:
+                   scale: str | bool | None = None) -> Figure:
     """A grid of fitness values over two genes (log colours) with the optimizers' results
     marked: ``points`` = {label: (alpha, range)}."""
     a, r, v = np.asarray(alpha, float), np.asarray(range_, float), _finite(values)
@@ -199,7 +282,7 @@ def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | No
 
 
 def albedo_points(albedo: Any, points: Sequence[tuple[int, int]], *, title: str | None = None,
-                  ax=None, scale: str | None = None) -> Figure:
+                  ax=None, scale: str | bool | None = None) -> Figure:
     """The albedo map (sRGB) with the texels ``points`` = [(x, y), ...] marked 1, 2, ..."""
     fig, ax = _fig_ax(ax, width=3.0, height=3.0)
     albedo_image(albedo, title=title or "albedo", ax=ax, scale=scale)
@@ -215,7 +298,7 @@ def albedo_points(albedo: Any, points: Sequence[tuple[int, int]], *, title: str 
 
 def response_grid(measured: Any, models: Mapping[str, Any], *, psnr: Mapping | None = None,
                   gain: float = 10.0, cmap: str = "jet", quantile: float = 0.97,
-                  title: str | None = None, scale: str | None = None) -> Figure:
+                  title: str | None = None, scale: str | bool | None = None) -> Figure:
     """Measured and modelled k×k responses side by side, with false-colour differences.
 
     Parameters
@@ -274,16 +357,20 @@ def response_grid(measured: Any, models: Mapping[str, Any], *, psnr: Mapping | N
 
 def value_map(values: Any, *, cmap: str = "jet", label: str = "", title: str | None = None,
               vmin: float | None = None, vmax: float | None = None, colorbar: bool = True,
-              ax=None, scale: str | None = None) -> Figure:
+              ax=None, scale: str | bool | None = None) -> Figure:
     """A scalar (H, W) map (e.g. the relative error per texel) on a false-colour scale.
-    With ``colorbar=False`` the caller adds one (e.g. one for several maps on one scale:
-    ``fig.colorbar(ax.images[0], ax=axes)``)."""
-    a = _finite(values)
+
+    The colour scale runs from ``vmin`` to ``vmax`` (default: the finite values' minimum
+    and maximum). NaN and inf show in a colour not in ``cmap``, never as a value, and a
+    note in the panel counts them. With ``colorbar=False`` the caller adds one (e.g. one
+    for several maps on one scale: ``fig.colorbar(ax.images[0], ax=axes)``)."""
+    a = np.asarray(values, dtype=np.float64)
     if a.ndim != 2:
         raise ValueError(f"value_map expects an (H, W) array, got shape {a.shape}")
+    lo, hi = _finite_range(a, vmin, vmax)
     fig, ax = _fig_ax(ax, width=3.2, height=3.0)
     with _rc():
-        im = ax.imshow(a, cmap=cmap, vmin=vmin, vmax=vmax)
+        im = _false_colour(ax, a, cmap, noun="texels", vmin=lo, vmax=hi)
         _image_axes(ax, title)
         if colorbar:
             fig.colorbar(im, ax=ax, shrink=0.85, pad=0.02, label=label)
@@ -291,7 +378,7 @@ def value_map(values: Any, *, cmap: str = "jet", label: str = "", title: str | N
 
 
 def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: str = "jet",
-                      scale: str | None = None) -> Figure:
+                      scale: str | bool | None = None) -> Figure:
     """Diffuse albedos of the data and of models with their ×``gain`` false-colour
     differences (the paper's Fig. 12).
 
@@ -300,7 +387,8 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
     panels : sequence of mappings
         One per material (row), as :func:`gensss.experiments.comparison.albedos` returns:
         ``material``, ``albedo`` (3, H, W) linear RGB of the data, ``models`` {label:
-        (3, H, W)}, optional ``psnr`` and ``rmse`` {label} written under each model.
+        (3, H, W)}, optional ``psnr`` and ``rmse`` {label} written under each model. Maps
+        may be (H, W, 3); a (3, H, 3) map is read as (3, H, W) (:func:`albedo_image`).
     gain : float
         The differences are ``gain · max_c |data − model|`` of the linear albedos, clipped
         to [0, 1], on ``cmap``.
@@ -319,7 +407,7 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
     im = None
     with _rc():
         for i, p in enumerate(panels):
-            ref = _hwc(p["albedo"])
+            ref = _hwc(p["albedo"], name=f"albedo_comparison: {p['material']!r} albedo")
             peak = float(_finite(ref).max(initial=0.0))
             expo = 1.0 / peak if 0 < peak < 0.05 else 1.0
             axes[i, 0].imshow(srgb(ref, expo))
@@ -327,17 +415,18 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
             axes[i, 0].set_ylabel(str(p["material"]).replace("_", " "), fontsize=8)
             for j, lab in enumerate(labels):
                 a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]
-                m = _hwc(p["models"][lab])
+                m = _hwc(p["models"][lab], name=f"albedo_comparison: model {lab!r}")
                 a.imshow(srgb(m, expo))
                 _image_axes(a, lab if i == 0 else None)
-                im = b.imshow(_abs_difference(ref, m, gain), cmap=cmap, vmin=0, vmax=1)
-                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None)
                 bits = []
                 if "rmse" in p and lab in p["rmse"]:
                     bits.append(f"RMSE {float(p['rmse'][lab]):.3g}")
                 if "psnr" in p and lab in p["psnr"]:
                     bits.append(f"PSNR {float(p['psnr'][lab]):.2f}")
                 b.set_xlabel("\n".join(bits), fontsize=7)
+                im = _false_colour(b, _abs_difference(ref, m, gain), cmap, noun="texels",
+                                   vmin=0, vmax=1)
+                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None)
         fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.8, pad=0.02,
                      label=f"|difference| × {gain:g}")
     return scale_badge(fig, scale)

@@ -14,7 +14,8 @@ from ._style import (
     METHOD_MARKERS,
     SERIES_COLOURS,
     _fig_ax,
-    _finite,
+    _input_scale,
+    _panel_note,
     _rc,
     figure,
     method_colour,
@@ -32,7 +33,7 @@ def _as_histories(histories) -> list[Mapping]:
 
 def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
                    x: str = "seconds", logy: bool | None = None, title: str | None = None,
-                   ax=None, scale: str | None = None) -> Figure:
+                   ax=None, scale: str | bool | None = None) -> Figure:
     """Best (solid) and mean (dashed) fitness per generation, against seconds.
 
     Parameters
@@ -89,7 +90,7 @@ def _as_sweeps(sweeps) -> dict[str, Mapping]:
 
 
 def accuracy_vs_k(sweeps: Any, *, logy: bool = True, time_key: str = "fit_seconds",
-                  title: str | None = None, scale: str | None = None) -> Figure:
+                  title: str | None = None, scale: str | bool | None = None) -> Figure:
     """RMSE against the number of terms K (left axis) and the fit time (right axis).
 
     Parameters
@@ -136,23 +137,43 @@ def accuracy_vs_k(sweeps: Any, *, logy: bool = True, time_key: str = "fit_second
     return scale_badge(fig, scale)
 
 
+def _isolated(y: np.ndarray) -> np.ndarray:
+    """True where ``y`` is finite and neither neighbour is: a point a line cannot show."""
+    ok = np.isfinite(y)
+    prev = np.concatenate(([False], ok[:-1]))
+    nxt = np.concatenate((ok[1:], [False]))
+    return ok & ~prev & ~nxt
+
+
 def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: int = 1,
-                  xlabel: str = "offset d (row-major index)", scale: str | None = None) -> Figure:
+                  xlabel: str = "offset d (row-major index)",
+                  scale: str | bool | None = None) -> Figure:
     """R'(x_i, d) of one incident texel over every offset d, R, G, B lines, log scale (the
-    paper's Fig. 3). ``profiles``: one (3, D) array, or a mapping name -> (3, D)."""
+    paper's Fig. 3). ``profiles``: one (3, D) array, or a mapping name -> (3, D).
+
+    Zeros (x_o outside the sample), NaN and inf leave gaps in the lines; a value with no
+    shown neighbour (between gaps, or D = 1) is drawn as a dot. A profile with no positive
+    value says so in its panel."""
     prof = {"": profiles} if not isinstance(profiles, Mapping) else dict(profiles)
     names = list(prof)
+    for n in names:
+        if np.ndim(prof[n]) != 2 or np.shape(prof[n])[0] != 3:
+            raise ValueError(f"profile_lines: profile {n!r} must have shape (3, D), got "
+                             f"{np.shape(prof[n])}")
     nrows = max(1, int(np.ceil(len(names) / ncols)))
     fig, axes = figure(ncols, nrows, height=(2.9 if ncols == 1 else 1.7) * nrows + 0.3)
     with _rc():
         for k, (ax, n) in enumerate(zip(axes.ravel(), names, strict=False)):
-            v = _finite(prof[n])
+            v = np.asarray(prof[n], dtype=np.float64)
+            y = np.where(np.isfinite(v) & (v > 0), v, np.nan)
             for c in range(3):
-                y = np.where(v[c] > 0, v[c], np.nan)
-                ax.plot(np.arange(v.shape[1]), y, "-", lw=0.8, color=CHANNEL_COLOURS[c],
+                ax.plot(np.arange(v.shape[1]), y[c], "-", lw=0.8, color=CHANNEL_COLOURS[c],
+                        marker="o", ms=2.5, markevery=list(_isolated(y[c])),
                         label="RGB"[c])
-            if np.isfinite(np.where(v > 0, v, np.nan)).any():
+            if np.isfinite(y).any():
                 ax.set_yscale("log")
+            else:
+                _panel_note(ax, "no positive value")
             ax.set_title(titles[k] if titles else n.replace("_", " "))
             if k % ncols == 0:
                 ax.set_ylabel("$R'(x_i, d)$")
@@ -164,7 +185,7 @@ def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: 
     return scale_badge(fig, scale)
 
 
-def validation_profiles(result: Mapping, *, scale: str | None = None) -> Figure:
+def validation_profiles(result: Mapping, *, scale: str | bool | None = None) -> Figure:
     """Per material of :func:`gensss.experiments.validation.dipole_vs_mc_vs_mitsuba`: the
     dipole's R_d(r) against the Monte Carlo (±2 SE) on a log scale (left), and where Mitsuba
     ran, the beam profile's z = (Mitsuba − MC)/SE per bin (right)."""
@@ -206,13 +227,13 @@ def validation_profiles(result: Mapping, *, scale: str | None = None) -> Figure:
                 row[1].text(0.5, 0.5, "Mitsuba not run for this material", ha="center",
                             va="center", transform=row[1].transAxes)
                 row[1].set_axis_off()
-    return scale_badge(fig, scale)
+    return scale_badge(fig, _input_scale(scale, result))
 
 
 def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str = "RMSE",
                 logy: bool = True, logx: bool = False, title: str | None = None,
                 integer_x: bool = True, styles: Mapping[str, Mapping] | None = None,
-                ax=None, scale: str | None = None) -> Figure:
+                ax=None, scale: str | bool | None = None) -> Figure:
     """Lines ``{label: (x, y)}``, one colour each (e.g. RMSE against K per material).
 
     ``styles`` maps a label to keyword arguments of ``Axes.plot`` that replace the default
@@ -254,7 +275,7 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
 
 def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per texel",
               logx: bool = True, title: str | None = None, ax=None,
-              scale: str | None = None) -> Figure:
+              scale: str | bool | None = None) -> Figure:
     """Empirical CDF of per-texel errors, one line per method (the relative error
     distribution of Figs 13 and 15); the legend gives each median."""
     fig, ax = _fig_ax(ax, height=3.0)
@@ -270,7 +291,12 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
             from matplotlib.ticker import NullFormatter
 
             ax.set_xscale("log")
-            ax.xaxis.set_minor_formatter(NullFormatter())   # 2×10⁻² … labels collide
+            lo, hi = ax.get_xlim()
+            majors = [t for t in ax.xaxis.get_majorticklocs() if lo <= t <= hi]
+            if len(majors) >= 2:
+                ax.xaxis.set_minor_formatter(NullFormatter())   # 2×10⁻² … labels collide
+            else:   # less than a decade or so: the decades alone leave the axis unread
+                _label_log_minors(ax.xaxis, lo, hi)
         ax.set_ylim(0, 1)
         ax.set_xlabel(xlabel)
         ax.set_ylabel("fraction of texels")
@@ -283,7 +309,7 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
 def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
                  seconds: Mapping[str, Sequence[float]], *, knob: str = "",
                  reference: str = "GenSSS", base: Any = None, title: str | None = None,
-                 scale: str | None = None) -> Figure:
+                 scale: str | bool | None = None) -> Figure:
     """A knob sweep in two panels: left, each method's RMSE as a ratio to ``reference``'s
     (a horizontal line at 1; above it the reference is more accurate); right, every fit
     time, the reference's included (its price in seconds).
@@ -293,7 +319,6 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
     ``ratios`` and ``seconds`` map a method label to one number per value (NaN: not
     fitted); ``seconds`` should hold the reference too.
     """
-    from matplotlib.ticker import FuncFormatter
 
     fig, axes = figure(2, 1, height=3.6)
     x = np.arange(len(values))
@@ -314,15 +339,7 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
             ax.set_xlabel(_wrap_knob(knob))
             if base is not None and base in list(values):
                 ax.axvline(list(values).index(base), color="0.75", lw=0.8, ls=":", zorder=0)
-            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            # label the minor ticks between the decades (all of them where the axis spans
-            # less than a decade, as the ratios mostly do; else the 2s and 5s)
-            lo, hi = ax.get_ylim()
-            keep = range(2, 10) if hi / lo < 10 else (2, 5)
-            ax.yaxis.set_minor_formatter(FuncFormatter(
-                lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
-                    v / 10 ** np.floor(np.log10(v))) in keep else ""))
-            ax.tick_params(axis="y", which="minor", labelsize=7)
+            _label_log_minors(ax.yaxis, *ax.get_ylim())
         # the reference is the line at 1 on the left, dashed in its own colour on the right
         axes[0, 0].axhline(1.0, color=method_colour(reference), lw=1.3, ls="--", zorder=1,
                            label=f"{reference} (= 1)")
@@ -332,6 +349,21 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
         if title:
             fig.suptitle(title, fontsize=9)
     return scale_badge(fig, scale)
+
+
+def _label_log_minors(axis, lo: float, hi: float) -> None:
+    """Label a log ``axis`` showing ``lo``..``hi`` in plain numbers, the decades and the
+    minor ticks between them: all of these (2..9 times a power of ten) where it spans less
+    than a decade, else the 2s and 5s, so that they do not run together; in a smaller font
+    than the decades'."""
+    from matplotlib.ticker import FuncFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    keep = range(2, 10) if hi / lo < 10 else (2, 5)
+    axis.set_minor_formatter(FuncFormatter(
+        lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
+            v / 10 ** np.floor(np.log10(v))) in keep else ""))
+    axis.set_tick_params(which="minor", labelsize=7)
 
 
 def _wrap_knob(label: str, width: int = 44) -> str:

@@ -15,7 +15,16 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._style import METHOD_MARKERS, _rc, figure, method_colour, scale_badge, srgb
+from ._style import (
+    METHOD_MARKERS,
+    _hwc,
+    _input_scale,
+    _rc,
+    figure,
+    method_colour,
+    scale_badge,
+    srgb,
+)
 from .images import _image_axes
 
 __all__ = ["auto_exposure", "render_images", "render_rows", "pipeline_maps",
@@ -31,9 +40,10 @@ def auto_exposure(image: Any, percentile: float = 99.5) -> float:
 
 
 def render_images(images: Mapping[str, Any], *, ncols: int = 4, exposure: float | None = None,
-                  scale: str | None = None) -> Figure:
-    """A grid of rendered images ``{title: (h, w, 3) linear}``, one exposure for all (the
-    first image's :func:`auto_exposure` unless given)."""
+                  scale: str | bool | None = None) -> Figure:
+    """A grid of rendered images ``{title: (h, w, 3) linear}`` (or (3, h, w); a (3, w, 3)
+    image is read as (h, w, 3), the renderer's layout), one exposure for all (the first
+    image's :func:`auto_exposure` unless given)."""
     items = list(images.items())
     if not items:
         raise ValueError("render_images: no images")
@@ -45,13 +55,14 @@ def render_images(images: Mapping[str, Any], *, ncols: int = 4, exposure: float 
         for ax in axes.ravel():
             _image_axes(ax, None)
         for ax, (title, img) in zip(axes.ravel()[:len(items)], items, strict=True):
-            ax.imshow(srgb(img, ex), interpolation="nearest")
+            ax.imshow(srgb(_hwc(img, "last", f"render_images: {title!r}"), ex),
+                      interpolation="nearest")
             _image_axes(ax, title)
     return scale_badge(fig, scale)
 
 
 def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float | None = None,
-                scale: str | None = None) -> Figure:
+                scale: str | bool | None = None) -> Figure:
     """The paper's render figures: per row a reference and its test images, with the
     ×``gain`` false-colour differences on ``jet`` below each test image
     (:func:`gensss.render.difference_x10`, peak = the reference's maximum).
@@ -60,7 +71,8 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
     ----------
     rows : sequence of mappings
         ``{"title": str, "reference": image, "tests": [(label, image), ...]}``; labels may
-        hold a second line (RMSE, PSNR).
+        hold a second line (RMSE, PSNR). Images are linear, (h, w, 3) as the renderer gives
+        them, or (3, h, w); a (3, w, 3) image is read as (h, w, 3).
     """
     from ..render import difference_x10
 
@@ -72,7 +84,8 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
         for ax in axes.ravel():
             _image_axes(ax, None)
         for i, r in enumerate(rows):
-            ref = np.asarray(r["reference"], dtype=np.float64)
+            ref = _hwc(np.asarray(r["reference"], dtype=np.float64), "last",
+                       f"render_rows: {r['title']!r} reference")
             ex = exposure if exposure is not None else auto_exposure(ref)
             top, bot = axes[2 * i], axes[2 * i + 1]
             top[0].imshow(srgb(ref, ex), interpolation="nearest")
@@ -80,28 +93,35 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
             bot[0].text(0.5, 0.5, f"|difference| ×{gain:g}\n(jet, 0 to peak/{gain:g})",
                         ha="center", va="center", fontsize=7, transform=bot[0].transAxes)
             for j, (lab, img) in enumerate(r["tests"], start=1):
+                img = _hwc(np.asarray(img, dtype=np.float64), "last", f"render_rows: {lab!r}")
                 top[j].imshow(srgb(img, ex), interpolation="nearest")
                 _image_axes(top[j], lab)
                 bot[j].imshow(difference_x10(ref, img, gain=gain), interpolation="nearest")
     return scale_badge(fig, scale)
 
 
-def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | None = None) -> Figure:
+def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | bool | None = None) -> Figure:
     """The three stages side by side: irradiance E and exitance B on the object's chart
-    ((3, Hc, Wc), each at its own exposure, texel row 0 at the top) and the final image."""
+    (each at its own exposure, texel row 0 at the top) and the final image.
+
+    E and B are texel maps, (3, Hc, Wc) as the renderer gives them, or (Hc, Wc, 3); a
+    (3, Hc, 3) map is read as (3, Hc, Wc). ``image`` is a rendered image, (h, w, 3) as
+    :func:`gensss.render.render` gives it, or (3, h, w); a (3, w, 3) image is read as
+    (h, w, 3). (The axis of length 3 holds the channels; where both ends are 3, each
+    input is read in the layout the package gives it.)"""
     fig, axes = figure(3, height=2.6)
     with _rc():
-        for ax, (title, img) in zip(axes[0], (
-                ("irradiance E(x_i) on the chart", E), ("exitance B(x_o) on the chart", B),
-                ("final Mitsuba image", image)), strict=True):
-            a = np.asarray(img, dtype=np.float64)
-            a = np.moveaxis(a, 0, -1) if a.shape[0] == 3 and a.shape[-1] != 3 else a
+        for ax, (title, name, img, layout) in zip(axes[0], (
+                ("irradiance E(x_i) on the chart", "E", E, "first"),
+                ("exitance B(x_o) on the chart", "B", B, "first"),
+                ("final Mitsuba image", "image", image, "last")), strict=True):
+            a = _hwc(np.asarray(img, dtype=np.float64), layout, f"pipeline_maps: {name}")
             ax.imshow(srgb(a, auto_exposure(a)), interpolation="nearest")
             _image_axes(ax, title)
     return scale_badge(fig, scale)
 
 
-def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
+def k_sweep_figure(ks: Mapping, *, scale: str | bool | None = None) -> Figure:
     """Figs 9b and 9d from :func:`gensss.experiments.renders.k_sweep_renders`: image PSNR
     against K (left), the render seconds per stage against K, stacked, with the straight
     line fitted to the total (middle), and the transport alone with its line and R²
@@ -152,10 +172,10 @@ def k_sweep_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
         c.set_title("transport")
         c.set_ylim(0, 1.45 * top)
         c.legend(fontsize=7, loc="upper left")
-    return scale_badge(fig, scale)
+    return scale_badge(fig, _input_scale(scale, ks))
 
 
-def transport_cost_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
+def transport_cost_figure(ks: Mapping, *, scale: str | bool | None = None) -> Figure:
     """What the exact transport's time follows, from
     :func:`gensss.experiments.renders.k_sweep_renders`: the entries of its sparse clip
     correction per K (left) and its fastest-round milliseconds per K beside the fit
@@ -186,12 +206,12 @@ def transport_cost_figure(ks: Mapping, *, scale: str | None = None) -> Figure:
         b.set_title("time against its work")
         b.set_ylim(0, 1.45 * float(max(t.max(), model.max())) if len(t) else 1.0)
         b.legend(fontsize=7, loc="upper left")
-    return scale_badge(fig, scale)
+    return scale_badge(fig, _input_scale(scale, ks))
 
 
 def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
                  xlabel: str = "transport seconds per frame", front: Sequence[str] = (),
-                 title: str | None = None, scale: str | None = None) -> Figure:
+                 title: str | None = None, scale: str | bool | None = None) -> Figure:
     """Image PSNR against render seconds, one series per method, the Pareto front (the
     labels in ``front``) joined by a line. Points with an infinite PSNR (the reference
     itself) are drawn at the top edge and marked."""

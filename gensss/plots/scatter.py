@@ -32,7 +32,7 @@ def _readable_log_ticks(axis, values) -> None:
 
 def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str = "RMSE",
                      logx: bool = True, logy: bool = True, front: bool = True,
-                     title: str | None = None, ax=None, scale: str | None = None) -> Figure:
+                     title: str | None = None, ax=None, scale: str | bool | None = None) -> Figure:
     """RMSE against seconds, one point per method or setting, named in the legend.
 
     Parameters
@@ -78,7 +78,7 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
 
 def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | None = None,
                  front: bool = True, annotate: bool = True, title: str | None = None,
-                 legend: bool = True, ax=None, scale: str | None = None) -> Figure:
+                 legend: bool = True, ax=None, scale: str | bool | None = None) -> Figure:
     """RMSE against a cost (storage or fit seconds), one series per method.
 
     Parameters

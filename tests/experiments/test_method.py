@@ -94,3 +94,65 @@ def test_stages_reject_bad_arguments(cache_dir):
         method.stages(SC, K=0)
     with pytest.raises(ValueError, match="channel must be 0, 1 or 2"):
         method.stages(SC, channel=3)
+
+
+# ------------------------------------------------------------------------- one's own data
+
+
+@pytest.fixture(scope="module")
+def own():
+    """A tiny random data set of one's own (not the chapter's material), 6 x 5, k = 3."""
+    from gensss_testing import make_data
+
+    return make_data(6, 5, 3, rng=7, name="own")
+
+
+def test_stages_of_ones_own_data(cache_dir, own, monkeypatch):
+    """stages(data=...) fits and shows those data, not the chapter's material, writes
+    nothing to the result cache (the chapter's key is never looked up) and carries no
+    scale, so the diagrams have no badge even where GENSSS_SCALE is set."""
+    from gensss import plots
+
+    before = sorted(cache_dir.rglob("*"))
+    st = method.stages(K=3, data=own)
+    assert sorted(cache_dir.rglob("*")) == before
+    assert st["scale"] is None and st["data"] is own and st["K"] == 3
+    assert st["f"].shape == (3, own.height, own.width) and st["h"].shape == (3, 3, 3)
+    np.testing.assert_array_equal(st["measured"], own.values[1])
+    np.testing.assert_allclose(st["albedo"], own.albedo(), rtol=1e-12)
+    # the terms reconstruct the model (float64 sums in another order: 1e-12 relative)
+    full = st["model"].reconstruct()
+    np.testing.assert_allclose(st["reconstruction"], full[1], rtol=0,
+                               atol=1e-12 * np.abs(full).max())
+    assert st["rmse"][-1] == pytest.approx(model_rmse(st["model"], own), rel=1e-10)
+    # a fit made before is shown as it is: its K-term truncation
+    again = method.stages(K=2, data=own, model=st["model"])
+    np.testing.assert_array_equal(again["model"].F, st["model"].F[:, :2])
+    monkeypatch.setenv("GENSSS_SCALE", "smoke")
+    for f in (plots.framework, plots.rank1_step, plots.error_chain):
+        fig = f(st)
+        assert not [t for t in fig.texts if t.get_gid() == "gensss-scale"], f.__name__
+    assert [t.get_text() for t in plots.framework(st, scale="paper").texts
+            if t.get_gid() == "gensss-scale"] == ["scale: paper"]
+
+
+def test_stages_of_ones_own_data_reject_bad_arguments(own):
+    from gensss_testing import make_data
+
+    with pytest.raises(TypeError, match="data must be a gensss.ScatteringData, got ndarray"):
+        method.stages(data=np.asarray(own.values))
+    with pytest.raises(ValueError, match="scale='smoke' with data="):
+        method.stages("smoke", data=own)
+    with pytest.raises(ValueError, match="model: pass the data it was fitted to as data="):
+        method.stages(SC, model=object())
+    with pytest.raises(TypeError, match="model must be a gensss GenSSSModel, got str"):
+        method.stages(data=own, model="fit.npz")
+    small = make_data(4, 4, 3)
+    from gensss.fit import fit
+
+    m = fit(small, K=2, rng=0)
+    with pytest.raises(ValueError, match="model: fitted to 4 x 4 texels, kernel 3, not to "
+                                         "data of 6 x 5"):
+        method.stages(data=own, model=m)
+    with pytest.raises(ValueError, match=r"K: the model has 1..2 terms; got K=3"):
+        method.stages(data=small, model=m, K=3)
