@@ -28,11 +28,13 @@ __all__ = ["write_exr", "write_png", "read_exr", "compare", "difference_x10", "t
            "save_map_png"]
 
 
-def _hwc(image: Any) -> np.ndarray:
-    a = np.asarray(image, dtype=np.float64)
-    if a.ndim != 3 or 3 not in (a.shape[0], a.shape[-1]):
-        raise ValueError(f"expected an RGB image (H, W, 3) or (3, H, W), got {a.shape}")
-    return a if a.shape[-1] == 3 else np.moveaxis(a, 0, -1)
+def _hwc(image: Any, ambiguous: str = "last") -> np.ndarray:
+    """An image as float64 (H, W, 3) by the plots' one layout rule
+    (:func:`gensss.plots._style._hwc`): a (3, H, 3) array read channels last, as renders
+    are, or as ``ambiguous`` says ("first" for texel maps)."""
+    from ..plots._style import _hwc as hwc
+
+    return hwc(np.asarray(image, dtype=np.float64), ambiguous)
 
 
 def write_exr(path: str | os.PathLike, image: Any) -> Path:
@@ -89,7 +91,7 @@ def save_map_png(path: str | os.PathLike, texture: Any, exposure: float | None =
     """
     from ..plots import auto_exposure
 
-    t = _hwc(texture)
+    t = _hwc(texture, "first")  # a texel map: (3, H, 3) is three rows of three texels
     return write_png(path, t, auto_exposure(t) if exposure is None else exposure)
 
 

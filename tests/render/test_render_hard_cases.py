@@ -219,3 +219,20 @@ def test_a_model_of_another_pitch_is_rendered_with_a_warning(jade):
     with pytest.warns(PitchMismatch, match=f"texel pitch {jade.pitch_mm:g} mm, the "
                                            f"irradiance of {2 * jade.pitch_mm:g} mm"):
         render_with(model, other, size=(8, 8))
+
+
+def test_image_files_read_a_3_by_3_layout_as_what_they_hold(tmp_path):
+    """A (3, H, 3) array: a texel map (E, B) is channels first, a render channels last
+    (the plots' one rule); the E/B PNG once read a 3-row map as channels last."""
+    from PIL import Image
+
+    from gensss.render.image import save_map_png, write_png
+
+    red_map = np.zeros((3, 3, 3))
+    red_map[0] = 1.0                      # R = 1 at every texel of a 3 x 3 map
+    save_map_png(tmp_path / "E.png", red_map, exposure=1.0)
+    assert (np.asarray(Image.open(tmp_path / "E.png"))[..., :3] == [255, 0, 0]).all()
+    red_render = np.zeros((3, 3, 3))
+    red_render[..., 0] = 1.0              # a 3 x 3 render, red
+    write_png(tmp_path / "r.png", red_render, exposure=1.0)
+    assert (np.asarray(Image.open(tmp_path / "r.png"))[..., :3] == [255, 0, 0]).all()
