@@ -43,8 +43,8 @@ from .factor import rank1_batched, rank1_terms
 from .model import GenSSSModel
 from .runtime import as_tensor, mul_pow2, threads_for
 
-__all__ = ["fit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS", "check_device",
-           "search_dtype"]
+__all__ = ["fit", "TransformMisfit", "channel_max", "make_fitness", "DEFAULT_SEARCH_ROWS",
+           "check_device", "search_dtype"]
 
 DEFAULT_SEARCH_ROWS = 1024
 _CHUNK_ELEMS = 1 << 25  # elements of one (members, rows, D) tensor in the batched fitness
@@ -429,6 +429,7 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
             if bar is not None:
                 bar.close()
         del As, sample
+        _warn_if_no_better_than_zeros(t, ga_info, scales, data)
         # an optimum within 1e-6 of the identity is the identity (Transform.snap): the
         # model is the same to that tolerance, and a renderer convolves where it applies
         for info in ga_info:
@@ -483,6 +484,12 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
         round_seconds += info
         del T
         F[c], H[c] = Fc.cpu().numpy(), Hc.cpu().numpy()
+        if not (np.isfinite(F[c]).all() and np.isfinite(H[c]).all()):
+            # h = s v reaches sqrt(N D) x the largest transformed value: past float32's top
+            raise ValueError(f"the factors of channel {'RGB'[c]} of {data.name or 'the data'} "
+                             f"overflow {np.dtype(dtype).name} (values up to "
+                             f"{scales[c]:.3g}): give the data as float64 "
+                             "(ScatteringData(values.astype(np.float64), ...)) or rescale them")
     model = GenSSSModel(F=F, H=H, genes=genes_out, scale=scales, transform_id=t.id,
                         reading=t.reading, width=data.width, height=data.height,
                         kernel=data.kernel, history=history, search_seconds=search_seconds,
@@ -490,6 +497,32 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
                         search_rows=search_rows_used, ga=ga_info)._of(data)
     model.fit_seconds = time.perf_counter() - t_start
     return model
+
+
+class TransformMisfit(UserWarning):
+    """The best genes the GA found leave the rank-1 fit no better than a model of zeros."""
+
+
+def _warn_if_no_better_than_zeros(t: transforms.Transform, ga_info: list, scales: np.ndarray,
+                                  data: ScatteringData) -> None:
+    """Warn where the search's best fitness (relative rank-1 RMSE) is 1 or more on a channel
+    that is not all zero: the transformation's gene ranges do not suit the data's units (an
+    unnormalized one sees raw values; data of 1e20 gave relative RMSEs of 3.7 to 6700)."""
+    import warnings
+
+    for info in ga_info:
+        chans = info["channels"]
+        # 1 - 1e-6: a fit of relative RMSE 0.9999999 is a model of zeros to round-off (ID 6
+        # saturated at 1 on data of 1e20 gave one)
+        if math.isfinite(info["fun"]) and info["fun"] >= 1.0 - 1e-6 and scales[chans].max() > 0:
+            hint = ("its genes act on raw values, so give R' in its units (a fraction of the "
+                    "power entering x_i, at most 1) or use a max-normalized transformation "
+                    "(IDs 10-15)" if not t.normalized else "try another transformation")
+            warnings.warn(f"transformation {t.id} on channel(s) "
+                          f"{''.join('RGB'[c] for c in chans)} of {data.name or 'the data'} "
+                          f"(values up to {scales[chans].max():.3g}): the best rank-1 fit the "
+                          f"GA found has relative RMSE {info['fun']:.3g}, no better than a model "
+                          f"of zeros (1); {hint}", TransformMisfit, stacklevel=3)
 
 
 def _timed_rounds(T: torch.Tensor, K: int):

@@ -56,6 +56,8 @@ def rmse(a: Any, b: Any, *, per_channel: bool = False) -> Any:
     a, b = _pair(a, b)
     d = a.astype(np.float64) - b.astype(np.float64)
     if per_channel:
+        if not a.size:  # no entries: 0 per channel, as the total is 0 (not 0/0)
+            return np.zeros(a.shape[0] if a.ndim else 0)
         s, e = _scaled_sse(d, axis=tuple(range(1, a.ndim)))
         return np.ldexp(np.sqrt(s / (a.size / a.shape[0])), e)
     if not a.size:
@@ -79,8 +81,10 @@ def psnr(a: Any, reference: Any, *, peak: float | None = None) -> float:
     e = rmse(a, ref)
     if e == 0:
         return float("inf")
-    if p <= 0:
-        raise ValueError("psnr needs a positive peak; the reference is all zero")
+    if not p > 0:
+        what = f"peak={peak!r}" if peak is not None else (
+            "the reference is all zero" if p == 0 else f"the reference's maximum is {p:.3g}")
+        raise ValueError(f"psnr needs a positive peak; {what}")
     return 20.0 * np.log10(p / e)
 
 

@@ -284,7 +284,11 @@ def _rate(g: torch.Tensor) -> torch.Tensor:
 
 
 def _expclip(t: torch.Tensor) -> torch.Tensor:
-    lim = math.log(torch.finfo(t.dtype).max) / 2
+    """``t`` clamped where expm1(t) is still finite (just below ln of the dtype's maximum):
+    the inverse of a log operator gives back every value it can represent; what the rate's
+    division or a power takes past the maximum is clamped there (:meth:`Transform.apply`).
+    (The limit was half that, which returned 1.8e22 for 1e30 in float32, silently.)"""
+    lim = math.log(torch.finfo(t.dtype).max) * (1.0 - 1e-6)
     return torch.clamp(t, max=lim)
 
 
@@ -304,8 +308,10 @@ def _forward_op(op: str, x: torch.Tensor, g: list) -> torch.Tensor:
     if op == "satexp":
         return -torch.expm1(-_rate(g[0]) * x)
     if op == "offpow":
+        # (x + b)^a - b^a as b^a expm1(a log1p(x / b)): the difference of two powers lost
+        # every digit where x / b is below the dtype's resolution (data of 1e-20, b >= 1e-8)
         b = _rate(g[1])
-        return torch.pow(x + b, g[0]) - torch.pow(b, g[0])
+        return torch.pow(b, g[0]) * torch.expm1(g[0] * torch.log1p(x / b))
     if op == "logpow":
         return torch.log1p(_rate(g[0]) * torch.pow(x, g[1]))
     if op == "sqrtlog":
@@ -326,10 +332,10 @@ def _inverse_op(op: str, y: torch.Tensor, g: list, *, clip_top: bool) -> torch.T
         # 1 - y must stay positive: y < 1 by at least the dtype's resolution
         eps = torch.finfo(y.dtype).eps
         return -torch.log1p(-torch.clamp(y, max=1.0 - eps)) / _rate(g[0])
-    if op == "offpow":
+    if op == "offpow":  # x = b expm1(log1p(y / b^a) / a), the forward form's inverse
         b = _rate(g[1])
         ba = torch.pow(b, g[0])
-        return torch.clamp(torch.pow(y + ba, 1.0 / g[0]) - b, min=0.0)
+        return torch.clamp(b * torch.expm1(torch.log1p(y / ba) / g[0]), min=0.0)
     if op == "logpow":
         return torch.pow(torch.expm1(_expclip(y)) / _rate(g[0]), 1.0 / g[1])
     if op == "sqrtlog":

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 import gensss as gs
-from gensss.fit import fit
+from gensss.fit import TransformMisfit, fit
 from gensss.metrics import model_rmse
 from gensss.model import GenSSSModel
 from gensss_testing import make_data
@@ -208,3 +208,51 @@ def test_progress_bars_end_full_and_do_not_redraw_per_generation(small, tid, cap
     # own pace (every 0.1 s) gives a few redraws for these ~1 ms generations; half the
     # generations is a bound only a machine 50x slower than this one would reach.
     assert len(search) < gens / 2, (len(search), gens)
+
+
+def test_a_transformation_no_better_than_zeros_warns():
+    """Data in units a thousand times too large for an unnormalized transformation's genes
+    (R' of 1e20): the GA's best rank-1 fit had relative RMSE 6111 and the model came out
+    17,000 x the data, silently. It now warns, naming the transformation, the channel, the
+    relative RMSE and what to do; at R' <= 1 it does not."""
+    d = make_data(8, 8, 5, rng=5)
+    big = gs.ScatteringData(d.values * 1e20, width=8, height=8, kernel=5, name="counts")
+    with pytest.warns(TransformMisfit, match=r"transformation 4 on channel\(s\) [RGB] of counts "
+                                             r".* no better than a model of zeros .* "
+                                             r"max-normalized transformation \(IDs 10-15\)"):
+        fit(big, K=2, transform=4, rng=0, ga_options={"max_generations": 8}, progress=False)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit(d, K=2, transform=4, rng=0, ga_options={"max_generations": 8}, progress=False)
+
+
+def test_offset_power_fits_small_data_as_well_as_unit_data():
+    # ID 3 on data of 1e-20 and 1e-30: every candidate scored 1.0 (the offset power lost
+    # its digits) and the model was all zero (relative RMSE 1.0); now the relative RMSE is
+    # that of the same data at 1 (0.179 here). Tolerance 5 %: the GA sees other numbers at
+    # another scale (the offset's range is fixed), so its genes may differ a little.
+    from gensss.metrics import relative_rmse
+
+    d = make_data(8, 8, 5, rng=5)
+    ref = relative_rmse(fit(d, K=3, transform=3, rng=0, ga_options={"max_generations": 8},
+                            progress=False).reconstruct(), d.values)
+    for c in (1e-20, 1e-30):
+        s = gs.ScatteringData(d.values * c, width=8, height=8, kernel=5)
+        m = fit(s, K=3, transform=3, rng=0, ga_options={"max_generations": 8}, progress=False)
+        assert relative_rmse(m.reconstruct(), s.values) == pytest.approx(ref, rel=0.05), c
+
+
+def test_factors_past_float32_are_refused_not_saved_as_inf():
+    # float32 data near 1e38: h = s v overflowed to inf in the model's float32 factors; the
+    # model reconstructed 3.4 x the data's maximum, saved, and then failed to load.
+    d = make_data(8, 8, 5, rng=5)
+    v = (d.values * (1e38 / d.values.max())).astype(np.float32)
+    with pytest.raises(ValueError, match=r"factors of channel R of the data overflow float32 "
+                                         r".* give the data as float64"):
+        fit(gs.ScatteringData(v, width=8, height=8, kernel=5), K=3, transform=1,
+            genes=np.ones((3, 1)), progress=False)
+    m = fit(gs.ScatteringData(v.astype(np.float64), width=8, height=8, kernel=5), K=3,
+            transform=1, genes=np.ones((3, 1)), progress=False)
+    assert np.isfinite(m.H).all() and np.isfinite(m.reconstruct()).all()

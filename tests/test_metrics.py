@@ -1,5 +1,7 @@
 """Error and size measures: definitions, block reductions, and every scale of float64."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -111,3 +113,23 @@ def test_delta_e2000_is_zero_for_equal_images_and_grows_with_the_difference():
     assert np.abs(M.delta_e2000(img, img)).max() < 1e-12
     small, big = M.delta_e2000(img, img * 1.01), M.delta_e2000(img, img * 1.2)
     assert (big > small).all() and (small > 0).all()
+
+
+def test_rmse_of_no_entries_is_zero_per_channel_too():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # was [nan nan nan] with a divide warning
+        r = M.rmse(np.zeros((3, 0)), np.zeros((3, 0)), per_channel=True)
+    assert r.tolist() == [0.0, 0.0, 0.0]
+    assert M.rmse(np.zeros((3, 0)), np.zeros((3, 0))) == 0.0
+
+
+@pytest.mark.parametrize("ref, peak, msg", [
+    (np.zeros(4), None, "the reference is all zero"),
+    (-np.ones(4), None, "the reference's maximum is -1"),   # said "all zero"
+    (np.ones(4), -2.0, "peak=-2.0"),
+])
+def test_psnr_says_why_the_peak_is_refused(ref, peak, msg):
+    with pytest.raises(ValueError, match=re.escape(f"psnr needs a positive peak; {msg}")):
+        M.psnr(ref + 0.5, ref, peak=peak)

@@ -168,3 +168,33 @@ def test_fit_snaps_a_near_identity_optimum(monkeypatch):
     unsnapped = gs.fit(d, K=2, genes=np.array([g["x"] for g in m.ga]))
     diff = np.abs(m.reconstruct() - unsnapped.reconstruct()).max(axis=(1, 2))
     assert (diff <= 1e-6 * v.max(axis=(1, 2)) * 10).all(), diff  # 10x: K-term round-off
+
+
+@pytest.mark.parametrize("tid, genes", [(4, [-3.0]), (5, [-3.0]), (8, [-3.0]), (9, [-3.0, 1.0])])
+@pytest.mark.parametrize("x", [np.array([1e30], np.float32), np.array([1e200])],
+                         ids=["f32-1e30", "f64-1e200"])
+def test_log_inverses_give_back_every_value_they_can_represent(tid, genes, x):
+    # The inverse's exp was capped at half the dtype's log range: 1e30 came back as 1.8e22
+    # in float32, 1e200 as 1.3e157, silently. Tolerance: a few ulps of the dtype through
+    # log and exp of a value near 62 (f32) or 460 (f64): 1e-5 and 1e-12 relative.
+    t = tr.get(tid)
+    back = t.inverse(t.forward(x, genes), genes)
+    rtol = 1e-5 if x.dtype == np.float32 else 1e-12
+    np.testing.assert_allclose(back, x, rtol=rtol)
+
+
+@pytest.mark.parametrize("dtype, rtol", [(np.float64, 1e-12), (np.float32, 1e-5)])
+def test_offset_power_keeps_its_digits_on_small_values(dtype, rtol):
+    # (x + b)^a - b^a at x << b lost every digit (x = 1e-20 with b = 1e-8 gave 0 in float32
+    # and a round trip of 9.98e-21 in float64); it is a b^(a-1) x (1 + (a-1)/2 x/b) there,
+    # to second order (the next term is of order (x/b)^2 <= 1e-16 of it).
+    t = tr.get(3)
+    x = np.array([1e-16, 1e-20, 1e-24], dtype=dtype)  # outputs stay normal floats in f32
+    for a, lb in ((0.5, -8.0), (2.5, -8.0), (0.02, -4.0)):
+        y = t.forward(x, [a, lb])
+        b = 10.0 ** lb
+        x64 = x.astype(np.float64)
+        np.testing.assert_allclose(y, a * b ** (a - 1) * x64 * (1 + (a - 1) / 2 * x64 / b),
+                                   rtol=rtol)
+        np.testing.assert_allclose(t.inverse(y, [a, lb]), x, rtol=rtol)
+    assert t.forward(np.zeros(2, dtype), [0.5, -8.0]).tolist() == [0.0, 0.0]

@@ -276,11 +276,11 @@ def _colour(data: ScatteringData, I: np.ndarray, core: np.ndarray, factors: list
     for s in range(0, n, _CHUNK):
         rows = np.arange(s, min(n, s + _CHUNK))
         Ihat = _tucker_full(core, factors, rows)
-        sq += float(((Ihat - I[rows]) ** 2).sum())
+        sq += float((((Ihat - I[rows]) / scale) ** 2).sum())  # in units of scale: no overflow
         V = _poly_basis(Ihat / scale, degree)               # (n, D, P)
         Y = np.moveaxis(np.asarray(data.values[:, rows], dtype=np.float64), 0, -1) / scale
         coeffs[:, rows] = np.moveaxis(np.linalg.pinv(V, rcond=1e-12) @ Y, -1, 0) * scale
-    info = {**info, "intensity_rmse": float(np.sqrt(sq / I.size))}
+    info = {**info, "intensity_rmse": float(scale * np.sqrt(sq / I.size))}
     return core, factors, coeffs, info
 
 

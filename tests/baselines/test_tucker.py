@@ -97,3 +97,15 @@ def test_native_hooi_same_model_as_tensorly(rank, data):
     assert abs(ea - eb) <= 1e-6 * eb
     assert a.info["hooi_iterations"] >= 1
     assert rel_max(a.intensity(), b.intensity()) < 1e-4
+
+
+def test_intensity_rmse_at_every_scale_of_float64(data):
+    # Squared in the data's units, the intensity error overflowed at 1e300 (inf, with a
+    # RuntimeWarning); it is summed in units of the data's maximum now. The fit is the same
+    # up to round-off at each scale (HOOI on data / max): 1e-9 relative.
+    ref = fit_tucker(data, rank=3, degree=2).info["intensity_rmse"]
+    for c in (1e-300, 1e300):
+        big = gs.ScatteringData(np.asarray(data.values) * c, width=data.width,
+                                height=data.height, kernel=data.kernel)
+        assert fit_tucker(big, rank=3, degree=2).info["intensity_rmse"] == pytest.approx(
+            ref * c, rel=1e-9)
