@@ -30,6 +30,7 @@ dependencies:
       - django-static-mathjax>=3.2
       - playwright>=1.40
       - jupyterlab>=4
+      - ipywidgets>=8
       - pytest>=8
       - pytest-xdist>=3.5
       - ruff>=0.5

@@ -549,6 +549,8 @@ def test_make_lab_runs_chapters_as_the_build_does():
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
         "optional-dependencies"]
     assert any(r.startswith("jupyterlab") for r in extras["lab"])
+    # progress bars (gs.fit, the material builds) as widgets in Lab, not tqdm's warning
+    assert any(r.startswith("ipywidgets") for r in extras["lab"])
     assert not any(r.startswith("jupyterlab") for r in extras["book"] + extras["test"])
     # Lab and the build start the kernel "python3" from the same spec: this environment's
     from jupyter_client.kernelspec import KernelSpecManager

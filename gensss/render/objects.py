@@ -170,8 +170,15 @@ def _disc(center, normal, n=64):
 
 
 def _globe():
-    import pyvista as pv
-    from pyvista import examples
+    import warnings
+
+    with warnings.catch_warnings():
+        # pyvista imports pooch, which imports tqdm.auto: in a Jupyter kernel without
+        # ipywidgets that printed tqdm's "IProgress not found" into the book's page. Neither
+        # pooch's downloads nor its bars are used: the globe ships in the wheel.
+        warnings.filterwarnings("ignore", message="IProgress not found")
+        import pyvista as pv
+        from pyvista import examples
 
     m = examples.load_globe().triangulate()
     P = np.asarray(m.points, dtype=np.float64)

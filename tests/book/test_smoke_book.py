@@ -51,6 +51,13 @@ def test_real_book_smoke(smoke_book):
         for k in range(1, n_fig + 1):
             assert f"Figure {ch.number}.{k}:" in page
         assert "scale: <b>smoke</b>" in page
+        # Nothing a chapter writes to stderr reaches the reader: chapter 12 showed tqdm's
+        # "IProgress not found" warning (pooch, imported with pyvista's examples, imports
+        # tqdm.auto in a kernel without ipywidgets).
+        executed = nbformat.read(out.parent / "cache" / f"{ch.stem}.ipynb", as_version=4)
+        stderr = [o.text for c in executed.cells if c.cell_type == "code" for o in c.outputs
+                  if o.output_type == "stream" and o.name == "stderr"]
+        assert stderr == [], f"{ch.rel} writes to stderr: {stderr}"
 
 
 def test_browser_check_passes_on_smoke_book(smoke_book):
