@@ -389,6 +389,24 @@ def test_cheapest():
     assert C.cheapest(pts, 2.0) is pts[1] and C.cheapest(pts, 0.1) is None
 
 
+def test_cheapest_in_time_names_every_point_within_the_timing_noise():
+    # Chapter 11's "least fit time" flipped between profile blending n=8,m=1 and n=8,m=2
+    # from build to build (0.146 s and 0.152 s, then the other way round): both are named,
+    # in an order that does not depend on their seconds.
+    pts = [{"method": "blend", "label": "m=2", "seconds": 0.152, "rmse": 0.9},
+           {"method": "blend", "label": "m=1", "seconds": 0.146, "rmse": 1.0},
+           {"method": "GenSSS", "label": "K=5", "seconds": 0.146 * C.TIME_NOISE * 1.01,
+            "rmse": 0.5},
+           {"method": "SVD", "label": "K=9", "seconds": 0.01, "rmse": 3.0}]
+    tied = C.cheapest_in_time(pts, 1.0)
+    assert [(p["method"], p["label"]) for p in tied] == [("blend", "m=1"), ("blend", "m=2")]
+    swapped = [dict(p, seconds={0.152: 0.146, 0.146: 0.152}.get(p["seconds"], p["seconds"]))
+               for p in pts]
+    assert [p["label"] for p in C.cheapest_in_time(swapped, 1.0)] == ["m=1", "m=2"]
+    assert [p["label"] for p in C.cheapest_in_time(pts, 0.6)] == ["K=5"]  # alone: clear
+    assert C.cheapest_in_time(pts, 0.1) == []
+
+
 def test_pareto_front_hand_made():
     pts = [{"name": n, "bytes": b, "seconds": s, "rmse": e} for n, b, s, e in [
         ("a", 1, 5, 10.0), ("b", 2, 4, 5.0), ("c", 2, 1, 7.0), ("d", 3, 3, 5.0),

@@ -46,7 +46,9 @@ from .ch10_homogeneous import homogeneous
 from .ch11_cost import accuracy_cost
 from .common import (
     METHOD_LABELS,
+    TIME_NOISE,
     cheapest,
+    cheapest_in_time,
     comparison_data,
     crop,
     cut_fraction,
@@ -58,7 +60,8 @@ from .common import (
 )
 
 __all__ = ["METHOD_LABELS", "crop", "comparison_data", "nmf_rank_at_paper_geometry",
-           "pareto_front", "cheapest", "cut_fraction", "interior_rows", "fit_representation",
+           "pareto_front", "cheapest", "cheapest_in_time", "TIME_NOISE", "cut_fraction",
+           "interior_rows", "fit_representation",
            "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "albedos", "table3",
            "homogeneous", "accuracy_cost", "CHAPTERS", "common", "ch06_baselines",
            "ch07_ksweep", "ch08_responses", "ch09_storage", "ch10_homogeneous", "ch11_cost",

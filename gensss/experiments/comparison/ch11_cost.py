@@ -12,6 +12,7 @@ from ... import scale as _scale
 from .common import (
     METHOD_LABELS,
     cheapest,
+    cheapest_in_time,
     comparison_data,
     comparison_settings,
     evaluated,
@@ -66,9 +67,11 @@ def findings(scale: str | None = None) -> dict:
     Returns :func:`accuracy_cost`'s result plus ``front`` {"bytes"|"seconds": {material:
     sorted methods on that Pareto front}}, ``gensss_owns_storage_front`` (materials whose
     storage front holds only GenSSS and the homogeneous model), ``price`` [{"material",
-    "K", "target", "least_storage", "least_time"}] (for GenSSS's RMSE at each K of
-    :data:`PRICE_K`, the cheapest point reaching it in storage and in fit time, see
-    :func:`gensss.experiments.comparison.common.cheapest`), ``steps`` {material:
+    "K", "target", "least_storage", "least_time", "least_time_tied"}] (for GenSSS's RMSE
+    at each K of :data:`PRICE_K`, the cheapest point reaching it in storage and in fit time,
+    see :func:`gensss.experiments.comparison.common.cheapest`, and the points whose fit
+    times are within the timing noise of the least, which a single run cannot rank:
+    :func:`~gensss.experiments.comparison.common.cheapest_in_time`), ``steps`` {material:
     {"rmse_gain", "storage", "time"}} (GenSSS K = 1 to K = 5: how much lower the RMSE
     and how many times the storage and fit time) and ``verdicts`` (none: the paper has
     no such claim).
@@ -89,7 +92,8 @@ def findings(scale: str | None = None) -> dict:
             target = g[f"K={K}"]["rmse"]
             price.append({"material": n, "K": K, "target": target,
                           "least_storage": cheapest(pts, target, "bytes"),
-                          "least_time": cheapest(pts, target, "seconds")})
+                          "least_time": cheapest(pts, target, "seconds"),
+                          "least_time_tied": cheapest_in_time(pts, target)})
         if "K=1" in g and "K=5" in g:
             a, b = g["K=1"], g["K=5"]
             steps[n] = {"rmse_gain": a["rmse"] / b["rmse"], "storage": b["bytes"] / a["bytes"],

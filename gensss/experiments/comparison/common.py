@@ -27,7 +27,8 @@ __all__ = ["METHOD_LABELS", "comparison_settings", "crop", "cut_fraction", "inte
            "comparison_data", "geometry_here", "fit_representation", "evaluate", "evaluated",
            "gensss_sweep", "blend_at_budget", "best_at_budget", "screen_settings",
            "nmf_rank_at_paper_geometry",
-           "cheapest", "pareto_front", "verdict", "tolerance", "thread_limit"]
+           "cheapest", "cheapest_in_time", "TIME_NOISE", "pareto_front", "verdict", "tolerance",
+           "thread_limit"]
 
 
 def comparison_settings(sc: str) -> dict:
@@ -349,9 +350,32 @@ def nmf_rank_at_paper_geometry(name: str, K: int = 5, n_clusters: int = 8):
     return match_storage("nmf", (W, H, k), gensss_bytes(W, H, k, K), n_clusters=n_clusters)
 
 
+#: How far apart two fit times must be to rank them: the same fit's seconds differ by up
+#: to 1.55x between two `make book` runs on this machine (chessboard_4x4's profile blending
+#: n=8, m=2: 0.544 s and 0.844 s, two chapters computing side by side on 2 shared cores).
+TIME_NOISE = 1.6
+
+
 def cheapest(points, target: float, x: str = "bytes") -> dict | None:
     """The point with the smallest ``x`` among those with RMSE <= ``target`` (ties: the
     lower RMSE), or None: what reaching that accuracy costs at the least."""
-    ok = [p for p in points if np.isfinite(p[x]) and np.isfinite(p["rmse"])
-          and p["rmse"] <= target]
+    ok = _reaching(points, target, x)
     return min(ok, key=lambda p: (p[x], p["rmse"])) if ok else None
+
+
+def cheapest_in_time(points, target: float) -> list[dict]:
+    """The points reaching RMSE <= ``target`` whose fit seconds are within
+    :data:`TIME_NOISE` of the least, sorted by method and label (not by seconds: which of
+    them is the fastest changes from run to run). One point where the least time is clear;
+    [] where none reaches the target."""
+    ok = _reaching(points, target, "seconds")
+    if not ok:
+        return []
+    least = min(p["seconds"] for p in ok)
+    return sorted((p for p in ok if p["seconds"] <= TIME_NOISE * least),
+                  key=lambda p: (p["method"], p["label"]))
+
+
+def _reaching(points, target: float, x: str) -> list[dict]:
+    return [p for p in points if np.isfinite(p[x]) and np.isfinite(p["rmse"])
+            and p["rmse"] <= target]
