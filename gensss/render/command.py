@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["add_parser", "run"]
 
 
@@ -66,22 +68,26 @@ def run(a: argparse.Namespace) -> int:
     print(f"transport {s['transport']:.2f} s ({res.log.transport_method}), final "
           f"{s['final']:.2f} s (max_depth {res.log.max_depth})", flush=True)
     stem = out.with_suffix("")
+    rr = m = None
+    if ref is not None:  # compared before anything is written: a failure leaves no files
+        rr = render_with(ref, irr, scale=scale, seed=a.seed, spp=a.spp)
+        m = image.compare(rr.image, res.image, exposure=a.exposure)
     written = [image.write_exr(out, res.image),
                image.write_png(stem.with_name(stem.name + ".png"), res.image, a.exposure),
                image.save_map_png(stem.with_name(stem.name + "_E.png"), res.E),
                image.save_map_png(stem.with_name(stem.name + "_B.png"), res.B)]
-    if ref is not None:
-        rr = render_with(ref, irr, scale=scale, seed=a.seed, spp=a.spp)
-        m = image.compare(rr.image, res.image, exposure=a.exposure)
+    if rr is not None:
         written += [image.write_exr(stem.with_name(stem.name + "_reference.exr"), rr.image),
                     image.write_png(stem.with_name(stem.name + "_reference.png"), rr.image,
                                     a.exposure)]
-        d = image.to_srgb8(image.difference_x10(rr.image, res.image), 1.0)
+        # jet's colours are display values already: written as they are, not sRGB-encoded
+        # again (a zero difference was (0, 0, 188), jet's (0, 0, 128) in the book's figures)
+        d = np.round(np.clip(image.difference_x10(rr.image, res.image), 0, 1) * 255.0)
         from .._io import atomic_write
         from .image import _png_bytes
 
         p = stem.with_name(stem.name + "_diff_x10.png")
-        atomic_write(p, _png_bytes(d))
+        atomic_write(p, _png_bytes(d.astype(np.uint8)))
         written.append(p)
         print(f"against the reference: RMSE {m['rmse']:.4g}, PSNR {m['psnr']:.2f} dB (peak "
               f"{m['peak']:.4g}, the reference's maximum), ΔE2000 mean {m['delta_e_mean']:.2f}"

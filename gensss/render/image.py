@@ -109,7 +109,9 @@ def difference_x10(reference: Any, test: Any, *, gain: float = 10.0,
         raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
     pk = float(ref.max()) if peak is None else float(peak)
     if pk <= 0:
-        raise ValueError("the reference image is all zero: no peak to scale by")
+        raise ValueError("the reference image is all zero: no peak to scale by (nothing of "
+                         "the scene is lit and seen: check the camera, the light and the "
+                         "object's size)")
     d = np.clip(gain * np.abs(ref - tst).mean(axis=-1) / pk, 0.0, 1.0)
     return matplotlib.colormaps["jet"](d)[..., :3]
 

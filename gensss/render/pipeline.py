@@ -742,13 +742,17 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
                     variant: str | None = None, device=None) -> RenderResult:
     """Render ``rep`` as the translucent material of one shape of your own Mitsuba 3 scene.
 
-    The shape ``shape_id`` must be a mesh with texture coordinates whose chart [0, 1]² is
-    the sample (u ↔ texel column, v ↔ row, as ``scale`` mapping). Its BSDF is kept (use a
-    ``roughplastic`` with a black diffuse lobe for the interface's reflection, or none for a
-    pure emitter) and an emitter of the exitance B/π is added. Irradiance at the texel points
-    comes from every emitter of the scene (delta lights with one sample, others averaged over
-    ``light_samples`` random samples), with shadow rays; the final image uses the scene's own
-    sensor and integrator.
+    The shape ``shape_id`` must be a triangle mesh (``ply``, ``obj``, ``serialized`` or a
+    ``mitsuba.Mesh``; Mitsuba 3.9's ``rectangle`` does not expose its vertices) with texture
+    coordinates whose chart [0, 1]² is the sample (u ↔ texel column, v ↔ row, as ``scale``
+    mapping). Its BSDF is kept (use a ``roughplastic`` with a black diffuse lobe for the
+    interface's reflection, or none for a pure emitter) and an emitter of the exitance B/π is
+    added. Irradiance at the texel points comes from every emitter of the scene (delta lights
+    with one sample; the environment and the area lights of other shapes averaged over
+    ``light_samples`` random samples), with shadow rays; a shape no light reaches warns. The
+    final image uses the scene's own sensor (the first, with a warning where there are more)
+    and integrator. The scene is loaded with ``optimize=False``: Mitsuba otherwise merges
+    meshes that share a BSDF into one shape without an id.
 
     Parameters
     ----------
@@ -787,24 +791,45 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     mi = use(variant)
     log = RenderLog(variant=mi.variant(), effects=("shadowing",) + (
         ("fresnel_out",) if fresnel_out else ()))
+    if eta is not None and not (is_positive_real(eta) and eta >= 1.0):
+        raise ValueError(f"eta must be a finite index of refraction >= 1, got {eta!r}")
     if isinstance(mitsuba_scene, dict):
-        if shape_id not in mitsuba_scene:
+        ids = [k for k in mitsuba_scene if k != "type"] + [
+            v["id"] for v in mitsuba_scene.values() if isinstance(v, dict) and "id" in v]
+        if shape_id not in ids:
             raise ValueError(f"the scene dict has no entry {shape_id!r}; entries: "
                              f"{', '.join(k for k in mitsuba_scene if k != 'type')}")
         log.count(mitsuba_scene)
-        world = mi.load_dict(mitsuba_scene)
+        # optimize=False: Mitsuba merges meshes that share a BSDF into one shape of no id,
+        # which made the translucent shape vanish ("the scene has no shape with id ...")
+        world = mi.load_dict(mitsuba_scene, optimize=False)
+        where = "the scene dict"
     else:
         p = Path(mitsuba_scene)
         if not p.is_file():
             raise FileNotFoundError(f"no Mitsuba scene file {p}")
-        ids = [e.get("id") for e in ET.parse(p).getroot().iter() if e.get("id")]
+        try:
+            ids = [e.get("id") for e in ET.parse(p).getroot().iter() if e.get("id")]
+        except ET.ParseError as e:
+            raise ValueError(f"{p}: not a valid XML file ({e})") from None
         if shape_id not in ids:
             raise ValueError(f"{p}: no element with id {shape_id!r} (ids: {', '.join(ids)})")
-        world = mi.load_file(str(p))
+        world = mi.load_file(str(p), optimize=False)  # (see the dict's)
+        where = str(p)
+    if not world.sensors():
+        raise ValueError(f"{where} has no sensor: the final image needs a camera")
+    if len(world.sensors()) > 1:
+        warnings.warn(f"{where} has {len(world.sensors())} sensors; the first renders the "
+                      "image", stacklevel=2)
     shapes = [s for s in world.shapes() if s.id() == shape_id]
     if not shapes:
         raise ValueError(f"the scene has no shape with id {shape_id!r}")
     shape = shapes[0]
+    if not shape.is_mesh() or "vertex_positions" not in mi.traverse(shape).keys():
+        # (Mitsuba 3.9's rectangle is a Mesh whose vertices are not exposed: not usable)
+        raise ValueError(f"shape {shape_id!r} is not a triangle mesh with its vertices (a "
+                         "'ply', 'obj' or 'serialized' shape, or a mitsuba.Mesh); the "
+                         "translucent shape needs one, with a uv chart")
     if not (hasattr(shape, "has_vertex_texcoords") and shape.has_vertex_texcoords()):
         raise ValueError(f"shape {shape_id!r} has no texture coordinates; the translucent "
                          f"shape needs a uv chart")
@@ -825,10 +850,13 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     uv = mi.Point2f(uu.ravel().astype(np.float32), vv.ravel().astype(np.float32))
     si = shape.eval_parameterization(uv)
     valid = si.is_valid()
-    E = mi.Color3f(0.0)
+    E = dr.zeros(mi.Color3f, n)  # one value per texel, even where no light reaches it
+    # Every emitter lights the texels: point-like ones and the environment, and the area
+    # lights of other shapes (sampled on their surface); only those point-like ones are
+    # added to the final scene by hand, an area light comes with its shape.
     lights = [e for e in world.emitters() if not mi.has_flag(e.flags(), mi.EmitterFlags.Surface)]
     sampler = mi.load_dict(log.count({"type": "independent"}))
-    for light in lights:
+    for light in world.emitters():
         delta = mi.has_flag(light.flags(), mi.EmitterFlags.Delta)
         m = 1 if delta else int(light_samples)
         for j in range(m):
@@ -844,8 +872,13 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
             log.shadow_rays += int(np.count_nonzero(np.array(lit)))
             E += dr.select(lit & ~occ, spec * cos_i, 0.0) / m
     E = _np(E).reshape(3, H, W)
-    dpdu, dpdv = _np(si.dp_du).reshape(3, n), _np(si.dp_dv).reshape(3, n)
-    vmask = np.array(valid, dtype=bool).reshape(H, W)
+    # a shape with one tangent frame (a rectangle) gives width-1 derivatives: one per texel
+    dpdu = np.broadcast_to(_np(si.dp_du).reshape(3, -1), (3, n))
+    dpdv = np.broadcast_to(_np(si.dp_dv).reshape(3, -1), (3, n))
+    if not E.any():
+        warnings.warn(f"no light of {where} reaches shape {shape_id!r} (no emitter, all behind "
+                      "it or occluded): the translucent object renders black", stacklevel=2)
+    vmask = np.broadcast_to(np.array(valid, dtype=bool).reshape(-1), (n,)).reshape(H, W)
     area = np.linalg.norm(np.cross(dpdu, dpdv, axis=0), axis=0).reshape(H, W) / n
     area = np.where(vmask, area, 0.0)
     log.texels = n
@@ -864,6 +897,8 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         em = fresnel_emitter(mi, tex, eta)
     else:
         em = {"type": "area", "sampling_weight": 0.0, "radiance": tex}
+    if not world.emitters() and "sampling_weight" in em:  # Mitsuba refuses all-zero weights
+        em["sampling_weight"] = 1.0
     log.count(em)
     P = _np(mi.traverse(shape)["vertex_positions"]).reshape(-1, 3)
     prm = mi.traverse(shape)

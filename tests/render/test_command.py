@@ -20,6 +20,13 @@ def test_render_writes_images_and_maps(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "[1/3] irradiance" in text and "transport" in text and "PSNR inf" in text
     assert not list(tmp_path.glob("*.part*"))
+    # the data against itself: a zero difference, jet's (0, 0, 0.5) written as it is, as in
+    # the book's figures (the sRGB curve on top made it (0, 0, 188))
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    diff = np.round(mpimg.imread(tmp_path / "x_diff_x10.png")[..., :3] * 255)
+    assert (diff == [0, 0, 128]).all(), np.unique(diff.reshape(-1, 3), axis=0)
 
 
 def test_render_errors(tmp_path, capsys):

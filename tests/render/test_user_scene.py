@@ -78,7 +78,74 @@ def test_errors(user_scene):
     data = homogeneous(width=24, height=16, kernel=5)
     with pytest.raises(ValueError, match="no element with id 'nope'"):
         render_in_scene(data, user_scene, "nope")
-    with pytest.raises(ValueError, match="no texture coordinates"):
+    with pytest.raises(ValueError, match="'ball' is not a triangle mesh"):
         render_in_scene(data, user_scene, "ball")
     with pytest.raises(FileNotFoundError, match="no Mitsuba scene file"):
         render_in_scene(data, user_scene.with_name("missing.xml"), "blob")
+
+
+def _dict_scene(ply, *, sensor=True, light=("spot",), translucent="blob"):
+    """A small dict scene: a camera, the chosen lights, a floor and the blob (a ply)."""
+    d = {"type": "scene", "integrator": {"type": "path", "max_depth": 3},
+         "floor": {"type": "rectangle", "to_world": use().ScalarTransform4f().scale(6)},
+         "blob": {"type": "ply", "filename": str(ply),
+                  "bsdf": {"type": "roughplastic", "diffuse_reflectance": {"type": "rgb",
+                                                                           "value": 0.0}}}}
+    if sensor:
+        d["cam"] = {"type": "perspective", "fov": 35,
+                    "to_world": use().ScalarTransform4f().look_at([0, -6, 3], [0, 0, 1],
+                                                                  [0, 0, 1]),
+                    "film": {"type": "hdrfilm", "width": 16, "height": 16},
+                    "sampler": {"type": "independent", "sample_count": 4}}
+    if "spot" in light:
+        d["spot"] = {"type": "spot", "intensity": {"type": "rgb", "value": 40.0},
+                     "to_world": use().ScalarTransform4f().look_at([-2, -3, 5], [0, 0, 1],
+                                                                   [0, 0, 1])}
+    if "area" in light:  # a glowing panel above the blob, off the spot's path, facing down
+        d["panel"] = {"type": "rectangle", "emitter": {"type": "area", "radiance": {
+            "type": "rgb", "value": 20.0}},
+            "to_world": use().ScalarTransform4f().translate([2.5, 1.5, 3]).scale(0.6)
+            @ use().ScalarTransform4f().rotate([1, 0, 0], 180)}
+    if translucent == "floor":  # the floor as the translucent shape (a rectangle mesh)
+        d["floor"]["bsdf"] = {"type": "roughplastic", "diffuse_reflectance": {
+            "type": "rgb", "value": 0.0}}
+    return d
+
+
+def test_scenes_of_other_lights_and_shapes(user_scene):
+    """What crashed or was ignored: a scene lit only by an area light ("cannot reshape array
+    of size 3 into shape (3,32,32)"), an area light's irradiance (left out: the object stayed
+    unlit by it), a translucent shape sharing its BSDF with another (Mitsuba merged the two
+    into one shape of no id: "the scene has no shape with id"), a rectangle (a crash inside;
+    now refused by name: Mitsuba 3.9 does not expose its vertices)."""
+    import warnings
+
+    ply = user_scene.with_name("blob.ply")
+    data = homogeneous(width=16, height=16, kernel=5)
+    with pytest.raises(ValueError, match="'floor' is not a triangle mesh with its vertices"):
+        render_in_scene(data, _dict_scene(ply, translucent="floor"), "floor", seed=1)
+    panel = render_in_scene(data, _dict_scene(ply, light=("area",)), "blob", seed=1)
+    assert panel.E.max() > 0 and panel.image.max() > 0
+    both = render_in_scene(data, _dict_scene(ply, light=("spot", "area")), "blob", seed=1)
+    spot = render_in_scene(data, _dict_scene(ply), "blob", seed=1)
+    # the panel adds light to the texels the spot lights (same seed: the spot's part is equal)
+    assert (both.E >= spot.E - 1e-6).all() and both.E.sum() > spot.E.sum() * 1.01
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        dark = render_in_scene(data, _dict_scene(ply, light=()), "blob", seed=1)
+    assert dark.E.max() == 0 and any("no light of the scene dict reaches shape 'blob'"
+                                     in str(x.message) for x in w)
+
+
+def test_scene_errors_name_the_problem(user_scene, tmp_path):
+    ply = user_scene.with_name("blob.ply")
+    data = homogeneous(width=16, height=16, kernel=5)
+    with pytest.raises(ValueError, match="the scene dict has no sensor"):
+        render_in_scene(data, _dict_scene(ply, sensor=False), "blob")
+    bad = tmp_path / "bad.xml"
+    bad.write_text(user_scene.read_text().replace("</integrator>", "</integratr>"))
+    with pytest.raises(ValueError, match=f"{bad}: not a valid XML file \\(mismatched tag"):
+        render_in_scene(data, bad, "blob")
+    for eta in (float("nan"), 0.5, -2.0):
+        with pytest.raises(ValueError, match="eta must be a finite index of refraction >= 1"):
+            render_in_scene(data, user_scene, "blob", eta=eta)
