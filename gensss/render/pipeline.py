@@ -395,6 +395,7 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
         geometry = material_geometry(rep, sc, pitch_mm)
     W, H, k, pitch = geometry
     needs_eta = sc.has("fresnel_in") or sc.has("fresnel_out") or sc.has("specular")
+    _check_eta(eta)
     if eta is None:
         try:
             eta = material_eta(rep, sc)
@@ -735,6 +736,12 @@ def render(rep: Any, scene: Scene | str | os.PathLike, *, scale: str | None = No
     return render_with(rep, irr, scale=scale, seed=seed, spp=spp, size=size, device=device)
 
 
+def _check_eta(eta) -> None:
+    """``eta`` None (the material's) or a finite index of refraction >= 1 (as a scene file's)."""
+    if eta is not None and not (is_positive_real(eta) and eta >= 1.0):
+        raise ValueError(f"eta must be a finite index of refraction >= 1, got {eta!r}")
+
+
 # ---- a representation inside the user's own Mitsuba scene ----------------------------------
 def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id: str, *,
                     seed: int = 0, spp: int | None = None, light_samples: int = 16,
@@ -791,8 +798,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     mi = use(variant)
     log = RenderLog(variant=mi.variant(), effects=("shadowing",) + (
         ("fresnel_out",) if fresnel_out else ()))
-    if eta is not None and not (is_positive_real(eta) and eta >= 1.0):
-        raise ValueError(f"eta must be a finite index of refraction >= 1, got {eta!r}")
+    _check_eta(eta)
     if isinstance(mitsuba_scene, dict):
         ids = [k for k in mitsuba_scene if k != "type"] + [
             v["id"] for v in mitsuba_scene.values() if isinstance(v, dict) and "id" in v]

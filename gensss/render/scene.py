@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._toml import check_sections, number
 from ..scale import SCALES, current
 
@@ -160,11 +162,17 @@ def _err(path, key: str, msg: str) -> SceneError:
     return SceneError(f"{path}: key '{key}': {msg}")
 
 
-def _vec(path, key, v, n=3) -> list[float]:
+def _vec(path, key, v, n=3, **bounds) -> list[float]:
+    """A list of ``n`` finite numbers (each within ``bounds``, as :func:`_num` takes them)."""
     if not (isinstance(v, list) and len(v) == n
             and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)):
         raise _err(path, key, f"expected a list of {n} numbers, got {v!r}")
-    return [float(x) for x in v]
+    return [float(_num(path, f"{key}[{i}]", x, **bounds)) for i, x in enumerate(v)]
+
+
+def _distinct(path, key, a, b, what) -> None:
+    if a == b:
+        raise _err(path, key, f"{key} equals {what}: no direction to look along")
 
 
 def _num(path, key, v, **bounds):
@@ -277,6 +285,12 @@ def parse_scene(path: str | os.PathLike, spec: dict | None = None) -> Scene:
             raise _err(p, f"camera.{k}", "missing")
         cam[k] = _vec(p, f"camera.{k}", cam[k])
     cam["up"] = _vec(p, "camera.up", cam.get("up", [0.0, 0.0, 1.0]))
+    _distinct(p, "camera.origin", cam["origin"], cam["target"], "camera.target")
+    view = np.subtract(cam["target"], cam["origin"])
+    if np.linalg.norm(np.cross(view, cam["up"])) <= 1e-9 * np.linalg.norm(view) * max(
+            np.linalg.norm(cam["up"]), 1e-300):
+        raise _err(p, "camera.up", f"{cam['up']} is parallel to the view direction (or zero): "
+                   "the camera's roll is undefined; give an up vector across the view")
     cam["fov"] = float(_num(p, "camera.fov", cam.get("fov", 35.0), lo=0, lo_open=True, hi=170))
 
     li = dict(spec["light"])
@@ -288,9 +302,12 @@ def parse_scene(path: str | os.PathLike, spec: dict | None = None) -> Scene:
             raise _err(p, f"light.{k}", "missing")
     li["origin"] = _vec(p, "light.origin", li["origin"])
     li["target"] = _vec(p, "light.target", li["target"])
+    _distinct(p, "light.origin", li["origin"], li["target"], "light.target")
     it = li["intensity"]
-    li["intensity"] = (_vec(p, "light.intensity", it) if isinstance(it, list)
+    li["intensity"] = (_vec(p, "light.intensity", it, lo=0) if isinstance(it, list)
                        else [float(_num(p, "light.intensity", it, lo=0, lo_open=True))] * 3)
+    if max(li["intensity"]) <= 0:
+        raise _err(p, "light.intensity", f"{it!r} gives no light")
     li["cutoff_angle"] = float(_num(p, "light.cutoff_angle", li.get("cutoff_angle", 20.0),
                                     lo=0, lo_open=True, hi=90))
     li["beam_width"] = float(_num(p, "light.beam_width",

@@ -183,7 +183,10 @@ def test_bad_render_arguments_are_refused_by_name(jade, tmp_path):
     for kw, msg in [({"seed": -1}, "seed must be an integer in 0..4294967295"),
                     ({"seed": 2 ** 32}, "seed"), ({"seed": 1.5}, "seed"),
                     ({"pitch_mm": 0.0}, "pitch_mm must be a positive finite number"),
-                    ({"pitch_mm": float("nan")}, "pitch_mm")]:
+                    ({"pitch_mm": float("nan")}, "pitch_mm"),
+                    # eta -2 failed inside Mitsuba's RoughPlastic, 0.5 and NaN were taken
+                    ({"eta": -2.0}, "eta must be a finite index of refraction >= 1"),
+                    ({"eta": 0.5}, "eta"), ({"eta": float("nan")}, "eta")]:
         with pytest.raises(ValueError, match=msg):
             irradiance(sc, jade, **kw)
     irr = irradiance(sc, jade)

@@ -70,6 +70,15 @@ def test_minimal_defaults(tmp_path):
     (("[camera]", "[mapping]\nmode = \"stretch\"\n[camera]"), "mapping.mode"),
     (("[camera]", "[mapping]\nmode = \"tile\"\n[camera]"), "mapping.chart"),
     (("[camera]", "[mapping]\nmode = \"crop\"\nchart = [1.5, 1]\n[camera]"), "mapping.chart"),
+    # Accepted before: negative, infinite or zero light, a NaN camera (a black image), a
+    # camera or light looking nowhere, a camera looking along its up vector
+    (("intensity = 10", "intensity = [-60, 60, 60]"), "light.intensity[0]"),
+    (("intensity = 10", "intensity = [inf, 1, 1]"), "light.intensity[0]"),
+    (("intensity = 10", "intensity = [0, 0, 0]"), "light.intensity"),
+    (("origin = [0, -5, 2]", "origin = [nan, -5, 2]"), "camera.origin[0]"),
+    (("origin = [0, -5, 2]", "origin = [0, 0, 1]"), "camera.origin"),
+    (("origin = [1, -2, 4]", "origin = [0, 0, 1]"), "light.origin"),
+    (("origin = [0, -5, 2]", "origin = [0, 0, 5]"), "camera.up"),
 ])
 def test_errors_name_file_and_key(tmp_path, edit, key):
     p = _write(tmp_path, MINIMAL.replace(*edit))
