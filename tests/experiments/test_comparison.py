@@ -393,17 +393,21 @@ def test_cheapest_in_time_names_every_point_within_the_timing_noise():
     # Chapter 11's "least fit time" flipped between profile blending n=8,m=1 and n=8,m=2
     # from build to build (0.146 s and 0.152 s, then the other way round): both are named,
     # in an order that does not depend on their seconds.
-    pts = [{"method": "blend", "label": "m=2", "seconds": 0.152, "rmse": 0.9},
-           {"method": "blend", "label": "m=1", "seconds": 0.146, "rmse": 1.0},
-           {"method": "GenSSS", "label": "K=5", "seconds": 0.146 * C.TIME_NOISE * 1.01,
-            "rmse": 0.5},
-           {"method": "SVD", "label": "K=9", "seconds": 0.01, "rmse": 3.0}]
+    # One point per method, its tied setting of least storage (exact, unlike the seconds).
+    pts = [{"method": "blend", "label": "m=2", "seconds": 0.152, "rmse": 0.9, "bytes": 20},
+           {"method": "blend", "label": "m=1", "seconds": 0.146, "rmse": 1.0, "bytes": 10},
+           {"method": "GenSSS", "label": "K=6", "seconds": 0.2, "rmse": 0.45, "bytes": 60},
+           {"method": "GenSSS", "label": "K=5", "seconds": 0.19, "rmse": 0.5, "bytes": 50},
+           {"method": "Tucker", "label": "T=9", "seconds": 0.146 * C.TIME_NOISE * 1.01,
+            "rmse": 0.5, "bytes": 5},
+           {"method": "SVD", "label": "K=9", "seconds": 0.01, "rmse": 3.0, "bytes": 1}]
     tied = C.cheapest_in_time(pts, 1.0)
-    assert [(p["method"], p["label"]) for p in tied] == [("blend", "m=1"), ("blend", "m=2")]
+    assert [(p["method"], p["label"]) for p in tied] == [("GenSSS", "K=5"), ("blend", "m=1")]
     swapped = [dict(p, seconds={0.152: 0.146, 0.146: 0.152}.get(p["seconds"], p["seconds"]))
                for p in pts]
-    assert [p["label"] for p in C.cheapest_in_time(swapped, 1.0)] == ["m=1", "m=2"]
-    assert [p["label"] for p in C.cheapest_in_time(pts, 0.6)] == ["K=5"]  # alone: clear
+    assert [(p["method"], p["label"]) for p in C.cheapest_in_time(swapped, 1.0)] == [
+        ("GenSSS", "K=5"), ("blend", "m=1")]
+    assert [p["label"] for p in C.cheapest_in_time(pts, 0.46)] == ["K=6"]  # alone: clear
     assert C.cheapest_in_time(pts, 0.1) == []
 
 

@@ -364,16 +364,21 @@ def cheapest(points, target: float, x: str = "bytes") -> dict | None:
 
 
 def cheapest_in_time(points, target: float) -> list[dict]:
-    """The points reaching RMSE <= ``target`` whose fit seconds are within
-    :data:`TIME_NOISE` of the least, sorted by method and label (not by seconds: which of
-    them is the fastest changes from run to run). One point where the least time is clear;
-    [] where none reaches the target."""
+    """The methods whose fit reaching RMSE <= ``target`` takes within :data:`TIME_NOISE` of
+    the least fit time: for each, its tied setting of least storage (bytes are exact, seconds
+    are not: GenSSS K = 5..14 of one nested fit, or profile blending m = 1 and m = 2, are
+    not told apart by their seconds), sorted by method (not by seconds: which one is the
+    fastest changes from run to run). One point where the least time is clear; [] where none
+    reaches the target."""
     ok = _reaching(points, target, "seconds")
     if not ok:
         return []
     least = min(p["seconds"] for p in ok)
-    return sorted((p for p in ok if p["seconds"] <= TIME_NOISE * least),
-                  key=lambda p: (p["method"], p["label"]))
+    per: dict = {}
+    for p in sorted(ok, key=lambda p: (p["bytes"], p["label"])):
+        if p["seconds"] <= TIME_NOISE * least:
+            per.setdefault(p["method"], p)
+    return [per[m] for m in sorted(per)]
 
 
 def _reaching(points, target: float, x: str) -> list[dict]:
