@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 __all__ = ["add_parser", "run"]
 
 
@@ -82,13 +80,8 @@ def run(a: argparse.Namespace) -> int:
                                     a.exposure)]
         # jet's colours are display values already: written as they are, not sRGB-encoded
         # again (a zero difference was (0, 0, 188), jet's (0, 0, 128) in the book's figures)
-        d = np.round(np.clip(image.difference_x10(rr.image, res.image), 0, 1) * 255.0)
-        from .._io import atomic_write
-        from .image import _png_bytes
-
-        p = stem.with_name(stem.name + "_diff_x10.png")
-        atomic_write(p, _png_bytes(d.astype(np.uint8)))
-        written.append(p)
+        written.append(image.write_display_png(stem.with_name(stem.name + "_diff_x10.png"),
+                                               image.difference_x10(rr.image, res.image)))
         print(f"against the reference: RMSE {m['rmse']:.4g}, PSNR {m['psnr']:.2f} dB (peak "
               f"{m['peak']:.4g}, the reference's maximum), ΔE2000 mean {m['delta_e_mean']:.2f}"
               f", 95th pct {m['delta_e_p95']:.2f}")

@@ -24,8 +24,8 @@ import numpy as np
 
 from .._io import atomic_write, check_output_dir, publish_mode
 
-__all__ = ["write_exr", "write_png", "read_exr", "compare", "difference_x10", "to_srgb8",
-           "save_map_png"]
+__all__ = ["write_exr", "write_png", "write_display_png", "read_exr", "compare",
+           "difference_x10", "to_srgb8", "save_map_png"]
 
 
 def _hwc(image: Any, ambiguous: str = "last") -> np.ndarray:
@@ -68,7 +68,12 @@ def to_srgb8(image: Any, exposure: float = 1.0) -> np.ndarray:
     """8-bit sRGB display values (H, W, 3) of a linear image (colour-science encoding)."""
     from ..plots import srgb
 
-    return np.round(srgb(_hwc(image), exposure) * 255.0).astype(np.uint8)
+    return _to8(srgb(_hwc(image), exposure))
+
+
+def _to8(display: np.ndarray) -> np.ndarray:
+    """Display values in [0, 1] (already encoded) as 8-bit."""
+    return np.round(np.clip(display, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
 def _png_bytes(rgb8: np.ndarray) -> bytes:
@@ -82,6 +87,12 @@ def _png_bytes(rgb8: np.ndarray) -> bytes:
 def write_png(path: str | os.PathLike, image: Any, exposure: float = 1.0) -> Path:
     """Write the sRGB display copy of a linear image as PNG, atomically."""
     return atomic_write(path, _png_bytes(to_srgb8(image, exposure)))
+
+
+def write_display_png(path: str | os.PathLike, display: Any) -> Path:
+    """Write display values (H, W, 3) in [0, 1] as they are, atomically: colours that are
+    display colours already (a colour map's, e.g. :func:`difference_x10`), not encoded again."""
+    return atomic_write(path, _png_bytes(_to8(np.asarray(display, dtype=np.float64))))
 
 
 def save_map_png(path: str | os.PathLike, texture: Any, exposure: float | None = None) -> Path:
