@@ -10,7 +10,7 @@ import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._style import SERIES_COLOURS, _fig_ax, _finite, _rc, _wrap, figure, scale_badge
+from ._style import SERIES_COLOURS, _fig_ax, _rc, _wrap, figure, scale_badge
 
 
 def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
@@ -53,10 +53,13 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     Parameters
     ----------
     values : ndarray of shape (n_groups, n_series)
+        NaN and inf (a value not known) get no bar, never one of height 0 that would read
+        as a perfect score: "NaN", "inf" or "-inf" is written where the bar would stand, at
+        the axis bottom (also with ``annotate=False``). The y range is the finite values'.
     groups, series : sequences of str
         Group (x axis) and series (legend) labels; ``_`` in a group reads as a space.
     logy : bool
-        Logarithmic axis (when every value is positive).
+        Logarithmic axis (when every finite value is positive).
     annotate : bool
         Write each bar's value above it (3 significant digits).
     colors : sequence of str, optional
@@ -65,12 +68,13 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         Draw the legend: above the axes when this function makes the figure, inside the
         axes when drawing into ``ax`` (pass False for all but one panel of a figure).
     """
-    v = _finite(values)
+    v = np.asarray(values, dtype=np.float64)
     if v.shape != (len(groups), len(series)):
         raise ValueError(f"grouped_bars: values has shape {v.shape}, expected "
                          f"({len(groups)}, {len(series)}) (groups, series)")
     if colors is not None and len(colors) != len(series):
         raise ValueError(f"grouped_bars: {len(colors)} colors for {len(series)} series")
+    ok = np.isfinite(v)
     cols = list(colors) if colors is not None else [
         SERIES_COLOURS[j % len(SERIES_COLOURS)] for j in range(len(series))]
     own = ax is None
@@ -78,12 +82,25 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     with _rc():
         x = np.arange(len(groups))
         w = 0.8 / max(len(series), 1)
+        rot = 90 if len(series) > 1 else 0
         for j, s in enumerate(series):
-            bars = ax.bar(x + (j - (len(series) - 1) / 2) * w, v[:, j], w * 0.95,
+            xj = x + (j - (len(series) - 1) / 2) * w
+            # a NaN height draws no bar (an inf one would fill the axes): unknown, not 0
+            bars = ax.bar(xj, np.where(ok[:, j], v[:, j], np.nan), w * 0.95,
                           label=_wrap(s), color=cols[j])
+            # ... nor widens the x range: keep its slot (a group of NaN) inside the axes
+            edges = np.concatenate([xj - w * 0.95 / 2, xj + w * 0.95 / 2])
+            ax.update_datalim(np.column_stack([edges, np.zeros_like(edges)]), updatey=False)
             if annotate:
-                ax.bar_label(bars, labels=[f"{b:.3g}" for b in v[:, j]], fontsize=6,
-                             padding=1, rotation=90 if len(series) > 1 else 0)
+                ax.bar_label(bars, labels=[f"{b:.3g}" if np.isfinite(b) else ""
+                                           for b in v[:, j]], fontsize=6, padding=1,
+                             rotation=rot)
+            for xb, b in zip(xj[~ok[:, j]], v[~ok[:, j], j], strict=True):
+                # where the value would be written, from the axis bottom (on any y scale)
+                ax.annotate("NaN" if np.isnan(b) else f"{b:g}", (xb, 0.0),
+                            xycoords=ax.get_xaxis_transform(), xytext=(0, 1),
+                            textcoords="offset points", ha="center", va="bottom",
+                            fontsize=6, rotation=rot)
         labels = [str(g).replace("_", " ") for g in groups]
         # ~0.07 in per character at the tick font size: rotate when they would touch
         width_in = ax.get_position().width * fig.get_figwidth()
@@ -93,15 +110,16 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         ax.set_ylabel(ylabel)
         if xlabel:
             ax.set_xlabel(xlabel)
-        pos = v[v > 0]
+        fin = v[ok]
+        pos = fin[fin > 0]
         inner_legend = legend and not own and len(series)
-        if logy and pos.size == v.size and v.size:
+        if logy and pos.size == fin.size and fin.size:
             ax.set_yscale("log")
             head = (2.5 if annotate else 1.6) * (1 + 0.6 * len(series) * inner_legend)
             ax.set_ylim(pos.min() / 1.6, pos.max() * head)
         else:
             head = (1.3 if annotate else 1.1) + 0.12 * len(series) * inner_legend
-            ax.set_ylim(0, float(v.max(initial=0)) * head or 1)
+            ax.set_ylim(0, float(fin.max(initial=0)) * head or 1)
         ax.grid(axis="x", visible=False)
         if legend and len(series):
             if own:

@@ -53,13 +53,19 @@ def _false_colour(ax, values: np.ndarray, cmap: Any, *, noun: str = "values",
     a = np.asarray(values, dtype=np.float64)
     cm, colour = _bad_cmap(cmap)
     im = ax.imshow(np.where(np.isfinite(a), a, np.nan), cmap=cm, **imshow_kw)
-    w = a if whole is None else np.asarray(whole, dtype=np.float64)
+    _bad_note(ax, a if whole is None else whole, colour, noun)
+    return im
+
+
+def _bad_note(ax, values: Any, colour: str, noun: str = "values") -> None:
+    """Count the NaN and inf of ``values`` (shown in the bad colour ``colour``) in a note
+    under the panel's x label (set that first); none: no note."""
+    w = np.asarray(values, dtype=np.float64)
     n = int((~np.isfinite(w)).sum())
     if n:
         what = f"all {w.size} {noun}" if n == w.size else f"{n} of {w.size} {noun}"
         note = f"{what}\nNaN or inf ({colour})"     # two short lines: fits a small panel
         ax.set_xlabel(f"{ax.get_xlabel()}\n{note}" if ax.get_xlabel() else note)
-    return im
 
 
 def _finite_range(a: np.ndarray, vmin: float | None, vmax: float | None):
@@ -258,15 +264,27 @@ def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | No
                    title: str = "fitness over the genes (all rows)",
                    scale: str | bool | None = None) -> Figure:
     """A grid of fitness values over two genes (log colours) with the optimizers' results
-    marked: ``points`` = {label: (alpha, range)}."""
-    a, r, v = np.asarray(alpha, float), np.asarray(range_, float), _finite(values)
+    marked: ``points`` = {label: (alpha, range)}.
+
+    The log colour scale runs over the finite positive values (a zero shows in the lowest
+    colour); NaN and inf show in a colour not in the colour map, never as a value, and a
+    note under the x label counts them."""
+    a, r = np.asarray(alpha, float), np.asarray(range_, float)
+    v = np.asarray(values, dtype=np.float64)
+    ok = np.isfinite(v)
     fig, axes = figure(height=3.4)
     ax = axes[0, 0]
     with _rc():
-        pos = v[v > 0]
-        norm = LogNorm(vmin=pos.min(), vmax=pos.max()) if pos.size and pos.max() > pos.min() \
-            else None
-        im = ax.pcolormesh(r, a, v, shading="nearest", cmap="viridis", norm=norm)
+        pos = v[ok & (v > 0)]
+        if pos.size and pos.max() > pos.min():
+            norm = LogNorm(vmin=pos.min(), vmax=pos.max())
+            shown = np.where(ok, np.clip(v, pos.min(), None), np.nan)   # 0: not "bad"
+        else:
+            norm = Normalize(*_finite_range(v, None, None))
+            shown = v
+        cm, colour = _bad_cmap("viridis")
+        im = ax.pcolormesh(r, a, np.ma.masked_invalid(shown), shading="nearest", cmap=cm,
+                           norm=norm)
         fig.colorbar(im, ax=ax, label="relative rank-1 RMSE")
         marks = ("*", "X", "P", "D")
         for k, (lab, (pa, pr)) in enumerate((points or {}).items()):
@@ -274,6 +292,7 @@ def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | No
                     label=lab)
         ax.grid(False)
         ax.set_xlabel(xlabel)
+        _bad_note(ax, v, colour, "grid points")
         ax.set_ylabel(ylabel)
         ax.set_title(title)
         if points:

@@ -152,8 +152,10 @@ def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: 
     paper's Fig. 3). ``profiles``: one (3, D) array, or a mapping name -> (3, D).
 
     Zeros (x_o outside the sample), NaN and inf leave gaps in the lines; a value with no
-    shown neighbour (between gaps, or D = 1) is drawn as a dot. A profile with no positive
-    value says so in its panel."""
+    shown neighbour (between gaps, or D = 1) is drawn as a dot; the legend shows plain
+    lines. A profile with no positive value says so in its panel."""
+    from matplotlib.lines import Line2D
+
     prof = {"": profiles} if not isinstance(profiles, Mapping) else dict(profiles)
     names = list(prof)
     for n in names:
@@ -179,7 +181,9 @@ def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: 
                 ax.set_ylabel("$R'(x_i, d)$")
             if k >= len(names) - ncols:
                 ax.set_xlabel(xlabel)
-        axes.ravel()[0].legend(ncols=3)
+        # the lines' look without the dots of isolated points, which are not a channel's mark
+        axes.ravel()[0].legend(handles=[Line2D([], [], lw=0.8, color=CHANNEL_COLOURS[c],
+                                               label="RGB"[c]) for c in range(3)], ncols=3)
         for ax in axes.ravel()[len(names):]:
             ax.set_visible(False)
     return scale_badge(fig, scale)

@@ -3,9 +3,10 @@ one RGB layout rule, NaN and inf shown as such, readable notes, axes and isolate
 
 import io
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
-from matplotlib.colors import to_rgb
+from matplotlib.colors import LogNorm, to_rgb
 from matplotlib.figure import Figure
 
 from gensss import plots
@@ -248,3 +249,93 @@ def test_profile_lines_mark_isolated_points():
     assert fig.axes[0].get_yscale() == "log"
     with pytest.raises(ValueError, match=r"profile '' must have shape \(3, D\)"):
         plots.profile_lines(np.ones(5))
+
+
+def test_profile_lines_legend_shows_plain_lines():
+    """The dots of isolated points stay out of the legend: it shows R, G, B as lines."""
+    p = np.zeros((3, 6))
+    p[:, 0] = 1e-2                         # isolated: drawn as a dot
+    p[:, 2:5] = 1e-3                       # a run: a line
+    fig = _draw(plots.profile_lines({"a": p, "b": p}, ncols=2))
+    assert fig.axes[0].lines[0].get_marker() == "o"        # the dots are still drawn
+    handles = fig.axes[0].get_legend().legend_handles
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["R", "G", "B"]
+    assert [h.get_marker() for h in handles] == ["None"] * 3
+    assert [h.get_linestyle() for h in handles] == ["-"] * 3
+    assert [h.get_color() for h in handles] == list(CHANNEL_COLOURS)
+    assert fig.axes[1].get_legend() is None                # one legend, on the first panel
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------ NaN and inf in bars, landscape
+
+
+def test_grouped_bars_nan_and_inf_are_no_bars_and_say_so():
+    v = np.array([[1.0, np.nan, 3.0], [4.0, 5.0, np.inf], [2.0, -np.inf, 0.5]])
+    fig = _draw(plots.grouped_bars(v, ["x", "y", "z"], ["a", "b", "c"]))
+    ax = fig.axes[0]
+    heights = np.array([p.get_height() for p in ax.patches]).reshape(3, 3).T
+    bad = ~np.isfinite(v)
+    np.testing.assert_array_equal(heights[~bad], v[~bad])
+    assert np.isnan(heights[bad]).all(), heights              # no bar, not a bar of 0
+    texts = [t for t in ax.texts if t.get_text()]
+    # each value written once: the finite ones as numbers, the others as what they are
+    assert sorted(t.get_text() for t in texts) == sorted(
+        ["1", "4", "2", "5", "3", "0.5", "NaN", "inf", "-inf"])
+    # the non-finite ones at the axis bottom, over where their bar would stand
+    centres = np.array([p.get_x() + p.get_width() / 2 for p in ax.patches]).reshape(3, 3).T
+    for word, (i, j) in (("NaN", (0, 1)), ("inf", (1, 2)), ("-inf", (2, 1))):
+        t = [t for t in texts if t.get_text() == word]
+        assert len(t) == 1, word
+        x, y = t[0].xy
+        assert x == pytest.approx(centres[i, j]) and y == 0.0, (word, t[0].xy)
+        assert t[0].xycoords is ax.get_xaxis_transform()   # x in data, y in axes: 0 = bottom
+    # the y limits are the finite values' (an inf does not stretch the axis to nothing)
+    lo, hi = ax.get_ylim()
+    assert lo == 0 and 5.0 <= hi < 10.0
+    plt.close(fig)
+    # a log axis where every finite value is positive, limited by those values
+    ax = _draw(plots.grouped_bars(v, ["x", "y", "z"], ["a", "b", "c"], logy=True)).axes[0]
+    assert ax.get_yscale() == "log"
+    lo, hi = ax.get_ylim()
+    assert 0.5 / 2 < lo < 0.5 and 5.0 < hi < 50.0
+    plt.close(ax.figure)
+    # without value labels the NaN is still named (an empty slot would read as 0)
+    ax = plots.grouped_bars(np.array([[np.nan, 1.0]]), ["x"], ["a", "b"], annotate=False).axes[0]
+    assert [t.get_text() for t in ax.texts if t.get_text()] == ["NaN"]
+    plt.close(ax.figure)
+    # all of them non-finite: still a figure, with a range
+    fig = _draw(plots.grouped_bars(np.full((1, 2), np.nan), ["x"], ["a", "b"], logy=True))
+    assert fig.axes[0].get_ylim() == (0.0, 1.0)
+    plt.close(fig)
+
+
+def test_gene_landscape_shows_nan_and_inf_apart_from_values():
+    v = np.arange(1.0, 13.0).reshape(3, 4)
+    v[0, 1], v[2, 3], v[1, 2] = np.nan, np.inf, -np.inf
+    fig = _draw(plots.gene_landscape([0, 1, 2], [0, 1, 2, 3], v, points={"GA": (1, 1)}))
+    ax = fig.axes[0]
+    mesh = ax.collections[0]
+    shown = mesh.get_array()
+    mask = np.ma.getmaskarray(shown).reshape(v.shape)
+    np.testing.assert_array_equal(mask, ~np.isfinite(v))          # shown as bad, not as 0
+    np.testing.assert_array_equal(np.asarray(shown).reshape(v.shape)[~mask], v[~mask])
+    # the bad colour is one the colour map lacks
+    cm = mesh.get_cmap()
+    lut = cm(np.linspace(0, 1, 256))[:, :3]
+    assert np.min(np.linalg.norm(lut - np.array(cm.get_bad()[:3]), axis=1)) >= 0.5
+    # a log scale over the finite values: their own minimum and maximum
+    fin = v[np.isfinite(v)]
+    assert isinstance(mesh.norm, LogNorm)
+    assert (mesh.norm.vmin, mesh.norm.vmax) == (fin.min(), fin.max())
+    # a note counts them, under the x label
+    assert ax.get_xlabel().startswith("range (texels)\n")
+    assert "3 of 12 grid points\nNaN or inf" in ax.get_xlabel()
+    plt.close(fig)
+    # finite values only: no note; all non-finite: a note and a drawable colour bar
+    ax = plots.gene_landscape([0, 1], [0, 1, 2], np.arange(1.0, 7.0).reshape(2, 3)).axes[0]
+    assert ax.get_xlabel() == "range (texels)"
+    plt.close(ax.figure)
+    fig = _draw(plots.gene_landscape([0, 1], [0, 1], np.full((2, 2), np.nan)))
+    assert "all 4 grid points\nNaN or inf" in fig.axes[0].get_xlabel()
+    plt.close(fig)
