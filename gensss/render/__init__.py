@@ -17,6 +17,7 @@ from .pipeline import (
     PitchMismatch,
     RenderLog,
     RenderResult,
+    UnseenObject,
     describe_scenes,
     distortion,
     irradiance,
@@ -27,7 +28,7 @@ from .pipeline import (
 from .scene import EFFECTS, Scene, SceneError, list_scenes, load_scene
 from .variants import SlowVariantWarning, available, choose, use
 
-__all__ = ["SlowVariantWarning", "PitchMismatch", "available", "choose", "use",
+__all__ = ["SlowVariantWarning", "PitchMismatch", "UnseenObject", "available", "choose", "use",
            "Scene", "SceneError", "EFFECTS", "load_scene", "list_scenes",
            "Irradiance", "RenderLog", "RenderResult", "irradiance", "render_with", "render",
            "render_in_scene", "distortion", "describe_scenes",

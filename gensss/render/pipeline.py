@@ -224,7 +224,8 @@ def material_eta(rep: Any, scene: Scene) -> float:
 
 
 class PitchMismatch(UserWarning):
-    """A representation rendered under the irradiance of a sample of another texel pitch."""
+    """A representation rendered under the irradiance of a sample of another texel pitch, or
+    on a shape of one's own scene whose texels are of another size than the data's pitch."""
 
 
 def _check_count(name: str, v: Any, lo: int, optional: bool = False) -> int | None:
@@ -337,6 +338,43 @@ _NUDGE = (1.3e-5, 0.7e-5)
 
 
 # ---- stage 1: irradiance -------------------------------------------------------------------
+class UnseenObject(UserWarning):
+    """A scene whose camera does not see the object, or whose light reaches none of it: the
+    image would show no material (it renders, black or without the object)."""
+
+
+def _in_view(camera: dict, P: np.ndarray, sizes) -> bool:
+    """Whether any point of ``P`` (n, 3) lies in the field of view of the scene's camera
+    (Mitsuba's perspective sensor: ``fov`` across the image width, near clip 1e-2) at one of
+    the image ``sizes`` (width, height); occlusion is not considered."""
+    o, t = np.asarray(camera["origin"], float), np.asarray(camera["target"], float)
+    f = (t - o) / np.linalg.norm(t - o)
+    r = np.cross(f, np.asarray(camera["up"], float))
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    rel = np.asarray(P, float).reshape(-1, 3) - o
+    z = rel @ f
+    front = z > 1e-2
+    if not front.any():
+        return False
+    x, y, z = np.abs(rel[front] @ r), np.abs(rel[front] @ u), z[front]
+    tx = math.tan(math.radians(camera["fov"]) / 2) * (1 + 1e-6)
+    return any(bool(np.any((x <= tx * z) & (y <= tx * z * h / w))) for w, h in sizes)
+
+
+def _fill_flat(area: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Texel areas (H, W) where a valid texel of zero area (on a zero-area triangle, e.g. the
+    pole fan of a sphere mesh) gets the mean area of its row's other texels, so that its light
+    counts (a zero area gives B = 0: a black dot)."""
+    flat = valid & (area <= 0)
+    if not flat.any():
+        return area
+    pos = area > 0
+    rows = np.where(pos.any(1), (area * pos).sum(1) / np.maximum(pos.sum(1), 1),
+                    area[pos].mean() if pos.any() else 0.0)
+    return np.where(flat, rows[:, None], area)
+
+
 def distortion(irr: Irradiance) -> dict[str, dict[str, float]]:
     """Texel world size against the data's pitch over the chart's valid texels.
 
@@ -448,19 +486,24 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
         _AREA_CACHE[key] = cross
     else:
         log.area_cached = True
-    area = np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc)
-    # A valid texel of zero area lies on a zero-area triangle (e.g. the pole fan of a shipped
-    # mesh): give it the mean area of its chart row's other texels, so its light counts.
-    flat = valid.reshape(Hc, Wc) & (area <= 0)
-    if flat.any():
-        pos = area > 0
-        rows = np.where(pos.any(1), (area * pos).sum(1) / np.maximum(pos.sum(1), 1),
-                        area[pos].mean() if pos.any() else 0.0)
-        area = np.where(flat, rows[:, None], area)
+    area = _fill_flat(np.where(valid, cross * s * s / (Wc * Hc), 0.0).reshape(Hc, Wc),
+                      valid.reshape(Hc, Wc))
     tmm = np.stack([np.linalg.norm(dpdu, axis=0) * s / Wc,
                     np.linalg.norm(dpdv, axis=0) * s / Hc]).reshape(2, Hc, Wc)
     Ed = Ed.reshape(3, Hc, Wc)
     Ei = Ei.reshape(3, Hc, Wc)
+    # What can be told before the final image: an object the camera does not see, or that
+    # no light reaches, shows no material (the image renders, but black there or without it).
+    where = f"scene {sc.name!r}" + (f" ({sc.path})" if sc.path else "")
+    if not _in_view(sc.camera, mesh.P, set(sc.resolution.values())):
+        warnings.warn(f"the camera of {where} does not see the object (no part of it lies in "
+                      "its field of view): the image shows no material; aim camera.target "
+                      "at the object or widen camera.fov", UnseenObject, stacklevel=2)
+    if not (Ed + Ei)[:, valid.reshape(Hc, Wc)].any():
+        warnings.warn(f"the light of {where} reaches no texel of the object (the spot misses "
+                      "it, points away or is blocked): the object renders black; aim "
+                      "light.target at the object or widen light.cutoff_angle",
+                      UnseenObject, stacklevel=2)
     log.texels = n
     log.seconds["irradiance"] = time.perf_counter() - t0
     return Irradiance(scene=sc, layout=lay, mesh=mesh, E=Ed + Ei, E_direct=Ed, E_indirect=Ei,
@@ -746,7 +789,8 @@ def _check_eta(eta) -> None:
 def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id: str, *,
                     seed: int = 0, spp: int | None = None, light_samples: int = 16,
                     eta: float | None = None, fresnel_out: bool = False,
-                    variant: str | None = None, device=None) -> RenderResult:
+                    unit_mm: float | None = None, variant: str | None = None,
+                    device=None) -> RenderResult:
     """Render ``rep`` as the translucent material of one shape of your own Mitsuba 3 scene.
 
     The shape ``shape_id`` must be a triangle mesh (``ply``, ``obj``, ``serialized`` or a
@@ -773,13 +817,27 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         Index of refraction for ``fresnel_out`` (default the material's).
     fresnel_out : bool
         Emit through the normalised Fresnel emitter instead of a Lambertian one.
+    unit_mm : float, optional
+        Millimetres per unit of the scene's coordinates (1000 for a scene in metres). The
+        transport works in texels: the light spreads over the data's kernel wherever the
+        chart puts it, so a sample stretched over an object larger than its W x H texels of
+        ``pitch_mm`` scatters light proportionally farther in the world. Given, the texels'
+        world size is compared with the data's pitch and a :class:`PitchMismatch` warning
+        says when their median size (sqrt of area) is more than 1.5x off (a representation
+        that carries no pitch is taken as 1 mm, without the warning); without ``unit_mm`` the
+        scene's size is not known, and the sample is taken to cover the shape's chart.
+        Either way ``irradiance.texel_mm`` holds the texels' size along u and v in mm and
+        :func:`distortion` of ``irradiance`` reports it against the pitch (with ``unit_mm``
+        None the mean texel area is the pitch's square by construction: what it shows is the
+        stretch between u and v and across the chart).
     variant : str, optional
     device : torch device, optional
 
     Returns
     -------
     RenderResult
-        ``irradiance.scene`` is None-like (no gensss scene); ``log`` counts what ran.
+        ``irradiance.scene`` is None-like (no gensss scene); ``irradiance.cos_i`` is zero (a
+        scene may have several lights); ``log`` counts what ran.
 
     Examples
     --------
@@ -794,6 +852,9 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
 
     seed, spp = _check_count("seed", seed, 0), _check_count("spp", spp, 1, optional=True)
     light_samples = _check_count("light_samples", light_samples, 1)
+    if unit_mm is not None and not is_positive_real(unit_mm):
+        raise ValueError(f"unit_mm must be a positive finite number (millimetres per scene "
+                         f"unit), got {unit_mm!r}")
     t0 = time.perf_counter()
     mi = use(variant)
     log = RenderLog(variant=mi.variant(), effects=("shadowing",) + (
@@ -842,7 +903,8 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     if shape.emitter() is not None:
         raise ValueError(f"shape {shape_id!r} is already an emitter")
     W, H = int(rep.width), int(rep.height)
-    pitch = getattr(rep, "pitch_mm", None) or 1.0
+    known = getattr(rep, "pitch_mm", None) is not None
+    pitch = float(rep.pitch_mm) if known else 1.0
     if eta is None:
         meta = getattr(rep, "meta", None) or {}
         mats = meta.get("materials") or {}
@@ -883,16 +945,34 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     dpdv = np.broadcast_to(_np(si.dp_dv).reshape(3, -1), (3, n))
     if not E.any():
         warnings.warn(f"no light of {where} reaches shape {shape_id!r} (no emitter, all behind "
-                      "it or occluded): the translucent object renders black", stacklevel=2)
+                      "it or occluded): the translucent object renders black", UnseenObject,
+                      stacklevel=2)
     vmask = np.broadcast_to(np.array(valid, dtype=bool).reshape(-1), (n,)).reshape(H, W)
     area = np.linalg.norm(np.cross(dpdu, dpdv, axis=0), axis=0).reshape(H, W) / n
-    area = np.where(vmask, area, 0.0)
+    area = _fill_flat(np.where(vmask, area, 0.0), vmask)       # world units², as in irradiance
+    if not vmask.any():
+        raise ValueError(f"shape {shape_id!r}: no texel centre of the {W} x {H} sample lies on "
+                         "its uv chart (texture coordinates outside [0, 1]²?)")
+    # mm per scene unit: the user's, else the one that spreads the sample over the chart
+    s = float(unit_mm) if unit_mm is not None else \
+        float(pitch * math.sqrt(vmask.sum() / area[vmask].sum()))
+    area = area * s * s
+    tmm = np.stack([np.linalg.norm(dpdu, axis=0) / W, np.linalg.norm(dpdv, axis=0) / H]
+                   ).reshape(2, H, W) * s * vmask
+    ratio = float(np.median(np.sqrt(area[vmask]))) / pitch
+    if unit_mm is not None and known and not 1 / 1.5 <= ratio <= 1.5:
+        warnings.warn(f"shape {shape_id!r}: its texels are {ratio * pitch:.3g} mm (median, "
+                      f"unit_mm={unit_mm:g}), the data's pitch is {pitch:g} mm: the material "
+                      f"is drawn {ratio:.3g}x its measured size (its light spreads {ratio:.3g}x "
+                      "as far); scale the shape or its uv chart to match", PitchMismatch,
+                      stacklevel=2)
     log.texels = n
     log.seconds["irradiance"] = time.perf_counter() - t0
-    lay = Layout("scale", (W, H), (W, H), int(rep.kernel), float(pitch), (pitch, pitch))
+    lay = Layout("scale", (W, H), (W, H), int(rep.kernel), float(pitch), (pitch, pitch),
+                 mm_per_unit=s)
     irr = Irradiance(scene=None, layout=lay, mesh=None, E=E, E_direct=E,  # type: ignore
                      E_indirect=np.zeros_like(E), area=area, valid=vmask,
-                     cos_i=np.zeros((H, W)), texel_mm=np.zeros((2, H, W)), eta=float(eta),
+                     cos_i=np.zeros((H, W)), texel_mm=tmm, eta=float(eta),
                      seed=int(seed), log=log, variant=mi.variant())
     B = _transport(rep, irr, log, device)
     t1 = time.perf_counter()

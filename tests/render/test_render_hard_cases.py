@@ -3,6 +3,7 @@ seams, every shipped scene finite, non-negative and energy-conserving."""
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -11,7 +12,13 @@ pytest.importorskip("mitsuba")
 
 from conftest import homogeneous  # noqa: E402
 
-from gensss.render import irradiance, list_scenes, load_scene, render_with  # noqa: E402
+from gensss.render import (  # noqa: E402
+    UnseenObject,
+    irradiance,
+    list_scenes,
+    load_scene,
+    render_with,
+)
 
 pytestmark = pytest.mark.mitsuba
 
@@ -117,11 +124,43 @@ def test_every_scene_finite_nonnegative_energy(name):
 
     sc = load_scene(name).replace(indirect_spp=2)
     data = load_material(sc.material, "smoke")
-    r = render_with(data, irradiance(sc, data), size=(16, 16))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnseenObject)  # every shipped scene sees a lit object
+        r = render_with(data, irradiance(sc, data), size=(16, 16))
     for a in (r.E, r.B, r.image):
         assert np.isfinite(a).all() and (a >= 0).all()
     out, into = (r.B * r.area).sum(axis=(1, 2)), (r.E * r.area).sum(axis=(1, 2))
     assert (into > 0).all() and (out <= into * (1 + 1e-12)).all()
+
+
+@pytest.mark.parametrize("change, says", [
+    ({"camera": {"target": [0.0, -12.0, 3.0]}}, "the camera of scene 'sphere'"),   # turned away
+    ({"camera": {"target": [3.0, 0.0, 0.9]}}, "does not see the object"),  # just past the rim
+    ({"light": {"target": [0.0, -9.0, 5.0]}}, "the light of scene 'sphere' .*reaches no texel"),
+    ({"light": {"origin": [0.0, 0.0, -0.5], "target": [0.0, 0.0, -3.0]}},        # under floor
+     "reaches no texel"),
+])
+def test_a_scene_that_cannot_show_the_object_warns(jade, change, says):
+    """A gensss scene whose camera looks away from the object, or whose spot misses it,
+    rendered without a word (a black object, or none); stage 1 now says which and why. The
+    near misses stay silent: a camera that sees only the object's edge, a spot that lights
+    only its rim."""
+    base = load_scene("sphere").with_effects(["shadowing"])
+    sc = base.replace(**{k: {**getattr(base, k), **v} for k, v in change.items()})
+    with pytest.warns(UnseenObject, match=says):
+        irr = irradiance(sc, jade)
+    # the sphere's rim at the image's edge (28 of 128² pixels show it, measured without the
+    # floor; at target x = 3.0 none do, and the check says so); a 6° spot lighting 7 of
+    # smoke's 704 texels
+    edge = base.replace(camera={**base.camera, "target": [2.95, 0.0, 0.9]})
+    rim = base.replace(light={**base.light, "target": [2.0, 0.0, 1.0], "cutoff_angle": 6.0,
+                              "beam_width": 5.0})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnseenObject)
+        for ok in (edge, rim):
+            assert irradiance(ok, jade).E.any()
+    if "light" in change:
+        assert not irr.E[:, irr.valid].any()
 
 
 def test_flat_slab_uniform_light_gives_albedo_times_E():

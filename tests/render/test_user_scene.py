@@ -149,3 +149,39 @@ def test_scene_errors_name_the_problem(user_scene, tmp_path):
     for eta in (float("nan"), 0.5, -2.0):
         with pytest.raises(ValueError, match="eta must be a finite index of refraction >= 1"):
             render_in_scene(data, user_scene, "blob", eta=eta)
+
+
+def test_world_size_against_the_pitch(user_scene):
+    """The blob is a sphere of radius 1 scene unit (area 4π), the sample 16 x 16 texels of
+    1 mm. Without ``unit_mm`` the sample covers the chart: texel sizes in mm whose mean area
+    is the pitch's square (``distortion`` reported zeros before); with ``unit_mm`` = 1 its
+    texels are ~0.2 mm, five times too small, and a PitchMismatch warning says so; at the
+    unit that makes them 1 mm it is silent. The exitance does not depend on the unit (the
+    transport reads area ratios), to round-off."""
+    import warnings
+
+    from gensss.render import PitchMismatch, distortion
+
+    ply = user_scene.with_name("blob.ply")
+    data = homogeneous(width=16, height=16, kernel=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PitchMismatch)
+        free = render_in_scene(data, _dict_scene(ply), "blob", seed=1)
+    irr = free.irradiance
+    np.testing.assert_allclose(irr.area[irr.valid].mean(), 1.0, rtol=1e-9)
+    d = distortion(irr)
+    assert 0.5 < d["area"]["median"] < 1.5 and d["u"]["min"] < 0.3 * d["u"]["max"]
+    assert (irr.texel_mm[:, irr.valid] > 0).all() and (irr.texel_mm[:, ~irr.valid] == 0).all()
+    with pytest.warns(PitchMismatch, match=r"shape 'blob': its texels are 0\.2\d* mm .*unit_mm"
+                      r"=1\), the data's pitch is 1 mm: the material is drawn 0\.2\d*x"):
+        small = render_in_scene(data, _dict_scene(ply), "blob", seed=1, unit_mm=1.0)
+    np.testing.assert_allclose(small.B, free.B, rtol=1e-10)
+    assert small.irradiance.layout.mm_per_unit == 1.0
+    fit = irr.layout.mm_per_unit                         # the unit that makes texels 1 mm
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PitchMismatch)
+        same = render_in_scene(data, _dict_scene(ply), "blob", seed=1, unit_mm=fit)
+    np.testing.assert_allclose(same.irradiance.texel_mm, irr.texel_mm, rtol=1e-12)
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "1"):
+        with pytest.raises(ValueError, match="unit_mm must be a positive finite number"):
+            render_in_scene(data, _dict_scene(ply), "blob", unit_mm=bad)
