@@ -779,6 +779,28 @@ def render(rep: Any, scene: Scene | str | os.PathLike, *, scale: str | None = No
     return render_with(rep, irr, scale=scale, seed=seed, spp=spp, size=size, device=device)
 
 
+def _xml_params(params) -> dict[str, str]:
+    """``params`` of :func:`render_in_scene` as Mitsuba's XML parser takes them (strings; a
+    boolean as ``true``/``false``)."""
+    if params is None:
+        return {}
+    if not isinstance(params, dict):
+        raise ValueError(f"params must be a dict of the XML scene's parameters, got "
+                         f"{type(params).__name__}")
+    out = {}
+    for k, v in params.items():
+        if not (isinstance(k, str) and k.isidentifier()):
+            raise ValueError(f"params: {k!r} is not a parameter name (the name of $name)")
+        if isinstance(v, bool):
+            out[k] = "true" if v else "false"
+        elif isinstance(v, (str, int, float, np.integer, np.floating)):
+            out[k] = str(v)
+        else:
+            raise ValueError(f"params[{k!r}]: give a number, a string or a boolean, got "
+                             f"{type(v).__name__}")
+    return out
+
+
 def _check_eta(eta) -> None:
     """``eta`` None (the material's) or a finite index of refraction >= 1 (as a scene file's)."""
     if eta is not None and not (is_positive_real(eta) and eta >= 1.0):
@@ -789,8 +811,8 @@ def _check_eta(eta) -> None:
 def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id: str, *,
                     seed: int = 0, spp: int | None = None, light_samples: int = 16,
                     eta: float | None = None, fresnel_out: bool = False,
-                    unit_mm: float | None = None, variant: str | None = None,
-                    device=None) -> RenderResult:
+                    unit_mm: float | None = None, params: dict | None = None,
+                    variant: str | None = None, device=None) -> RenderResult:
     """Render ``rep`` as the translucent material of one shape of your own Mitsuba 3 scene.
 
     The shape ``shape_id`` must be a triangle mesh (``ply``, ``obj``, ``serialized`` or a
@@ -830,6 +852,10 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         :func:`distortion` of ``irradiance`` reports it against the pitch (with ``unit_mm``
         None the mean texel area is the pitch's square by construction: what it shows is the
         stretch between u and v and across the chart).
+    params : dict, optional
+        Values of an XML scene's ``$name`` parameters (``{"name": value}``; numbers, strings
+        and booleans), as ``mitsuba.load_file`` takes them; they replace its ``<default>``
+        values.
     variant : str, optional
     device : torch device, optional
 
@@ -861,6 +887,9 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         ("fresnel_out",) if fresnel_out else ()))
     _check_eta(eta)
     if isinstance(mitsuba_scene, dict):
+        if params:
+            raise ValueError("params= give the $name parameters of an XML scene; a scene dict "
+                             "holds its values itself")
         ids = [k for k in mitsuba_scene if k != "type"] + [
             v["id"] for v in mitsuba_scene.values() if isinstance(v, dict) and "id" in v]
         if shape_id not in ids:
@@ -872,16 +901,19 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         world = mi.load_dict(mitsuba_scene, optimize=False)
         where = "the scene dict"
     else:
-        p = Path(mitsuba_scene)
+        p = Path(mitsuba_scene).expanduser()
         if not p.is_file():
             raise FileNotFoundError(f"no Mitsuba scene file {p}")
         try:
-            ids = [e.get("id") for e in ET.parse(p).getroot().iter() if e.get("id")]
+            ET.parse(p)
         except ET.ParseError as e:
             raise ValueError(f"{p}: not a valid XML file ({e})") from None
-        if shape_id not in ids:
-            raise ValueError(f"{p}: no element with id {shape_id!r} (ids: {', '.join(ids)})")
-        world = mi.load_file(str(p), optimize=False)  # (see the dict's)
+        try:  # (optimize=False: see the dict's)
+            world = mi.load_file(str(p), optimize=False, **_xml_params(params))
+        except RuntimeError as e:  # Mitsuba's message names the file, line and problem
+            hint = ("; give its value in params={'name': value}" if "undefined parameter"
+                    in str(e) else "")
+            raise ValueError(f"{p}: Mitsuba cannot load it: {e}{hint}") from None
         where = str(p)
     if not world.sensors():
         raise ValueError(f"{where} has no sensor: the final image needs a camera")
@@ -889,8 +921,9 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         warnings.warn(f"{where} has {len(world.sensors())} sensors; the first renders the "
                       "image", stacklevel=2)
     shapes = [s for s in world.shapes() if s.id() == shape_id]
-    if not shapes:
-        raise ValueError(f"the scene has no shape with id {shape_id!r}")
+    if not shapes:  # (an XML's shapes may come from its <include> files: asked of Mitsuba)
+        ids = ", ".join(sorted({s.id() for s in world.shapes() if s.id()})) or "none"
+        raise ValueError(f"{where} has no shape with id {shape_id!r} (shape ids: {ids})")
     shape = shapes[0]
     if not shape.is_mesh() or "vertex_positions" not in mi.traverse(shape).keys():
         # (Mitsuba 3.9's rectangle is a Mesh whose vertices are not exposed: not usable)

@@ -76,7 +76,7 @@ def test_xml_scene(user_scene):
 
 def test_errors(user_scene):
     data = homogeneous(width=24, height=16, kernel=5)
-    with pytest.raises(ValueError, match="no element with id 'nope'"):
+    with pytest.raises(ValueError, match=r"has no shape with id 'nope' \(shape ids: ball, blob"):
         render_in_scene(data, user_scene, "nope")
     with pytest.raises(ValueError, match="'ball' is not a triangle mesh"):
         render_in_scene(data, user_scene, "ball")
@@ -185,3 +185,44 @@ def test_world_size_against_the_pitch(user_scene):
     for bad in (0.0, -1.0, float("nan"), float("inf"), "1"):
         with pytest.raises(ValueError, match="unit_mm must be a positive finite number"):
             render_in_scene(data, _dict_scene(ply), "blob", unit_mm=bad)
+
+
+def test_xml_parameters_and_includes(user_scene, tmp_path):
+    """An XML scene's $name parameters could not be given values (a scene with one failed to
+    load), and a translucent shape in an <include>d file was refused as "no element with
+    id" (the ids were read from the main file only)."""
+    import warnings
+
+    text = user_scene.read_text()
+    blob = text[text.index('  <shape type="ply" id="blob">'):text.index('  <shape type="sphere"')]
+    (tmp_path / "objects.xml").write_text(f'<scene version="3.0.0">\n{blob}</scene>\n')
+    main = tmp_path / "main.xml"
+    main.write_text(text.replace(blob, '  <include filename="objects.xml"/>\n')
+                    .replace('<scene version="3.0.0">',
+                             '<scene version="3.0.0">\n  <default name="power" value="40"/>')
+                    .replace('<rgb name="intensity" value="40"/>',
+                             '<rgb name="intensity" value="$power"/>')
+                    .replace('<float name="fov" value="35"/>', '<float name="fov" value="$fov"/>'))
+    data = homogeneous(width=24, height=16, kernel=5)
+    with pytest.raises(ValueError, match=r"main.xml: Mitsuba cannot load it: .*undefined "
+                       r"parameter: \$fov; give its value in params="):
+        render_in_scene(data, main, "blob", seed=1)
+    ref = render_in_scene(data, user_scene, "blob", seed=1)
+    got = render_in_scene(data, main, "blob", seed=1, params={"fov": 35})
+    np.testing.assert_allclose(got.E, ref.E, rtol=1e-6)
+    np.testing.assert_allclose(got.image, ref.image, rtol=1e-5, atol=1e-7)
+    twice = render_in_scene(data, main, "blob", seed=1, params={"fov": 35.0, "power": 80})
+    np.testing.assert_allclose(twice.E, 2 * ref.E, rtol=1e-6)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        render_in_scene(data, main, "blob", seed=1, params={"fov": "35", "power": 0})
+    assert any("no light of" in str(x.message) for x in w)
+    for bad, says in (({"fov": [35]}, r"params\['fov'\]: give a number, a string or a boolean"),
+                      ({"1x": 3}, "params: '1x' is not a parameter name"),
+                      ("fov=35", "params must be a dict"),
+                      ({"fov": 35, "nope": 1}, r"unused parameters:\s+- \$nope=1")):
+        with pytest.raises(ValueError, match=says):
+            render_in_scene(data, main, "blob", params=bad)
+    with pytest.raises(ValueError, match=r"params= give the \$name parameters of an XML scene"):
+        render_in_scene(data, _dict_scene(user_scene.with_name("blob.ply")), "blob",
+                        params={"fov": 35})
