@@ -5,6 +5,10 @@ name in a scene, printing each stage as it runs, and writes ``out.exr`` (linear)
 (sRGB), ``out_E.png`` and ``out_B.png`` (the irradiance and exitance maps on the object's
 chart). With ``--reference DATA`` it also renders the data under the same irradiance and
 seed, and writes ``out_reference.exr``/``.png``, ``out_diff_x10.png`` and the image metrics.
+
+The scene is a gensss scene (a name of ``data-synth/scenes`` or a ``.toml``) or one's own
+Mitsuba 3 XML file (``--scene my.xml --shape ID``, with ``--unit-mm`` and ``--param
+NAME=VALUE``), rendered by :func:`gensss.render.render_in_scene`.
 """
 
 from __future__ import annotations
@@ -33,7 +37,6 @@ def _load(spec: str, scale: str | None):
 
 def run(a: argparse.Namespace) -> int:
     from ..scale import current
-    from . import image
     from .pipeline import distortion, irradiance, render_with
     from .scene import load_scene
 
@@ -43,6 +46,12 @@ def run(a: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise FileNotFoundError(f"output directory {out.parent} does not exist")
     scale = current(a.scale)
+    if Path(a.scene).suffix.lower() == ".xml":
+        return _run_xml(a, out, scale)
+    for opt, v in (("--shape", a.shape), ("--unit-mm", a.unit_mm), ("--param", a.param)):
+        if v is not None:
+            raise ValueError(f"{opt} is for a Mitsuba XML scene (--scene FILE.xml); "
+                             f"{a.scene!r} is a gensss scene")
     scene = load_scene(a.scene)
     if a.effects is not None:
         scene = scene.with_effects([e for e in a.effects.split(",") if e])
@@ -65,19 +74,64 @@ def run(a: argparse.Namespace) -> int:
     s = res.log.seconds
     print(f"transport {s['transport']:.2f} s ({res.log.transport_method}), final "
           f"{s['final']:.2f} s (max_depth {res.log.max_depth})", flush=True)
-    stem = out.with_suffix("")
-    rr = m = None
-    if ref is not None:  # compared before anything is written: a failure leaves no files
+    rr = None
+    if ref is not None:
         rr = render_with(ref, irr, scale=scale, seed=a.seed, spp=a.spp)
-        m = image.compare(rr.image, res.image, exposure=a.exposure)
+    return _write(out, res, rr, a.exposure)
+
+
+def _run_xml(a: argparse.Namespace, out: Path, scale: str) -> int:
+    """One's own Mitsuba XML scene: ``render_in_scene`` for the input and the reference."""
+    from .pipeline import distortion, render_in_scene
+
+    if a.shape is None:
+        raise ValueError(f"--scene {a.scene}: a Mitsuba XML scene needs --shape ID, the id of "
+                         "the translucent shape")
+    if a.effects is not None:
+        raise ValueError("--effects is for gensss scenes; a Mitsuba scene's effects are its "
+                         "own (its lights, integrator and BSDFs)")
+    params = {}
+    for item in a.param or []:
+        name, eq, value = item.partition("=")
+        if not eq or not name:
+            raise ValueError(f"--param {item!r}: give NAME=VALUE (the XML's $NAME)")
+        params[name] = value
+    rep = _load(a.input, scale)
+    ref = _load(a.reference, scale) if a.reference else None
+    kw = {"seed": a.seed, "spp": a.spp, "unit_mm": a.unit_mm, "params": params,
+          "pitch_mm": a.pitch_mm}
+    print(f"Mitsuba scene {a.scene}, shape {a.shape!r}, "
+          f"{f'{a.spp} spp' if a.spp else 'its own spp'}", flush=True)
+    print("[1/3] irradiance + [2/3] transport + [3/3] final image ...", end=" ", flush=True)
+    res = render_in_scene(rep, a.scene, a.shape, **kw)
+    s = res.log.seconds
+    print(f"irradiance {s['irradiance']:.2f} s ({res.log.variant}; {res.log.texels} texels, "
+          f"{res.log.shadow_rays} shadow rays), transport {s['transport']:.2f} s "
+          f"({res.log.transport_method}), final {s['final']:.2f} s", flush=True)
+    dist = distortion(res.irradiance)
+    print(f"      texel size / pitch: u {dist['u']['median']:.2f} (min {dist['u']['min']:.2f},"
+          f" max {dist['u']['max']:.2f}), v {dist['v']['median']:.2f}"
+          + ("" if a.unit_mm else " (no --unit-mm: the sample covers the shape's chart)"),
+          flush=True)
+    rr = render_in_scene(ref, a.scene, a.shape, **kw) if ref is not None else None
+    return _write(out, res, rr, a.exposure)
+
+
+def _write(out: Path, res, rr, exposure: float) -> int:
+    """The image, its E and B maps and, with a reference ``rr``, the reference and the x10
+    difference; compared before anything is written, so a failure leaves no files."""
+    from . import image
+
+    stem = out.with_suffix("")
+    m = image.compare(rr.image, res.image, exposure=exposure) if rr is not None else None
     written = [image.write_exr(out, res.image),
-               image.write_png(stem.with_name(stem.name + ".png"), res.image, a.exposure),
+               image.write_png(stem.with_name(stem.name + ".png"), res.image, exposure),
                image.save_map_png(stem.with_name(stem.name + "_E.png"), res.E),
                image.save_map_png(stem.with_name(stem.name + "_B.png"), res.B)]
     if rr is not None:
         written += [image.write_exr(stem.with_name(stem.name + "_reference.exr"), rr.image),
                     image.write_png(stem.with_name(stem.name + "_reference.png"), rr.image,
-                                    a.exposure)]
+                                    exposure)]
         # jet's colours are display values already: written as they are, not sRGB-encoded
         # again (a zero difference was (0, 0, 188), jet's (0, 0, 128) in the book's figures)
         written.append(image.write_display_png(stem.with_name(stem.name + "_diff_x10.png"),
@@ -98,7 +152,8 @@ def add_parser(sub, parents=()) -> None:
     r = sub.add_parser("render", parents=list(parents),
                        help="render a model or data set in a scene (Mitsuba 3)")
     r.add_argument("input", help="model (.npz), data (.npy) or a material name")
-    r.add_argument("--scene", required=True, help="scene name (data-synth/scenes) or .toml")
+    r.add_argument("--scene", required=True,
+                   help="scene name (data-synth/scenes), a .toml, or a Mitsuba 3 .xml")
     r.add_argument("-o", "--output", required=True, help="linear image (.exr)")
     r.add_argument("--reference", default=None,
                    help="data (.npy or material name) rendered under the same light and seed")
@@ -113,4 +168,12 @@ def add_parser(sub, parents=()) -> None:
     r.add_argument("--pitch-mm", type=_positive_float, default=None,
                    help="texel pitch of the sample (mm), for a model file that does not hold "
                         "it (written before models kept their data's pitch)")
+    x = r.add_argument_group("one's own Mitsuba 3 scene (--scene FILE.xml)")
+    x.add_argument("--shape", default=None,
+                   help="id of the translucent shape (a triangle mesh with uvs)")
+    x.add_argument("--unit-mm", type=_positive_float, default=None,
+                   help="millimetres per scene unit (1000 for metres): warns when the "
+                        "shape's texels are not the data's pitch")
+    x.add_argument("--param", action="append", default=None, metavar="NAME=VALUE",
+                   help="a value for the XML's $NAME (repeat for several)")
     r.set_defaults(func=run)

@@ -812,7 +812,8 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
                     seed: int = 0, spp: int | None = None, light_samples: int = 16,
                     eta: float | None = None, fresnel_out: bool = False,
                     unit_mm: float | None = None, params: dict | None = None,
-                    variant: str | None = None, device=None) -> RenderResult:
+                    pitch_mm: float | None = None, variant: str | None = None,
+                    device=None) -> RenderResult:
     """Render ``rep`` as the translucent material of one shape of your own Mitsuba 3 scene.
 
     The shape ``shape_id`` must be a triangle mesh (``ply``, ``obj``, ``serialized`` or a
@@ -845,13 +846,17 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         chart puts it, so a sample stretched over an object larger than its W x H texels of
         ``pitch_mm`` scatters light proportionally farther in the world. Given, the texels'
         world size is compared with the data's pitch and a :class:`PitchMismatch` warning
-        says when their median size (sqrt of area) is more than 1.5x off (a representation
-        that carries no pitch is taken as 1 mm, without the warning); without ``unit_mm`` the
-        scene's size is not known, and the sample is taken to cover the shape's chart.
+        says when their median size (sqrt of area) is more than 1.5x off (a pitch not known,
+        from ``pitch_mm`` or the representation, is taken as 1 mm, without the warning);
+        without ``unit_mm`` the scene's size is not known, and the sample is taken to cover
+        the shape's chart.
         Either way ``irradiance.texel_mm`` holds the texels' size along u and v in mm and
         :func:`distortion` of ``irradiance`` reports it against the pitch (with ``unit_mm``
         None the mean texel area is the pitch's square by construction: what it shows is the
         stretch between u and v and across the chart).
+    pitch_mm : float, optional
+        The data's texel pitch, for a representation that carries none (a model file written
+        before models kept it); else ``rep.pitch_mm``.
     params : dict, optional
         Values of an XML scene's ``$name`` parameters (``{"name": value}``; numbers, strings
         and booleans), as ``mitsuba.load_file`` takes them; they replace its ``<default>``
@@ -936,8 +941,12 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     if shape.emitter() is not None:
         raise ValueError(f"shape {shape_id!r} is already an emitter")
     W, H = int(rep.width), int(rep.height)
-    known = getattr(rep, "pitch_mm", None) is not None
-    pitch = float(rep.pitch_mm) if known else 1.0
+    if pitch_mm is None:
+        pitch_mm = getattr(rep, "pitch_mm", None)
+    elif not is_positive_real(pitch_mm):
+        raise ValueError(f"pitch_mm must be a positive finite number, got {pitch_mm!r}")
+    known = pitch_mm is not None
+    pitch = float(pitch_mm) if known else 1.0
     if eta is None:
         meta = getattr(rep, "meta", None) or {}
         mats = meta.get("materials") or {}

@@ -4,6 +4,8 @@ import pytest
 
 pytest.importorskip("mitsuba")
 
+from conftest import homogeneous  # noqa: E402
+
 from gensss.cli import main  # noqa: E402
 
 pytestmark = pytest.mark.mitsuba
@@ -77,3 +79,51 @@ def test_a_model_of_ones_own_data_renders_alone(tmp_path, capsys):
                  "--pitch-mm", "0.3"]) == 0
     a, b = gs.render.read_exr(tmp_path / "a.exr"), gs.render.read_exr(tmp_path / "b.exr")
     assert np.array_equal(a, b)  # the same sample at the same scale: the same image
+
+
+def test_render_in_ones_own_mitsuba_scene(user_scene, tmp_path, capsys):
+    """``--scene FILE.xml --shape ID``: one's own Mitsuba scene from the command line (it
+    was reachable from Python only), with its $name parameters, the world unit and the
+    reference; the gensss-scene options it cannot take, and those it needs, are named."""
+    import numpy as np
+
+    import gensss as gs
+    from gensss.render import read_exr, render_in_scene
+
+    xml = tmp_path / "own.xml"
+    xml.write_text(user_scene.read_text().replace('<integer name="sample_count" value="8"/>',
+                                                  '<integer name="sample_count" value="$n"/>'))
+    data = homogeneous(width=24, height=16, kernel=5)
+    data.save(tmp_path / "d.npy")
+    out = tmp_path / "x.exr"
+    args = ["render", str(tmp_path / "d.npy"), "--scene", str(xml), "--shape", "blob", "-o",
+            str(out), "--param", "n=4", "--reference", str(tmp_path / "d.npy")]
+    assert main(args + ["--unit-mm", "4.6"]) == 0
+    text = capsys.readouterr().out
+    assert f"Mitsuba scene {xml}, shape 'blob'" in text and "texel size / pitch: u" in text
+    # the data against itself, the scene loaded twice: the final images agree to float32
+    # round-off of Mitsuba's sums (1.5e-7 of a peak of 0.6 measured: PSNR 155 dB)
+    import re
+
+    assert float(re.search(r"PSNR (\S+) dB", text).group(1)) > 120, text
+    for name in ("x.exr", "x.png", "x_E.png", "x_B.png", "x_reference.exr", "x_diff_x10.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    want = render_in_scene(gs.load_data(tmp_path / "d.npy"), xml, "blob", params={"n": 4},
+                           unit_mm=4.6)
+    np.testing.assert_allclose(read_exr(out), want.image, rtol=1e-6, atol=1e-7)
+    with pytest.warns(gs.render.PitchMismatch, match=r"the material is drawn 0\.1\d*x"):
+        assert main(args + ["--unit-mm", "1"]) == 0
+    capsys.readouterr()
+    for extra, says in ((["--shape", "blob"], "--shape is for a Mitsuba XML scene"),
+                        (["--unit-mm", "1"], "--unit-mm is for a Mitsuba XML scene")):
+        assert main(["render", "jade", "--scene", "plane", "-o", str(out), *extra]) == 2
+        assert says in capsys.readouterr().err
+    for cut, says in ((["--shape", "blob"], "needs --shape ID"),
+                      (["--param", "n=4"], r"undefined parameter: $n; give its value")):
+        bad = [x for x in args if x not in cut]
+        assert main(bad) == 2
+        assert says in capsys.readouterr().err
+    assert main(args + ["--effects", "shadowing"]) == 2
+    assert "--effects is for gensss scenes" in capsys.readouterr().err
+    assert main(args[:-2] + ["--param", "n"]) == 2
+    assert "--param 'n': give NAME=VALUE" in capsys.readouterr().err
