@@ -597,8 +597,12 @@ def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True
         if p.is_dir():
             raise IsADirectoryError(f"{p} is a directory, not a file of a data set")
         if not p.exists():
-            raise FileNotFoundError(f"{p}: no such file (a data set is a .npy plus its .json "
-                                    "sidecar); check the path")
+            bare = p == js and npy.is_file()  # an array of one's own, saved with np.save
+            raise FileNotFoundError(
+                f"{p}: no such file (a data set is a .npy plus its .json sidecar); " + (
+                    f"for an array of your own: gensss.ScatteringData(np.load({str(npy)!r}), "
+                    "width=W, height=H, kernel=k, pitch_mm=...).save(...) writes the pair"
+                    if bare else "check the path"))
     head = _read_sidecar(npy, js, verify)
     try:
         arr = np.load(npy, mmap_mode="r" if mmap else None, allow_pickle=False)

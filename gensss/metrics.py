@@ -88,11 +88,31 @@ def psnr(a: Any, reference: Any, *, peak: float | None = None) -> float:
     return 20.0 * np.log10(p / e)
 
 
+def _same_sample(model: Any, data: Any, who: str) -> None:
+    """Refuse a representation and data of different samples (width, height, kernel): a
+    transposed sample has the same N and D and gave a number without a word."""
+    try:
+        m = (int(model.width), int(model.height), int(model.kernel))
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(f"{who}: model must be a representation with width, height and kernel "
+                        f"(a GenSSSModel, a baseline); got {type(model).__name__}") from None
+    try:
+        d = (int(data.width), int(data.height), int(data.kernel))
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(f"{who}: data must be a ScatteringData; got "
+                        f"{type(data).__name__}") from None
+    if m != d:
+        raise ValueError(f"{who}: the model is of a {m[0]} x {m[1]} sample (k = {m[2]}), the "
+                         f"data {d[0]} x {d[1]} (k = {d[2]}): compare a model with the data it "
+                         "was fitted to")
+
+
 def compression_ratio(model: Any, data: Any) -> float:
     """Factored size / measured size (the paper's CR, e.g. 1/298), sizes as the paper counts
     them: every stored scalar a double."""
     from .storage import measured_bytes
 
+    _same_sample(model, data, "compression_ratio")
     meas = measured_bytes(data.width, data.height, data.kernel)
     return model.storage_bytes() / meas
 
@@ -100,6 +120,7 @@ def compression_ratio(model: Any, data: Any) -> float:
 def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int = 4096
                ) -> Any:
     """RMSE of a representation against the data, over all rows, reconstructed in blocks."""
+    _same_sample(model, data, "model_rmse")
     N = data.n_texels
     acc, scale = np.zeros(3), None  # the sums of squares are acc * 4**scale
     for s in range(0, N, block):

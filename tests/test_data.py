@@ -117,8 +117,13 @@ def test_a_model_file_is_not_a_data_set(tmp_path, small):
 
 
 def test_missing_corrupt_newer_files(tmp_path, small):
-    with pytest.raises(FileNotFoundError, match="no such file"):
+    with pytest.raises(FileNotFoundError, match="no such file.*check the path"):
         gs.load_data(tmp_path / "nope")
+    # an array of one's own saved with np.save: the message says how to give it a sidecar
+    np.save(tmp_path / "raw.npy", small.values)
+    with pytest.raises(FileNotFoundError, match=r"raw.json: no such file .*for an array of your "
+                       r"own: gensss.ScatteringData\(np.load\('.*raw.npy'\), width=W"):
+        gs.load_data(tmp_path / "raw.npy")
     small.save(tmp_path / "a")
     # truncated array
     raw = (tmp_path / "a.npy").read_bytes()

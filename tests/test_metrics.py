@@ -133,3 +133,22 @@ def test_rmse_of_no_entries_is_zero_per_channel_too():
 def test_psnr_says_why_the_peak_is_refused(ref, peak, msg):
     with pytest.raises(ValueError, match=re.escape(f"psnr needs a positive peak; {msg}")):
         M.psnr(ref + 0.5, ref, peak=peak)
+
+
+def test_a_model_and_data_of_different_samples_are_refused():
+    """A model compared with data of another sample: a transposed sample (same N and D) gave
+    an RMSE and a CR without a word, one of other N failed with "rows: index out of range",
+    one of another kernel with a broadcasting error."""
+    import gensss as gs
+
+    m = gs.fit(make_data(8, 6, 5), K=1, transform=1, genes=np.ones((3, 1)))
+    for other, says in ((make_data(6, 8, 5), "the data 6 x 8 \\(k = 5\\)"),
+                        (make_data(12, 6, 5), "the data 12 x 6 \\(k = 5\\)"),
+                        (make_data(8, 6, 3), "the data 8 x 6 \\(k = 3\\)")):
+        for f in (gs.metrics.model_rmse, gs.metrics.compression_ratio):
+            with pytest.raises(ValueError, match=f"{f.__name__}: the model is of a 8 x 6 sample "
+                               f"\\(k = 5\\), {says}: compare a model with the data it was"):
+                f(m, other)
+    with pytest.raises(TypeError, match="model_rmse: data must be a ScatteringData"):
+        gs.metrics.model_rmse(m, np.zeros((3, 48, 25)))
+    assert gs.metrics.model_rmse(m, make_data(8, 6, 5)) > 0     # its own data: a number

@@ -642,9 +642,16 @@ def _irr_scalar(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, isp
 
 # ---- stage 2 + 3 ---------------------------------------------------------------------------
 def _transport(rep, irr: Irradiance, log: RenderLog, device=None) -> np.ndarray:
-    from .transport import transport, transport_method
+    from .transport import _geometry, transport, transport_method
 
     t0 = time.perf_counter()
+    (W, H), k = irr.layout.sample, irr.layout.kernel
+    if _geometry(rep, "render") != (W, H, k):
+        w, h, kk = _geometry(rep, "render")
+        raise ValueError(f"{type(rep).__name__} {getattr(rep, 'name', '')!r} is of a {w} x {h} "
+                         f"sample (k = {kk}), the irradiance of a {W} x {H} sample (k = {k}): "
+                         "compute the irradiance with this representation or its data "
+                         "(irradiance(scene, rep))")
     pitch = getattr(rep, "pitch_mm", None)
     if pitch is not None and not math.isclose(pitch, irr.layout.pitch_mm, rel_tol=1e-9):
         # the geometry= override of irradiance may mean it; a model of another sample may not

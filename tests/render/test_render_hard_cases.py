@@ -278,3 +278,15 @@ def test_image_files_read_a_3_by_3_layout_as_what_they_hold(tmp_path):
     red_render[..., 0] = 1.0              # a 3 x 3 render, red
     write_png(tmp_path / "r.png", red_render, exposure=1.0)
     assert (np.asarray(Image.open(tmp_path / "r.png"))[..., :3] == [255, 0, 0]).all()
+
+
+def test_a_representation_of_another_sample_is_refused_by_render_with():
+    """The irradiance is of one sample; a representation of another (transposed, or of
+    another kernel) failed with a message about E's shape, or rendered on the other's layout
+    without a word (another kernel)."""
+    irr = irradiance(load_scene("plane").with_effects([]), homogeneous(width=24, height=20))
+    for rep, says in ((homogeneous(width=20, height=24), "a 20 x 24 sample \\(k = 7\\)"),
+                      (homogeneous(kernel=5), "a 24 x 20 sample \\(k = 5\\)")):
+        with pytest.raises(ValueError, match=f"'homogeneous' is of {says}, the irradiance of a "
+                           "24 x 20 sample \\(k = 7\\): compute the irradiance with this"):
+            render_with(rep, irr, size=(8, 8))
