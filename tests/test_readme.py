@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gensss_testing import make_data
+from gensss_testing import make_data, write_user_scene
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -26,8 +26,10 @@ def _blocks() -> list[tuple[str, str]]:
 def test_readme_own_data_flow_runs_as_written(tmp_path, monkeypatch):
     blocks = _blocks()
     python = [b for lang, b in blocks if lang == "python"]
-    shell = [line for lang, b in blocks if lang == "bash" for line in b.splitlines()
-             if line.strip()]
+    # commands, a line ending in a backslash joined with the next, comment lines left out
+    shell = [line for lang, b in blocks if lang == "bash"
+             for line in b.replace("\\\n", " ").splitlines()
+             if line.strip() and not line.lstrip().startswith("#")]
     assert len(python) >= 2 and len(shell) >= 3, blocks  # the section still has its examples
     d = make_data()
     monkeypatch.chdir(tmp_path)
@@ -40,6 +42,8 @@ def test_readme_own_data_flow_runs_as_written(tmp_path, monkeypatch):
     assert set(ns["points"]) == {"GenSSS K=5", "svd", "tucker", "nmf", "subedit", "blend"}
     assert all(t > 0 and e > 0 for t, e in ns["points"].values()), ns["points"]
     assert (tmp_path / "my-jade-cost.png").read_bytes()[:4] == b"\x89PNG"
+    # the README's own Mitsuba scene: a translucent shape 'bunny' and a $spp parameter
+    write_user_scene(tmp_path, name="my_scene.xml", shape_id="bunny", spp="$spp")
     for line in shell:
         argv = shlex.split(line.split(" #")[0])
         assert argv[0] == ".venv/bin/python", line  # the README's interpreter, replaced here
@@ -47,3 +51,4 @@ def test_readme_own_data_flow_runs_as_written(tmp_path, monkeypatch):
                               text=True, timeout=600)
         assert proc.returncode == 0, f"{line}\n{proc.stdout}\n{proc.stderr}"
     assert (tmp_path / "jade.exr").is_file() and (tmp_path / "jade.png").is_file()
+    assert (tmp_path / "bunny.exr").is_file() and (tmp_path / "bunny_B.png").is_file()

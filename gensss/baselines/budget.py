@@ -398,7 +398,7 @@ def candidate_grid(method: str, data_shape_or_data: Any, budget_bytes: int, *,
 def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
                    fit_kw: dict | None = None, screen_kw: dict | None = None,
                    grid: list[dict] | None = None, device: Any = None,
-                   **fixed: Any) -> tuple[Any, list[dict]]:
+                   progress: bool = False, **fixed: Any) -> tuple[Any, list[dict]]:
     """Fit every setting of :func:`candidates` (or ``grid``) and keep the lowest RMSE.
 
     Parameters
@@ -416,6 +416,9 @@ def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
         The settings to compare; default :func:`candidates`.
     device : optional
         Passed to the fit where it takes one (NMF, SVD).
+    progress : bool
+        A tqdm progress bar over the settings (a widget in Jupyter with ipywidgets), with the
+        best RMSE so far: on measured data of the paper's size one NMF setting takes minutes.
     **fixed
         As for :func:`match_storage`.
 
@@ -442,24 +445,44 @@ def best_at_budget(method: str, data: ScatteringData, budget_bytes: int, *,
         kw["device"] = device
     skw = {**kw, **(screen_kw or {})}
     best, table = None, []
-    for p in grid:
-        t0 = time.perf_counter()
-        m = _fit(method, data, **p, **skw)
-        row = {"params": dict(p), "bytes": int(m.storage_bytes()),
-               "rel_gap": m.storage_bytes() / budget - 1.0, "rmse": model_rmse(m, data),
-               "seconds": time.perf_counter() - t0, "best": False}
-        if method == "nmf":
-            row["n_iter"], row["converged"] = m.n_iter_, m.converged_
-        table.append(row)
-        if best is None or row["rmse"] < best[1]["rmse"]:
-            best = (m, row)
-    best[1]["best"] = True
-    if screen_kw:
-        t0 = time.perf_counter()
-        m = _fit(method, data, **best[1]["params"], **kw)
-        best[1]["refit_seconds"] = time.perf_counter() - t0
-        best[1]["refit_rmse"] = model_rmse(m, data)
-        if method == "nmf":
-            best[1]["refit_n_iter"], best[1]["refit_converged"] = m.n_iter_, m.converged_
-        best = (m, best[1])
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(grid) + bool(screen_kw), unit="fit",
+                   desc=f"{method} at {budget / 1024:.1f} KiB")
+    try:
+        for p in grid:
+            if bar is not None:
+                bar.set_postfix_str(", ".join(f"{k}={v}" for k, v in p.items()), refresh=True)
+            t0 = time.perf_counter()
+            m = _fit(method, data, **p, **skw)
+            row = {"params": dict(p), "bytes": int(m.storage_bytes()),
+                   "rel_gap": m.storage_bytes() / budget - 1.0, "rmse": model_rmse(m, data),
+                   "seconds": time.perf_counter() - t0, "best": False}
+            if method == "nmf":
+                row["n_iter"], row["converged"] = m.n_iter_, m.converged_
+            table.append(row)
+            if best is None or row["rmse"] < best[1]["rmse"]:
+                best = (m, row)
+            if bar is not None:
+                bar.update(1)
+                bar.set_description_str(f"{method} at {budget / 1024:.1f} KiB, best RMSE "
+                                        f"{best[1]['rmse']:.3g}", refresh=False)
+        best[1]["best"] = True
+        if screen_kw:
+            if bar is not None:
+                bar.set_postfix_str("refit of the best", refresh=True)
+            t0 = time.perf_counter()
+            m = _fit(method, data, **best[1]["params"], **kw)
+            best[1]["refit_seconds"] = time.perf_counter() - t0
+            best[1]["refit_rmse"] = model_rmse(m, data)
+            if method == "nmf":
+                best[1]["refit_n_iter"], best[1]["refit_converged"] = m.n_iter_, m.converged_
+            best = (m, best[1])
+            if bar is not None:
+                bar.update(1)
+    finally:  # also when a fit raises: no bar left open
+        if bar is not None:
+            bar.close()
     return best[0], table

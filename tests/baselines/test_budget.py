@@ -154,6 +154,24 @@ def test_best_at_budget_keeps_lowest_rmse():
     assert win["refit_rmse"] == gs.metrics.model_rmse(m3, d) <= win["rmse"]
 
 
+def test_best_at_budget_shows_its_progress_when_asked(capsys):
+    """One bar over the settings (and the refit), naming the method, the budget and the best
+    RMSE so far; silent by default, as gs.fit; closed when a fit fails."""
+    d = diffuse(width=16, height=14, kernel=5)
+    b = gensss_bytes(d.width, d.height, d.kernel, 4)
+    grid = [{"rank": 1, "n_clusters": 2}, {"rank": 2, "n_clusters": 1}]
+    best_at_budget("nmf", d, b, fit_kw={"rng": 0, "n_init": 1}, grid=grid)
+    assert capsys.readouterr().err == ""
+    m, t = best_at_budget("nmf", d, b, fit_kw={"rng": 0, "n_init": 1}, grid=grid,
+                          screen_kw={"tol": 1e-2}, progress=True)
+    err = capsys.readouterr().err
+    best = min(r["rmse"] for r in t)
+    assert f"nmf at {b / 1024:.1f} KiB, best RMSE {best:.3g}" in err and "3/3" in err, err
+    with pytest.raises(ValueError):
+        best_at_budget("nmf", d, b, grid=[{"rank": 0, "n_clusters": 1}], progress=True)
+    assert "0/1" in capsys.readouterr().err
+
+
 def test_errors():
     with pytest.raises(ValueError, match="too small for tucker"):
         match_storage("tucker", BLUE_WAX, gensss_bytes(*BLUE_WAX, 1))
