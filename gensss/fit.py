@@ -371,6 +371,15 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     Returns
     -------
     GenSSSModel
+
+    Notes
+    -----
+    Memory: besides the data (which may stay memory-mapped), the fit holds one channel's
+    residual in the data's dtype, the search sample and the factors. Measured on float32
+    data with the default ``search_rows``, the peak resident memory above what the data take
+    was 1.5x the data's size for 200 x 200 texels and a 39 x 39 kernel (696 MiB of data,
+    1.0 GiB more at the peak) and 1.8x for 160 x 160 and 35 x 35 (359 MiB); on small data a
+    fixed ~100 MiB (torch's workspace) dominates.
     """
     t_start = time.perf_counter()
     dev = check_device(device)

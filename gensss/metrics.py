@@ -90,17 +90,21 @@ def psnr(a: Any, reference: Any, *, peak: float | None = None) -> float:
 
 def _same_sample(model: Any, data: Any, who: str) -> None:
     """Refuse a representation and data of different samples (width, height, kernel): a
-    transposed sample has the same N and D and gave a number without a word."""
-    try:
-        m = (int(model.width), int(model.height), int(model.kernel))
-    except (AttributeError, TypeError, ValueError):
-        raise TypeError(f"{who}: model must be a representation with width, height and kernel "
-                        f"(a GenSSSModel, a baseline); got {type(model).__name__}") from None
+    transposed sample has the same N and D and gave a number without a word. A model that
+    declares no sample (any object with ``reconstruct``) is checked by its blocks' shape."""
     try:
         d = (int(data.width), int(data.height), int(data.kernel))
     except (AttributeError, TypeError, ValueError):
         raise TypeError(f"{who}: data must be a ScatteringData; got "
                         f"{type(data).__name__}") from None
+    if not any(hasattr(model, a) for a in ("width", "height", "kernel")):
+        return
+    try:
+        m = (int(model.width), int(model.height), int(model.kernel))
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(f"{who}: model must give width, height and kernel as integers (a "
+                        f"GenSSSModel, a baseline) or none of them; got "
+                        f"{type(model).__name__}") from None
     if m != d:
         raise ValueError(f"{who}: the model is of a {m[0]} x {m[1]} sample (k = {m[2]}), the "
                          f"data {d[0]} x {d[1]} (k = {d[2]}): compare a model with the data it "
@@ -125,8 +129,12 @@ def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int =
     acc, scale = np.zeros(3), None  # the sums of squares are acc * 4**scale
     for s in range(0, N, block):
         rows = np.arange(s, min(N, s + block))
-        rec = model.reconstruct(rows)
+        rec = np.asarray(model.reconstruct(rows))
         ref = np.asarray(data.values[:, rows])
+        if rec.shape != ref.shape:
+            raise ValueError(f"model_rmse: the model's reconstruct(rows) gave shape {rec.shape} "
+                             f"for {len(rows)} rows; the data need {ref.shape} (3, rows, "
+                             "offsets): a model of another sample?")
         part, e = _scaled_sse(rec.astype(np.float64) - ref.astype(np.float64), axis=(1, 2))
         if not part.any():
             continue  # an exact block adds nothing (and must not set the scale)

@@ -152,3 +152,13 @@ def test_a_model_and_data_of_different_samples_are_refused():
     with pytest.raises(TypeError, match="model_rmse: data must be a ScatteringData"):
         gs.metrics.model_rmse(m, np.zeros((3, 48, 25)))
     assert gs.metrics.model_rmse(m, make_data(8, 6, 5)) > 0     # its own data: a number
+
+    class Bare:  # declares no sample: its blocks' shape is checked instead
+        def reconstruct(self, rows=None):
+            return m.reconstruct(rows)
+
+    assert gs.metrics.model_rmse(Bare(), make_data(8, 6, 5)) == gs.metrics.model_rmse(
+        m, make_data(8, 6, 5))
+    with pytest.raises(ValueError, match=r"model_rmse: the model's reconstruct\(rows\) gave "
+                       r"shape \(3, 48, 25\) for 48 rows; the data need \(3, 48, 9\)"):
+        gs.metrics.model_rmse(Bare(), make_data(8, 6, 3), block=64)
