@@ -72,7 +72,9 @@ _XREF = re.compile(r"\[?(?<![\w@])@([Ff]ig|[Tt]bl|[Ss]ec)-([A-Za-z0-9_]+(?:[-_][
 _CITE_GROUP = re.compile(r"\[((?:-?@[\w:.\-]+[^\]@;]*;?\s*)+)\]")
 _CITE_BARE = re.compile(r"(?<![\w@\[])@([A-Za-z][\w:\-]*\w)")
 _NUM_TD = re.compile(r"<td>(\s*[-+−]?\d[\d.,]*(?:[eE][-+]?\d+)?\s*(?:%|×|[A-Za-zµ]{1,3})?\s*)</td>")
-_DOTTED_TD = re.compile(r"<td>(\w+(?:\.\w+)+)</td>")  # module paths: may break after a dot
+_TEXT_TD = re.compile(r"<td>(.*?)</td>", re.S)  # a text cell (numbers are td.num by then)
+_LONG = re.compile(r"[\w.()=]{16,}")  # a long identifier: may break after . or _, before (
+_BREAK = re.compile(r"(?<=[A-Za-z0-9][._])(?=[A-Za-z_])|(?<=\w)(?=\()")
 _TODO: dict = {}  # what an interrupted build has not written (main reports it)
 
 
@@ -490,11 +492,19 @@ def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, 
                                       if ch.is_notebook else {})
         body, _ = exporter.from_notebook_node(nb, resources={"book": book})
         body = _NUM_TD.sub(r'<td class="num">\1</td>', body)
-        body = _DOTTED_TD.sub(lambda m: f"<td>{m.group(1).replace('.', '.<wbr>')}</td>", body)
+        body = _TEXT_TD.sub(_wrappable, body)
         (dest / ch.page).write_text(body)
     css = (TEMPLATES / "book" / "style.css").read_text()
     (dest / "style.css").write_text(css + HtmlFormatter().get_style_defs(".highlight"))
     copy_mathjax(dest)
+
+
+def _wrappable(m) -> str:
+    """A text cell whose long identifiers (module paths, calls) may wrap: one held a table of
+    text wider than its column, its scrollbar at the table's foot."""
+    parts = re.split(r"(<[^>]*>)", m.group(1))  # (tags and their attributes stay as they are)
+    parts[::2] = [_LONG.sub(lambda t: _BREAK.sub("<wbr>", t.group(0)), p) for p in parts[::2]]
+    return "<td>" + "".join(parts) + "</td>"
 
 
 def copy_mathjax(dest: Path):

@@ -12,7 +12,8 @@ citations are links), an unresolved Quarto reference (``?@label``, or ``@fig-…
 ``@tbl-…``, ``@sec-…`` left as text), maths MathJax did not
 typeset (TeX delimiters left in the text, or a MathJax error) or TeX markup written without
 delimiters (``A_{x - d}``, ``e^{a}``, ``\\sqrt``: shown as typed), and content wider than its
-column that neither wraps nor scrolls inside an ``overflow`` box. It saves a full-page
+column that neither wraps nor scrolls inside an ``overflow`` box, or a table mostly of text
+that scrolls sideways (only numbers may: text can wrap). It saves a full-page
 screenshot per page to ``_check/<page>.png`` and exits 1 listing the problems.
 
 Chromium is Debian's ``chromium`` driven through Playwright (the ``playwright`` package
@@ -55,6 +56,13 @@ PROBE = r"""async () => {
                  `${Math.round(r.right - right)} px past the column: ` +
                  el.textContent.replace(/\s+/g, ' ').trim().slice(0, 60)});
   }
+  // a table of text that scrolls sideways: its scrollbar is at its foot, often a screen below
+  const textwide = [...main.querySelectorAll('table')].filter(t => {
+    const cells = [...t.querySelectorAll('td')];
+    return t.getBoundingClientRect().right > right && 2 * cells.filter(
+      c => !c.classList.contains('num') && c.textContent.trim()).length > cells.length;
+  }).map(t => `${Math.round(t.getBoundingClientRect().right - right)} px past the column: ` +
+         t.textContent.replace(/\s+/g, ' ').trim().slice(0, 60));
   const tex = [], raw = [], plain = [];
   const PLAIN_TEX = /__PLAIN_TEX__/;
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
@@ -76,7 +84,7 @@ PROBE = r"""async () => {
     unresolved: [...document.body.innerText.matchAll(/\?@[\w-]+/g)].map(m => m[0]).concat(raw),
     math: document.querySelectorAll('mjx-container').length,
     matherrors: [...document.querySelectorAll('mjx-merror')].map(e => e.textContent),
-    tex, plain, wide: wide.map(w => w.text),
+    tex, plain, wide: wide.map(w => w.text), textwide,
   };
 }""".replace("__PLAIN_TEX__", PLAIN_TEX)
 
@@ -132,6 +140,8 @@ def check_site(site: Path, chromium: str, screenshots=True) -> tuple[list[str], 
                 report(f"maths written as plain text (no $...$): {tex!r}")
             for wide in got["wide"]:
                 report(f"wider than its column: {wide}")
+            for wide in got["textwide"]:
+                report(f"a table of text wider than its column (let its cells wrap): {wide}")
             if screenshots:
                 page.screenshot(path=str(shots / (name.replace("/", "__") + ".png")),
                                 full_page=True)

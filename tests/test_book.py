@@ -38,7 +38,8 @@ plots.accuracy_vs_k({"K": [1, 2, 3], "rmse": [0.3, 0.2, 0.1], "fit_seconds": [0.
 TBL_CELL = """#| label: tbl-costs
 #| tbl-cap: Costs
 from IPython.display import Markdown
-Markdown("| K | RMSE |\\n|---|---|\\n| 1 | 0.3 |")"""
+Markdown("| K | RMSE | source |\\n|---|---|---|\\n"
+         "| 1 | 0.3 | gensss.experiments.method_k(clip=False) |")"""
 
 
 def _notebook(path: Path, cells: list[tuple[str, str]]):
@@ -162,6 +163,8 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     assert (out / "style.css").is_file()
     # numbers right-aligned in tables, text left (the stylesheet's default)
     assert '<td class="num">0.3</td>' in a and "text-align: left" in (out / "style.css").read_text()
+    # a long identifier in a text cell may wrap (after a dot or _, before a parenthesis)
+    assert "<td>gensss.<wbr>experiments.<wbr>method_<wbr>k<wbr>(clip=False)</td>" in a
 
 
 def _cell_html(page: str, mark: str) -> str:
@@ -513,6 +516,10 @@ def test_browser_check_finds_each_problem(tmp_path):
         "<a href='other.html#nope'>a</a><a href='gone.html'>b</a><a href='other.html#ok'>c</a>"
         "<div style='width: 900px'>wide block</div>"
         "<div style='overflow-x: auto'><div style='width: 900px'>scrolls</div></div>"
+        "<div style='overflow-x: auto'><table style='width: 900px'><tr><td>words that could "
+        "wrap</td><td class='num'>1</td><td>text</td></tr></table></div>"
+        "<div style='overflow-x: auto'><table style='width: 900px'><tr><td>figures</td>"
+        "<td class='num'>1</td><td class='num'>2</td></tr></table></div>"
         "<script>console.error('boom')</script><script src='https://cdn.example/x.js'></script>"
         "</main></body></html>")
     problems, n = check_mod.check_site(site, chromium)
@@ -525,11 +532,14 @@ def test_browser_check_finds_each_problem(tmp_path):
                      "image does not load: missing.png", "unresolved cross-reference ?@fig-lost",
                      "unresolved cross-reference @tbl-raw",
                      "maths left untypeset: '$x^2$'", "wider than its column: <div",
+                     "a table of text wider than its column (let its cells wrap): 299 px past the "
+                     "column: words that could wrap1text",
                      "maths written as plain text (no $...$): 'A_{x - d}'",
                      "maths written as plain text (no $...$): '\\\\sqrt'",
                      "other.html#nope (no id 'nope' there)", "gone.html (no file"):
         assert expected in text, f"{expected!r} not reported:\n{text}"
     assert "scrolls" not in text and "#ok" not in text and "a_{i}" not in text  # code is code
+    assert "figures" not in text  # a table of numbers may scroll
 
 
 def test_make_lab_runs_chapters_as_the_build_does():
