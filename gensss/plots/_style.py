@@ -180,6 +180,25 @@ def _panel_note(ax, text: str):
                          "edgecolor": "0.5", "linewidth": 0.5})
 
 
+def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> list:
+    """Write ``labels`` beside the points ``xy`` (data coordinates), in the order given,
+    leaving out a label whose box would overlap one already written (labels of points close
+    together were drawn over each other, unreadable). Call it once the axes' scales and
+    limits are set. Returns the labels written (matplotlib Annotations)."""
+    fig = ax.figure
+    fig.canvas.draw()  # the layout and limits the labels are measured in
+    renderer = fig.canvas.get_renderer()
+    placed = []
+    for text, (x, y) in zip(labels, xy, strict=True):
+        t = ax.annotate(text, (x, y), xytext=offset, textcoords="offset points", **text_kw)
+        box = t.get_window_extent(renderer)
+        if any(box.overlaps(p.get_window_extent(renderer)) for p in placed):
+            t.remove()
+        else:
+            placed.append(t)
+    return placed
+
+
 def _fig_ax(ax, *, width=WIDTH, height=None):
     if ax is not None:
         return ax.figure, ax

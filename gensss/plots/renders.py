@@ -21,6 +21,7 @@ from ._style import (
     _input_scale,
     _rc,
     figure,
+    label_points,
     method_colour,
     scale_badge,
     srgb,
@@ -234,13 +235,13 @@ def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
             ax.plot([p[x] for p in fr], [p["psnr"] if np.isfinite(p["psnr"]) else top
                                          for p in fr], "-", color="0.5", lw=0.8, zorder=0,
                     label="Pareto front")
-        for p in fr:
-            ax.annotate(p["label"], (p[x], p["psnr"] if np.isfinite(p["psnr"]) else top),
-                        xytext=(3, 3), textcoords="offset points", fontsize=7)
         if all(p[x] > 0 for p in points):
             ax.set_xscale("log")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("image PSNR (dB; reference at the top)")
         ax.set_title(title or "image accuracy against render time")
         ax.legend(fontsize=7)
+        label_points(ax, [p["label"] for p in fr],
+                     [(p[x], p["psnr"] if np.isfinite(p["psnr"]) else top) for p in fr],
+                     fontsize=7)
     return scale_badge(fig, scale)

@@ -9,7 +9,15 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..metrics import pareto_front
-from ._style import METHOD_MARKERS, SERIES_COLOURS, _fig_ax, _rc, method_colour, scale_badge
+from ._style import (
+    METHOD_MARKERS,
+    SERIES_COLOURS,
+    _fig_ax,
+    _rc,
+    label_points,
+    method_colour,
+    scale_badge,
+)
 
 _POINT_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
 
@@ -99,6 +107,7 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
     fig, ax = _fig_ax(ax, height=3.4)
     with _rc():
         methods = list(dict.fromkeys(p["method"] for p in pts))
+        labels = []
         for i, m in enumerate(methods):
             mp = [p for p in pts if p["method"] == m]
             xs = np.array([p[x] for p in mp]) / div
@@ -106,9 +115,7 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
             ax.plot(xs, ys, "-", marker=METHOD_MARKERS.get(m, "o"), ms=4, lw=0.9,
                     color=method_colour(m, i), label=m)
             if annotate and len(mp) <= 6:
-                for p, xx, yy in zip(mp, xs, ys, strict=True):
-                    ax.annotate(p["label"], (xx, yy), xytext=(3, 2),
-                                textcoords="offset points", fontsize=6, color="0.3")
+                labels += [(p["label"], (xx, yy)) for p, xx, yy in zip(mp, xs, ys, strict=True)]
         if front and len(pts) > 1:
             fr = pareto_front(pts, x)
             ax.plot([p[x] / div for p in fr], [p["rmse"] for p in fr], "--", color="0.4",
@@ -124,4 +131,7 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
             ax.legend(ncols=2, fontsize=7)
         elif not ax.lines:
             ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
+        if labels:
+            label_points(ax, [t for t, _ in labels], [p for _, p in labels], offset=(3, 2),
+                         fontsize=6, color="0.3")
     return scale_badge(fig, scale)

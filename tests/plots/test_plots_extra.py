@@ -191,3 +191,35 @@ def test_sweep_panels_ratio_line_and_labels():
     assert list(ref.get_ydata()) == [1.0, 1.0]
     assert {ln.get_label() for ln in right.lines} >= {"GenSSS", "Tucker", "SVD"}
     assert left.get_yscale() == right.get_yscale() == "log" and _png(fig)
+
+
+def test_point_labels_do_not_overlap():
+    """psnr_vs_time wrote every front label, so those of points close together (GenSSS
+    K = 17..20 in chapter 13) were drawn over each other; now one that would overlap is left
+    out, and labels of points apart are all written."""
+    from gensss.plots import renders
+
+    def labels(fig):
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        return [(t.get_text(), t.get_window_extent(r)) for t in fig.axes[0].texts
+                if t.get_text().startswith("K=")]
+
+    near = [{"method": "GenSSS", "label": f"K={k}", "transport": 0.01 * (1 + 0.01 * k),
+             "psnr": 80 + 0.1 * k} for k in range(1, 6)] + [
+        {"method": "SVD", "label": "far", "transport": t, "psnr": v} for t, v in ((1e-4, 20),
+                                                                                 (1.0, 120))]
+    far = [{"method": "GenSSS", "label": f"K={k}", "transport": 0.001 * 4 ** k,
+            "psnr": 60 + 8 * k} for k in range(1, 6)]
+    for pts, n in ((near, 1), (far, 5)):
+        front = [p["label"] for p in pts if p["label"] != "far"]
+        got = labels(renders.psnr_vs_time(pts, front=front, scale="smoke"))
+        assert len(got) == n, [t for t, _ in got]
+        assert not any(a.overlaps(b) for i, (_, a) in enumerate(got) for _, b in got[i + 1:])
+    assert labels(renders.psnr_vs_time(near, front=["K=1", "K=2"]))[0][0] == "K=1"
+    pts = [{"method": "SVD", "label": f"K={k}", "bytes": 2 ** 20 * (1 + 0.01 * k),
+            "rmse": 0.1 * (1 - 0.001 * k)} for k in range(1, 5)] + [
+        {"method": "Tucker", "label": "far", "bytes": b, "rmse": e} for b, e in ((1e3, 1e-4),
+                                                                                (1e9, 1.0))]
+    assert len([t for t in plots.cost_scatter(pts, scale="smoke").axes[0].texts
+                if t.get_text().startswith("K=")]) == 1
