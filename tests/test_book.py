@@ -38,8 +38,8 @@ plots.accuracy_vs_k({"K": [1, 2, 3], "rmse": [0.3, 0.2, 0.1], "fit_seconds": [0.
 TBL_CELL = """#| label: tbl-costs
 #| tbl-cap: Costs
 from IPython.display import Markdown
-Markdown("| K | RMSE | source |\\n|---|---|---|\\n"
-         "| 1 | 0.3 | gensss.experiments.method_k(clip=False) |")"""
+Markdown("| K | RMSE | fit | source |\\n|---|---|---|---|\\n"
+         "| 1 | 0.3 | 0.46–0.7 s | gensss.experiments.method_k(clip=False) |")"""
 
 
 def _notebook(path: Path, cells: list[tuple[str, str]]):
@@ -163,6 +163,7 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     assert (out / "style.css").is_file()
     # numbers right-aligned in tables, text left (the stylesheet's default)
     assert '<td class="num">0.3</td>' in a and "text-align: left" in (out / "style.css").read_text()
+    assert '<td class="num">0.46–0.7 s</td>' in a  # a range of numbers is a number
     # a long identifier in a text cell may wrap (after a dot or _, before a parenthesis)
     assert "<td>gensss.<wbr>experiments.<wbr>method_<wbr>k<wbr>(clip=False)</td>" in a
 
