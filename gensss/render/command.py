@@ -67,6 +67,9 @@ def run(a: argparse.Namespace) -> int:
     print(f"{irr.log.seconds['irradiance']:.2f} s ({irr.log.variant}; "
           f"{irr.log.texels} texels, {irr.log.shadow_rays} shadow rays, "
           f"{irr.log.indirect_rays} indirect rays)", flush=True)
+    lay = irr.layout  # what the texel count is: the chart, and the sample's part on it
+    print(f"      chart {lay.chart[0]}x{lay.chart[1]} texels, mapping {lay.mode} of the "
+          f"{lay.sample[0]}x{lay.sample[1]} sample", flush=True)
     print(f"      texel size / pitch: u {dist['u']['median']:.2f} (min {dist['u']['min']:.2f},"
           f" max {dist['u']['max']:.2f}), v {dist['v']['median']:.2f}", flush=True)
     print("[2/3] transport + [3/3] final image ...", end=" ", flush=True)

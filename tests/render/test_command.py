@@ -1,5 +1,7 @@
 """``python -m gensss render``: the files a user wants, progress, clear errors."""
 
+import re
+
 import pytest
 
 pytest.importorskip("mitsuba")
@@ -21,6 +23,12 @@ def test_render_writes_images_and_maps(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 0, name
     text = capsys.readouterr().out
     assert "[1/3] irradiance" in text and "transport" in text and "PSNR inf" in text
+    # what the texel count is: the plane's chart, the sample mapped onto it
+    from gensss.synth.recipes import load_material
+
+    d = load_material("jade", "smoke")
+    assert re.search(rf"chart \d+x\d+ texels, mapping \w+ of the {d.width}x{d.height} sample",
+                     text), text
     assert not list(tmp_path.glob("*.part*"))
     # the data against itself: a zero difference, jet's (0, 0, 0.5) written as it is, as in
     # the book's figures (the sRGB curve on top made it (0, 0, 188))
