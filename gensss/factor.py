@@ -237,6 +237,22 @@ def reconstruct(F: Any, H: Any, rows: Any = None) -> Any:
     return F.T @ H
 
 
+def _exponent(x: torch.Tensor, even: bool = False) -> torch.Tensor:
+    """Per row of ``x`` (B, m), the e with 2^e at or above its largest magnitude (0 for a
+    zero row; ``even``: the next even e), an int tensor."""
+    e = torch.frexp(x.abs().amax(1).to(torch.float64)).exponent
+    return e + (e % 2) if even else e
+
+
+def _norm(x: torch.Tensor) -> torch.Tensor:
+    """Euclidean norm of each row of float64 ``x`` (B, m), its squares taken in units of a
+    power of two near the row's maximum (exact), so that neither they nor the sum leave
+    float64's range."""
+    e = _exponent(x)
+    one = torch.ones_like(e, dtype=torch.float64)
+    return torch.ldexp(torch.linalg.vector_norm(x * torch.ldexp(one, -e)[:, None], dim=1), e)
+
+
 def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float = 1e-7,
                   max_iter: int = 200, info: dict | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -262,7 +278,7 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
         v = T.sum(1, dtype=torch.float64)
     else:
         v = v0.to(torch.float64).expand(B, D).clone()
-    nv = torch.linalg.vector_norm(v, dim=1, keepdim=True)
+    nv = _norm(v)[:, None]
     v = torch.where(nv > 0, v / torch.where(nv > 0, nv, 1.0), torch.full_like(v, D ** -0.5))
     s_old = torch.zeros(B, dtype=torch.float64, device=T.device)
     Tt = T.transpose(1, 2)
@@ -270,19 +286,24 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
     for it in range(1, max_iter + 1):  # noqa: B007 - it is reported after the loop
         # T v as v^T T^T: the same numbers, 2x faster than bmm(T, v) in this layout
         u = torch.bmm(v.to(T.dtype).unsqueeze(1), Tt).squeeze(1)       # (B, n)
+        # u in units of 2^e near its maximum, e even (exact): s^2 left float64 for T beyond
+        # 1e+-154 (every member on data of 1e-200 scored s = 0)
+        e = _exponent(u, even=True)
+        u = (u.to(torch.float64) * torch.ldexp(torch.ones_like(e, dtype=torch.float64),
+                                                -e)[:, None]).to(T.dtype)
         # u^T T rather than T^T u: the same numbers, 10x faster in this memory layout
         w = torch.bmm(u.unsqueeze(1), T).squeeze(1).to(torch.float64)
-        s2 = torch.linalg.vector_norm(w, dim=1)                        # s^2 * |v|
+        s2 = _norm(w)                                                  # s^2 |v| / 2^e
         ok = s2 > 0
         v = torch.where(ok[:, None], w / torch.where(ok, s2, 1.0)[:, None], v)
-        s = torch.sqrt(s2)
+        s = torch.ldexp(torch.sqrt(s2), e // 2)
         if bool(torch.all(torch.abs(s - s_old) <= tol * torch.clamp(s, min=1e-300))):
             break
         s_old = s
     if info is not None:
         info["iterations"] = info.get("iterations", 0) + it
     u = torch.bmm(v.to(T.dtype).unsqueeze(1), Tt).squeeze(1).to(torch.float64)
-    s = torch.linalg.vector_norm(u, dim=1)
+    s = _norm(u)
     u = u / torch.where(s > 0, s, 1.0)[:, None]
     j = torch.argmax(v.abs(), dim=1)
     sign = torch.sign(v.gather(1, j[:, None]).squeeze(1))

@@ -190,12 +190,13 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
     A = A.to(dtype)
     C, n, D = A.shape
     r = torch.as_tensor(radius, dtype=A.dtype, device=A.device)
-    # the RMS of the channels, scaled by their maximum so that squares of values near the
-    # top of the float64 range do not overflow
+    # Errors and the channels' RMS in units of their maximum: squares of values near the top
+    # of the float64 range overflowed, and those of data below 1e-154 underflowed to 0 (the
+    # fitness of every member was then 0, "a perfect fit", and the GA chose at random)
     amax = float(A.abs().max()) if A.numel() else 0.0
     amax = amax if 0 < amax < math.inf else 1.0
     ss = torch.stack([((A[c].to(torch.float64) / amax) ** 2).sum() for c in range(C)])
-    denom = amax * float(torch.sqrt(ss.sum() / (C * n * D)))
+    denom = float(torch.sqrt(ss.sum() / (C * n * D)))
     denom = denom if 0 < denom < math.inf else 1.0
     state = {"v": [None] * C, "evaluations": 0, "iterations": 0, "kernel": "generic"}
     per = max(1, chunk_elems // max(1, n * D))
@@ -216,11 +217,12 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
         for c in range(C):
             for s in range(0, P, per):
                 g = pop[s:s + per]
-                if use_power:
+                if use_power:  # (on data of maximum 1: amax is 1 up to round-off)
                     part, v = kern[c](g, state["v"][c], tol, state)
+                    part = part / amax ** 2
                 else:
                     part, v = _generic_sse(A[c], transform, g, r, scales[c], state["v"][c],
-                                           tol, state)
+                                           tol, state, amax)
                 sse[s:s + per] += part
                 best = int(np.argmin(sse[s:s + per])) if C == 1 else 0
                 state["v"][c] = v[best].clone()
@@ -233,8 +235,9 @@ def make_fitness(A: torch.Tensor, transform: transforms.Transform, radius: np.nd
     return fun
 
 
-def _generic_sse(A, transform, g, r, scale, v0, tol, state):
-    """Sums of squared errors of members ``g`` on one channel, formed elementwise."""
+def _generic_sse(A, transform, g, r, scale, v0, tol, state, unit=1.0):
+    """Sums of squared errors of members ``g`` on one channel, formed elementwise, in units
+    of ``unit`` (the data's maximum: no overflow or underflow of the squares)."""
     T = transform.forward(A, g, radius=r, scale=scale)
     u, sig, v = rank1_batched(T, v0, tol=tol, info=state)
     R1 = (u * sig[:, None]).to(A.dtype).unsqueeze(2) * v.to(A.dtype).unsqueeze(1)
@@ -242,7 +245,7 @@ def _generic_sse(A, transform, g, r, scale, v0, tol, state):
     back = transform.inverse(R1, g, radius=r, scale=scale, aligned=True)
     del R1
     diff = back - A
-    sse = (diff.to(torch.float64) ** 2).sum((1, 2)).cpu().numpy()
+    sse = ((diff.to(torch.float64) / unit) ** 2).sum((1, 2)).cpu().numpy()
     return sse, v
 
 

@@ -235,12 +235,49 @@ def test_search_dtype_rule():
     assert search_dtype(np.zeros((1, 4, 9))) == torch.float32
 
 
-def test_search_with_no_finite_fitness_warns_and_the_fit_says_why():
+@pytest.mark.parametrize("c", [1e-300, 1e-200, 1e300])
+def test_raw_power_search_far_from_one_finds_what_it_finds_at_one(c):
+    """Transformation 1 (a raw power: (c R')^alpha = c^alpha R'^alpha, the same rank-1
+    structure at any scale) on data of 1e300 and 1e-200. Measured before: at 1e300 the
+    squares of every member's errors overflowed, the GA warned "no finite fitness" and the fit
+    raised; at 1e-200 they underflowed, every member scored 0 ("a perfect fit"), the GA chose
+    at random and the model had a relative RMSE of 0.43 (3e-3 at scale 1), without a word.
+    Errors are now taken in units of the data's maximum and the power iteration in units of
+    a power of two: the same fitness as at scale 1 to 1e-3 (there the search runs in float32,
+    here in float64, and the two stop 5e-5 apart on channel G) and the same model error within
+    1 % (test_float32_against_float64's tolerance). Genes whose power overflows are refused,
+    naming the channel."""
     d = make_data(10, 9, 7, rng=5)
-    s = gs.ScatteringData(d.values * 1e300, width=10, height=9, kernel=7)
-    with pytest.warns(RuntimeWarning, match="no finite fitness"), pytest.raises(
-            ValueError, match="overflows on channel R"):
-        gs.fit(s, K=3, transform=1, rng=0, ga_options={"max_generations": 3})
+    s = gs.ScatteringData(d.values * c, width=10, height=9, kernel=7)
+    ga = {"max_generations": 30}
+    m1 = gs.fit(d, K=3, transform=1, rng=0, ga_options=ga)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mc = gs.fit(s, K=3, transform=1, rng=0, ga_options=ga)
+    np.testing.assert_allclose([g["fun"] for g in mc.ga], [g["fun"] for g in m1.ga], rtol=1e-3)
+    e1, ec = model_rmse(m1, d), model_rmse(mc, s) / c
+    assert abs(ec - e1) <= 0.01 * e1, (ec, e1)
+    if c > 1:
+        with pytest.raises(ValueError, match="overflows on channel R"):
+            gs.fit(s, K=3, transform=1, genes=np.full((3, 1), 2.0))
+
+
+def test_fitness_of_a_raw_power_does_not_depend_on_the_data_scale():
+    from gensss import transforms
+    from gensss.data import radius
+    from gensss.fit import make_fitness
+
+    d = make_data(10, 9, 7, rng=5)
+    A = torch.as_tensor(d.values[:1])
+    pop = np.array([[0.5], [1.0], [1.4]])
+    t = transforms.get(1)
+    ref = make_fitness(A, t, radius(7), np.ones(1), dtype=torch.float64)(pop)
+    for c in (1e-200, 1e200):
+        got = make_fitness(A * c, t, radius(7), np.full(1, c), dtype=torch.float64)(pop)
+        # the same problem in other units: equal to the power iteration's tolerance (it
+        # stops once s changes by less than 1e-6; measured 7e-8 apart); before, 1e-200 gave
+        # 0 for every member and 1e200 inf
+        np.testing.assert_allclose(got, ref, rtol=1e-6)
 
 
 def test_peak_dominated_search_does_not_stop_at_50():
