@@ -479,6 +479,9 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
         chan_iter = tqdm(chan_iter, desc=f"factorizing K={K}", unit="channel")
     block = max(1, (1 << 22) // max(1, D))  # rows per block of the transformation
     for c in chan_iter:
+        if scales[c] == 0:  # no positive value: zeros, its best model (models are >= 0)
+            _warn_if_negative(data, c, block)
+            continue
         # transform in row blocks straight into the residual's storage, so the peak is one
         # transformed channel, not the transformation's temporaries over the whole channel
         T = torch.empty((N, D), dtype=torch.from_numpy(np.empty(0, dtype)).dtype, device=dev)
@@ -535,6 +538,21 @@ def _warn_if_no_better_than_zeros(t: transforms.Transform, ga_info: list, scales
                           f"(values up to {scales[chans].max():.3g}): the best rank-1 fit the "
                           f"GA found has relative RMSE {info['fun']:.3g}, no better than a model "
                           f"of zeros (1); {hint}", TransformMisfit, stacklevel=3)
+
+
+def _warn_if_negative(data: ScatteringData, c: int, block: int) -> None:
+    """Warn that channel ``c``, whose largest value is 0, holds negative values: its model is
+    zeros (a transformation of it reconstructed values it does not have, up to 0.009 where
+    the data were at most 0)."""
+    import warnings
+
+    v = data.values
+    low = min(float(np.min(v[c, s:s + block])) for s in range(0, data.n_texels, block))
+    if low < 0:
+        warnings.warn(f"channel {'RGB'[c]} of {data.name or 'the data'} has no positive value "
+                      f"(it lies in [{low:.3g}, 0]): GenSSS represents scattering, which is "
+                      "never negative, so its model is zeros; check the data's sign or their "
+                      "background subtraction", TransformMisfit, stacklevel=3)
 
 
 def _timed_rounds(T: torch.Tensor, K: int):

@@ -297,3 +297,26 @@ def test_peak_dominated_search_does_not_stop_at_50():
         # which the absolute test (s = 1) could never have reached
         b = h["best"]
         assert abs(b[-51] - b[-1]) / (50 * 1e-6) <= 1e-6 or len(b) == 201
+
+
+def test_a_channel_without_positive_values_is_zeros_and_said():
+    """A channel whose values are all <= 0 (a sign flipped, a background over-subtracted):
+    every model is >= 0, so zeros are its best model. Measured before: transformation 14
+    reconstructed values up to 0.009 there (the data at most 0), without a word. An all-zero
+    channel stays silent."""
+    d = make_data(10, 9, 7, rng=5)
+    v = np.concatenate([-d.values[:1], 0 * d.values[1:2], d.values[2:]])
+    s = gs.ScatteringData(v, width=10, height=9, kernel=7, allow_negative=True)
+    from gensss.fit import TransformMisfit
+
+    for t in (14, 1):
+        with pytest.warns(TransformMisfit, match=r"channel R of the data has no positive value "
+                          r"\(it lies in \[-0.\d+, 0\]\).*its model is zeros") as rec:
+            m = gs.fit(s, K=3, transform=t, rng=0, ga_options={"max_generations": 10})
+        assert [str(w.message)[:10] for w in rec].count("channel R ") == 1, rec
+        out = m.reconstruct()
+        assert (out[:2] == 0).all()
+        # channel B is fitted as in the data without the change (per-channel searches and
+        # rounds, the same seeds): the same numbers
+        ref = gs.fit(d, K=3, transform=t, rng=0, ga_options={"max_generations": 10})
+        np.testing.assert_array_equal(out[2], ref.reconstruct()[2])
