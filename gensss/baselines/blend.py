@@ -215,7 +215,7 @@ def _select_greedy(beta: np.ndarray, tt: np.ndarray, Gam: np.ndarray, m: int,
 def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knots: int = 16,
               combine: str = "geometric", n_gauss_newton: int = 0, floor: float = 1e-9,
               smooth: float = 1e-6,
-              tol: float = 1e-9, n_iter_max: int = 500, n_init: int = 2, rng: Any = None
+              tol: float = 1e-9, n_iter_max: int = 500, n_init: int = 2, rng: Any = 0
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
     r"""Fit the profile-blending representation.
 
@@ -249,8 +249,9 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
         :func:`_nnls_offset`, block principal pivoting) and its iterations.
     n_init : int
         k-means restarts.
-    rng : seed or Generator
-        Seeds k-means.
+    rng : None, int or numpy Generator
+        Seeds k-means (default 0: the same value gives the same model on the CPU, as
+        :func:`gensss.fit`; None: unseeded).
 
     Returns
     -------

@@ -186,7 +186,7 @@ def _row_blocks(n: int, d: int, target: int = 1 << 22):
 
 def nmf_fit(data: ScatteringData, rank: int = 5, n_clusters: int = 8, *,
             loss: str = "data", tol: float = 1e-5, max_iter: int = 3000, n_init: int = 4,
-            rng: Any = None, device: Any = None, n_iter_max: int | None = None
+            rng: Any = 0, device: Any = None, n_iter_max: int | None = None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
     """Peers et al.'s factored representation: homogeneous k-means part × NMF remainder.
 
@@ -215,8 +215,11 @@ def nmf_fit(data: ScatteringData, rank: int = 5, n_clusters: int = 8, *,
         Most NMF sweeps.
     n_init : int
         k-means restarts.
-    rng : seed or Generator
-        Seeds k-means and the perturbation of the NMF starting point.
+    rng : None, int or numpy Generator
+        Seeds k-means and the perturbation of the NMF starting point (default 0: the same
+        value gives the same model on the CPU, as :func:`gensss.fit`; None: unseeded, and then
+        two fits differ: measured 1.37e-3 to 1.48e-3 RMSE on one small sample, ±4 %, since
+        k-means and the NMF's local optimum depend on the start).
     device : torch device, optional
         Where the NMF runs (k-means runs in scikit-learn on the CPU).
     n_iter_max : int, optional

@@ -81,7 +81,7 @@ def _top_eigvecs(G: np.ndarray, r: int) -> np.ndarray:
 
 
 def hooi(T: np.ndarray, ranks: list[int], *, n_iter_max: int = 100, tol: float = 1e-6,
-         init: str = "svd", rng: Any = None) -> tuple[np.ndarray, list[np.ndarray], int]:
+         init: str = "svd", rng: Any = 0) -> tuple[np.ndarray, list[np.ndarray], int]:
     """Tucker decomposition of a 3-way tensor by HOOI, via Gram matrices.
 
     Parameters
@@ -150,7 +150,7 @@ def hooi(T: np.ndarray, ranks: list[int], *, n_iter_max: int = 100, tol: float =
 
 def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
                intensity: str = "mean", init: str = "svd", n_iter_max: int = 100,
-               tol: float = 1e-6, rng: Any = None, backend: str = "native"
+               tol: float = 1e-6, rng: Any = 0, backend: str = "native"
                ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, dict]:
     """Tucker-factor the intensity of R'(x_i, d) and fit per-texel colour polynomials.
 
@@ -171,8 +171,8 @@ def tucker_fit(data: ScatteringData, rank: int = 20, degree: int = 7, *,
         from ``rng``.
     n_iter_max, tol : int, float
         HOOI iterations and tolerance on the relative change of the error.
-    rng : seed or Generator, optional
-        Only used by ``init='random'``.
+    rng : None, int or numpy Generator
+        Only used by ``init='random'`` (default 0: reproducible, as :func:`gensss.fit`).
     backend : {'native', 'numpy', 'pytorch'}
         'native' (default): :func:`hooi` here, HOOI through Gram matrices; 'numpy' or
         'pytorch': tensorly's ``tucker`` on that backend (the same algorithm, the same

@@ -101,3 +101,18 @@ def test_unknown_method():
 def test_all_kinds_registered():
     from gensss.model import REGISTRY
     assert {"svd", "tucker", "nmf", "subedit", "homogeneous", "blend"} <= set(REGISTRY)
+
+
+@pytest.mark.parametrize("method", ["nmf", "blend", "tucker"])
+def test_a_default_fit_is_reproducible(method):
+    """Unseeded by default before (rng=None): two NMF fits of the same data differed, 1.37e-3
+    to 1.48e-3 RMSE on this sample (k-means and the NMF's start); now rng=0 as in gs.fit, the
+    same model every time on the CPU, and rng=None still draws afresh."""
+    from gensss_testing import make_data
+
+    d = make_data(12, 10, 7, rng=5)
+    a, b = (baselines.fit(method, d).reconstruct() for _ in range(2))
+    np.testing.assert_array_equal(a, b)
+    if method == "nmf":
+        runs = {gs.metrics.model_rmse(baselines.fit(method, d, rng=None), d) for _ in range(3)}
+        assert len(runs) > 1, runs
