@@ -18,6 +18,7 @@ from ._style import (
     _hwc,
     _panel_note,
     _rc,
+    _wrap,
     figure,
     scale_badge,
     srgb,
@@ -77,14 +78,14 @@ def _finite_range(a: np.ndarray, vmin: float | None, vmax: float | None):
     return (lo if vmin is None else vmin), (hi if vmax is None else vmax)
 
 
-def _image_axes(ax, title):
+def _image_axes(ax, title, fontsize=None):
     ax.set_xticks([])
     ax.set_yticks([])
     ax.grid(False)
     for s in ax.spines.values():
         s.set_visible(False)
     if title:
-        ax.set_title(title)
+        ax.set_title(title, fontsize=fontsize)
 
 
 def albedo_image(albedo: Any, *, exposure: float | None = None, title: str | None = None,
@@ -354,16 +355,18 @@ def response_grid(measured: Any, models: Mapping[str, Any], *, psnr: Mapping | N
             q = float(np.quantile(meas[i], quantile))
             expo = 1.0 / q if q > 0 else 1.0
             axes[i, 0].imshow(srgb(np.moveaxis(meas[i], 0, -1), expo))
-            _image_axes(axes[i, 0], "measured" if i == 0 else None)
+            # column titles small and wrapped: seven columns of one inch ran "measured",
+            # "GenSSS K = 10" and "|diff| ×10" into each other at the default size
+            _image_axes(axes[i, 0], "measured" if i == 0 else None, fontsize=7)
             axes[i, 0].set_ylabel(f"{i + 1}", rotation=0, labelpad=8)
             for j, lab in enumerate(labels):
                 m = _finite(models[lab])[i]
                 a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]
                 a.imshow(srgb(np.moveaxis(m, 0, -1), expo))
-                _image_axes(a, lab if i == 0 else None)
+                _image_axes(a, _wrap(lab, 16) if i == 0 else None, fontsize=7)
                 diff = np.clip(gain * expo * np.abs(m - meas[i]).max(axis=0), 0, 1)
                 im = b.imshow(diff, cmap=cmap, vmin=0, vmax=1)
-                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None)
+                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None, fontsize=7)
                 if psnr is not None and lab in psnr:
                     a.set_xlabel(f"PSNR {float(np.asarray(psnr[lab])[i]):.1f}", fontsize=7)
         if im is not None:
@@ -436,7 +439,7 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
                 a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]
                 m = _hwc(p["models"][lab], name=f"albedo_comparison: model {lab!r}")
                 a.imshow(srgb(m, expo))
-                _image_axes(a, lab if i == 0 else None)
+                _image_axes(a, _wrap(lab, 16) if i == 0 else None, fontsize=7)
                 bits = []
                 if "rmse" in p and lab in p["rmse"]:
                     bits.append(f"RMSE {float(p['rmse'][lab]):.3g}")
@@ -445,7 +448,7 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
                 b.set_xlabel("\n".join(bits), fontsize=7)
                 im = _false_colour(b, _abs_difference(ref, m, gain), cmap, noun="texels",
                                    vmin=0, vmax=1)
-                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None)
+                _image_axes(b, f"|diff| ×{gain:g}" if i == 0 else None, fontsize=7)
         fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.8, pad=0.02,
                      label=f"|difference| × {gain:g}")
     return scale_badge(fig, scale)

@@ -17,6 +17,7 @@ from ._style import (
     _input_scale,
     _panel_note,
     _rc,
+    _wrap,
     figure,
     method_colour,
     scale_badge,
@@ -54,7 +55,8 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
         labels = names or {1: ["RGB"], 3: ["R", "G", "B"]}.get(
             len(hs), [f"run {i}" for i in range(len(hs))])
     colours = CHANNEL_COLOURS if len(hs) == 3 else SERIES_COLOURS
-    fig, ax = _fig_ax(ax, height=3.2)
+    # many runs: their legend goes below the axes, a row per two runs
+    fig, ax = _fig_ax(ax, height=3.2 + (0.17 * (len(hs) // 2 + 1) if len(hs) > 3 else 0))
     positive = True
     with _rc():
         for i, (h, lab) in enumerate(zip(hs, labels, strict=True)):
@@ -70,14 +72,23 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
                     label=f"{lab} best ({best.size} gen., {secs:.3g} s)")
             if okm.any():
                 ax.plot(xs[okm], mean[okm], "--", color=c, alpha=0.7, lw=1.0,
-                        label=f"{lab} mean")
+                        label=f"{lab} mean" if len(hs) <= 3 else None)
         if (logy if logy is not None else positive) and ax.lines:
             ax.set_yscale("log")
         ax.set_xlabel("seconds" if x == "seconds" else x)
-        ax.set_ylabel("fitness (RMSE)")
+        ax.set_ylabel("fitness (relative RMSE)")
         ax.set_title(title or "GA convergence")
-        if ax.lines:
+        if ax.lines and len(hs) <= 3:
             ax.legend(ncols=2 if len(hs) > 1 else 1)
+        elif ax.lines:  # many runs: one entry each and one for the means, below the axes
+            # (16 entries inside the axes covered the curves)
+            from matplotlib.lines import Line2D
+
+            handles = [ln for ln in ax.lines if not ln.get_label().startswith("_")]
+            handles.append(Line2D([], [], color="0.4", ls="--", lw=1.0,
+                                  label="the population's mean (dashed)"))
+            ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                      ncols=2, fontsize=7)
         else:
             ax.text(0.5, 0.5, "no generations", transform=ax.transAxes, ha="center")
     return scale_badge(fig, scale)
@@ -228,8 +239,9 @@ def validation_profiles(result: Mapping, *, scale: str | bool | None = None) -> 
                 row[1].set_title(f"{n}: Mitsuba vs Monte Carlo, beam")
                 row[1].legend(ncols=3)
             else:
-                row[1].text(0.5, 0.5, "Mitsuba not run for this material", ha="center",
-                            va="center", transform=row[1].transAxes)
+                row[1].text(0.5, 0.5, "Mitsuba not run for this material at this scale\n"
+                            "(gensss.experiments.settings, 'validation')", ha="center",
+                            va="center", transform=row[1].transAxes, fontsize=8)
                 row[1].set_axis_off()
     return scale_badge(fig, _input_scale(scale, result))
 
@@ -247,7 +259,8 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
     """
     from matplotlib.ticker import MaxNLocator
 
-    fig, ax = _fig_ax(ax, height=3.3)
+    many = len(series) > 4  # their legend goes below the axes (inside, it hid the curves)
+    fig, ax = _fig_ax(ax, height=3.3 + (0.45 if many else 0))
     pos = True
     styles = dict(styles or {})
     with _rc():
@@ -272,7 +285,11 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.set_title(title or "")
-        if ax.lines:
+        if ax.lines and many:
+            wide = ax.get_position().width * fig.get_figwidth() > 4.0
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncols=4 if wide else 2,
+                      fontsize=7)
+        elif ax.lines:
             ax.legend(ncols=2)
     return scale_badge(fig, scale)
 
@@ -289,8 +306,10 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
             if not e.size:
                 continue
             c = method_colour(str(lab).split(" K")[0], i)
+            # the name and its median wrapped: a long one ran the legend out of a panel of
+            # a 2 x 2 figure, over its axis label and ticks
             ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", color=c,
-                    label=f"{lab} (median {np.median(e):.3g})")
+                    label=_wrap(f"{lab}: {np.median(e):.3g}", 28))
         if logx and ax.lines and all((ln.get_xdata() > 0).all() for ln in ax.lines):
             from matplotlib.ticker import NullFormatter
 
@@ -306,7 +325,7 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
         ax.set_ylabel("fraction of texels")
         ax.set_title(title or "")
         if ax.lines:
-            ax.legend(loc="lower right")
+            ax.legend(loc="best", fontsize=7, title="median", title_fontsize=7)
     return scale_badge(fig, scale)
 
 

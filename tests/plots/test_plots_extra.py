@@ -140,7 +140,17 @@ def test_error_cdf_reaches_one_and_names_medians():
     assert len(ax.lines) == 2 and ax.get_xscale() == "linear"      # a zero error: linear x
     y = ax.lines[0].get_ydata()
     assert y[-1] == 1.0 and np.all(np.diff(y) > 0)
-    assert "median 0.2" in ax.get_legend().get_texts()[0].get_text()
+    leg = ax.get_legend()
+    assert leg.get_title().get_text() == "median"
+    assert leg.get_texts()[0].get_text() == "GenSSS K = 5: 0.2"
+    # a long name wraps, so the legend stays inside a small panel (it ran out over the axis
+    # label in chapter 8's 2 x 2 figure)
+    f, axes = plots.figure(2, 2, height=5.2)
+    plots.error_cdf({"profile blending (Yatagawa et al.)": [0.1, 0.2, 0.4]}, ax=axes[0, 0])
+    f.canvas.draw()
+    r = f.canvas.get_renderer()
+    box, panel = axes[0, 0].get_legend().get_window_extent(r), axes[0, 0].get_window_extent(r)
+    assert panel.x0 <= box.x0 and box.x1 <= panel.x1, (box, panel)
     fig = plots.error_cdf({"a": [0.1, 1.0]}, scale="smoke")
     assert fig.axes[0].get_xscale() == "log" and _png(fig)
 
@@ -223,3 +233,31 @@ def test_point_labels_do_not_overlap():
                                                                                 (1e9, 1.0))]
     assert len([t for t in plots.cost_scatter(pts, scale="smoke").axes[0].texts
                 if t.get_text().startswith("K=")]) == 1
+
+
+def test_many_series_keep_their_legend_off_the_curves():
+    """Chapter 4's GA convergence of 8 materials had 16 legend entries inside the axes over
+    the curves, chapter 7's 8 materials a legend over the steep start at K = 1-2, chapter
+    8's response grid column titles ran into each other ("measuredGenSSS K = 10|diff|")."""
+    rng = np.random.default_rng(0)
+    hist = {f"material_{i}": {"best": np.linspace(0.3, 0.1, 50), "mean": np.linspace(0.4, 0.12, 50),
+                              "seconds": np.linspace(0, 0.2, 50)} for i in range(8)}
+    K = np.arange(1, 21)
+    for fig in (plots.ga_convergence(hist, x="generation", scale="smoke"),
+                plots.series_plot({f"m{i}": (K, 1e3 / (K + i)) for i in range(8)},
+                                  scale="smoke")):
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        ax = fig.axes[0]
+        box, panel = ax.get_legend().get_window_extent(r), ax.get_window_extent(r)
+        whole = fig.bbox
+        assert box.y1 <= panel.y0 and whole.x0 <= box.x0 and box.x1 <= whole.x1, (box, panel)
+    entries = plots.ga_convergence(hist, x="generation").axes[0].get_legend().get_texts()
+    assert len(entries) == 9 and entries[-1].get_text() == "the population's mean (dashed)"
+    m = rng.random((2, 3, 7, 7))
+    fig = plots.response_grid(m, {"GenSSS K = 10": m, "SubEdit": m, "blending": m})
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    titles = [a.title.get_window_extent(r) for a in fig.axes if a.get_title()]
+    assert len(titles) == 7
+    assert not any(a.overlaps(b) for i, a in enumerate(titles) for b in titles[i + 1:])
