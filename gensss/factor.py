@@ -135,9 +135,13 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
 
     Notes
     -----
-    A round whose singular value is below ``max(N, D) * eps * s_1`` is at round-off level:
-    its f and h are set to exactly zero instead of fitting noise (so K larger than the rank
-    gives zero terms, never NaN).
+    A round whose singular value is below ``c * eps * s_1`` is at round-off level: its f and
+    h are set to exactly zero instead of fitting noise (so K larger than the rank gives zero
+    terms, never NaN). ``c`` is ``max(N, D)`` in float64 and 8 in float32: with float32's eps
+    ``max(N, D)`` put the cut at 6e-4 s_1 on the standard blue wax, where real terms lie
+    (K = 20 kept 9 terms in R and fitted it 12.8x worse than float64); the round-off of
+    float32 data itself is far below 8 eps s_1 (an exactly rank-2 float32 matrix of 5104 x 289
+    has its third singular value at 2.7e-9 s_1, measured).
 
     Examples
     --------
@@ -161,6 +165,7 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
     if not all(bool(torch.isfinite(At[i:i + blk]).all()) for i in range(0, N, blk)):
         raise ValueError("A holds NaN or Inf")
     eps = torch.finfo(At.dtype).eps
+    cut = (max(N, D) if At.dtype == torch.float64 else 8) * eps  # (see Notes)
     tol = (1e-12 if At.dtype == torch.float64 else 1e-6) if tol is None else float(tol)
     E = At if (overwrite_a and At is A) else At.clone()
     # Far from 1 in magnitude, the Gram matrices of the subspace iteration (entries ~ |A|^2)
@@ -203,7 +208,7 @@ def rank1_terms(A: Any, K: int, *, device: Any = None, tol: float | None = None,
         iters.append(it)
         if s1 is None:
             s1 = s
-        if s == 0.0 or s <= max(N, D) * eps * s1:
+        if s == 0.0 or s <= cut * s1:
             break  # the rest is round-off: zero terms
         f = u / s
         h = s * v

@@ -119,3 +119,16 @@ def test_batched_matches_svd():
     assert torch.isfinite(R).all()
     z = rank1_batched(torch.zeros(2, 5, 4))
     assert all(torch.isfinite(x).all() for x in z)
+
+
+def test_float32_keeps_terms_far_below_the_first():
+    """The round-off cut was max(N, D) * eps * s_1, with float32's eps 6e-4 s_1 at N = 5000:
+    real terms below it were set to zero (the standard blue wax in float32 kept 9 of 20 terms
+    in R, 12.8x the float64 RMSE). The cut is 8 eps s_1 in float32 now; singular values 0.5^j
+    down to 3e-5 s_1 are all kept, to float32's tolerance of the other tests (2e-6 of s_1)."""
+    A = _decaying(5000, 49).astype(np.float32)
+    F, H = rank1_terms(A, 16)
+    assert (np.abs(H).sum(1) > 0).all()
+    U, s, Vt = np.linalg.svd(A.astype(np.float64), full_matrices=False)
+    ref = (U[:, :16] * s[:16]) @ Vt[:16]
+    np.testing.assert_allclose(F.T.astype(np.float64) @ H.astype(np.float64), ref, atol=2e-6)
