@@ -14,6 +14,7 @@ the plain sum (a true sum of squares beyond 1.8e308 is not a float).
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -123,7 +124,11 @@ def compression_ratio(model: Any, data: Any) -> float:
 
 def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int = 4096
                ) -> Any:
-    """RMSE of a representation against the data, over all rows, reconstructed in blocks."""
+    """RMSE of a representation against the data, over all rows, reconstructed in blocks of
+    ``block`` rows."""
+    if isinstance(block, bool) or not isinstance(block, numbers.Integral) or block < 1:
+        raise ValueError(f"model_rmse: block must be a positive integer (rows per block), got "
+                         f"{block!r}")  # (a negative one returned 0.0, 0 a bare range error)
     _same_sample(model, data, "model_rmse")
     N = data.n_texels
     acc, scale = np.zeros(3), None  # the sums of squares are acc * 4**scale

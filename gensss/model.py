@@ -54,6 +54,8 @@ def check_rows(rows: Any, n: int) -> np.ndarray:
     if isinstance(rows, slice):
         return np.arange(n)[rows]
     r = np.asarray(rows)
+    if r.size == 0 and not isinstance(rows, np.ndarray):  # [] or (): no rows (numpy calls
+        r = r.astype(np.int64)                            # an empty list float64)
     if r.dtype == np.bool_:
         if r.shape != (n,):
             raise ValueError(f"rows: a boolean mask must have shape ({n},), got {r.shape}")
@@ -300,6 +302,10 @@ class GenSSSModel(BaseRepresentation):
         if self.genes.shape != (3, self.transform.n_genes):
             raise ValueError(f"genes must have shape (3, {self.transform.n_genes}), got "
                              f"{self.genes.shape}")
+        if self.F.dtype != self.H.dtype or self.F.dtype not in (np.float32, np.float64):
+            # (a model of mixed dtypes was built and saved, and then its file would not load)
+            raise ValueError(f"F ({self.F.dtype}) and H ({self.H.dtype}) must be float32 or "
+                             "float64, both the same")
 
     @property
     def K(self) -> int:

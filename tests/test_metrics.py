@@ -162,3 +162,16 @@ def test_a_model_and_data_of_different_samples_are_refused():
     with pytest.raises(ValueError, match=r"model_rmse: the model's reconstruct\(rows\) gave "
                        r"shape \(3, 48, 25\) for 48 rows; the data need \(3, 48, 9\)"):
         gs.metrics.model_rmse(Bare(), make_data(8, 6, 3), block=64)
+
+
+def test_model_rmse_block_is_checked():
+    """A negative block returned 0.0 (no block ran), block=0 a bare 'range() arg 3'."""
+    from gensss import baselines
+
+    d = make_data(6, 5, 5, rng=2)
+    m = baselines.fit("svd", d, K=1)
+    for b in (-1, 0, 2.5, True):
+        with pytest.raises(ValueError, match="model_rmse: block must be a positive integer"):
+            gs.metrics.model_rmse(m, d, block=b)
+    assert gs.metrics.model_rmse(m, d, block=1) == pytest.approx(gs.metrics.model_rmse(m, d),
+                                                                  rel=1e-12)  # (round-off)

@@ -209,3 +209,20 @@ def test_a_model_file_without_a_pitch_still_loads_and_says_what_to_pass(saved, t
         material_geometry(m, sphere)
     assert material_geometry(m, sphere, 0.2) == (9, 8, 5, 0.2)
     assert material_geometry(gs.load_model(saved), sphere)[3] == 1.0  # make_data's pitch
+
+
+def test_a_model_of_mixed_dtypes_is_refused_when_built():
+    """F float32 with H float64 was built, reconstructed and saved, and then its file would
+    not load ("F and H differ in dtype"). Also: reconstruct([]) gives no rows (it said "rows
+    must be ... integer indices; got float64")."""
+    d = make_data(6, 5, 5, rng=2, dtype=np.float32)
+    m = gs.fit(d, K=2, rng=0, ga_options={"max_generations": 3})
+    kw = dict(genes=m.genes, scale=m.scale, transform_id=14, reading=m.transform.reading,
+              width=6, height=5, kernel=5)
+    with pytest.raises(ValueError, match=r"F \(float32\) and H \(float64\) must be float32 or "
+                       "float64, both the same"):
+        gs.model.GenSSSModel(F=m.F, H=m.H.astype(np.float64), **kw)
+    assert m.reconstruct([]).shape == (3, 0, 25) == m.reconstruct(()).shape
+    from gensss import baselines
+
+    assert baselines.fit("svd", d, K=1).reconstruct([]).shape == (3, 0, 25)

@@ -670,8 +670,21 @@ def _transport(rep, irr: Irradiance, log: RenderLog, device=None) -> np.ndarray:
     return B
 
 
+def _radiance(B: np.ndarray) -> np.ndarray:
+    """The emitted radiance B / π per texel as the float32 (H, W, 3) texture Mitsuba takes;
+    refused past 3.4e34, where Mitsuba's float32 texture and image sums overflow (data of
+    1e39 rendered an image of inf pixels without a word)."""
+    top = float(np.max(B, initial=0.0)) / math.pi
+    if not top <= float(np.finfo(np.float32).max) * 1e-4:
+        raise ValueError(f"the exitance reaches {top * math.pi:.3g} (radiance {top:.3g}), "
+                         "beyond what Mitsuba's float32 textures and image sums hold (about "
+                         "3e34): give the data in units nearer 1 (R' is the fraction of the "
+                         "power entering x_i that leaves through x_o, at most 1)")
+    return np.ascontiguousarray(np.moveaxis(B, 0, -1) / math.pi, dtype=np.float32)
+
+
 def _emitter_dict(scene: Scene, B: np.ndarray, eta: float, mi) -> dict:
-    L = np.ascontiguousarray(np.moveaxis(B, 0, -1) / math.pi, dtype=np.float32)
+    L = _radiance(B)
     tex = {"type": "bitmap", "data": mi.TensorXf(L), "raw": True, "filter_type": "bilinear",
            "wrap_mode": "clamp"}
     if scene.has("fresnel_out"):
@@ -1025,7 +1038,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
                      seed=int(seed), log=log, variant=mi.variant())
     B = _transport(rep, irr, log, device)
     t1 = time.perf_counter()
-    L = np.ascontiguousarray(np.moveaxis(B, 0, -1) / math.pi, dtype=np.float32)
+    L = _radiance(B)
     tex = {"type": "bitmap", "data": mi.TensorXf(L), "raw": True, "filter_type": "bilinear",
            "wrap_mode": "clamp"}
     if fresnel_out:

@@ -290,3 +290,20 @@ def test_a_representation_of_another_sample_is_refused_by_render_with():
         with pytest.raises(ValueError, match=f"'homogeneous' is of {says}, the irradiance of a "
                            "24 x 20 sample \\(k = 7\\): compute the irradiance with this"):
             render_with(rep, irr, size=(8, 8))
+
+
+def test_an_exitance_beyond_float32_is_refused_by_name():
+    """Data of 1e39 rendered an image of inf pixels without a word (Mitsuba's textures and
+    image sums are float32); at 1e30 the image is finite, as it should be."""
+    import gensss as gs
+
+    d = homogeneous()
+    irr = irradiance(load_scene("plane").with_effects([]), d)
+    for c, ok in ((1e30, True), (1e39, False)):
+        big = gs.ScatteringData(d.values * c, width=d.width, height=d.height, kernel=d.kernel)
+        if ok:
+            assert np.isfinite(render_with(big, irr, size=(8, 8)).image).all()
+        else:
+            with pytest.raises(ValueError, match=r"the exitance reaches \d\.\d+e\+\d+ .*beyond "
+                               "what Mitsuba's float32 textures and image sums hold"):
+                render_with(big, irr, size=(8, 8))
