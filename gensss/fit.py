@@ -275,7 +275,9 @@ def _power_kernel(A: torch.Tensor, transform: transforms.Transform, r: torch.Ten
       (a reaches 1e200 for α = 0.02).
 
     Float64 throughout the error (the expansion cancels ||Â||² against ⟨Z, Â⟩, about 1e3
-    times the error); equals the generic path to round-off (tests/test_fit.py).
+    times the error); a member whose error it leaves below 1e-10 of ||Â||² (a near-perfect
+    fit, or an entry far above the rest) is scored densely instead. Equals the generic path
+    to round-off (tests/test_fit.py).
     """
     s = float(scale) if float(scale) > 0 else 1.0
     Ah = A / s
@@ -328,7 +330,13 @@ def _power_kernel(A: torch.Tensor, transform: transforms.Transform, r: torch.Ten
         M = (A64 @ bn.reshape(P * 4, -1).T).T.reshape(P, 4, -1)         # (P, 4, n)
         z2 = ((an * an).sum(2) * (bn * bn).sum(2)).sum(1)
         za = (an * M).sum((1, 2))
-        sse = torch.clamp(z2 - 2 * za + (tot2 - (clip * col2).sum(1)), min=0.0)
+        rest = tot2 - (clip * col2).sum(1)
+        part = z2 - 2 * za + rest
+        sse = torch.clamp(part, min=0.0)
+        # Below 1e-10 of ||Â||² the expansion's cancellation leaves round-off only (a spike
+        # 1e12 above the rest made every member score 0, and the GA chose at random): such
+        # members are scored densely, as the generic path does (rare: a near-perfect fit).
+        dense = torch.nonzero(part <= 1e-10 * torch.clamp(rest, min=0.0)).flatten()
         pj = torch.nonzero(clip)                                        # (Q, 2): (p, j)
         state["clip_cols"] = state.get("clip_cols", 0) + len(pj)
         if len(pj):
@@ -338,6 +346,11 @@ def _power_kernel(A: torch.Tensor, transform: transforms.Transform, r: torch.Ten
             y = a4[p_, k_] * bq.gather(1, k_[:, None])                  # (Q, n)
             e = ((torch.clamp(y, max=1.0) - A64T[j_]) ** 2).sum(1)
             sse.index_add_(0, p_, e)
+        for p in dense.tolist():
+            y = torch.clamp(su[p][:, None] * v[p][None, :], 0.0, 1.0)            # (n, D)
+            y = torch.where(inside[p][None, :], y ** inv[p], y)
+            sse[p] = ((y - A64) ** 2).sum()
+        state["dense"] = state.get("dense", 0) + len(dense)
         return sse
 
     return kern

@@ -173,6 +173,29 @@ def test_power_kernel_equals_generic_fitness(tid, dtype):
     assert clip_cols > 0  # the dense clip columns were exercised, not only the expansion
 
 
+def test_power_kernel_scores_near_perfect_members_as_the_generic_path():
+    """One entry 1e12 above the rest: the kernel's expansion ||Z||² - 2<Z, A> + ||A||²
+    cancelled to round-off and clamped at 0 for every member ("a perfect fit"; measured
+    [7.0e-7, 0, 0] against the generic [7.0e-7, 4.5e-12, 4.5e-12]), so the GA chose at
+    random. Such members are scored densely now: equal to the generic path to 1e-9."""
+    import torch
+
+    from gensss import transforms
+    from gensss.fit import make_fitness
+
+    d = make_data(6, 5, 5, rng=2)
+    v = d.values.copy()
+    v[0, 14, 2] = v[0].max() * 1e12
+    A = torch.from_numpy(v[:1])
+    pop = np.array([[0.3, 1.0], [1.0, 2.0], [2.8, 0.9]])
+    t = transforms.get(14)
+    f, g = (make_fitness(A, t, d.radius, np.array([v[0].max()]), dtype=torch.float64,
+                         fast=fast) for fast in (True, False))
+    got, want = f(pop), g(pop)
+    assert f.state["dense"] > 0 and (got > 0).all()
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
 
 @pytest.mark.parametrize("opts, msg", [
     ({"max_generations": -1}, "max_generations must be an integer >= 1"),
