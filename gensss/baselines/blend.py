@@ -372,7 +372,9 @@ def blend_fit(data: ScatteringData, n_bases: int = 8, subset: int = 2, *, n_knot
     A = Mx + (smooth * dpos)[:, None, None] * reg + (1e-12 * dpos)[:, None, None] * np.eye(S)
     # Φᵀ R' in the data's own precision (float32 data: ~1e-7 relative, far below any
     # model error here) saves a float64 copy of the data and half the memory traffic
-    dt = np.float32 if v.dtype == np.float32 else np.float64
+    # (float64 for float32 data near float32's top: its sums overflowed at 2.5e38, and
+    # k-means then failed on "Input X contains NaN")
+    dt = np.float32 if v.dtype == np.float32 and scale < 1e30 else np.float64
     Phi_d = Phi.astype(dt)
     rhs = np.empty((3, N, S))
     for s0 in range(0, N, _CHUNK):

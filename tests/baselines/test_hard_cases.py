@@ -116,3 +116,19 @@ def test_a_default_fit_is_reproducible(method):
     if method == "nmf":
         runs = {gs.metrics.model_rmse(baselines.fit(method, d, rng=None), d) for _ in range(3)}
         assert len(runs) > 1, runs
+
+
+def test_blend_of_float32_data_near_float32s_top():
+    """Profile blending's per-texel sums ran in float32 for float32 data and overflowed at
+    2.5e38 (k-means then failed: "Input X contains NaN"); the same relative error as at 1
+    now, to float32's precision (1e-4)."""
+    from gensss_testing import make_data
+
+    d = make_data(6, 5, 5, rng=2)
+    one = gs.ScatteringData((d.values / d.values.max()).astype(np.float32), width=6,
+                            height=5, kernel=5)
+    top = gs.ScatteringData((d.values / d.values.max() * 2.5e38).astype(np.float32),
+                            width=6, height=5, kernel=5)
+    e1 = gs.metrics.model_rmse(baselines.fit("blend", one, n_bases=3, subset=2), one)
+    et = gs.metrics.model_rmse(baselines.fit("blend", top, n_bases=3, subset=2), top)
+    assert et / 2.5e38 == pytest.approx(e1, rel=1e-4)
