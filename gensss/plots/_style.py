@@ -186,6 +186,8 @@ def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> 
     together were drawn over each other, unreadable). Call it once the axes' scales and
     limits are set. Returns the labels written (matplotlib Annotations)."""
     fig = ax.figure
+    if not hasattr(fig.canvas, "get_renderer"):  # a bare Figure(): measured on Agg
+        FigureCanvasAgg(fig)
     fig.canvas.draw()  # the layout and limits the labels are measured in
     renderer = fig.canvas.get_renderer()
     placed = []

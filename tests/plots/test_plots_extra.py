@@ -233,6 +233,9 @@ def test_point_labels_do_not_overlap():
                                                                                 (1e9, 1.0))]
     assert len([t for t in plots.cost_scatter(pts, scale="smoke").axes[0].texts
                 if t.get_text().startswith("K=")]) == 1
+    # on the axes of a bare matplotlib Figure (no canvas to measure on) too
+    bare = Figure().add_subplot()
+    assert len(plots.cost_scatter(pts, ax=bare).axes[0].texts) >= 1
 
 
 def test_many_series_keep_their_legend_off_the_curves():
