@@ -35,20 +35,20 @@ LOG_FLOOR = 1e-3
 
 
 def _signed(ax, a: Any, title: str | None = None, *, aspect: str = "equal",
-            max_rows: int = 2048, log: bool = False, robust: bool = False):
+            max_rows: int = 2048, log: bool = False, margin: int = 0):
     """``a`` on a diverging map symmetric about 0, linear or (``log``) symmetric-log with a
     linear part within 1e-3 of the maximum |a| (so a profile's tail and a residual's
-    small entries show beside its peak); returns the image. ``robust``: the scale ends at
-    the 99th percentile of |a| where that is under half the maximum (larger values
-    saturate): the later f_j of a sample are largest on its edge texels, and on the full
-    scale their interior looked blank."""
+    small entries show beside its peak); returns the image. ``margin`` > 0 (an image over
+    the sample): the scale is the maximum over the texels at least ``margin`` from every
+    edge, those whose whole kernel lies in the sample, and the edge texels saturate (the
+    later f_j are largest there, and on the full scale their interior looked blank)."""
     a = _finite(a)
     if a.ndim == 2 and aspect == "auto":
         a, _ = _row_sample(a, max_rows)
     m = float(np.abs(a).max(initial=0.0)) or 1.0
-    if robust:
-        q = float(np.quantile(np.abs(a), 0.99)) if a.size else 0.0
-        m = q if 0 < q < 0.5 * m else m
+    inner = a[margin:-margin, margin:-margin] if margin and a.ndim == 2 else a[:0]
+    if inner.size and float(np.abs(inner).max()) > 0:
+        m = float(np.abs(inner).max())
     norm = (SymLogNorm(linthresh=LOG_FLOOR * m, vmin=-m, vmax=m, base=10) if log
             else Normalize(vmin=-m, vmax=m))
     im = ax.imshow(a, cmap=_DIVERGING, norm=norm, aspect=aspect, interpolation="nearest")
@@ -143,8 +143,9 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
         _arrow(fig, a_ga, a_t, "genes")
         fa = [fig.add_subplot(gs[1, j]) for j in range(K)]
         ha = [fig.add_subplot(gs[2, j]) for j in range(K)]
+        edge = int(st.get("kernel", 0)) // 2  # the texels whose kernel leaves the sample
         for j in range(K):
-            _signed(fa[j], st["f"][j], f"$f_{{{j + 1}}}(x_i)$", robust=True)
+            _signed(fa[j], st["f"][j], f"$f_{{{j + 1}}}(x_i)$", margin=edge)
             _signed(ha[j], st["h"][j], f"$h_{{{j + 1}}}(d)$", log=True)
         fa[0].set_ylabel(f"4. K = {K} rounds\nof rank-1 SVD", fontsize=7)
         _arrow(fig, a_t, fa[min(K - 1, ncol // 2)], xy_a=(0.5, 0.0), xy_b=(0.5, 1.0))
@@ -192,7 +193,7 @@ def rank1_step(st: dict, *, scale: str | bool | None = None) -> Figure:
         _log_matrix(a_t, st["transformed"], f"$R''(x_i, d)$, {'RGB'[c]}")
         a_t.set_xlabel("$d$")
         a_t.set_ylabel("$x_i$")
-        _signed(a_f, st["f"][0], "$f_1(x_i)$", robust=True)
+        _signed(a_f, st["f"][0], "$f_1(x_i)$", margin=int(st.get("kernel", 0)) // 2)
         _signed(a_v, st["v"][0], "$v_1(d)$", log=True)
         a_v.set_xlabel(f"$s_1$ = {float(st['s'][0]):.4g}", fontsize=8)
         prod = np.outer(st["f"][0].ravel(), st["h"][0].ravel())
@@ -230,11 +231,12 @@ def error_chain(st: dict, n_terms: int | None = None, *, scale: str | bool | Non
     ro = np.asarray(st["rmse"], float)
     with _rc():
         gs = fig.add_gridspec(K, 4, width_ratios=[1, 1, 1.6, 1.6])
+        edge = int(st.get("kernel", 0)) // 2  # the texels whose kernel leaves the sample
         for j in range(K):
             af = fig.add_subplot(gs[j, 0])
             ah = fig.add_subplot(gs[j, 1])
             ae = fig.add_subplot(gs[j, 2])
-            _signed(af, st["f"][j], "$f_j(x_i)$" if j == 0 else None, robust=True)
+            _signed(af, st["f"][j], "$f_j(x_i)$" if j == 0 else None, margin=edge)
             _signed(ah, st["h"][j], "$h_j(d)$" if j == 0 else None, log=True)
             af.set_ylabel(f"j = {j + 1}", rotation=0, labelpad=14, fontsize=8)
             ah.set_xlabel(f"$s_{{{j + 1}}}$ = {float(st['s'][j]):.3g}", fontsize=7)

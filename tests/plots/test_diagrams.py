@@ -67,3 +67,19 @@ def test_albedo_comparison():
     assert fig.axes[4].images[0].get_cmap().name == "jet"
     with pytest.raises(ValueError, match="no panels"):
         plots.albedo_comparison([])
+
+
+def test_f_maps_are_scaled_by_the_interior_texels():
+    """The later f_j are largest on the sample's edge texels (their kernel leaves the
+    sample): on the scale of the whole map their interior looked blank (Figs 1.5 and 1.7).
+    With the kernel known, an f_j image is scaled by the texels at least k // 2 from every
+    edge, and the edge saturates; without it, by the whole map as before."""
+    st = _stages(W=9, H=8, k=3)
+    st["f"][1] = 0.01
+    st["f"][1][0, :] = 1.0                                  # an edge row 100x the interior
+    for with_kernel, want in ((True, 0.01), (False, 1.0)):
+        s = dict(st, kernel=3) if with_kernel else st
+        for fig in (plots.framework(s), plots.error_chain(s)):
+            f2 = [a for a in fig.axes if a.images and a.images[0].get_array().shape == (8, 9)
+                  and np.allclose(a.images[0].get_array()[3, 3], 0.01)]
+            assert f2 and all(a.images[0].norm.vmax == pytest.approx(want) for a in f2)
