@@ -249,13 +249,21 @@ def _exponent(x: torch.Tensor, even: bool = False) -> torch.Tensor:
     return e + (e % 2) if even else e
 
 
+def _scale_rows(x: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+    """Each row of float64 ``x`` (B, m) times 2^e[row], exact: in two halves, as
+    :func:`gensss.runtime.mul_pow2`, since 2^e itself may not be a float64 (a subnormal row
+    has e = -1029: 2^1029 is inf)."""
+    h = e // 2
+    one = torch.ones_like(e, dtype=torch.float64)
+    return x * torch.ldexp(one, h)[:, None] * torch.ldexp(one, e - h)[:, None]
+
+
 def _norm(x: torch.Tensor) -> torch.Tensor:
     """Euclidean norm of each row of float64 ``x`` (B, m), its squares taken in units of a
     power of two near the row's maximum (exact), so that neither they nor the sum leave
     float64's range."""
     e = _exponent(x)
-    one = torch.ones_like(e, dtype=torch.float64)
-    return torch.ldexp(torch.linalg.vector_norm(x * torch.ldexp(one, -e)[:, None], dim=1), e)
+    return _scale_rows(torch.linalg.vector_norm(_scale_rows(x, -e), dim=1)[:, None], e)[:, 0]
 
 
 def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float = 1e-7,
@@ -294,14 +302,13 @@ def rank1_batched(T: torch.Tensor, v0: torch.Tensor | None = None, *, tol: float
         # u in units of 2^e near its maximum, e even (exact): s^2 left float64 for T beyond
         # 1e+-154 (every member on data of 1e-200 scored s = 0)
         e = _exponent(u, even=True)
-        u = (u.to(torch.float64) * torch.ldexp(torch.ones_like(e, dtype=torch.float64),
-                                                -e)[:, None]).to(T.dtype)
+        u = _scale_rows(u.to(torch.float64), -e).to(T.dtype)
         # u^T T rather than T^T u: the same numbers, 10x faster in this memory layout
         w = torch.bmm(u.unsqueeze(1), T).squeeze(1).to(torch.float64)
         s2 = _norm(w)                                                  # s^2 |v| / 2^e
         ok = s2 > 0
         v = torch.where(ok[:, None], w / torch.where(ok, s2, 1.0)[:, None], v)
-        s = torch.ldexp(torch.sqrt(s2), e // 2)
+        s = _scale_rows(torch.sqrt(s2)[:, None], e // 2)[:, 0]
         if bool(torch.all(torch.abs(s - s_old) <= tol * torch.clamp(s, min=1e-300))):
             break
         s_old = s

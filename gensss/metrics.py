@@ -14,7 +14,6 @@ the plain sum (a true sum of squares beyond 1.8e308 is not a float).
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any
 
 import numpy as np
@@ -126,7 +125,9 @@ def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int =
                ) -> Any:
     """RMSE of a representation against the data, over all rows, reconstructed in blocks of
     ``block`` rows."""
-    if isinstance(block, bool) or not isinstance(block, numbers.Integral) or block < 1:
+    from .data import is_int
+
+    if not is_int(block) or block < 1:
         raise ValueError(f"model_rmse: block must be a positive integer (rows per block), got "
                          f"{block!r}")  # (a negative one returned 0.0, 0 a bare range error)
     _same_sample(model, data, "model_rmse")

@@ -132,3 +132,16 @@ def test_float32_keeps_terms_far_below_the_first():
     U, s, Vt = np.linalg.svd(A.astype(np.float64), full_matrices=False)
     ref = (U[:, :16] * s[:16]) @ Vt[:16]
     np.testing.assert_allclose(F.T.astype(np.float64) @ H.astype(np.float64), ref, atol=2e-6)
+
+
+@pytest.mark.parametrize("c", [1e-310, 1e-200, 1e200, 1e300])
+def test_batched_rank1_far_from_one(c):
+    """The GA's power iteration in units of powers of two: its squares left float64 beyond
+    1e+-154 (s = 0 at 1e-200), and a subnormal matrix (1e-310) needs the power 2^1029, which
+    is not a float64 (NaN); the singular values are those at scale 1 times c (the iteration's
+    tolerance, 1e-12, sets the agreement: 1e-9; at 1e-310 the matrix itself loses digits as
+    subnormals, measured 7e-9 apart: 1e-7)."""
+    T = torch.from_numpy(np.abs(np.random.default_rng(4).standard_normal((3, 30, 16))))
+    s1 = rank1_batched(T, tol=1e-12, max_iter=2000)[1]
+    sc = rank1_batched(T * c, tol=1e-12, max_iter=2000)[1]
+    np.testing.assert_allclose((sc / c).numpy(), s1.numpy(), rtol=1e-7 if c < 1e-300 else 1e-9)
