@@ -180,6 +180,15 @@ def _panel_note(ax, text: str):
                          "edgecolor": "0.5", "linewidth": 0.5})
 
 
+def legend_below(ax, *, handles: Any = None, ncols: int | None = None, gap: float = 0.16):
+    """The legend of many series under the axes (inside, it covered the curves); ``ncols``
+    by default 4 where the axes are wider than 4 inches, else 2."""
+    if ncols is None:
+        ncols = 4 if ax.get_position().width * ax.figure.get_figwidth() > 4.0 else 2
+    return ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -gap),
+                     ncols=ncols, fontsize=7)
+
+
 def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> list:
     """Write ``labels`` beside the points ``xy`` (data coordinates), in the order given,
     leaving out a label whose box would overlap one already written (labels of points close

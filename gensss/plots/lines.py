@@ -19,6 +19,7 @@ from ._style import (
     _rc,
     _wrap,
     figure,
+    legend_below,
     method_colour,
     scale_badge,
 )
@@ -87,8 +88,7 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
             handles = [ln for ln in ax.lines if not ln.get_label().startswith("_")]
             handles.append(Line2D([], [], color="0.4", ls="--", lw=1.0,
                                   label="the population's mean (dashed)"))
-            ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16),
-                      ncols=2, fontsize=7)
+            legend_below(ax, handles=handles, ncols=2)
         else:
             ax.text(0.5, 0.5, "no generations", transform=ax.transAxes, ha="center")
     return scale_badge(fig, scale)
@@ -286,9 +286,7 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
         ax.set_ylabel(ylabel)
         ax.set_title(title or "")
         if ax.lines and many:
-            wide = ax.get_position().width * fig.get_figwidth() > 4.0
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncols=4 if wide else 2,
-                      fontsize=7)
+            legend_below(ax, gap=0.18)
         elif ax.lines:
             ax.legend(ncols=2)
     return scale_badge(fig, scale)
