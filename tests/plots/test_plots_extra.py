@@ -1,6 +1,7 @@
 """The plotting helpers appended for the materials, reparameterization and search chapters."""
 
 import numpy as np
+import pytest
 from matplotlib.figure import Figure
 
 from gensss import plots
@@ -37,6 +38,17 @@ def test_rmse_by_material_and_landscape():
 def test_markdown_table():
     t = plots.markdown_table([{"a": 1, "b": "x|y"}, {"a": None}], ["a", "b"])
     assert t.splitlines()[0] == "| a | b |" and "x\\|y" in t and t.splitlines()[-1] == "|  |  |"
+
+
+def test_markdown_table_by_record_transposes():
+    """One column per record, one row per field, in the order the fields first appear."""
+    t = plots.markdown_table([{"m": "wax", "r": 1, "s": 2}, {"m": "a|b", "t": 3, "r": 4}], by="m")
+    assert t.splitlines() == ["| m | wax | a\\|b |", "|---|---:|---:|", "| r | 1 | 4 |",
+                              "| s | 2 |  |", "| t |  | 3 |"]
+    assert plots.markdown_table([{"m": "wax", "r": 1, "s": 2}], ["s"], by="m").splitlines()[2:] \
+        == ["| s | 2 |"]
+    with pytest.raises(ValueError, match=r"record\(s\) \[1\] have no 'm'"):
+        plots.markdown_table([{"m": "wax"}, {"r": 1}], by="m")
 
 
 # --------------------------------------------------------------------------- comparison helpers
