@@ -11,8 +11,9 @@ def markdown_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None
     needs no pandas). Values are printed with ``str``; ``|`` in a value is escaped.
 
     ``by``: transposed, one column per record headed by its value of ``by`` (right-aligned),
-    one row per other field (``columns`` selects and orders them): for a few records of many fields, as four
-    materials with 19 fields, a table that ran off the page while its transpose fits."""
+    one row per other field (``columns`` selects and orders them): for a few records of many
+    fields, as four materials with 19 fields, a table that ran off the page while its
+    transpose fits."""
     rows = list(rows)
     if by is not None:
         if missing := [i for i, r in enumerate(rows) if by not in r]:
