@@ -364,9 +364,58 @@ def effects(scale: str | None = None) -> dict:
     """Per scene of ``effects_scenes``: the measured data rendered with every declared
     effect, and with each switched off in turn (same irradiance seed, same sampler seed).
 
-    Returns ``{"scale", "scenes": {scene: {"material", "all": {seconds, log}, "off":
-    {effect: {seconds, log, rmse, psnr, delta_e_mean, delta_e_p95, delta_e_max,
-    "saves": seconds of the full render minus this one}}}}}``.
+    Seconds are the irradiance and final stages (those an effect changes) timed in
+    ``effects_rounds`` rounds (:func:`effects_timing`): a single run's difference was the
+    machine's jitter as often as the effect's cost (savings of -0.14 s on 0.5 s renders).
+
+    Returns ``{"scale", "scenes": {scene: {"material", "all": {seconds, log, image,
+    rounds}, "off": {effect: {seconds, log, image, rounds, rmse, psnr, delta_e_mean,
+    delta_e_p95, delta_e_max, "saves": the fastest round of the full render minus this
+    one's, "jitter": the uncertainty of that difference, the larger of the two
+    configurations' gap between their two fastest rounds (other jobs only add time, so
+    the fastest round is the estimate and the next one says how far it can be trusted)}}}}}``;
+    ``rounds`` are the irradiance + final seconds of each round.
+    """
+    sc = _scale.current(scale)
+    s = render_settings(sc)
+    timing = effects_timing(sc)
+    out = {}
+    for name in s["effects_scenes"]:
+        from ..render import load_scene
+
+        scn = load_scene(name)
+        mat = scn.material
+        full = rendered(mat, "measured", sc, scene=name)
+        t_all = timing[name]["all"]
+        off = {}
+        for e in scn.effects:
+            rest = [x for x in scn.effects if x != e]
+            r = rendered(mat, "measured", sc, scene=name, effects=rest)
+            t = timing[name]["off"][e]
+            off[e] = {"seconds": r["seconds"], "log": r["log"], **metrics(full, r),
+                      "rounds": t, "saves": min(t_all) - min(t),
+                      "jitter": max(_gap(t_all), _gap(t)),
+                      "image": r["image"]}
+        out[name] = {"material": mat, "all": {"seconds": full["seconds"], "log": full["log"],
+                                              "image": full["image"], "rounds": t_all},
+                     "off": off}
+    return {"scale": sc, "scenes": out, "rounds": int(s["effects_rounds"])}
+
+
+def _gap(t) -> float:
+    """The second-fastest minus the fastest of the timing rounds ``t``."""
+    a, b = sorted(t)[:2]
+    return b - a
+
+
+def effects_timing(scale: str | None = None) -> dict:
+    """The irradiance + final seconds of each scene of ``effects_scenes`` with all its
+    effects and with each switched off, in ``effects_rounds`` rounds (cached).
+
+    Each round renders every configuration once, in turn, so that the machine's drift
+    touches them alike; one untimed round first compiles Mitsuba's kernels. The fastest
+    round is the closest to the work (other jobs only ever add time, as in
+    :func:`sweep_transport`). Returns ``{scene: {"all": [s, ...], "off": {effect: [s, ...]}}}``.
     """
     sc = _scale.current(scale)
     s = render_settings(sc)
@@ -376,31 +425,50 @@ def effects(scale: str | None = None) -> dict:
 
         scn = load_scene(name)
         mat = scn.material
-        full = rendered(mat, "measured", sc, scene=name)
-        off = {}
-        for e in scn.effects:
-            rest = [x for x in scn.effects if x != e]
-            r = rendered(mat, "measured", sc, scene=name, effects=rest)
-            off[e] = {"seconds": r["seconds"], "log": r["log"], **metrics(full, r),
-                      "saves": full["seconds"]["irradiance"] + full["seconds"]["final"]
-                      - r["seconds"]["irradiance"] - r["seconds"]["final"],
-                      "image": r["image"]}
-        out[name] = {"material": mat, "all": {"seconds": full["seconds"], "log": full["log"],
-                                              "image": full["image"]},
-                     "off": off}
-    return {"scale": sc, "scenes": out}
+        configs = {None: tuple(scn.effects),
+                   **{e: tuple(x for x in scn.effects if x != e) for e in scn.effects}}
+        key = {"kind": "render.effects_timing", "data": dkey(mat, sc),
+               "scene": list(scene_for(mat, sc, name).key()),
+               "effects": [list(eff) for eff in configs.values()],
+               "size": list(_size(scn, sc)), "spp": s["spp"], "seed": s["seed"],
+               "rounds": s["effects_rounds"]}
+
+        def compute(name=name, mat=mat, configs=configs):
+            from ..render import irradiance, render_with
+
+            data = representation(mat, "measured", sc)
+            times = {k: [] for k in configs}
+            for r in range(1 + s["effects_rounds"]):  # round 0 compiles, untimed
+                for k, eff in configs.items():
+                    scn_k = scene_for(mat, sc, name, eff)
+                    irr = irradiance(scn_k, data, seed=s["seed"])
+                    res = render_with(data, irr, seed=s["seed"], spp=s["spp"],
+                                      size=_size(scn_k, sc))
+                    if r:
+                        times[k].append(float(irr.log.seconds["irradiance"]
+                                              + res.log.seconds["final"]))
+            return {"all": times[None], "off": {e: times[e] for e in configs if e}}
+
+        out[name] = cached_json(key, limited(sc, compute), name=f"render-effects-timing-{name}",
+                                scale=sc)
+    return out
 
 
 def effects_findings(scale: str | None = None) -> dict:
     """Chapter 12's statements: per scene, the effects that change the image visibly
     (95th percentile CIEDE2000 ≥ :data:`VISIBLE_DE` when switched off) and those that do
-    not, and per effect the work it adds (shadow rays, indirect rays, plugins, max_depth)."""
+    not, and per effect the work it adds (shadow rays, indirect rays, plugins, max_depth);
+    ``costly``: per scene, the effects whose time saved exceeds its jitter; ``slower_without``
+    those whose render without them took longer by more than the jitter."""
     ef = effects(scale)
-    visible, invisible = {}, {}
+    visible, invisible, costly, slower = {}, {}, {}, {}
     for name, v in ef["scenes"].items():
         visible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] >= VISIBLE_DE]
         invisible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] < VISIBLE_DE]
-    return dict(ef, visible=visible, invisible=invisible, criterion=VISIBLE_DE)
+        costly[name] = [e for e, o in v["off"].items() if o["saves"] > o["jitter"]]
+        slower[name] = [e for e, o in v["off"].items() if o["saves"] < -o["jitter"]]
+    return dict(ef, visible=visible, invisible=invisible, costly=costly, slower_without=slower,
+                criterion=VISIBLE_DE)
 
 
 # =========================================================================== chapter 13

@@ -177,19 +177,22 @@ SECTIONS: dict[str, dict[str, dict]] = {
     # ``effects_scenes``: scenes rendered with each declared effect switched off in turn.
     # ``transport_repeat``: transports timed per render (the median is reported).
     # ``sweep_rounds``: rounds of Fig. 9d's transport timing (every K once a round).
+    # ``effects_rounds``: rounds of chapter 12's timing of each effect (the fastest is used).
     "render": {
         "smoke": dict(_RENDER, size=None, sweep_K=(1, 2, 5, 10, 20),
                       effects_scenes=("sphere", "torus"), fig16=("artificial_stone",
                                                                  "yellow_wax"),
-                      transport_repeat=3, sweep_rounds=5),
+                      transport_repeat=3, sweep_rounds=5, effects_rounds=2),
         "standard": dict(_RENDER, size=(192, 192), sweep_K=tuple(range(1, 21)),
                          effects_scenes=("sphere", "torus", "ellipsoid", "cylinder", "globe",
                                          "plane"),
-                         fig16=tuple(paper.FIG16), transport_repeat=5, sweep_rounds=15),
+                         fig16=tuple(paper.FIG16), transport_repeat=5, sweep_rounds=15,
+                         effects_rounds=3),
         "paper": dict(_RENDER, size=None, sweep_K=tuple(range(1, 21)),
                       effects_scenes=("sphere", "torus", "ellipsoid", "cylinder", "globe",
                                       "plane"),
-                      fig16=tuple(paper.FIG16), transport_repeat=5, sweep_rounds=15),
+                      fig16=tuple(paper.FIG16), transport_repeat=5, sweep_rounds=15,
+                      effects_rounds=3),
     },
 }
 

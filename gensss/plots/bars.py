@@ -46,7 +46,7 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
                  annotate: bool = True, colors: Sequence[str] | None = None,
                  legend: bool = True, xlabel: str | None = "material", ax=None,
-                 scale: str | bool | None = None) -> Figure:
+                 errors: Any = None, scale: str | bool | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
     ``xlabel`` (under the group names) also keeps the scale badge clear of them.
 
@@ -55,7 +55,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     values : ndarray of shape (n_groups, n_series)
         NaN and inf (a value not known) get no bar, never one of height 0 that would read
         as a perfect score: "NaN", "inf" or "-inf" is written where the bar would stand, at
-        the axis bottom (also with ``annotate=False``). The y range is the finite values'.
+        the axis bottom (also with ``annotate=False``). The y range is the finite values',
+        from 0 (on a linear axis, down past the most negative value, with a line at 0).
     groups, series : sequences of str
         Group (x axis) and series (legend) labels; ``_`` in a group reads as a space.
     logy : bool
@@ -67,11 +68,16 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     legend : bool
         Draw the legend: above the axes when this function makes the figure, inside the
         axes when drawing into ``ax`` (pass False for all but one panel of a figure).
+    errors : ndarray of the shape of ``values``, optional
+        Half-widths of error bars (a measurement's jitter); NaN draws none.
     """
     v = np.asarray(values, dtype=np.float64)
     if v.shape != (len(groups), len(series)):
         raise ValueError(f"grouped_bars: values has shape {v.shape}, expected "
                          f"({len(groups)}, {len(series)}) (groups, series)")
+    err = None if errors is None else np.asarray(errors, dtype=np.float64)
+    if err is not None and err.shape != v.shape:
+        raise ValueError(f"grouped_bars: errors has shape {err.shape}, values {v.shape}")
     if colors is not None and len(colors) != len(series):
         raise ValueError(f"grouped_bars: {len(colors)} colors for {len(series)} series")
     ok = np.isfinite(v)
@@ -88,6 +94,9 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             # a NaN height draws no bar (an inf one would fill the axes): unknown, not 0
             bars = ax.bar(xj, np.where(ok[:, j], v[:, j], np.nan), w * 0.95,
                           label=_wrap(s), color=cols[j])
+            if err is not None:
+                ax.errorbar(xj, v[:, j], yerr=np.where(ok[:, j], err[:, j], np.nan), fmt="none",
+                            ecolor="0.15", elinewidth=0.8, capsize=1.5)
             # ... nor widens the x range: keep its slot (a group of NaN) inside the axes
             edges = np.concatenate([xj - w * 0.95 / 2, xj + w * 0.95 / 2])
             ax.update_datalim(np.column_stack([edges, np.zeros_like(edges)]), updatey=False)
@@ -117,9 +126,13 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             ax.set_yscale("log")
             head = (2.5 if annotate else 1.6) * (1 + 0.6 * len(series) * inner_legend)
             ax.set_ylim(pos.min() / 1.6, pos.max() * head)
-        else:
+        else:  # from 0, or below it when a value is negative (a saving that is a loss)
             head = (1.3 if annotate else 1.1) + 0.12 * len(series) * inner_legend
-            ax.set_ylim(0, float(fin.max(initial=0)) * head or 1)
+            e = np.nan_to_num(err[ok]) if err is not None else 0.0
+            lo, hi = float((fin - e).min(initial=0)), float((fin + e).max(initial=0))
+            ax.set_ylim(lo - 0.12 * (hi - lo) if lo < 0 else 0, hi + (hi - lo) * (head - 1) or 1)
+            if lo < 0:
+                ax.axhline(0.0, color="0.3", lw=0.8)
         ax.grid(axis="x", visible=False)
         if legend and len(series):
             if own:

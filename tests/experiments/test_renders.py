@@ -92,7 +92,13 @@ def test_effects_switch_off_the_work():
         assert set(v["off"]) == set(EFFECTS)          # every scene declares all five
         for e, o in v["off"].items():
             assert np.isfinite(o["delta_e_mean"]) and o["delta_e_mean"] >= 0
-            assert np.isfinite(o["saves"])
+            # the fastest of the rounds, each timed; the jitter: the gap between the two
+            # fastest rounds of the full render or of this one, whichever is larger
+            t, t_all = o["rounds"], v["all"]["rounds"]
+            assert len(t) == len(t_all) == R.render_settings(SC)["effects_rounds"] >= 2
+            assert min(t) > 0 and o["saves"] == min(t_all) - min(t)
+            gap = [sorted(x)[1] - min(x) for x in (t, t_all)]
+            assert o["jitter"] == max(gap) >= 0
             lg = o["log"]
             if e == "shadowing":
                 assert lg["shadow_rays"] == 0 < full["shadow_rays"]
@@ -108,11 +114,15 @@ def test_effects_switch_off_the_work():
 
 def test_effects_findings_criterion(monkeypatch):
     fake = {"scale": SC, "scenes": {"s": {"material": "jade", "all": {}, "off": {
-        "shadowing": {"delta_e_p95": R.VISIBLE_DE - 1e-9},
-        "indirect": {"delta_e_p95": R.VISIBLE_DE}}}}}
+        "shadowing": {"delta_e_p95": R.VISIBLE_DE - 1e-9, "saves": 0.02, "jitter": 0.03},
+        "fresnel_out": {"delta_e_p95": 0.0, "saves": -0.1, "jitter": 0.03},
+        "indirect": {"delta_e_p95": R.VISIBLE_DE, "saves": 0.2, "jitter": 0.03}}}}}
     monkeypatch.setattr(R, "effects", lambda scale=None: fake)
     f = R.effects_findings(SC)
-    assert f["visible"] == {"s": ["indirect"]} and f["invisible"] == {"s": ["shadowing"]}
+    assert f["visible"] == {"s": ["indirect"]}
+    assert f["invisible"] == {"s": ["shadowing", "fresnel_out"]}
+    assert f["costly"] == {"s": ["indirect"]}  # a saving within the jitter is not a cost
+    assert f["slower_without"] == {"s": ["fresnel_out"]}
 
 
 # --------------------------------------------------------------------------- chapter 13

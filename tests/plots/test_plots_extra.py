@@ -93,6 +93,32 @@ def test_grouped_bars_heights_and_shape_check():
     assert to_hex(fig.axes[0].patches[0].get_facecolor()) == "#000000"
 
 
+def test_grouped_bars_show_negative_values():
+    """A negative value (seconds "saved" that were lost) is inside the axes, below a line at
+    0; all-positive values still start at 0 (the axis started at 0 and hid Fig 12.2's -0.14)."""
+    v = np.array([[0.25, -0.14], [0.1, 0.02]])
+    ax = plots.grouped_bars(v, ["x", "y"], ["a", "b"], annotate=False, scale=False).axes[0]
+    lo, hi = ax.get_ylim()
+    assert lo < -0.14 and hi > 0.25
+    assert any(np.allclose(ln.get_ydata(), 0.0) for ln in ax.get_lines())
+    ax = plots.grouped_bars(np.abs(v), ["x", "y"], ["a", "b"], scale=False).axes[0]
+    assert ax.get_ylim()[0] == 0.0 and not ax.get_lines()
+
+
+def test_grouped_bars_error_bars_inside_the_axes():
+    v = np.array([[0.25, -0.14], [0.1, 0.02]])
+    e = np.array([[0.05, 0.1], [np.nan, 0.01]])
+    ax = plots.grouped_bars(v, ["x", "y"], ["a", "b"], annotate=False, errors=e,
+                            scale=False).axes[0]
+    segs = [s for c in ax.collections for s in c.get_segments() if len(s)]
+    assert len(segs) == 3  # no bar for the NaN error
+    assert any(np.allclose(sorted(s[:, 1]), [-0.24, -0.04]) for s in segs)
+    lo, hi = ax.get_ylim()
+    assert lo < -0.24 and hi > 0.30
+    with pytest.raises(ValueError, match="errors has shape"):
+        plots.grouped_bars(v, ["x", "y"], ["a", "b"], errors=e[:1])
+
+
 def test_series_plot_log_and_ticks():
     fig = plots.series_plot({"m_a": ([1, 2, 3], [3.0, 2.0, 1.0]), "b": ([1, 2, 3], [1, 1, 1])},
                             scale="smoke")
