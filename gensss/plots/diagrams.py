@@ -7,8 +7,8 @@ is computed here but display scalings. The scale badge names ``scale=`` where gi
 the dict's ``"scale"``: the chapter's, or none for one's own data (``"scale": None``).
 
 Signed quantities (f_j, h_j, v_j, the residuals e_j and the error) use a diverging colour
-map symmetric about zero, one scale per panel (the colour bar or the title gives its
-maximum): linear for f_j, symmetric-log for h_j, v_j, e_j and the error, linear within
+map symmetric about zero, one scale per panel (its colour bar, title or the ±maximum under
+it gives the maximum): linear for f_j, symmetric-log for h_j, v_j, e_j and the error, linear within
 :data:`LOG_FLOOR` of the maximum, since their peak at d = 0 is orders of magnitude above
 the rest; matrices with more than ``max_rows`` rows show every n-th row, as
 :func:`gensss.plots.matrix_image` does.
@@ -54,6 +54,13 @@ def _signed(ax, a: Any, title: str | None = None, *, aspect: str = "equal",
     im = ax.imshow(a, cmap=_DIVERGING, norm=norm, aspect=aspect, interpolation="nearest")
     _image_axes(ax, title)
     return im
+
+
+def _scale_label(ax, im, prefix: str = "") -> None:
+    """Under a signed panel, the maximum its colours span (±vmax; the edge texels beyond
+    it saturate), after ``prefix``: each panel has its own scale and no colour bar."""
+    ax.set_xlabel(f"{prefix}{'; ' if prefix else ''}±{float(im.norm.vmax):.2g}", fontsize=6,
+                  labelpad=1)
 
 
 def _log_matrix(ax, a: Any, title: str | None = None, *, max_rows: int = 2048):
@@ -145,8 +152,8 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
         ha = [fig.add_subplot(gs[2, j]) for j in range(K)]
         edge = int(st.get("kernel", 0)) // 2  # the texels whose kernel leaves the sample
         for j in range(K):
-            _signed(fa[j], st["f"][j], f"$f_{{{j + 1}}}(x_i)$", margin=edge)
-            _signed(ha[j], st["h"][j], f"$h_{{{j + 1}}}(d)$", log=True)
+            _scale_label(fa[j], _signed(fa[j], st["f"][j], f"$f_{{{j + 1}}}(x_i)$", margin=edge))
+            _scale_label(ha[j], _signed(ha[j], st["h"][j], f"$h_{{{j + 1}}}(d)$", log=True))
         fa[0].set_ylabel(f"4. K = {K} rounds\nof rank-1 SVD", fontsize=7)
         _arrow(fig, a_t, fa[min(K - 1, ncol // 2)], xy_a=(0.5, 0.0), xy_b=(0.5, 1.0))
         bot = gs[3, :].subgridspec(1, 4, wspace=0.3)
@@ -193,9 +200,11 @@ def rank1_step(st: dict, *, scale: str | bool | None = None) -> Figure:
         _log_matrix(a_t, st["transformed"], f"$R''(x_i, d)$, {'RGB'[c]}")
         a_t.set_xlabel("$d$")
         a_t.set_ylabel("$x_i$")
-        _signed(a_f, st["f"][0], "$f_1(x_i)$", margin=int(st.get("kernel", 0)) // 2)
-        _signed(a_v, st["v"][0], "$v_1(d)$", log=True)
-        a_v.set_xlabel(f"$s_1$ = {float(st['s'][0]):.4g}", fontsize=8)
+        _scale_label(a_f, _signed(a_f, st["f"][0], "$f_1(x_i)$",
+                                  margin=int(st.get("kernel", 0)) // 2))
+        _scale_label(a_v, _signed(a_v, st["v"][0], "$v_1(d)$", log=True),
+                     f"$s_1$ = {float(st['s'][0]):.4g}")
+        a_v.xaxis.label.set_fontsize(8)
         prod = np.outer(st["f"][0].ravel(), st["h"][0].ravel())
         _log_matrix(a_p, np.clip(prod, 0, None), "$f_1(x_i)\\,h_1(d)$")
         a_p.set_xlabel("$h_1 = s_1 v_1$", fontsize=8)
@@ -236,10 +245,11 @@ def error_chain(st: dict, n_terms: int | None = None, *, scale: str | bool | Non
             af = fig.add_subplot(gs[j, 0])
             ah = fig.add_subplot(gs[j, 1])
             ae = fig.add_subplot(gs[j, 2])
-            _signed(af, st["f"][j], "$f_j(x_i)$" if j == 0 else None, margin=edge)
-            _signed(ah, st["h"][j], "$h_j(d)$" if j == 0 else None, log=True)
+            _scale_label(af, _signed(af, st["f"][j], "$f_j(x_i)$" if j == 0 else None,
+                                     margin=edge))
+            _scale_label(ah, _signed(ah, st["h"][j], "$h_j(d)$" if j == 0 else None, log=True),
+                         f"$s_{{{j + 1}}}$ = {float(st['s'][j]):.3g}")
             af.set_ylabel(f"j = {j + 1}", rotation=0, labelpad=14, fontsize=8)
-            ah.set_xlabel(f"$s_{{{j + 1}}}$ = {float(st['s'][j]):.3g}", fontsize=7)
             _signed(ae, st["residuals"][j], None, aspect="auto", log=True)
             m = float(np.abs(st["residuals"][j]).max(initial=0.0))
             head = "$e_j = e_{j-1} - f_j h_j$\n" if j == 0 else ""

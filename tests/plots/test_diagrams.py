@@ -44,6 +44,25 @@ def test_diagrams_draw_every_stage():
         assert f._repr_png_()[:4] == b"\x89PNG"
 
 
+def test_signed_panels_say_their_scale():
+    """Each f_j and h_j panel has its own colour scale and no colour bar: the ±maximum its
+    colours span is written under it (in Figs 1, 5, 6 nothing gave a panel's magnitude)."""
+    st = _stages()
+    fw = plots.framework(st)
+    by_title = {a.get_title(): a for a in fw.axes}
+    for j in range(st["K"]):
+        for name, arr in (("f", st["f"][j]), ("h", st["h"][j])):
+            ax = by_title[f"${name}_{{{j + 1}}}(" + ("x_i" if name == "f" else "d") + ")$"]
+            m = ax.images[0].norm.vmax
+            assert ax.get_xlabel() == f"±{m:.2g}" and m == pytest.approx(np.abs(arr).max())
+    r1 = plots.rank1_step(st)
+    assert any(a.get_xlabel().startswith("$s_1$ = 5; ±") for a in r1.axes)
+    ch = plots.error_chain(st)
+    assert sum(a.get_xlabel().startswith("±") for a in ch.axes) == st["K"]          # f_j
+    assert sum(a.get_xlabel().startswith("$s_") and "; ±" in a.get_xlabel()
+               for a in ch.axes) == st["K"]                                            # h_j
+
+
 def test_diagrams_reject_other_dicts():
     with pytest.raises(ValueError, match="missing"):
         plots.framework({"K": 1})
