@@ -131,7 +131,7 @@ class Transform:
              "logpow": rf"\ln(1+\alpha {x}^{{\beta}})",
              "sqrtlog": rf"\ln(1+\alpha\sqrt{{{x}}})"}[self.op]
         if self.ranged:
-            f += r"\ \ (|d|\le \mathrm{range})"
+            f += r"\ \ (\lvert d\rvert \le \mathrm{range})"  # no "|": it splits table cells
         return f
 
     def is_identity(self, genes: Any) -> bool:
