@@ -722,7 +722,11 @@ def table4_ordering(rows) -> dict:
     checks = {"measured_fastest": m["measured"] < 1.0 and m["measured"] < m["subedit"],
               "gensss_like_subedit": 1 / SIMILAR_TIME <= m["subedit"] <= SIMILAR_TIME,
               "peers_slowest": m["nmf"] > max(1.0, m["subedit"])}
-    return {"mean_ratio": m, "checks": checks, "ok": all(checks.values())}
+    said = {"measured_fastest": "measured below GenSSS and SubEdit",
+            "gensss_like_subedit": f"SubEdit within {SIMILAR_TIME}× of GenSSS",
+            "peers_slowest": "Peers et al. above both"}
+    return {"mean_ratio": m, "checks": checks, "ok": all(checks.values()),
+            "said": ", ".join(f"{said[k]}: {'yes' if v else 'no'}" for k, v in checks.items())}
 
 
 def table2_images(scale: str | None = None, K: int = 5) -> dict:
@@ -819,12 +823,13 @@ def time_findings(scale: str | None = None) -> dict:
     evaluated = {k: v for k, v in evaluated.items() if v}
     rows.append(_ledger.row(
         "Table 4: measured < GenSSS ≈ SubEdit < Peers et al. in render time",
-        ", ".join(f"{k} {pm[k]:.2f}" for k in ("measured", "gensss", "subedit", "nmf"))
-        + " (× GenSSS, mean)",
-        ", ".join(f"{k} {m[k]:.2f}" for k in ("measured", "gensss", "subedit", "nmf"))
+        ", ".join(f"{METHOD_LABELS.get(k, k)} {pm[k]:.2f}"
+                  for k in ("measured", "gensss", "subedit", "nmf")) + " (× GenSSS, mean)",
+        ", ".join(f"{METHOD_LABELS.get(k, k)} {m[k]:.2f}"
+                  for k in ("measured", "gensss", "subedit", "nmf"))
         + " (× GenSSS transport, mean)", verdict(order["ok"]), src + "table4",
         f"transport seconds (the stage that differs); ≈ means within {SIMILAR_TIME}×; "
-        + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in order["checks"].items())
+        + order["said"]
         + "; GenSSS channels evaluated at every (x_i, d) because the GA's range holds more "
         f"than {100 * EVAL_FRACTION:.0f} % of the kernel's offsets: "
         + ("; ".join(f"{k} {', '.join(v)}" for k, v in evaluated.items()) or "none")))

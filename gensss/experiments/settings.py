@@ -279,7 +279,8 @@ def comparison_note(scale: str | None = None) -> str:
                if nk else " with the solver's defaults")
             + ". SubEdit: CG to a relative residual of "
             + f"{s['subedit_kw'].get('tol', 1e-9):g}"
-            + (f". Every fit runs on {s['threads']} thread(s), so that fit times compare "
+            + (f". Every fit runs on {s['threads']} thread{'s' if s['threads'] != 1 else ''}, "
+               "so that fit times compare "
                "across methods and suffer less from other processes on the machine"
                if s["threads"] else "")
             + ". RMSE is over all 3·N·D entries of R'(x_i, d); storage counts every scalar "

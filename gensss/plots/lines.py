@@ -293,10 +293,11 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
 
 
 def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per texel",
-              logx: bool = True, title: str | None = None, ax=None,
+              logx: bool = True, title: str | None = None, ax=None, below: bool = False,
               scale: str | bool | None = None) -> Figure:
     """Empirical CDF of per-texel errors, one line per method (the relative error
-    distribution of Figs 13 and 15); the legend gives each median."""
+    distribution of Figs 13 and 15); the legend gives each median, inside the axes or
+    (``below``, for panels of a figure) under them, where it covers no curve."""
     fig, ax = _fig_ax(ax, height=3.0)
     with _rc():
         for i, (lab, e) in enumerate(errors.items()):
@@ -322,7 +323,9 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
         ax.set_xlabel(xlabel)
         ax.set_ylabel("fraction of texels")
         ax.set_title(title or "")
-        if ax.lines:
+        if ax.lines and below:
+            legend_below(ax, ncols=1, gap=0.22).set_title("median", prop={"size": 7})
+        elif ax.lines:
             ax.legend(loc="best", fontsize=7, title="median", title_fontsize=7)
     return scale_badge(fig, scale)
 
@@ -363,9 +366,14 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
             _label_log_minors(ax.yaxis, *ax.get_ylim())
         # the reference is the line at 1 on the left, dashed in its own colour on the right
         axes[0, 0].axhline(1.0, color=method_colour(reference), lw=1.3, ls="--", zorder=1,
-                           label=f"{reference} (= 1)")
+                           label=f"{reference} (left: = 1; right: its fit time)")
         # below both panels: inside the axes, eight entries hid the lines and the y label
         h, lab = axes[0, 0].get_legend_handles_labels()
+        if base is not None and base in list(values):
+            from matplotlib.lines import Line2D
+
+            h.append(Line2D([], [], color="0.6", lw=0.8, ls=":"))
+            lab.append("the recipe's own value")
         fig.legend(h, lab, loc="outside lower center", fontsize=7, ncols=4, frameon=False)
         if title:
             fig.suptitle(title, fontsize=9)
@@ -375,8 +383,8 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
 def _label_log_minors(axis, lo: float, hi: float) -> None:
     """Label a log ``axis`` showing ``lo``..``hi`` in plain numbers, the decades and the
     minor ticks between them: all of these (2..9 times a power of ten) where it spans less
-    than a decade, else the 2s and 5s, so that they do not run together; in a smaller font
-    than the decades'."""
+    than a decade, else the 2s and 5s, so that they do not run together; all in one small
+    font."""
     from matplotlib.ticker import FuncFormatter
 
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
@@ -384,7 +392,7 @@ def _label_log_minors(axis, lo: float, hi: float) -> None:
     axis.set_minor_formatter(FuncFormatter(
         lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
             v / 10 ** np.floor(np.log10(v))) in keep else ""))
-    axis.set_tick_params(which="minor", labelsize=7)
+    axis.set_tick_params(which="both", labelsize=7)  # one size: a decade stood out among them
 
 
 def _wrap_knob(label: str, width: int = 44) -> str:

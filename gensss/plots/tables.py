@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 
 
@@ -25,12 +26,25 @@ def markdown_table(rows: Sequence[Mapping], columns: Sequence[str] | None = None
     return _pipe_table(cols, [[r.get(c) for c in cols] for r in rows])
 
 
+#: Spaces a cell must not break at: around = and ±, before % and ×, after × before a
+#: number ("K =" and "10", "+0.01 ±" and "0.02" stood on two lines in narrow columns).
+_GLUE = re.compile(r" (?=[=±]|%|×)|(?<=[=±]) |(?<=×) (?=\d)")
+_MATH = re.compile(r"(\$[^$]*\$)")
+
+
+def _glued(text: str) -> str:
+    """``text`` with :data:`_GLUE`'s spaces made non-breaking, outside $maths$."""
+    parts = _MATH.split(text)
+    parts[::2] = [_GLUE.sub("\u00a0", q) for q in parts[::2]]
+    return "".join(parts)
+
+
 def _pipe_table(head: list, body: list[list], right=False) -> str:
     """``right``: every column after the first right-aligned (a transposed table's columns
     are records whose cells mix numbers and short text)."""
     def line(values):
-        return "| " + " | ".join(("" if v is None else str(v)).replace("|", "\\|")
-                                 .replace("\n", " ") for v in values) + " |"
+        return "| " + " | ".join(_glued(("" if v is None else str(v)).replace("|", "\\|")
+                                        .replace("\n", " ")) for v in values) + " |"
 
     rule = ["---"] * bool(head) + ["---:" if right else "---"] * (len(head) - 1)
     return "\n".join([line(head), "|" + "|".join(rule) + "|", *map(line, body)])

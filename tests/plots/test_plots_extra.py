@@ -40,6 +40,17 @@ def test_markdown_table():
     assert t.splitlines()[0] == "| a | b |" and "x\\|y" in t and t.splitlines()[-1] == "|  |  |"
 
 
+def test_markdown_table_cells_do_not_break_inside_a_quantity():
+    """"K = 10", "+0.01 ± 0.02" and "5 %" wrapped onto two lines in narrow columns: their
+    spaces are non-breaking, except inside $maths$ (MathJax's own)."""
+    t = plots.markdown_table([{"a": "K = 10, rank = 3", "b": "+0.01 ± 0.02 (5 %)",
+                               "c": "$x = 1$ y = 2", "d": "3.1 ×"}])
+    row = t.splitlines()[2]
+    assert "K\u00a0=\u00a010, rank\u00a0=\u00a03" in row
+    assert "+0.01\u00a0±\u00a00.02 (5\u00a0%)" in row
+    assert "$x = 1$ y\u00a0=\u00a02" in row and "3.1\u00a0×" in row
+
+
 def test_markdown_table_by_record_transposes():
     """One column per record, one row per field, in the order the fields first appear."""
     t = plots.markdown_table([{"m": "wax", "r": 1, "s": 2}, {"m": "a|b", "t": 3, "r": 4}], by="m")
@@ -191,6 +202,19 @@ def test_error_cdf_reaches_one_and_names_medians():
     assert panel.x0 <= box.x0 and box.x1 <= panel.x1, (box, panel)
     fig = plots.error_cdf({"a": [0.1, 1.0]}, scale="smoke")
     assert fig.axes[0].get_xscale() == "log" and _png(fig)
+    # below=True: under the panel's axes (and its x label), off every curve, in a 2 x 2 figure
+    f, axes = plots.figure(2, 2, height=7.6)
+    for ax in axes.ravel():
+        plots.error_cdf({"GenSSS K = 5": [0.01, 0.02, 0.04], "SubEdit": [0.02, 0.03]}, ax=ax,
+                        below=True)
+    f.canvas.draw()
+    r = f.canvas.get_renderer()
+    for ax in axes.ravel():
+        box, label = ax.get_legend().get_window_extent(r), ax.xaxis.label.get_window_extent(r)
+        assert box.y1 <= label.y0 and ax.get_legend().get_title().get_text() == "median"
+    bottom = axes[1, 0].get_window_extent(r)
+    top_legend = axes[0, 0].get_legend().get_window_extent(r)
+    assert top_legend.y0 > bottom.y1, "a top panel's legend runs into the panel below"
 
 
 def test_cost_scatter_front_matches_pareto():
@@ -235,8 +259,12 @@ def test_sweep_panels_ratio_line_and_labels():
     assert [t.get_text() for t in left.get_xticklabels()] == ["1e4", "1e6", "none"]
     tucker = [ln for ln in left.lines if ln.get_label() == "Tucker"][0]
     assert list(tucker.get_xdata()) == [0, 1]             # NaN left out, not drawn as 0
-    ref = [ln for ln in left.lines if ln.get_label() == "GenSSS (= 1)"][0]
+    ref = [ln for ln in left.lines if ln.get_label().startswith("GenSSS (left: = 1")][0]
     assert list(ref.get_ydata()) == [1.0, 1.0]
+    # the legend names the reference's line in both panels and the recipe's dotted line
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "GenSSS (left: = 1; right: its fit time)" in legend
+    assert "the recipe's own value" in legend
     assert {ln.get_label() for ln in right.lines} >= {"GenSSS", "Tucker", "SVD"}
     assert left.get_yscale() == right.get_yscale() == "log" and _png(fig)
 

@@ -471,14 +471,17 @@ def sweep_sentence(sw: dict, sm: dict) -> str:
         move = {"rises": f", rising from {b['first']:.2f}× to {b['last']:.2f}×",
                 "falls": f", falling from {b['first']:.2f}× to {b['last']:.2f}×",
                 "flat": ""}[b["trend"]]
-        parts.append(f"{lab} {b['min_ratio']:.2f}–{b['max_ratio']:.2f}×{move} "
+        span = (f"{b['min_ratio']:.2f}×" if f"{b['min_ratio']:.2f}" == f"{b['max_ratio']:.2f}"
+                else f"{b['min_ratio']:.2f}–{b['max_ratio']:.2f}×")
+        parts.append(f"{lab} {span}{move} "
                      f"(in {b['time_ratio']:.2g}× GenSSS's fit time)"
                      + (f" (beats GenSSS at {', '.join(_fmt(v) for v in b['loses'])})"
                         if b["loses"] else ""))
     head = (f"{knob} ({vals}): GenSSS is more accurate than every baseline at equal "
             "storage at every value" if sm["holds"] else
-            f"{knob} ({vals}): GenSSS beats every baseline at "
-            + (", ".join(_fmt(v) for v in sm["wins_all"]) or "no value"))
+            (f"{knob} ({vals}): GenSSS beats every baseline at "
+             + ", ".join(_fmt(v) for v in sm["wins_all"]) if sm["wins_all"] else
+             f"{knob} ({vals}): at no value does GenSSS beat every baseline"))
     return head + "; RMSE ratios to GenSSS: " + "; ".join(parts) + "."
 
 
