@@ -146,7 +146,7 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
         a_ga.set_title("2. GA: rank-1 RMSE", fontsize=9)
         _log_matrix(a_t, st["transformed"], f"3. transformed $R''$, {ch}")
         a_t.set_xlabel("$d$")
-        _arrow(fig, a_r, a_ga)
+        _arrow(fig, a_r, a_ga, xy_b=(-0.62, 0.5))  # ends before the fitness axis' labels
         _arrow(fig, a_ga, a_t, "genes")
         fa = [fig.add_subplot(gs[1, j]) for j in range(K)]
         ha = [fig.add_subplot(gs[2, j]) for j in range(K)]
@@ -175,7 +175,8 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
         a_am.imshow(srgb(_hwc(st["albedo_after"][K - 1], name="albedo_after"), ex))
         _image_axes(a_am, f"albedo, K = {K}")
         a_am.set_xlabel(f"RMSE {float(st['rmse'][K - 1]):.3g}", fontsize=7)
-        _arrow(fig, ha[min(K - 1, ncol // 2)], a_rec, xy_a=(0.5, 0.0), xy_b=(0.5, 1.0))
+        # from under h_j's ±label to above the reconstruction's title
+        _arrow(fig, ha[min(K - 1, ncol // 2)], a_rec, xy_a=(0.5, -0.12), xy_b=(0.5, 1.12))
     return scale_badge(fig, _input_scale(scale, st))
 
 

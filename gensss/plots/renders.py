@@ -66,7 +66,10 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
                 scale: str | bool | None = None) -> Figure:
     """The paper's render figures: per row a reference and its test images, with the
     ×``gain`` false-colour differences on ``jet`` below each test image
-    (:func:`gensss.render.difference_x10`, peak = the reference's maximum).
+    (:func:`gensss.render.difference_x10`), relative to the displayed white (the linear
+    value the exposure maps to 1: the reference's 99.5th percentile by default), each
+    panel with its largest difference as a percentage of that white. (Relative to the
+    reference's maximum, a highlight or a firefly, most panels were a uniform dark blue.)
 
     Parameters
     ----------
@@ -91,13 +94,17 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
             top, bot = axes[2 * i], axes[2 * i + 1]
             top[0].imshow(srgb(ref, ex), interpolation="nearest")
             _image_axes(top[0], f"{r['title']}\nreference")
-            bot[0].text(0.5, 0.5, f"|difference| ×{gain:g}\n(jet, 0 to peak/{gain:g})",
+            bot[0].text(0.5, 0.5, f"|difference| ×{gain:g}\n(jet, 0 to white/{gain:g};\n"
+                        "below: the largest,\nin % of white)",
                         ha="center", va="center", fontsize=7, transform=bot[0].transAxes)
             for j, (lab, img) in enumerate(r["tests"], start=1):
                 img = _hwc(np.asarray(img, dtype=np.float64), "last", f"render_rows: {lab!r}")
                 top[j].imshow(srgb(img, ex), interpolation="nearest")
                 _image_axes(top[j], lab)
-                bot[j].imshow(difference_x10(ref, img, gain=gain), interpolation="nearest")
+                bot[j].imshow(difference_x10(ref, img, gain=gain, peak=1.0 / ex),
+                              interpolation="nearest")
+                worst = float(np.abs(ref - img).mean(axis=-1).max()) * ex
+                bot[j].set_xlabel(f"largest {100 * worst:.2g} %", fontsize=7, labelpad=1)
     return scale_badge(fig, scale)
 
 

@@ -330,3 +330,21 @@ def test_many_series_keep_their_legend_off_the_curves():
     titles = [a.title.get_window_extent(r) for a in fig.axes if a.get_title()]
     assert len(titles) == 7
     assert not any(a.overlaps(b) for i, a in enumerate(titles) for b in titles[i + 1:])
+
+
+def test_render_rows_differences_relative_to_the_displayed_white():
+    """A firefly made the reference's maximum 1000x its white, so the x10 differences
+    relative to that maximum were a uniform dark blue; relative to the displayed white a
+    1 % difference reads 0.1 on jet, and the panel says its largest difference."""
+    from matplotlib import colormaps
+
+    ref = np.full((20, 20, 3), 0.5)
+    ref[0, 0] = 500.0                                    # one firefly
+    test = ref.copy()
+    test[5:15, 5:15] += 0.005                            # 1 % of the white (0.5)
+    fig = plots.render_rows([{"title": "t", "reference": ref, "tests": [("model", test)]}],
+                            scale=False)
+    diff_ax = fig.axes[3]                                # row 2, column 2
+    shown = diff_ax.images[0].get_array()[10, 10, :3]
+    np.testing.assert_allclose(shown, colormaps["jet"](0.1)[:3], atol=0.02)
+    assert diff_ax.get_xlabel() == "largest 1 %"
