@@ -374,7 +374,7 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
 
             h.append(Line2D([], [], color="0.6", lw=0.8, ls=":"))
             lab.append("the recipe's own value")
-        fig.legend(h, lab, loc="outside lower center", fontsize=7, ncols=4, frameon=False)
+        fig.legend(h, lab, loc="outside lower center", fontsize=7, ncols=3, frameon=False)
         if title:
             fig.suptitle(title, fontsize=9)
     return scale_badge(fig, scale)
