@@ -15,8 +15,9 @@ the notebook's folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLa
 Executed notebooks are cached in ``book/.cache/<scale>/`` and run again when their cells, any
 file of the package (all sub-packages), the recipes, the data they read (the sidecars in
 ``data-synth/cache/<scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default
-``**/*.json``; each holds its array's SHA-256, hashed after the build so that data a chapter
-writes does not re-run it), the scale or the execution settings changed. Rendering: Quarto where
+``*.json``, not the result cache's files in ``models/``, whose keys hold code and data already;
+each sidecar holds its array's SHA-256, hashed after the build so that data a chapter writes
+does not re-run it), the scale or the execution settings changed. Rendering: Quarto where
 a ``quarto`` command exists, else nbconvert with the template ``book/templates/book/``, applying
 the ``#|`` options (label, fig-cap, tbl-cap, fig-alt, echo, code-fold, code-summary, output,
 include), per-chapter figure/table numbers, ``@fig-``/``@tbl-``/``@sec-`` references, ``[@key]``
@@ -221,7 +222,7 @@ def package_hash(pkg: Path) -> str:
 
 
 def data_patterns(nb) -> list[str]:
-    pats = nb.metadata.get("gensss", {}).get("data", ["**/*.json"])
+    pats = nb.metadata.get("gensss", {}).get("data", ["*.json"])
     return [pats] if isinstance(pats, str) else list(pats)
 
 

@@ -265,6 +265,15 @@ def test_cache_key_covers_package_and_data(tiny, tmp_path, monkeypatch):
     (data / "jade.json").write_text('{"sha256": "bb"}')
     assert b.data_hash(data, ["**/*.json"]) != d0
     assert b.data_hash(data, ["marble*.json"]) == b.data_hash(data, ["none*.json"])
+    # by default the sidecars only: a result another chapter writes into the result cache
+    # (models/*.json, keyed by code and data itself) re-ran every chapter after it
+    import nbformat
+
+    default = b.data_patterns(nbformat.v4.new_notebook())
+    d1 = b.data_hash(data, default)
+    (data / "models").mkdir()
+    (data / "models" / "fit7-0123.json").write_text("{}")
+    assert b.data_hash(data, default) == d1
 
 
 def test_package_hash_sees_every_subpackage_of_gensss(tmp_path):
