@@ -17,7 +17,9 @@ timed ``transport_repeat`` times after the render (the representation's precompu
 done once, as a renderer drawing many frames would) and its median reported as
 ``transport_median``. Mitsuba compiles its kernels on first use: the first image of every
 configuration in a process follows an untimed one-sample image (:data:`_WARM`). Times are
-those of the run that filled the cache, on a machine shared with other jobs.
+those of the run that filled the cache, on a machine shared with other jobs. Where times are
+compared (Table 4's transport ratios, chapter 12's effects, Fig. 9d) they are taken in
+rounds that time every candidate once, in turn, and the fastest round is kept.
 
 Experiment functions (plain numbers and arrays):
 
@@ -78,7 +80,7 @@ __all__ = ["render_settings", "scene_for", "representation", "rendered", "metric
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
            "sweep_transport", "linear_fit", "cost_fit", "exact_transport_fit", "fig10",
            "fig11", "fig14", "fig16_renders", "table4", "table2_images", "render_cost",
-           "findings", "time_findings", "table4_ordering",
+           "findings", "time_findings", "table4_ordering", "table4_transport_rounds",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
            "HOMOGENEOUS_PSNR"]
 
@@ -677,7 +679,10 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
     (and profile blending, not in the paper) on Table 3's materials, with the sizes of
     Table 3's comparable-accuracy rule
     (:func:`gensss.experiments.comparison.table3`), per stage, and as ratios to GenSSS
-    K = 5's beside the paper's ratios (its minutes over GenSSS's)."""
+    K = 5's beside the paper's ratios (its minutes over GenSSS's). The transport ratios
+    (``ratio_transport``) are of the fastest of :func:`table4_transport_rounds`'s rounds
+    (``seconds[key]["transport_fastest"]``); ``ratio_total`` is of the renders' own
+    totals."""
     from ..render.transport import range_modes
     from .comparison.ch09_storage import table3
 
@@ -702,8 +707,15 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         # of the kernel are evaluated at every (x_i, d), not convolved
         gm = representation(n, "gensss", sc, K=K)
         r["gensss_range"], r["n_offsets"] = range_modes(gm), gm.n_offsets
+        # the ratios from transports timed side by side in rounds (one render's median of
+        # its own transports, each at another moment, moved Table 4's mean ratios by 2x
+        # between two builds: 3.79 and 8.86 for the measured data)
+        tr = table4_transport_rounds(n, ref["scene"], {k: v for k, v in plan.items()}, sc)
+        r["transport_rounds"] = tr
+        for key in plan:
+            r["seconds"][key] = dict(r["seconds"][key], transport_fastest=min(tr[key]))
         g = r["seconds"]["gensss"]
-        r["ratio_transport"] = {k: v["transport_median"] / g["transport_median"]
+        r["ratio_transport"] = {k: v["transport_fastest"] / g["transport_fastest"]
                                 for k, v in r["seconds"].items()}
         r["ratio_total"] = {k: v["total"] / g["total"] for k, v in r["seconds"].items()}
         r["paper_minutes"] = dict(TABLE4[n])
@@ -711,6 +723,37 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         # profile blending has no paper value (the paper does not compare with it)
         rows.append(r)
     return {"scale": sc, "K": K, "rows": rows}
+
+
+def table4_transport_rounds(material: str, scene: str, plan: dict, scale: str) -> dict:
+    """Table 4's transport seconds of one material's representations (``plan``: key ->
+    (method, params)), timed in ``sweep_rounds`` rounds in which each is transported once,
+    in turn, on the scene's irradiance (cached). Ratios of the fastest rounds compare the
+    representations in the same conditions (other jobs only add time). Returns ``{key:
+    [seconds per round]}``."""
+    from ..render.transport import transport
+
+    s = render_settings(scale)
+    key = {"kind": "render.table4_rounds", "data": dkey(material, scale), "scene": scene,
+           "reps": {k: _method_key(material, m, scale, p) | {"method": m}
+                    for k, (m, p) in plan.items()},
+           "rounds": s["sweep_rounds"], "mapping": s["mapping"]}
+
+    def compute():
+        scn = scene_for(material, scale, scene)
+        irr = _irradiance(scene, material, scale, tuple(scn.effects))
+        pieces = irr.layout.to_sample(irr.E, irr.area)
+        reps = {k: representation(material, m, scale, **p) for k, (m, p) in plan.items()}
+        for rep in reps.values():  # what each precomputes once, as a renderer would
+            _transport_once(rep, pieces, transport)
+        out = {k: [] for k in reps}
+        for _ in range(int(s["sweep_rounds"])):
+            for k, rep in reps.items():
+                out[k].append(_transport_once(rep, pieces, transport))
+        return out
+
+    return cached_json(key, limited(scale, compute), name=f"render-table4-rounds-{material}",
+                       scale=scale)
 
 
 def table4_ordering(rows) -> dict:

@@ -202,6 +202,12 @@ def test_table4_and_table2():
     for r in t4["rows"]:
         assert r["ratio_transport"]["gensss"] == 1.0 and r["ratio_total"]["gensss"] == 1.0
         assert all(np.isfinite(v) and v > 0 for v in r["ratio_transport"].values())
+        # the ratios are of the fastest of the side-by-side rounds, every one timed
+        rounds = r["transport_rounds"]
+        assert set(rounds) == set(r["seconds"])
+        for k, ts in rounds.items():
+            assert len(ts) == R.render_settings(SC)["sweep_rounds"] and min(ts) > 0
+            assert r["ratio_transport"][k] == min(ts) / min(rounds["gensss"])
         assert r["paper_ratio"]["gensss"] == 1.0
         # profile blending is rendered too, at Table 3's comparable size; no paper value
         assert "blend" in r["seconds"] and "blend" not in r["paper_ratio"]
