@@ -186,6 +186,26 @@ def _load_npz(path) -> dict:
     return out
 
 
+def _steady_allocator() -> bool:
+    """Make this process's allocator keep the memory it frees (glibc: no ``mmap`` for large
+    blocks, no trimming), so that a timed transport reuses its temporaries as a renderer
+    drawing frames reuses its buffers. Otherwise each call's large temporaries are mapped
+    fresh and page-faulted: measured on blue wax's Table 4 transports, the measured data
+    took 38.9 ms against 10.8 ms and GenSSS K = 5 9.6 ms against 3.3 ms, and which of the
+    two a process saw depended on its history (Table 4's mean ratios moved 2x between
+    builds). Process-wide and lasting (one chapter's kernel); elsewhere than glibc a no-op.
+    Returns whether it applied."""
+    import ctypes
+    import ctypes.util
+    import platform
+
+    if platform.libc_ver()[0] != "glibc":
+        return False
+    libc = ctypes.CDLL(ctypes.util.find_library("c"))
+    M_TRIM_THRESHOLD, M_MMAP_MAX = -1, -4
+    return bool(libc.mallopt(M_MMAP_MAX, 0)) & bool(libc.mallopt(M_TRIM_THRESHOLD, 2**31 - 1))
+
+
 def _transport_once(rep, pieces, fn) -> float:
     """Seconds of one transport ``fn(rep, E, area=A)`` of the irradiance's pieces."""
     t0 = time.perf_counter()
@@ -200,6 +220,7 @@ def _transport_seconds(rep, irr, repeat: int) -> float:
     once is built."""
     from ..render.transport import transport
 
+    _steady_allocator()
     pieces = irr.layout.to_sample(irr.E, irr.area)
     return float(np.median([_transport_once(rep, pieces, transport)
                             for _ in range(max(1, int(repeat)))]))
@@ -439,6 +460,7 @@ def effects_timing(scale: str | None = None) -> dict:
             from ..render import irradiance, render_with
 
             data = representation(mat, "measured", sc)
+            _steady_allocator()
             times = {k: [] for k in configs}
             for r in range(1 + s["effects_rounds"]):  # round 0 compiles, untimed
                 for k, eff in configs.items():
@@ -541,6 +563,7 @@ def sweep_transport(scale: str | None = None) -> dict:
         irr = _irradiance(scene, mat, sc, tuple(scn.effects))
         pieces = irr.layout.to_sample(irr.E, irr.area)
         reps = [representation(mat, "gensss", sc, K=K) for K in Ks]
+        _steady_allocator()
         fns = {"transport": transport, "transport_linear": _linear_gensss}
         for rep in reps:                      # what a renderer precomputes once per model
             for fn in fns.values():
@@ -744,6 +767,7 @@ def table4_transport_rounds(material: str, scene: str, plan: dict, scale: str) -
         irr = _irradiance(scene, material, scale, tuple(scn.effects))
         pieces = irr.layout.to_sample(irr.E, irr.area)
         reps = {k: representation(material, m, scale, **p) for k, (m, p) in plan.items()}
+        _steady_allocator()
         for rep in reps.values():  # what each precomputes once, as a renderer would
             _transport_once(rep, pieces, transport)
         out = {k: [] for k in reps}

@@ -344,3 +344,31 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax
     assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 25 but ΔE 1.5 ≤ 2
     assert v["Fig. 16"] == ledger.NOT_REPRODUCED                   # 59 dB < 60 dB
+
+
+def test_steady_allocator_reuses_freed_memory_without_page_faults():
+    """After it, writing a large block freed and allocated again costs no page faults (the
+    timed transports' temporaries are reused); without it, every 4 KiB page faults again.
+    Both measured in a fresh process: the setting is process-wide."""
+    import platform
+    import subprocess
+    import sys
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt is glibc's")
+    code = ("import resource, sys, numpy as np; from gensss.experiments import renders as R\n"
+            "if sys.argv[1] == 'on': assert R._steady_allocator()\n"
+            "a = np.empty(1 << 24); a[:] = 1; del a\n"
+            "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "for _ in range(20):\n"                                 # 32 MiB temporaries
+            "    b = np.empty(1 << 22); b[:] = 2; del b\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)")
+
+    def faults(mode):
+        return int(subprocess.run([sys.executable, "-c", code, mode], capture_output=True,
+                                  text=True, check=True).stdout.strip())
+
+    # measured here: 10560 page faults without, 0 with (huge pages, where numpy asks for
+    # them, make fewer, larger faults: the bounds leave room for either)
+    assert faults("off") > 1000      # each temporary mapped and faulted in afresh
+    assert faults("on") < 50         # the same memory again
