@@ -26,6 +26,7 @@ from matplotlib.ticker import MaxNLocator
 
 from ._style import WIDTH, _finite, _hwc, _input_scale, _rc, figure, scale_badge, srgb
 from .images import _image_axes, _row_sample
+from .lines import _label_log_minors
 
 __all__ = ["framework", "rank1_step", "error_chain"]
 
@@ -260,6 +261,8 @@ def error_chain(st: dict, n_terms: int | None = None, *, scale: str | bool | Non
         ar.plot(js, rt[:K + 1], "o-", ms=3, label="transformed ($R''$)")
         ar.plot(js[1:], ro[:K], "s-", ms=3, label="original ($R'$, all channels)")
         ar.set_yscale("log")
+        lo, hi = ar.get_ylim()
+        _label_log_minors(ar.yaxis, lo, hi)  # a curve lay wholly below the lowest decade
         ar.set_xlabel("terms j")
         ar.set_ylabel("RMSE after term j")
         ar.set_xticks(js)

@@ -395,7 +395,16 @@ def _label_log_minors(axis, lo: float, hi: float) -> None:
     axis.set_tick_params(which="both", labelsize=7)  # one size: a decade stood out among them
 
 
+#: Recipe keys in a knob's label as a reader reads them (mathtext where they are symbols).
+_KNOB_WORDS = (("sigma_s", "$\\sigma_s$"), ("sigma_a", "$\\sigma_a$"),
+               ("tau_per_mm", "$\\tau$ per mm"), ("theta_variation_deg", "$\\theta$ variation (°)"),
+               ("D1/D2", "$D_1/D_2$"))
+
+
 def _wrap_knob(label: str, width: int = 44) -> str:
     import textwrap
 
-    return "\n".join(textwrap.wrap(str(label), width)) or str(label)
+    lines = textwrap.wrap(str(label), width) or [str(label)]
+    for key, shown in _KNOB_WORDS:  # after wrapping: "$...$" must not be split
+        lines = [ln.replace(key, shown) for ln in lines]
+    return "\n".join(lines)

@@ -102,3 +102,16 @@ def test_f_maps_are_scaled_by_the_interior_texels():
             f2 = [a for a in fig.axes if a.images and a.images[0].get_array().shape == (8, 9)
                   and np.allclose(a.images[0].get_array()[3, 3], 0.01)]
             assert f2 and all(a.images[0].norm.vmax == pytest.approx(want) for a in f2)
+
+
+def test_error_chain_rmse_axis_labels_between_decades():
+    """Fig 1.7's original-domain RMSE lay wholly between two decades, with no label beside
+    it; the 2s and 5s are labelled now."""
+    st = _stages()
+    fig = plots.error_chain(st)
+    fig.canvas.draw()
+    ax = fig.axes[-1]
+    lo, hi = float(np.min(st["rmse"])), float(np.max(st["rmse"]))   # 0.02 .. 0.1
+    shown = [float(t.get_text()) for t in ax.yaxis.get_ticklabels(minor=True)
+             if t.get_text() and lo <= float(t.get_text()) < hi]
+    assert shown, "no labelled tick beside the original-domain curve"

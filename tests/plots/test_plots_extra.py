@@ -348,3 +348,12 @@ def test_render_rows_differences_relative_to_the_displayed_white():
     shown = diff_ax.images[0].get_array()[10, 10, :3]
     np.testing.assert_allclose(shown, colormaps["jet"](0.1)[:3], atol=0.02)
     assert diff_ax.get_xlabel() == "largest 1 %"
+
+
+def test_sweep_knob_label_reads_recipe_symbols_as_maths():
+    fig = plots.sweep_panels([0.0, 1.0], {"SVD": [1.0, 1.1]}, {"GenSSS": [1.0, 1.0]},
+                             knob="heterogeneity contrast: [variation] sigma_s "
+                                  "(sigma_a = sigma_s / 2)", scale=False)
+    label = fig.axes[0].get_xlabel()
+    assert "$\\sigma_s$" in label and "$\\sigma_a$" in label and "sigma_s " not in label
+    assert label.count("$") % 2 == 0 and all(ln.count("$") % 2 == 0 for ln in label.split("\n"))
