@@ -733,7 +733,7 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         # the ratios from transports timed side by side in rounds (one render's median of
         # its own transports, each at another moment, moved Table 4's mean ratios by 2x
         # between two builds: 3.79 and 8.86 for the measured data)
-        tr = table4_transport_rounds(n, ref["scene"], {k: v for k, v in plan.items()}, sc)
+        tr = table4_transport_rounds(n, ref["scene"], plan, sc)
         r["transport_rounds"] = tr
         for key in plan:
             r["seconds"][key] = dict(r["seconds"][key], transport_fastest=min(tr[key]))
@@ -757,7 +757,9 @@ def table4_transport_rounds(material: str, scene: str, plan: dict, scale: str) -
     from ..render.transport import transport
 
     s = render_settings(scale)
-    key = {"kind": "render.table4_rounds", "data": dkey(material, scale), "scene": scene,
+    # the scene's geometry and light, not only its name: an edited scene file re-times
+    key = {"kind": "render.table4_rounds", "data": dkey(material, scale),
+           "scene": list(scene_for(material, scale, scene).key()),
            "reps": {k: _method_key(material, m, scale, p) | {"method": m}
                     for k, (m, p) in plan.items()},
            "rounds": s["sweep_rounds"], "mapping": s["mapping"]}

@@ -372,3 +372,22 @@ def test_steady_allocator_reuses_freed_memory_without_page_faults():
     # them, make fewer, larger faults: the bounds leave room for either)
     assert faults("off") > 1000      # each temporary mapped and faulted in afresh
     assert faults("on") < 50         # the same memory again
+
+
+def test_table4_rounds_key_holds_the_scene_not_only_its_name(monkeypatch):
+    """An edited scene file (another camera) must re-time Table 4's transports: the key
+    held the scene's name only."""
+    keys = []
+    monkeypatch.setattr(R, "cached_json", lambda key, fn, **kw: keys.append(key) or {})
+
+    class Scene:
+        def __init__(self, cam):
+            self.cam = cam
+
+        def key(self):
+            return ("sphere", repr(self.cam))
+
+    for cam in ((0, 0, 1), (0, 0, 2)):
+        monkeypatch.setattr(R, "scene_for", lambda *a, cam=cam, **k: Scene(cam))
+        R.table4_transport_rounds("jade", "sphere", {"measured": ("measured", {})}, SC)
+    assert keys[0]["scene"] != keys[1]["scene"]
