@@ -73,7 +73,8 @@ _XREF = re.compile(r"\[?(?<![\w@])@([Ff]ig|[Tt]bl|[Ss]ec)-([A-Za-z0-9_]+(?:[-_][
 _CITE_GROUP = re.compile(r"\[((?:-?@[\w:.\-]+[^\]@;]*;?\s*)+)\]")
 _CITE_BARE = re.compile(r"(?<![\w@\[])@([A-Za-z][\w:\-]*\w)")
 _NUMBER = r"[-+−]?(?:\d[\d.,]*(?:[eE][-+]?\d+)?|inf)"
-_NUM_TD = re.compile(rf"<td>(\s*{_NUMBER}(?:–{_NUMBER})?\s*(?:%|×|[A-Za-zµ]{{1,3}})?\s*)</td>")
+_NUM_TD = re.compile(rf"<td>(\s*{_NUMBER}(?:–{_NUMBER}|\s*±\s*{_NUMBER})?"  # a range, or ± error
+                     rf"\s*(?:%|×|[A-Za-zµ]{{1,3}})?\s*)</td>")
 _TEXT_TD = re.compile(r"<td>(.*?)</td>", re.S)  # a text cell (numbers are td.num by then)
 _LONG = re.compile(r"[\w.()=]{16,}")  # a long identifier: may break after . or _, before (
 _BREAK = re.compile(r"(?<=[A-Za-z0-9][._])(?=[A-Za-z_])|(?<=\w)(?=\()")

@@ -40,7 +40,7 @@ TBL_CELL = """#| label: tbl-costs
 from IPython.display import Markdown
 Markdown("| K | RMSE | fit | source |\\n|---|---|---|---|\\n"
          "| 1 | 0.3 | 0.46–0.7 s | gensss.experiments.method_k(clip=False) |\\n"
-         "| 2 | inf | 1 s | x |")"""
+         "| 2 | inf | +0.23 ± 0.02 s | x |")"""
 
 
 def _notebook(path: Path, cells: list[tuple[str, str]]):
@@ -166,6 +166,7 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     assert '<td class="num">0.3</td>' in a and "text-align: left" in (out / "style.css").read_text()
     assert '<td class="num">0.46–0.7 s</td>' in a  # a range of numbers is a number
     assert '<td class="num">inf</td>' in a  # (a PSNR of identical images)
+    assert '<td class="num">+0.23 ± 0.02 s</td>' in a  # a value and its uncertainty
     # a long identifier in a text cell may wrap (after a dot or _, before a parenthesis)
     assert "<td>gensss.<wbr>experiments.<wbr>method_<wbr>k<wbr>(clip=False)</td>" in a
 

@@ -234,3 +234,18 @@ def _wrap(label: str, width: int = 34) -> str:
     import textwrap
 
     return "\n".join(textwrap.wrap(str(label), width)) or str(label)
+
+
+def _label_log_minors(axis, lo: float, hi: float) -> None:
+    """Label a log ``axis`` showing ``lo``..``hi`` in plain numbers, the decades and the
+    minor ticks between them: all of these (2..9 times a power of ten) where it spans less
+    than a decade, else the 2s and 5s, so that they do not run together; all in one small
+    font."""
+    from matplotlib.ticker import FuncFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    keep = range(2, 10) if hi / lo < 10 else (2, 5)
+    axis.set_minor_formatter(FuncFormatter(
+        lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
+            v / 10 ** np.floor(np.log10(v))) in keep else ""))
+    axis.set_tick_params(which="both", labelsize=7)  # one size: a decade stood out among them

@@ -24,9 +24,18 @@ from matplotlib.figure import Figure
 from matplotlib.patches import ConnectionPatch
 from matplotlib.ticker import MaxNLocator
 
-from ._style import WIDTH, _finite, _hwc, _input_scale, _rc, figure, scale_badge, srgb
+from ._style import (
+    WIDTH,
+    _finite,
+    _hwc,
+    _input_scale,
+    _label_log_minors,
+    _rc,
+    figure,
+    scale_badge,
+    srgb,
+)
 from .images import _image_axes, _row_sample
-from .lines import _label_log_minors
 
 __all__ = ["framework", "rank1_step", "error_chain"]
 

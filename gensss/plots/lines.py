@@ -15,6 +15,7 @@ from ._style import (
     SERIES_COLOURS,
     _fig_ax,
     _input_scale,
+    _label_log_minors,
     _panel_note,
     _rc,
     _wrap,
@@ -378,21 +379,6 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
         if title:
             fig.suptitle(title, fontsize=9)
     return scale_badge(fig, scale)
-
-
-def _label_log_minors(axis, lo: float, hi: float) -> None:
-    """Label a log ``axis`` showing ``lo``..``hi`` in plain numbers, the decades and the
-    minor ticks between them: all of these (2..9 times a power of ten) where it spans less
-    than a decade, else the 2s and 5s, so that they do not run together; all in one small
-    font."""
-    from matplotlib.ticker import FuncFormatter
-
-    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    keep = range(2, 10) if hi / lo < 10 else (2, 5)
-    axis.set_minor_formatter(FuncFormatter(
-        lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
-            v / 10 ** np.floor(np.log10(v))) in keep else ""))
-    axis.set_tick_params(which="both", labelsize=7)  # one size: a decade stood out among them
 
 
 #: Recipe keys in a knob's label as a reader reads them (mathtext where they are symbols).
