@@ -72,7 +72,7 @@ _FENCE = re.compile(r"^[ \t]*```.*?^[ \t]*```[^\n]*$", re.M | re.S)
 _XREF = re.compile(r"\[?(?<![\w@])@([Ff]ig|[Tt]bl|[Ss]ec)-([A-Za-z0-9_]+(?:[-_][A-Za-z0-9]+)*)\]?")
 _CITE_GROUP = re.compile(r"\[((?:-?@[\w:.\-]+[^\]@;]*;?\s*)+)\]")
 _CITE_BARE = re.compile(r"(?<![\w@\[])@([A-Za-z][\w:\-]*\w)")
-_NUMBER = r"[-+−]?(?:\d[\d.,]*(?:[eE][-+]?\d+)?|inf)"
+_NUMBER = r"[-+−]?(?:\d[\d.,]*(?:[eE][-+]?\d+)?|inf|∞)"
 _NUM_TD = re.compile(rf"<td>(\s*{_NUMBER}(?:–{_NUMBER}|\s*±\s*{_NUMBER})?"  # a range, or ± error
                      rf"\s*(?:%|×|[A-Za-zµ]{{1,3}})?\s*)</td>")
 _TEXT_TD = re.compile(r"<td>(.*?)</td>", re.S)  # a text cell (numbers are td.num by then)

@@ -33,7 +33,7 @@ One module per kind of figure, every public name re-exported here (``plots.albed
 - :mod:`.bars` -- Fig. 4's RMSE per material and grouped bars;
 - :mod:`.scatter` -- accuracy against time and storage;
 - :mod:`.renders` -- rendered images, ×10 differences, PSNR and stage times against K;
-- :mod:`.tables` -- Markdown tables.
+- :mod:`.tables` -- Markdown tables and prose (:func:`readable`: the data sets' names as words).
 
 Colour rules: linear RGB is encoded for display with ``colour.cctf_encoding(x, "sRGB")``,
 never an ad-hoc gamma; colour differences are CIEDE2000 (:func:`gensss.metrics.delta_e2000`).
@@ -59,6 +59,7 @@ from ._style import (
     WIDTH,
     BookFigure,
     figure,
+    material_label,
     method_colour,
     scale_badge,
     srgb,
@@ -97,9 +98,10 @@ from .renders import (
     transport_cost_figure,
 )
 from .scatter import accuracy_vs_time, cost_scatter
-from .tables import markdown_table
+from .tables import Markdown, markdown_table, readable
 
 __all__ = [
+    "Markdown",
     "accuracy_vs_k",
     "accuracy_vs_time",
     "albedo_comparison",
@@ -122,6 +124,7 @@ __all__ = [
     "gene_landscape",
     "grouped_bars",
     "markdown_table",
+    "material_label",
     "matrix_image",
     "matrix_pair",
     "method_colour",
@@ -129,6 +132,7 @@ __all__ = [
     "pipeline_maps",
     "transport_cost_figure",
     "profile_lines",
+    "readable",
     "psnr_vs_time",
     "render_images",
     "render_rows",

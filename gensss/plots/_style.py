@@ -190,22 +190,64 @@ def legend_below(ax, *, handles: Any = None, ncols: int | None = None, gap: floa
 
 
 def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> list:
-    """Write ``labels`` beside the points ``xy`` (data coordinates), in the order given,
-    leaving out a label whose box would overlap one already written (labels of points close
-    together were drawn over each other, unreadable). Call it once the axes' scales and
-    limits are set. Returns the labels written (matplotlib Annotations)."""
+    """Write ``labels`` beside the points ``xy`` (data coordinates), in the order given.
+
+    Each label goes to the first of four places around its point (``offset`` up and right,
+    then down right, up left, down left) whose box overlaps no label already written nor the
+    legend, and stays inside the axes clear of their lines, nearer its own point than any
+    other (a Pareto front ran through its labels). Where no place is clear: the first place
+    if it overlaps no label, else none, the label is left out (labels of points close
+    together were drawn over each other, unreadable; in another place a label reads as
+    another point's). Call it once the axes' scales and limits are set. Returns the labels
+    written (matplotlib Annotations)."""
     fig = ax.figure
     if not hasattr(fig.canvas, "get_renderer"):  # a bare Figure(): measured on Agg
         FigureCanvasAgg(fig)
     fig.canvas.draw()  # the layout and limits the labels are measured in
     renderer = fig.canvas.get_renderer()
+    paths = [ln.get_transform().transform_path(ln.get_path()) for ln in ax.lines
+             if ln.get_linestyle() not in ("None", "", " ") and len(ln.get_xydata()) > 1]
+    marks = [ln.get_transform().transform(ln.get_xydata()) for ln in ax.lines
+             if ln.get_marker() not in ("None", "", " ", None)]
+    marks = np.concatenate(marks) if marks else np.zeros((0, 2))
+    pad = 3 * fig.dpi / 72  # a marker's half size, in pixels
+
+    frame = ax.get_window_extent(renderer)
+
+    def gap(box, pts):  # distance of each point to the box, in pixels
+        return np.hypot(np.maximum.reduce([box.x0 - pts[:, 0], 0 * pts[:, 0], pts[:, 0] - box.x1]),
+                        np.maximum.reduce([box.y0 - pts[:, 1], 0 * pts[:, 1], pts[:, 1] - box.y1]))
+
+    def crosses(box, own):  # out of the axes, on a line, or as near another point as its own
+        if box.x0 < frame.x0 or box.x1 > frame.x1 or box.y0 < frame.y0 or box.y1 > frame.y1:
+            return True
+        near = marks[np.hypot(*(marks - own).T) > 0.5] if len(marks) else marks
+        mine = float(gap(box, own[None])[0])
+        return bool((gap(box, near) < mine + 2 * pad).any()) or any(
+            path.intersects_bbox(box, filled=False) for path in paths)
+
+    dx, dy = offset
     placed = []
+    legend = ax.get_legend()  # a label may not sit on the legend either
+    obstacles = [legend] if legend is not None else []
     for text, (x, y) in zip(labels, xy, strict=True):
         t = ax.annotate(text, (x, y), xytext=offset, textcoords="offset points", **text_kw)
-        box = t.get_window_extent(renderer)
-        if any(box.overlaps(p.get_window_extent(renderer)) for p in placed):
+        own = ax.transData.transform((x, y))
+        w, h = (t.get_window_extent(renderer).size * 72 / fig.dpi)
+        best = None
+        for k, pos in enumerate(((dx, dy), (dx, -dy - h), (-dx - w, dy), (-dx - w, -dy - h))):
+            t.xyann = pos
+            box = t.get_window_extent(renderer)
+            if any(box.overlaps(p.get_window_extent(renderer)) for p in placed + obstacles):
+                continue
+            if not crosses(box, own):
+                best = pos
+                break
+            best = pos if k == 0 else best
+        if best is None:
             t.remove()
         else:
+            t.xyann = best
             placed.append(t)
     return placed
 
@@ -215,6 +257,12 @@ def _fig_ax(ax, *, width=WIDTH, height=None):
         return ax.figure, ax
     fig, axes = figure(width=width, height=height)
     return fig, axes[0, 0]
+
+
+def material_label(name: Any) -> str:
+    """How the book writes a data set's name in figures, tables and prose: as words
+    (``blue_wax`` -> "blue wax"); code and file names keep the name itself."""
+    return str(name).replace("_", " ")
 
 
 #: Marker per method in the comparison figures, so a method reads the same in every chapter.

@@ -10,7 +10,7 @@ import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._style import SERIES_COLOURS, _fig_ax, _rc, _wrap, figure, scale_badge
+from ._style import SERIES_COLOURS, _fig_ax, _rc, _wrap, figure, material_label, scale_badge
 
 
 def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
@@ -34,7 +34,7 @@ def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
                     zorder=3 if hl else 2)
         ax.plot(x, svd[order], "-s", color="black", ms=4, lw=1.4, label="plain SVD", zorder=4)
         ax.set_yscale("log")
-        ax.set_xticks(x, [materials[i].replace("_", " ") for i in order], rotation=30,
+        ax.set_xticks(x, [material_label(materials[i]) for i in order], rotation=30,
                       ha="right")
         ax.set_ylabel("rank-1 RMSE")
         ax.set_title("rank-1 RMSE per material, sorted by plain SVD")
@@ -110,7 +110,7 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                             xycoords=ax.get_xaxis_transform(), xytext=(0, 1),
                             textcoords="offset points", ha="center", va="bottom",
                             fontsize=6, rotation=rot)
-        labels = [str(g).replace("_", " ") for g in groups]
+        labels = [material_label(g) for g in groups]
         # ~0.07 in per character at the tick font size: rotate when they would touch
         width_in = ax.get_position().width * fig.get_figwidth()
         crowded = len(groups) * (max((len(t) for t in labels), default=0) + 2) * 0.07 > width_in

@@ -20,6 +20,7 @@ from ._style import (
     _rc,
     _wrap,
     figure,
+    material_label,
     scale_badge,
     srgb,
 )
@@ -254,7 +255,7 @@ def albedo_grid(maps: Mapping[str, Any], *, ncols: int = 4,
     nrows = max(1, int(np.ceil(len(names) / ncols)))
     fig, axes = figure(ncols, nrows, height=1.9 * nrows + 0.3)
     for ax, n in zip(axes.ravel(), names, strict=False):
-        albedo_image(maps[n], title=n.replace("_", " "), ax=ax, scale=scale)
+        albedo_image(maps[n], title=material_label(n), ax=ax, scale=scale)
     for ax in axes.ravel()[len(names):]:
         ax.set_visible(False)
     return scale_badge(fig, scale)
@@ -289,8 +290,11 @@ def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | No
         fig.colorbar(im, ax=ax, label="relative rank-1 RMSE")
         marks = ("*", "X", "P", "D")
         for k, (lab, (pa, pr)) in enumerate((points or {}).items()):
-            ax.plot([pr], [pa], marks[k % 4], ms=10, color="white", mec="black",
-                    label=lab)
+            # each mark smaller than the one before and drawn over it, so that two answers
+            # at one grid point both show (CMA-ES's cross hid the grid optimum's star);
+            # not clipped, so that an answer on the domain's edge shows whole
+            ax.plot([pr], [pa], marks[k % 4], ms=max(6.0, 17 - 4 * k), color="white",
+                    mec="black", label=lab, zorder=3 + k, clip_on=False)
         ax.grid(False)
         ax.set_xlabel(xlabel)
         _bad_note(ax, v, colour, "grid points")
@@ -434,7 +438,7 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
             expo = 1.0 / peak if 0 < peak < 0.05 else 1.0
             axes[i, 0].imshow(srgb(ref, expo))
             _image_axes(axes[i, 0], "data" if i == 0 else None)
-            axes[i, 0].set_ylabel(str(p["material"]).replace("_", " "), fontsize=8)
+            axes[i, 0].set_ylabel(material_label(p["material"]), fontsize=8)
             for j, lab in enumerate(labels):
                 a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]
                 m = _hwc(p["models"][lab], name=f"albedo_comparison: model {lab!r}")

@@ -21,6 +21,7 @@ from ._style import (
     _wrap,
     figure,
     legend_below,
+    material_label,
     method_colour,
     scale_badge,
 )
@@ -188,7 +189,7 @@ def profile_lines(profiles: Any, *, titles: Sequence[str] | None = None, ncols: 
                 ax.set_yscale("log")
             else:
                 _panel_note(ax, "no positive value")
-            ax.set_title(titles[k] if titles else n.replace("_", " "))
+            ax.set_title(titles[k] if titles else material_label(n))
             if k % ncols == 0:
                 ax.set_ylabel("$R'(x_i, d)$")
             if k >= len(names) - ncols:
@@ -271,7 +272,7 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
             pos &= bool((ys[ok] > 0).all())
             kw = {"marker": "o", "linestyle": "-", "ms": 2.5,
                   "color": SERIES_COLOURS[i % len(SERIES_COLOURS)], **styles.get(lab, {})}
-            ax.plot(xs[ok], ys[ok], label=str(lab).replace("_", " "), **kw)
+            ax.plot(xs[ok], ys[ok], label=material_label(lab), **kw)
         if logy and pos and ax.lines:
             ax.set_yscale("log")
         if logx:

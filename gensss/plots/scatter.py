@@ -98,7 +98,8 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
         all points (no point both cheaper and more accurate) is drawn dashed. Points whose
         ``x`` is not positive cannot sit on the log axis and are left out.
     x : str
-        The cost key; ``bytes`` is shown in MiB.
+        The cost key; ``bytes`` is shown in MB of 2^20 bytes, as the paper and the book's
+        tables write sizes (:func:`gensss.storage.format_size`).
     legend : bool
         Draw the legend in the axes (False: the caller draws one for several panels).
     """
@@ -124,7 +125,7 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
             ax.set_xscale("log")
             if all(p["rmse"] > 0 for p in pts):
                 ax.set_yscale("log")
-        ax.set_xlabel(xlabel or ("storage (MiB)" if x == "bytes" else x))
+        ax.set_xlabel(xlabel or ("storage (MB = $2^{20}$ bytes)" if x == "bytes" else x))
         ax.set_ylabel("RMSE")
         ax.set_title(title or "")
         if ax.lines and legend:

@@ -79,7 +79,7 @@ def test_cut_fraction_and_interior_rows():
 def test_fig7_shapes_and_storage():
     r = C.fig7(SC, materials=[M1])
     assert r["rmse"].shape == r["bytes"].shape == r["seconds"].shape == (1, 4)
-    assert len(r["labels"]) == 4 and "SVD (K = 15)" in r["labels"][-1]
+    assert len(r["labels"]) == 4 and r["labels"][-1] == "GenSSS K = 15"  # named as in every chapter
     assert r["labels"][2] == C.METHOD_LABELS["blend"]
     assert np.all(np.isfinite(r["rmse"])) and np.all(r["rmse"] > 0)
     assert np.all(r["seconds"] > 0)

@@ -227,7 +227,7 @@ def test_cost_scatter_front_matches_pareto():
     ax = fig.axes[0]
     front = [ln for ln in ax.lines if ln.get_label() == "Pareto front"]
     assert len(front) == 1
-    np.testing.assert_allclose(front[0].get_xdata(), [0.01, 1, 2])     # MiB
+    np.testing.assert_allclose(front[0].get_xdata(), [0.01, 1, 2])     # MB of 2^20 bytes
     np.testing.assert_allclose(front[0].get_ydata(), [0.9, 0.5, 0.2])
     assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
     fig = plots.cost_scatter(pts, x="seconds", scale="smoke")
@@ -357,3 +357,59 @@ def test_sweep_knob_label_reads_recipe_symbols_as_maths():
     label = fig.axes[0].get_xlabel()
     assert "$\\sigma_s$" in label and "$\\sigma_a$" in label and "sigma_s " not in label
     assert label.count("$") % 2 == 0 and all(ln.count("$") % 2 == 0 for ln in label.split("\n"))
+
+
+def test_point_labels_keep_off_the_line_they_label():
+    """Chapter 13's Pareto front ran through the labels of its points (each written up and
+    right of its point, where a rising front goes): a label now takes the first of four
+    places around its point that no line crosses, inside the axes."""
+    fig, axes = plots.figure()
+    ax = axes[0, 0]
+    xs, ys = np.arange(1.0, 9.0), np.arange(1.0, 9.0) * 1.5   # a front rising at 56 degrees
+    ax.plot(xs, ys, "-o")
+    ax.set_xlim(0, 10), ax.set_ylim(0, 15)
+    placed = plots._style.label_points(ax, [f"K={x:g}" for x in xs], list(zip(xs, ys, strict=True)))
+    line = ax.lines[0].get_transform().transform_path(ax.lines[0].get_path())
+    frame = ax.get_window_extent()
+    assert len(placed) == len(xs)
+    for t in placed:
+        box = t.get_window_extent()
+        assert not line.intersects_bbox(box, filled=False), t.get_text()
+        assert frame.x0 <= box.x0 <= box.x1 <= frame.x1 and frame.y0 <= box.y0 <= box.y1 <= frame.y1
+
+
+def test_landscape_marks_at_one_point_both_show():
+    """Fig 4.3: CMA-ES's cross, drawn at the grid optimum, hid its star; each mark is now
+    smaller than the one before it and drawn over it, and none is clipped at the domain's
+    edge (the GA's answer sat on it, half drawn)."""
+    fig = plots.gene_landscape([0, 1], [0, 1, 2], np.arange(1, 7).reshape(2, 3),
+                               points={"grid": (0, 0), "CMA-ES": (0, 0), "GA": (1, 2)},
+                               scale=False)
+    marks = [ln for ln in fig.axes[0].lines]
+    assert [ln.get_label() for ln in marks] == ["grid", "CMA-ES", "GA"]
+    sizes, orders = [ln.get_markersize() for ln in marks], [ln.get_zorder() for ln in marks]
+    assert sizes == sorted(sizes, reverse=True) and sizes[0] >= sizes[1] + 3
+    assert orders == sorted(orders) and len(set(orders)) == 3
+    assert not any(ln.get_clip_on() for ln in marks)
+
+
+def test_table_cells_as_the_book_writes_them():
+    """"-0.0 %" and "-0.00 ± 0.00" (a tiny negative rounded) lose their sign, inf reads ∞,
+    and the data sets' names read as the figures write them ("blue wax"), except in `code`,
+    $maths$ and file names, and a material column's own names (a user's data set) too."""
+    from gensss.plots.tables import cell
+
+    assert cell("-0.0 %") == "0.0\u00a0%" and cell("−0.00") == "0.00" and cell(-0.0) == "0.0"
+    assert cell("+0.00 ± 0.01") == "0.00\u00a0±\u00a00.01"
+    assert cell("-0.05") == "-0.05" and cell("1e-0") == "1e-0" and cell("x-0.0") == "x-0.0"
+    assert cell("inf") == "∞" and cell(float("-inf")) == "−∞" and cell("info") == "info"
+    assert cell("on blue_wax, chessboard_4x4: 0.1.") == "on blue wax, chessboard 4x4: 0.1."
+    for kept in ("`blue_wax`", "$blue_wax$", "cache/blue_wax.npy", "blue_wax.npy", "#blue_wax",
+                 "'blue_wax'",
+                 "n_samples = 3"):
+        assert cell(kept).replace("\u00a0", " ") == kept
+    t = plots.markdown_table([{"material": "my_scan", "note": "my_scan is lower"}])
+    assert t.splitlines()[2] == "| my scan | my scan is lower |"
+    assert plots.readable("GenSSS on yellow_wax") == "GenSSS on yellow wax"
+    assert plots.readable("blue_wax's RMSE") == "blue wax's RMSE"
+    assert plots.Markdown("on blue_wax").data == "on blue wax"

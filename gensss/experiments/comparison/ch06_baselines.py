@@ -64,7 +64,7 @@ def fig7(scale: str | None = None, materials=FIG7) -> dict:
     sc = _scale.current(scale)
     s = comparison_settings(sc)
     labels = [f"Tucker (T = {T}, PD = {P})" for T, P in s["tucker"]] + \
-        [METHOD_LABELS["blend"], "SVD (K = 15) + transformation ID 14"]
+        [METHOD_LABELS["blend"], "GenSSS K = 15"]  # the paper: "SVD (K=15) + transformation ID 14"
     out = {k: np.zeros((len(materials), len(labels)))
            for k in ("rmse", "bytes", "seconds", "rmse_interior")}
     bp = [blend_at_budget(n, sc, 15)["params"] for n in materials]
