@@ -80,7 +80,7 @@ __all__ = ["render_settings", "scene_for", "representation", "rendered", "metric
            "pipeline", "scene_objects", "effects", "effects_findings", "k_sweep_renders",
            "sweep_transport", "linear_fit", "cost_fit", "exact_transport_fit", "fig10",
            "fig11", "fig14", "fig16_renders", "table4", "table2_images", "render_cost",
-           "findings", "time_findings", "table4_ordering", "table4_transport_rounds",
+           "findings", "time_findings", "table4_ordering", "transport_rounds",
            "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
            "HOMOGENEOUS_PSNR"]
 
@@ -703,7 +703,7 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
     Table 3's comparable-accuracy rule
     (:func:`gensss.experiments.comparison.table3`), per stage, and as ratios to GenSSS
     K = 5's beside the paper's ratios (its minutes over GenSSS's). The transport ratios
-    (``ratio_transport``) are of the fastest of :func:`table4_transport_rounds`'s rounds
+    (``ratio_transport``) are of the fastest of :func:`transport_rounds`'s rounds
     (``seconds[key]["transport_fastest"]``); ``ratio_total`` is of the renders' own
     totals."""
     from ..render.transport import range_modes
@@ -733,7 +733,7 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         # the ratios from transports timed side by side in rounds (one render's median of
         # its own transports, each at another moment, moved Table 4's mean ratios by 2x
         # between two builds: 3.79 and 8.86 for the measured data)
-        tr = table4_transport_rounds(n, ref["scene"], plan, sc)
+        tr = transport_rounds(n, ref["scene"], plan, sc)
         r["transport_rounds"] = tr
         for key in plan:
             r["seconds"][key] = dict(r["seconds"][key], transport_fastest=min(tr[key]))
@@ -748,17 +748,17 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
     return {"scale": sc, "K": K, "rows": rows}
 
 
-def table4_transport_rounds(material: str, scene: str, plan: dict, scale: str) -> dict:
-    """Table 4's transport seconds of one material's representations (``plan``: key ->
-    (method, params)), timed in ``sweep_rounds`` rounds in which each is transported once,
-    in turn, on the scene's irradiance (cached). Ratios of the fastest rounds compare the
-    representations in the same conditions (other jobs only add time). Returns ``{key:
-    [seconds per round]}``."""
+def transport_rounds(material: str, scene: str, plan: dict, scale: str) -> dict:
+    """The transport seconds of one material's representations (``plan``: key -> (method,
+    params)), timed in ``sweep_rounds`` rounds in which each is transported twice in turn,
+    the first untimed, on the scene's irradiance (cached): Table 4's and those of accuracy
+    against render time. Ratios of the fastest rounds compare the representations in the same
+    conditions (other jobs only add time). Returns ``{key: [seconds per round]}``."""
     from ..render.transport import transport
 
     s = render_settings(scale)
     # the scene's geometry and light, not only its name: an edited scene file re-times
-    key = {"kind": "render.table4_rounds", "data": dkey(material, scale),
+    key = {"kind": "render.transport_rounds", "data": dkey(material, scale),
            "scene": list(scene_for(material, scale, scene).key()),
            "reps": {k: _method_key(material, m, scale, p) | {"method": m}
                     for k, (m, p) in plan.items()},
@@ -775,10 +775,13 @@ def table4_transport_rounds(material: str, scene: str, plan: dict, scale: str) -
         out = {k: [] for k in reps}
         for _ in range(int(s["sweep_rounds"])):
             for k, rep in reps.items():
+                # once untimed: the caches the previous representation's transport filled
+                # (the measured data's, 4x GenSSS's) slowed the one timed after it by ~10 %
+                _transport_once(rep, pieces, transport)
                 out[k].append(_transport_once(rep, pieces, transport))
         return out
 
-    return cached_json(key, limited(scale, compute), name=f"render-table4-rounds-{material}",
+    return cached_json(key, limited(scale, compute), name=f"render-transport-rounds-{material}",
                        scale=scale)
 
 
@@ -834,19 +837,24 @@ def render_cost(scale: str | None = None) -> dict:
     """Accuracy against render time in the sweep scene: every representation and size of
     :func:`_cost_plan` as a point (transport seconds, total seconds, image RMSE, PSNR,
     storage), with the Pareto front on (transport seconds, image RMSE), which is the
-    front on PSNR too (same peak, PSNR falls as RMSE grows)."""
+    front on PSNR too (same peak, PSNR falls as RMSE grows). The transport seconds are the
+    fastest of :func:`transport_rounds` (each render's median of its own transports, timed
+    at other moments, put GenSSS K = 1 above K = 2..4); ``total`` is each render's own."""
     sc = _scale.current(scale)
     scene, mat = render_settings(sc)["sweep"]
     ref = rendered(mat, "measured", sc, scene=scene)
+    plan = _cost_plan(sc, mat)
+    tr = transport_rounds(mat, scene, {"measured": ("measured", {}), **{
+        f"{meth} {lab}": (meth, p) for meth, lab, p in plan}}, sc)
     pts = []
-    for meth, lab, p in _cost_plan(sc, mat):
+    for meth, lab, p in plan:
         r = _row(mat, meth, sc, ref, **p)
         pts.append({"method": METHOD_LABELS[meth], "label": f"{METHOD_LABELS[meth]} {lab}",
-                    "transport": r["seconds"]["transport_median"],
+                    "transport": min(tr[f"{meth} {lab}"]),
                     "total": r["seconds"]["total"], "rmse": r["rmse"], "psnr": r["psnr"],
                     "bytes": r["bytes"]})
     pts.append({"method": "measured", "label": "measured data",
-                "transport": ref["seconds"]["transport_median"],
+                "transport": min(tr["measured"]),
                 "total": ref["seconds"]["total"], "rmse": 0.0, "psnr": float("inf"),
                 "bytes": ref["bytes"]})
     front = pareto_front(pts, "transport", "rmse")

@@ -270,7 +270,10 @@ def comparison_note(scale: str | None = None) -> str:
     return (f"Scale **{s['scale']}**: every comparison runs on {crop}. GenSSS: transformation "
             f"14, one fit of K = {s['kmax']} terms per material (smaller K are its exact "
             f"truncations), GA on {s['search_rows']} random rows, "
-            + (f"capped at {ga} generations" if ga else "MATLAB's stopping rules")
+            + (f"capped at {ga} generations (Table 2's fits run it to MATLAB's stopping "
+               "rules, so where the cap stops it their K = 5 differs from the truncation here, "
+               "by a few %)" if ga
+               else "MATLAB's stopping rules")
             + ". Tucker: HOOI, " + (f"{tk} iterations" if tk else "the solver's defaults")
             + f". Peers et al.: {s['n_clusters']} k-means clusters, HALS NMF"
             + (f" to a relative decrease of {nk['tol']:g} per sweep"

@@ -55,8 +55,8 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
         histories else None
     hs = _as_histories(histories)
     if labels is None:
-        labels = names or {1: ["RGB"], 3: ["R", "G", "B"]}.get(
-            len(hs), [f"run {i}" for i in range(len(hs))])
+        labels = [material_label(n) for n in names] if names else {
+            1: ["RGB"], 3: ["R", "G", "B"]}.get(len(hs), [f"run {i}" for i in range(len(hs))])
     colours = CHANNEL_COLOURS if len(hs) == 3 else SERIES_COLOURS
     # many runs: their legend goes below the axes, a row per two runs
     fig, ax = _fig_ax(ax, height=3.2 + (0.17 * (len(hs) // 2 + 1) if len(hs) > 3 else 0))

@@ -22,6 +22,7 @@ from ._style import (
     _rc,
     figure,
     label_points,
+    material_label,
     method_colour,
     scale_badge,
     srgb,
@@ -144,7 +145,7 @@ def k_sweep_figure(ks: Mapping, *, scale: str | bool | None = None) -> Figure:
                marker=METHOD_MARKERS["GenSSS"])
         a.set_xlabel("number of terms K")
         a.set_ylabel("image PSNR (dB)")
-        a.set_title(f"PSNR ({ks['scene']}, {ks['material']})")
+        a.set_title(f"PSNR ({ks['scene']}, {material_label(ks['material'])})")
         b = axes[0, 1]
         bottom = np.zeros(len(K))
         for i, (k, lab) in enumerate((("irradiance", "irradiance"),

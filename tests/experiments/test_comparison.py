@@ -482,12 +482,57 @@ def test_blend_ledger_row_from_table3():
     (row,) = [r for r in f["verdicts"] if "profile blending" in r["claim"]]
     assert row["paper"] == "— (not compared)" and row["source"].endswith("table3")
     assert b["ours"] == pytest.approx(np.mean([r["blend"]["ratio"] for r in f["rows"]]))
-    smaller = b["ours"] > 1 and b["paper_geometry"] > 1
-    assert row["verdict"] == (ledger.REPRODUCED if smaller else ledger.NOT_REPRODUCED)
+    smallest = "/".join(map(str, C.common.comparison_settings(SC)["blend_sizes"][0]))
+    bounds = [C.ch09_storage.mean_bounds(f["rows"], "blend", k, smallest)
+              for k in ("ratio", "paper_geometry_ratio")]
+    assert b["bounds_paper_geometry"] == bounds[1]
+    assert row["verdict"] == (ledger.REPRODUCED if all(lo > 1 for lo, _ in bounds)
+                              else ledger.NOT_REPRODUCED if all(hi <= 1 for _, hi in bounds)
+                              else ledger.NOT_MEASURABLE)
     # the ledger shows the same row (it adds the section)
     assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=C.LEDGER_SECTIONS,
                                                           beside=None)
             if r["claim"] == row["claim"]] == [row]
+
+
+def test_mean_of_bounded_ratios_decides_only_over_its_whole_interval(monkeypatch):
+    """Table 3's rule searches a grid of sizes: where none reaches GenSSS's RMSE, the ratio
+    is a lower bound (SubEdit on two of four materials at standard scale, whose mean 2.12x
+    was "reproduced" against the paper's 2.32x though the true mean could be any larger
+    number); where the grid's smallest already reaches it and the family has smaller sizes
+    (profile blending), an upper bound. A claim is decided only where every mean the grid
+    allows decides it the same way."""
+    from gensss.experiments.comparison.ch09_storage import mean_bounds
+
+    def rows(*cells):
+        return [{"m": {"value": v, "reached": ok, "r": r}} for v, ok, r in cells]
+
+    assert mean_bounds(rows((3, True, 2.0), (16, True, 4.0)), "m", "r") == (3.0, 3.0)
+    lo, hi = mean_bounds(rows((3, True, 2.0), (16, False, 4.0)), "m", "r")
+    assert lo == 3.0 and hi == np.inf
+    assert mean_bounds(rows((1, True, 0.5), (16, False, 4.0)), "m", "r", smallest=1) \
+        == (2.0, np.inf)
+    # SubEdit's claim: paper 2.32x within 25 %; the grid leaves the mean >= 2.1 -> undecided,
+    # >= 3.0 -> not reproduced, exact 2.3 -> reproduced
+    paper = C.ch09_storage.TABLE3_RATIOS["subedit"]
+
+    def verdict(cells):
+        t3 = C.table3(SC, materials=[M1])
+        t3["rows"] = [dict(t3["rows"][0], subedit={**t3["rows"][0]["subedit"], "value": v,
+                                                    "reached": ok, "ratio": r,
+                                                    "paper_geometry_ratio": r})
+                      for v, ok, r in cells]
+        monkeypatch.setattr(C.ch09_storage, "table3", lambda sc: dict(t3, mean_ratio=dict(
+            t3["mean_ratio"], subedit=np.mean([c[2] for c in cells])),
+            mean_ratio_paper_geometry=dict(t3["mean_ratio_paper_geometry"],
+                                           subedit=np.mean([c[2] for c in cells]))))
+        f = C.ch09_storage.findings(SC)
+        return [r for r in f["verdicts"] if "SubEdit" in r["claim"]][0]["verdict"]
+
+    assert verdict([(6, True, paper), (6, True, paper)]) == ledger.REPRODUCED
+    assert verdict([(6, True, 1.1), (16, False, 3.1)]) == ledger.NOT_MEASURABLE
+    assert verdict([(6, True, 4.0), (16, False, 3.1)]) == ledger.NOT_REPRODUCED
+    assert verdict([(6, True, 1.0), (6, True, 1.2)]) == ledger.NOT_REPRODUCED
 
 
 def test_screen_settings_only_where_they_differ_from_the_chapters():

@@ -243,6 +243,16 @@ def test_render_cost_front():
     for f in rc["front"]:
         for p in rc["points"]:
             assert not (p["transport"] < pts[f]["transport"] and p["rmse"] < pts[f]["rmse"])
+    # the transports timed side by side in rounds, as Table 4's (each render's median of its
+    # own, timed at another moment, put GenSSS K = 1 above K = 2..4 in the standard book)
+    scene, mat = R.render_settings(SC)["sweep"]
+    plan = R._cost_plan(SC, mat)
+    tr = R.transport_rounds(mat, scene, {"measured": ("measured", {}), **{
+        f"{m} {lab}": (m, p) for m, lab, p in plan}}, SC)
+    assert pts["measured data"]["transport"] == min(tr["measured"])
+    for m, lab, _ in plan:
+        assert pts[f"{R.METHOD_LABELS[m]} {lab}"]["transport"] == min(tr[f"{m} {lab}"])
+        assert len(tr[f"{m} {lab}"]) == R.render_settings(SC)["sweep_rounds"]
 
 
 @pytest.mark.parametrize("fn, section, n", [("time_findings", "render-times", 3),
@@ -389,5 +399,35 @@ def test_table4_rounds_key_holds_the_scene_not_only_its_name(monkeypatch):
 
     for cam in ((0, 0, 1), (0, 0, 2)):
         monkeypatch.setattr(R, "scene_for", lambda *a, cam=cam, **k: Scene(cam))
-        R.table4_transport_rounds("jade", "sphere", {"measured": ("measured", {})}, SC)
+        R.transport_rounds("jade", "sphere", {"measured": ("measured", {})}, SC)
     assert keys[0]["scene"] != keys[1]["scene"]
+
+
+def test_transport_rounds_time_each_after_an_untimed_call(monkeypatch):
+    """Table 4's rounds transported each representation once in turn, so each was timed
+    right after another's transport, in caches that one had filled (GenSSS K = 5 after the
+    measured data's: ~10 % slower on jade); each timed call now follows an untimed one of
+    the same representation, after one call each that builds what a renderer precomputes."""
+    from types import SimpleNamespace
+
+    calls = []
+
+    def once(rep, pieces, fn):
+        calls.append(rep)
+        return float(len(calls))
+
+    monkeypatch.setattr(R, "cached_json", lambda key, fn, **kw: fn())
+    monkeypatch.setattr(R, "limited", lambda sc, fn: fn)
+    monkeypatch.setattr(R, "dkey", lambda *a: "data")
+    monkeypatch.setattr(R, "_method_key", lambda *a: {})
+    monkeypatch.setattr(R, "scene_for", lambda *a, **k: SimpleNamespace(effects=(),
+                                                                        key=lambda: ("s",)))
+    monkeypatch.setattr(R, "_irradiance", lambda *a: SimpleNamespace(
+        E=None, area=None, layout=SimpleNamespace(to_sample=lambda E, A: [])))
+    monkeypatch.setattr(R, "representation", lambda material, method, scale, **p: method)
+    monkeypatch.setattr(R, "_steady_allocator", lambda: True)
+    monkeypatch.setattr(R, "_transport_once", once)
+    out = R.transport_rounds("jade", "sphere", {"a": ("m1", {}), "b": ("m2", {})}, SC)
+    n = R.render_settings(SC)["sweep_rounds"]
+    assert calls == ["m1", "m2"] + ["m1", "m1", "m2", "m2"] * n
+    assert out == {"a": [4.0 + 4 * i for i in range(n)], "b": [6.0 + 4 * i for i in range(n)]}

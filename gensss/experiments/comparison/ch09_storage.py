@@ -16,9 +16,9 @@ from ...baselines.subedit import subedit_knots
 from ...storage import gensss_bytes
 from .. import ledger as _ledger
 from ..paper import GEOMETRY, TABLE3, TABLE3_MATERIALS, TABLE3_RATIOS, parse_size
-from .common import comparison_data, comparison_settings, evaluated, screen_settings, verdict
+from .common import comparison_data, comparison_settings, evaluated, screen_settings
 
-__all__ = ["table3", "findings", "RATIO_TOL"]
+__all__ = ["table3", "findings", "mean_bounds", "RATIO_TOL"]
 
 #: Table 3's mean ratio is reproduced when ours at the paper's geometry is within this
 #: relative distance of the paper's (2.32x, 3.71x). The sizes are found to one rank or one
@@ -191,10 +191,26 @@ _LABELS = {"subedit": "SubEdit", "nmf": "Peers et al.",
            "blend": "profile blending (Yatagawa et al.)"}
 
 
+def mean_bounds(rows: list[dict], m: str, key: str, smallest=None) -> tuple[float, float]:
+    """The least and the greatest mean over ``rows`` of baseline ``m``'s ratio ``key`` that
+    the size grid allows. Where no size of the grid reached GenSSS's RMSE the ratio is a
+    lower bound (the size comparable accuracy needs is larger, maybe without end); where
+    ``smallest``, the grid's smallest size, already reached it and the family has smaller
+    ones, an upper bound (down to 0). A mean of such ratios decides a claim only where the
+    whole interval does (two lower bounds made SubEdit's 2.12x "reproduced" against the
+    paper's 2.32x, though the true mean could be any larger number)."""
+    lo = [0.0 if smallest is not None and r[m]["value"] == smallest else r[m][key]
+          for r in rows]
+    hi = [r[m][key] if r[m]["reached"] else np.inf for r in rows]
+    return float(np.mean(lo)), float(np.mean(hi))
+
+
 def _blend_finding(t3: dict) -> dict:
     """Profile blending in Table 3's rule and its ledger row. The paper does not compare
     it, so the claim is ours: 'reproduced' means GenSSS K = 5 is the smaller one at
-    comparable accuracy on average, here and at the paper's geometry."""
+    comparable accuracy on average, here and at the paper's geometry, over the whole
+    interval the grid allows (:func:`mean_bounds`); 'not reproduced' that it is not
+    anywhere in it; else not measurable here."""
     lab = _LABELS["blend"]
     ours = t3["mean_ratio"]["blend"]
     pg = t3["mean_ratio_paper_geometry"]["blend"]
@@ -203,7 +219,12 @@ def _blend_finding(t3: dict) -> dict:
     smallest = "/".join(map(str, comparison_settings(t3["scale"])["blend_sizes"][0]))
     at_least = [r["material"] for r in t3["rows"]
                 if r["blend"]["reached"] and r["blend"]["value"] == smallest]
-    smaller = ours > 1.0 and pg > 1.0
+    bounds = [mean_bounds(t3["rows"], "blend", k, smallest)
+              for k in ("ratio", "paper_geometry_ratio")]
+    smaller = all(lo > 1.0 for lo, _ in bounds)
+    larger = all(hi <= 1.0 for _, hi in bounds)
+    wins = sum(r["blend"]["ratio"] > 1.0 and r["blend"]["paper_geometry_ratio"] > 1.0
+               for r in t3["rows"])
     note = ("the paper does not compare profile blending (reconstructed from its abstract, "
             "gensss.baselines.blend); comparable accuracy = smallest (n_bases, subset) of "
             "the grid with RMSE <= GenSSS K = 5's; per material: " + ", ".join(
@@ -216,15 +237,22 @@ def _blend_finding(t3: dict) -> dict:
     if at_least:
         note += (f"; reached at the grid's smallest size ({smallest}) on {', '.join(at_least)}"
                  ": blending's ratio there is an upper bound")
+    lo, hi = bounds[1]
+    note += (f"; the means the grid allows at the paper's geometry: {lo:.2f}x to "
+             f"{'no upper bound' if not np.isfinite(hi) else f'{hi:.2f}x'}")
     row = _ledger.row(
         f"GenSSS is more compact than {lab} at comparable accuracy", "— (not compared)",
-        f"{ours:.2f}x smaller here, {pg:.2f}x at the paper's geometry"
-        if smaller else f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry (ratio blending"
-        " / GenSSS)", verdict(smaller), "gensss.experiments.comparison.table3", note)
+        f"{ours:.2f}x smaller here, {pg:.2f}x at the paper's geometry on average; smaller on "
+        f"{wins} of {len(t3['rows'])} materials" if smaller else
+        f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry (ratio blending / GenSSS); "
+        f"smaller on {wins} of {len(t3['rows'])} materials",
+        _ledger.REPRODUCED if smaller else _ledger.NOT_REPRODUCED if larger
+        else _ledger.NOT_MEASURABLE, "gensss.experiments.comparison.table3", note)
     return {"label": lab, "ours": ours, "paper_geometry": pg, "interior_paper_geometry": inter,
             "paper": None, "paper_table_mean": None, "unreached": unreached,
-            "at_smallest": at_least,
-            "smaller": smaller, "reproduced": smaller, "row": row}
+            "at_smallest": at_least, "bounds_paper_geometry": bounds[1], "wins": wins,
+            "smaller": smaller, "reproduced": smaller, "decided": smaller or larger,
+            "row": row}
 
 
 def findings(scale: str | None = None) -> dict:
@@ -235,10 +263,12 @@ def findings(scale: str | None = None) -> dict:
     ``methods``: ``{"label", "ours", "paper_geometry", "interior_paper_geometry", "paper",
     "paper_table_mean", "unreached" (materials where no size of the grid reached GenSSS's
     RMSE: the ratio there is a lower bound), "smaller" (GenSSS smaller here and at the
-    paper's geometry), "reproduced" (within :data:`RATIO_TOL` of the paper's ratio at the
-    paper's geometry)}``; ``odd_subedit`` (materials whose printed SubEdit size implies
-    other than 12 samples per profile, with that number), ``peers_terms`` {material: Peers
-    et al.'s printed size in units of 3·(W·H + k²) doubles} and ``verdicts``.
+    paper's geometry), "bounds_paper_geometry" (:func:`mean_bounds`), "reproduced" (every
+    mean those bounds allow at the paper's geometry within :data:`RATIO_TOL` of the
+    paper's ratio), "decided" (reproduced, or no allowed mean within it)}``;
+    ``odd_subedit`` (materials whose printed SubEdit size implies other than 12 samples per
+    profile, with that number), ``peers_terms`` {material: Peers et al.'s printed size in
+    units of 3·(W·H + k²) doubles} and ``verdicts``.
     """
     sc = _scale.current(scale)
     src = "gensss.experiments.comparison."
@@ -250,26 +280,37 @@ def findings(scale: str | None = None) -> dict:
         paper_r = t3["paper_claim"][m]
         unreached = [r["material"] for r in t3["rows"] if not r[m]["reached"]]
         smaller = ours > 1.0 and pg > 1.0
-        ok = abs(pg / paper_r - 1) <= RATIO_TOL
+        # the verdict over every mean the grid allows (unreached sizes: lower bounds)
+        lo, hi = mean_bounds(t3["rows"], m, "paper_geometry_ratio")
+        band = (paper_r * (1 - RATIO_TOL), paper_r * (1 + RATIO_TOL))
+        ok = band[0] <= lo and hi <= band[1]
+        off = hi < band[0] or lo > band[1]
+        v = _ledger.REPRODUCED if ok else _ledger.NOT_REPRODUCED if off \
+            else _ledger.NOT_MEASURABLE
         inter = t3["mean_ratio_interior_paper_geometry"][m]
         methods[m] = {"label": lab, "ours": ours, "paper_geometry": pg,
                       "interior_paper_geometry": inter, "paper": paper_r,
                       "paper_table_mean": t3["mean_ratio_paper_table"][m],
-                      "unreached": unreached, "smaller": smaller, "reproduced": ok}
+                      "unreached": unreached, "smaller": smaller, "reproduced": ok,
+                      "decided": ok or off, "bounds_paper_geometry": (lo, hi)}
         note = ("comparable accuracy = smallest size (every rank or sample count, by a "
                 "galloping search) with RMSE <= GenSSS K = 5's; "
                 f"the same sizes at the paper's geometry: {pg:.2f}x; the rule on the interior "
                 f"texels, at the paper's geometry: {inter:.2f}x")
         if unreached:
-            note += f"; never reached on {', '.join(unreached)} (largest size used)"
+            note += (f"; never reached on {', '.join(unreached)} (largest size used: a lower "
+                     f"bound there, so the mean at the paper's geometry is {lo:.2f}x or more, "
+                     "which does not decide the claim)" if not (ok or off) else
+                     f"; never reached on {', '.join(unreached)} (largest size used: a lower "
+                     "bound there)")
         note = (("GenSSS is smaller; " if smaller else "GenSSS is not smaller everywhere; ")
                 + f"the verdict asks for the paper's factor within {100 * RATIO_TOL:.0f} % at the "
                 "paper's geometry; " + note)
         rows.append(_ledger.row(
             f"Table 3: GenSSS K = 5 is about {paper_r:.2f}x smaller than {lab} at comparable "
             "quality", f"{paper_r:.2f}x smaller on average",
-            f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry", verdict(ok),
-            src + "table3", note))
+            f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry"
+            + (" (at least)" if unreached else ""), v, src + "table3", note))
     blend = _blend_finding(t3)
     methods["blend"] = blend
     rows.append(blend.pop("row"))

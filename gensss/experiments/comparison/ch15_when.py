@@ -67,12 +67,12 @@ WIN = 0.02
 #: sweep -> (knob label, the recipe keys it sets, values per scale). A key path is a tuple
 #: into the recipe's TOML table; the value function maps the knob to {path: value}.
 SWEEPS = {
-    "contrast": "heterogeneity contrast: [variation] sigma_s (sigma_a = sigma_s / 2)",
+    "contrast": "heterogeneity contrast a: [variation] sigma_s = a, sigma_a = a / 2",
     "vein_density": "vein density: [veins] levels",
     "vein_opacity": "vein opacity: [veins] tau_per_mm, as a factor on jade's (0.8, 0.6, 0.8)/mm",
     "anisotropy": "anisotropy strength: D1/D2 (materials.jade.anisotropy)",
     "orientation": "orientation variation: [anisotropy] theta_variation_deg",
-    "noise": "acquisition noise: [acquisition] photons (None: no noise)",
+    "noise": "acquisition noise: [acquisition] photons (none: no noise)",
 }
 
 
