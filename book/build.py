@@ -11,7 +11,8 @@ Scale: ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook of 
 runs in its own ``python3`` kernel (nbclient, over IPC sockets) with ``GENSSS_SCALE`` set, in
 the notebook's folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do),
 ``--jobs`` kernels at once (default one per core, at most 4; each then gets ``OMP_NUM_THREADS``
-= its share of the cores, and a result two chapters need is computed once, see ``execute``).
+= its share of the cores, and a result two chapters need is computed once, see ``execute``),
+except a chapter whose metadata says ``{"gensss": {"alone": true}}``: it runs by itself.
 Executed notebooks are cached in ``book/.cache/<scale>/`` and run again when their cells, any
 file of the package (all sub-packages), the recipes, the data they read (the sidecars in
 ``data-synth/cache/<scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default
@@ -97,6 +98,7 @@ class Chapter:
     title: str = ""
     part: str | None = None
     text: str | None = None  # the markdown of a page the build writes itself
+    alone: bool = False  # metadata {"gensss": {"alone": true}}: no other kernel beside it
     is_notebook = property(lambda self: self.path.suffix == ".ipynb")
     stem = property(lambda self: self.path.stem)
     page = property(lambda self: "index.html" if self.stem == "index" else f"{self.stem}.html")
@@ -317,14 +319,18 @@ def execute(todo: list[Chapter], scale: str, timeout: int, jobs: int, progress, 
     others' kernels (their results are not kept) and raises its :class:`BuildError`.
 
     Chapters that need the same result or material at once compute it once: the result
-    cache and the material builder lock what they compute (``gensss._io.computing_once``)."""
+    cache and the material builder lock what they compute (``gensss._io.computing_once``).
+    A chapter marked ``alone`` (one that times its work) runs with no other beside it."""
     pending, running = list(todo), []
     threads = max(1, (os.cpu_count() or 1) // jobs) if jobs > 1 else None
     try:
         while pending or running:
-            while pending and len(running) < jobs:
+            while pending and len(running) < jobs and not any(r.ch.alone for r in running) \
+                    and not (pending[0].alone and running):
                 lane = min(set(range(jobs)) - {r.lane for r in running})
-                running.append(Execution(pending.pop(0), scale, timeout, progress, lane, threads))
+                ch = pending.pop(0)
+                running.append(Execution(ch, scale, timeout, progress, lane,
+                                         None if ch.alone else threads))
             time.sleep(0.2)
             for run in [r for r in running if not r.is_alive()]:
                 running.remove(run)
@@ -639,6 +645,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     notebooks, notices, cached, why, todo = {}, {}, [], {}, {}
     for ch in filter(lambda c: c.is_notebook, project.chapters):
         src = nbformat.read(ch.path, as_version=4)
+        ch.alone = bool(src.metadata.get("gensss", {}).get("alone"))
         key = {"notebook": notebook_hash(src), **common,
                "data": data_hash(data_dir, data_patterns(src))}
         entry, stored = manifest["chapters"].get(ch.rel), cache / f"{ch.stem}.ipynb"

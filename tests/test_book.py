@@ -382,6 +382,42 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
     assert proc.returncode == 2 and "--jobs 0" in proc.stderr
 
 
+def test_a_chapter_marked_alone_runs_with_no_other_beside_it(tiny, tmp_path):
+    """A chapter that times its work ({"gensss": {"alone": true}}, chapters 12 and 13, whose
+    render timings moved by ±0.15 s with another chapter on the second core) waits for the
+    chapters before it, runs by itself with every core (no OMP_NUM_THREADS share), and the
+    chapters after it run side by side again."""
+    stamps = tmp_path / "stamps"
+    stamps.mkdir()
+    cfg = yaml.safe_load((tiny / "_quarto.yml").read_text())
+    cfg["book"]["chapters"] = ["index.qmd"] + [f"book/0{i}-{n}.ipynb" for i, n in
+                                              enumerate("abcd", 1)]
+    (tiny / "_quarto.yml").write_text(yaml.safe_dump(cfg))
+
+    def cell(name, extra=""):
+        return ("import json, os, pathlib, time\nbegun = time.time()\n" + extra
+                + "time.sleep(1)\n"
+                f"pathlib.Path({str(stamps / name)!r}).write_text(json.dumps("
+                "[begun, time.time(), os.environ.get('OMP_NUM_THREADS')]))")
+
+    for i, name in enumerate("abcd", 1):
+        path = tiny / "book" / f"0{i}-{name}.ipynb"
+        meet = _meet(stamps / f"{name}.up", stamps / f"{'dc'['cd'.index(name)]}.up") \
+            if name in "cd" else ""
+        _notebook(path, [("md", f"# {name}"), ("code", cell(name, meet))])
+        if name == "b":
+            nb = nbformat.read(path, as_version=4)
+            nb.metadata["gensss"] = {"alone": True}
+            nbformat.write(nb, path)
+    run_build(*_args(tiny, tmp_path), "--jobs", "2")
+    t = {n: json.loads((stamps / n).read_text()) for n in "abcd"}
+    for other in "acd":      # b's interval shares no moment with any other chapter's
+        assert t["b"][1] <= t[other][0] or t[other][1] <= t["b"][0], t
+    own = os.environ.get("OMP_NUM_THREADS")                       # a user's own setting stays
+    assert t["b"][2] == own                                        # every core: no share
+    assert t["c"][2] == (own or str(max(1, (os.cpu_count() or 1) // 2)))
+
+
 def test_kernel_that_cannot_start_is_reported_without_exit_noise(rebuilt, tmp_path):
     """A kernel that dies at start: the chapter is named with nbclient's reason, and no
     traceback of nbclient's exit hook follows the report (it ran on a cleaned-up client)."""

@@ -141,4 +141,27 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                 ax.legend(loc="upper left", ncols=1, fontsize=7)
         if title:
             ax.set_title(title)
+        if annotate:
+            _labels_inside(ax)
     return scale_badge(fig, scale)
+
+
+def _labels_inside(ax, tries: int = 3) -> None:
+    """Raise the y axis' top until every value label lies inside the axes (rotated labels
+    of the tallest bars stood above them, into the legend)."""
+    fig = ax.figure
+    for _ in range(tries):
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        frame = ax.get_window_extent(r)
+        top = max((t.get_window_extent(r).y1 for t in ax.texts if t.get_text()),
+                  default=frame.y1)
+        over = top - frame.y1
+        if over <= 0.5:
+            return
+        lo, hi = ax.get_ylim()
+        share = 1.1 * over / frame.height  # of the axis' height, a little more
+        if ax.get_yscale() == "log":
+            ax.set_ylim(lo, hi * (hi / lo) ** share)
+        else:
+            ax.set_ylim(lo, hi + (hi - lo) * share)

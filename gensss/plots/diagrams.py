@@ -147,11 +147,15 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
         a_r.set_xlabel("$d$")
         h = _channel_history(st)
         best = np.asarray(h.get("best", []), float)
-        a_ga.plot(np.arange(1, best.size + 1), best, "-", color="#1f77b4")
+        # as % above the last generation's best: the fitness itself moved in its 4th digit,
+        # its ticks (7.9625, 7.9650 under a squeezed "1e-2") made a 0.08 % drop look large
+        last = best[-1] if best.size and np.isfinite(best[-1]) and best[-1] > 0 else None
+        a_ga.plot(np.arange(1, best.size + 1), 100 * (best / last - 1) if last else best, "-",
+                  color="#1f77b4")
         a_ga.yaxis.set_major_locator(MaxNLocator(3))
-        a_ga.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useOffset=True)
         a_ga.set_xlabel("generation")
-        a_ga.set_ylabel("best fitness", fontsize=7)
+        a_ga.set_ylabel("best fitness, % above\nthe last generation's" if last
+                        else "best fitness", fontsize=7)
         a_ga.tick_params(labelsize=7)
         a_ga.set_title("2. GA: rank-1 RMSE", fontsize=9)
         _log_matrix(a_t, st["transformed"], f"3. transformed $R''$, {ch}")

@@ -413,3 +413,18 @@ def test_table_cells_as_the_book_writes_them():
     assert plots.readable("GenSSS on yellow_wax") == "GenSSS on yellow wax"
     assert plots.readable("blue_wax's RMSE") == "blue wax's RMSE"
     assert plots.Markdown("on blue_wax").data == "on blue wax"
+
+
+@pytest.mark.parametrize("logy", [True, False])
+def test_grouped_bars_value_labels_inside_the_axes(logy):
+    """Fig 6.2: the rotated value labels of the tallest bars ("0.000675") stood above the
+    axes, into the legend; the y axis now rises until every label is inside."""
+    v = np.array([[1.03e-4, 1.44e-4, 1.99e-4, 1.26e-5], [2.28e-4, 3.72e-4, 3.82e-4, 6.75e-4]])
+    fig = plots.grouped_bars(v, ["blue_wax", "chessboard_4x4"], ["a", "b", "c", "d"],
+                             logy=logy, scale=False)
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(r)
+    tops = [t.get_window_extent(r).y1 for t in ax.texts if t.get_text()]
+    assert len(tops) == v.size and max(tops) <= frame.y1 + 0.5
