@@ -121,7 +121,7 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             ax.set_xlabel(xlabel)
         fin = v[ok]
         pos = fin[fin > 0]
-        inner_legend = legend and not own and len(series)
+        inner_legend = bool(legend and not own and len(series))  # (an int once: 5 series, 5x)
         if logy and pos.size == fin.size and fin.size:
             ax.set_yscale("log")
             head = (2.5 if annotate else 1.6) * (1 + 0.6 * len(series) * inner_legend)

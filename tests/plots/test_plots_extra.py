@@ -428,3 +428,14 @@ def test_grouped_bars_value_labels_inside_the_axes(logy):
     frame = ax.get_window_extent(r)
     tops = [t.get_window_extent(r).y1 for t in ax.texts if t.get_text()]
     assert len(tops) == v.size and max(tops) <= frame.y1 + 0.5
+
+
+def test_grouped_bars_in_given_axes_leave_room_for_the_legend_not_more():
+    """Fig 12.2: the headroom for a legend inside given axes was multiplied by the number of
+    series (a truthy int, not True), so 5 series put the tallest bar (11.2) under a y axis
+    up to 46; now it is the room a legend of that many rows takes."""
+    v = np.array([[0.0, 2.5, 1.2, 3.9, 7.9], [2.2, 4.5, 1.0, 2.0, 11.2]])
+    fig, axes = plots.figure(2, height=3.4)
+    plots.grouped_bars(v, ["a", "b"], ["s1", "s2", "s3", "s4", "s5"], logy=False,
+                       annotate=False, ax=axes[0, 0], scale=False)
+    assert 11.2 * 1.3 < axes[0, 0].get_ylim()[1] < 11.2 * 2
