@@ -46,7 +46,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
                  annotate: bool = True, colors: Sequence[str] | None = None,
                  legend: bool = True, xlabel: str | None = "material", ax=None,
-                 errors: Any = None, scale: str | bool | None = None) -> Figure:
+                 errors: Any = None, bounds: Any = None,
+                 scale: str | bool | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
     ``xlabel`` (under the group names) also keeps the scale badge clear of them.
 
@@ -70,6 +71,10 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         axes when drawing into ``ax`` (pass False for all but one panel of a figure).
     errors : ndarray of the shape of ``values``, optional
         Half-widths of error bars (a measurement's jitter); NaN draws none.
+    bounds : array of str of the shape of ``values``, optional
+        Per bar "≥" (the value is a lower bound: a size search that never reached its
+        target), "≤" (an upper bound) or "" (exact), written before the value and drawn
+        hatched, so that a bound does not read as a measurement.
     """
     v = np.asarray(values, dtype=np.float64)
     if v.shape != (len(groups), len(series)):
@@ -80,6 +85,10 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         raise ValueError(f"grouped_bars: errors has shape {err.shape}, values {v.shape}")
     if colors is not None and len(colors) != len(series):
         raise ValueError(f"grouped_bars: {len(colors)} colors for {len(series)} series")
+    bd = np.full(v.shape, "", dtype=object) if bounds is None else np.asarray(bounds, object)
+    if bd.shape != v.shape or not set(bd.ravel()) <= {"", "≥", "≤"}:
+        raise ValueError(f"grouped_bars: bounds must hold '', '≥' or '≤' per value, in the "
+                         f"shape {v.shape}; got shape {bd.shape}")
     ok = np.isfinite(v)
     cols = list(colors) if colors is not None else [
         SERIES_COLOURS[j % len(SERIES_COLOURS)] for j in range(len(series))]
@@ -94,6 +103,10 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             # a NaN height draws no bar (an inf one would fill the axes): unknown, not 0
             bars = ax.bar(xj, np.where(ok[:, j], v[:, j], np.nan), w * 0.95,
                           label=_wrap(s), color=cols[j])
+            for bar, b in zip(bars, bd[:, j], strict=True):
+                if b:
+                    bar.set_hatch("////")
+                    bar.set_edgecolor("white")
             if err is not None:
                 ax.errorbar(xj, v[:, j], yerr=np.where(ok[:, j], err[:, j], np.nan), fmt="none",
                             ecolor="0.15", elinewidth=0.8, capsize=1.5)
@@ -101,9 +114,9 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             edges = np.concatenate([xj - w * 0.95 / 2, xj + w * 0.95 / 2])
             ax.update_datalim(np.column_stack([edges, np.zeros_like(edges)]), updatey=False)
             if annotate:
-                ax.bar_label(bars, labels=[f"{b:.3g}" if np.isfinite(b) else ""
-                                           for b in v[:, j]], fontsize=6, padding=1,
-                             rotation=rot)
+                ax.bar_label(bars, labels=[f"{q}{b:.3g}" if np.isfinite(b) else ""
+                                           for b, q in zip(v[:, j], bd[:, j], strict=True)],
+                             fontsize=6, padding=1, rotation=rot)
             for xb, b in zip(xj[~ok[:, j]], v[~ok[:, j], j], strict=True):
                 # where the value would be written, from the axis bottom (on any y scale)
                 ax.annotate("NaN" if np.isnan(b) else f"{b:g}", (xb, 0.0),

@@ -439,3 +439,18 @@ def test_grouped_bars_in_given_axes_leave_room_for_the_legend_not_more():
     plots.grouped_bars(v, ["a", "b"], ["s1", "s2", "s3", "s4", "s5"], logy=False,
                        annotate=False, ax=axes[0, 0], scale=False)
     assert 11.2 * 1.3 < axes[0, 0].get_ylim()[1] < 11.2 * 2
+
+
+def test_grouped_bars_mark_bounds_apart_from_measurements():
+    """Fig 9.1: a size search that never reached GenSSS's RMSE gives a lower bound, which
+    the bar drew like a measurement; such a bar is now hatched and its label reads "≥"."""
+    v = np.array([[1.14, 2.26], [3.14, 2.35]])
+    fig = plots.grouped_bars(v, ["blue_wax", "jade"], ["ours", "paper"], logy=True,
+                             bounds=[["", ""], ["≥", ""]], scale=False)
+    ax = fig.axes[0]
+    texts = sorted(t.get_text() for t in ax.texts if t.get_text())
+    assert texts == ["1.14", "2.26", "2.35", "≥3.14"]
+    hatched = [p.get_height() for p in ax.patches if p.get_hatch()]
+    assert hatched == [pytest.approx(3.14)]
+    with pytest.raises(ValueError, match="bounds must hold"):
+        plots.grouped_bars(v, ["a", "b"], ["s", "t"], bounds=[["", ">"], ["", ""]])
