@@ -543,3 +543,20 @@ def test_screen_settings_only_where_they_differ_from_the_chapters():
     assert C.common.screen_settings("nmf", "standard") == {}
     assert C.common.screen_settings("nmf", "paper") == {"tol": 1e-4}
     assert C.common.screen_settings("subedit", "paper") == {}
+
+
+def test_albedo_energy_is_each_models_albedo_over_the_datas(monkeypatch):
+    """Chapter 8 says how much light each Fig. 12 model keeps: its albedo over the data's,
+    the median over the texels per channel (SubEdit keeps 91-94 % on jade at every sample
+    count, which is why its jade renders stay at the homogeneous model's PSNR)."""
+    monkeypatch.setattr(C.ch08_responses, "responses",
+                        partial(C.responses, n_points=3, fig13=[M1], fig15=[M1]))
+    monkeypatch.setattr(C.ch08_responses, "albedos", partial(C.albedos, materials=[M1]))
+    f = C.ch08_responses.findings(SC)
+    (p,) = f["albedo"]["panels"]
+    ref = np.asarray(p["albedo"], dtype=np.float64)
+    assert set(f["albedo"]["energy"][M1]) == set(p["models"])
+    for lab, a in p["models"].items():
+        want = [np.median(np.asarray(a)[c][ref[c] > 0] / ref[c][ref[c] > 0]) for c in range(3)]
+        np.testing.assert_allclose(f["albedo"]["energy"][M1][lab], want, rtol=1e-12)
+        assert all(0.5 < x < 1.5 for x in f["albedo"]["energy"][M1][lab])  # a sane model

@@ -223,7 +223,14 @@ def _albedo_row(al: dict) -> tuple[dict, dict]:
                       for n, v in FIG12.items())
     n = len(al["panels"])
     ok = n > 0 and wins == n
-    summary = {"wins": wins, "total": n, "per_material": per, "reproduced": ok}
+    # each model's albedo over the data's, median over the texels per channel: a model that
+    # loses energy (SubEdit on jade, 6-9 % at every sample count) shifts a whole render
+    energy = {p["material"]: {lab: [float(np.median(np.divide(
+        a[c], ref[c], out=np.full(ref[c].shape, np.nan), where=ref[c] > 0)[ref[c] > 0]))
+        for c in range(3)] for lab, a in p["models"].items()}
+        for p in al["panels"] for ref in [np.asarray(p["albedo"], dtype=np.float64)]}
+    summary = {"wins": wins, "total": n, "per_material": per, "reproduced": ok,
+               "energy": energy}
     return summary, _ledger.row(
         "Fig. 12: GenSSS's albedo is closer to the data than SubEdit's at comparable size",
         f"albedo PSNR (dB), GenSSS K = 10 vs SubEdit: {paper}",
@@ -261,7 +268,9 @@ def findings(scale: str | None = None) -> dict:
     does not show it), ``subedit_better`` (Fig. 13 materials
     where SubEdit's whole-sample RMSE is below GenSSS's), ``median_relative_error``
     {(figure, material): {label: median}}, ``albedo`` (:func:`albedos` with ``wins``,
-    ``total``, ``per_material``, ``reproduced``: Fig. 12) and ``verdicts``.
+    ``total``, ``per_material``, ``reproduced``: Fig. 12, and ``energy`` {material: {label:
+    [R, G, B] median over the texels of the model's albedo over the data's]}}) and
+    ``verdicts``.
     """
     sc = _scale.current(scale)
     src = "gensss.experiments.comparison."
