@@ -211,6 +211,14 @@ def albedos(scale: str | None = None, materials=tuple(FIG12)) -> dict:
     return {"scale": sc, "panels": panels}
 
 
+def _kept(albedo, ref) -> list[float]:
+    """A model's albedo over the data's, the median over the texels (where the data's is
+    positive) per channel: a model that loses energy (SubEdit on jade, 6-9 % at every
+    sample count) shifts a whole render."""
+    a, r = np.asarray(albedo, dtype=np.float64), np.asarray(ref, dtype=np.float64)
+    return [float(np.median(a[c][r[c] > 0] / r[c][r[c] > 0])) for c in range(3)]
+
+
 def _albedo_row(al: dict) -> tuple[dict, dict]:
     """Fig. 12's verdict: GenSSS's albedo PSNR above SubEdit's on every material."""
     per, wins = [], 0
@@ -223,12 +231,8 @@ def _albedo_row(al: dict) -> tuple[dict, dict]:
                       for n, v in FIG12.items())
     n = len(al["panels"])
     ok = n > 0 and wins == n
-    # each model's albedo over the data's, median over the texels per channel: a model that
-    # loses energy (SubEdit on jade, 6-9 % at every sample count) shifts a whole render
-    energy = {p["material"]: {lab: [float(np.median(np.divide(
-        a[c], ref[c], out=np.full(ref[c].shape, np.nan), where=ref[c] > 0)[ref[c] > 0]))
-        for c in range(3)] for lab, a in p["models"].items()}
-        for p in al["panels"] for ref in [np.asarray(p["albedo"], dtype=np.float64)]}
+    energy = {p["material"]: {lab: _kept(a, p["albedo"]) for lab, a in p["models"].items()}
+              for p in al["panels"]}
     summary = {"wins": wins, "total": n, "per_material": per, "reproduced": ok,
                "energy": energy}
     return summary, _ledger.row(

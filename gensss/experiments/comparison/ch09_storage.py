@@ -16,7 +16,7 @@ from ...baselines.subedit import subedit_knots
 from ...storage import gensss_bytes
 from .. import ledger as _ledger
 from ..paper import GEOMETRY, TABLE3, TABLE3_MATERIALS, TABLE3_RATIOS, parse_size
-from .common import comparison_data, comparison_settings, evaluated, screen_settings
+from .common import comparison_data, comparison_settings, evaluated, screen_settings, verdict
 
 __all__ = ["table3", "findings", "mean_bounds", "RATIO_TOL"]
 
@@ -246,8 +246,8 @@ def _blend_finding(t3: dict) -> dict:
         f"{wins} of {len(t3['rows'])} materials" if smaller else
         f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry (ratio blending / GenSSS); "
         f"smaller on {wins} of {len(t3['rows'])} materials",
-        _ledger.REPRODUCED if smaller else _ledger.NOT_REPRODUCED if larger
-        else _ledger.NOT_MEASURABLE, "gensss.experiments.comparison.table3", note)
+        verdict(smaller, decided=smaller or larger), "gensss.experiments.comparison.table3",
+        note)
     return {"label": lab, "ours": ours, "paper_geometry": pg, "interior_paper_geometry": inter,
             "paper": None, "paper_table_mean": None, "unreached": unreached,
             "at_smallest": at_least, "bounds_paper_geometry": bounds[1], "wins": wins,
@@ -285,8 +285,6 @@ def findings(scale: str | None = None) -> dict:
         band = (paper_r * (1 - RATIO_TOL), paper_r * (1 + RATIO_TOL))
         ok = band[0] <= lo and hi <= band[1]
         off = hi < band[0] or lo > band[1]
-        v = _ledger.REPRODUCED if ok else _ledger.NOT_REPRODUCED if off \
-            else _ledger.NOT_MEASURABLE
         inter = t3["mean_ratio_interior_paper_geometry"][m]
         methods[m] = {"label": lab, "ours": ours, "paper_geometry": pg,
                       "interior_paper_geometry": inter, "paper": paper_r,
@@ -299,10 +297,9 @@ def findings(scale: str | None = None) -> dict:
                 f"texels, at the paper's geometry: {inter:.2f}x")
         if unreached:
             note += (f"; never reached on {', '.join(unreached)} (largest size used: a lower "
-                     f"bound there, so the mean at the paper's geometry is {lo:.2f}x or more, "
-                     "which does not decide the claim)" if not (ok or off) else
-                     f"; never reached on {', '.join(unreached)} (largest size used: a lower "
-                     "bound there)")
+                     "bound there" + ("" if ok or off else f", so the mean at the paper's "
+                                      f"geometry is {lo:.2f}x or more, which does not decide "
+                                      "the claim") + ")")
         note = (("GenSSS is smaller; " if smaller else "GenSSS is not smaller everywhere; ")
                 + f"the verdict asks for the paper's factor within {100 * RATIO_TOL:.0f} % at the "
                 "paper's geometry; " + note)
@@ -310,7 +307,8 @@ def findings(scale: str | None = None) -> dict:
             f"Table 3: GenSSS K = 5 is about {paper_r:.2f}x smaller than {lab} at comparable "
             "quality", f"{paper_r:.2f}x smaller on average",
             f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry"
-            + (" (at least)" if unreached else ""), v, src + "table3", note))
+            + (" (at least)" if unreached else ""), verdict(ok, decided=ok or off),
+            src + "table3", note))
     blend = _blend_finding(t3)
     methods["blend"] = blend
     rows.append(blend.pop("row"))

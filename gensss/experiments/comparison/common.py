@@ -41,8 +41,11 @@ def tolerance(x: float) -> str:
     return f"{x:.0e}".replace("e-0", "e-").replace("e+0", "e")
 
 
-def verdict(ok: bool) -> str:
-    """The ledger's verdict for a claim whose test ``ok`` is decided here."""
+def verdict(ok: bool, decided: bool = True) -> str:
+    """The ledger's verdict for a claim whose test is ``ok``; not measurable here where the
+    data allow either answer (``decided`` False: a mean of bounded ratios, say)."""
+    if not decided:
+        return _ledger.NOT_MEASURABLE
     return _ledger.REPRODUCED if ok else _ledger.NOT_REPRODUCED
 
 
