@@ -79,6 +79,10 @@ _NUM_TD = re.compile(rf"<td>(\s*{_NUMBER}(?:–{_NUMBER}|\s*±\s*{_NUMBER})?"  #
 _TEXT_TD = re.compile(r"<td>(.*?)</td>", re.S)  # a text cell (numbers are td.num by then)
 _LONG = re.compile(r"[\w.()=]{16,}")  # a long identifier: may break after . or _, before (
 _BREAK = re.compile(r"(?<=[A-Za-z0-9][._])(?=[A-Za-z_])|(?<=\w)(?=\()")
+# Inline maths with the brackets or punctuation beside it, outside code spans: a line broke
+# between MathJax's box and a ")" after it (Chromium breaks there, a word joiner or not).
+_MATH_EDGE = re.compile(r"(`+)[^`]*?\1|"
+                        r"[(\[]?(?<![\\$])\$[^$\s](?:[^$\n]*?[^$\s\\])?\$(?![$\d])[)\],.;:]*")
 _TODO: dict = {}  # what an interrupted build has not written (main reports it)
 
 
@@ -428,6 +432,8 @@ class Resolver:
                 self.warn(f"{self.ch.page}: citation @{k} is not in the bibliography")
             return m.group(0) if missing else "(" + "; ".join(map(self._cite, keys)) + ")"
 
+        text = _MATH_EDGE.sub(lambda m: m[0] if m[1] or not (m[0][0] in "([" or m[0][-1] in
+                              ")],.;:") else f'<span class="nowrap">{m[0]}</span>', text)
         text = _CITE_GROUP.sub(group, _XREF.sub(xref, text))
         return _CITE_BARE.sub(lambda m: self._cite(m.group(1), True)
                               if m.group(1) in self.bib.entries else m.group(0), text)

@@ -63,7 +63,7 @@ def _make_tiny(root: Path) -> Path:
     (proj / "_quarto.yml").write_text(yaml.safe_dump(cfg))
     (proj / "book" / "index.md").write_text(
         "# Preface {.unnumbered}\n\nThe tiny book [@kurt2021]; see @fig-line. "
-        "Maths: $R'(x_i, d) = \\sum_j f_j(x_i)\\,h_j(d)$.\n")
+        "Maths: $R'(x_i, d) = \\sum_j f_j(x_i)\\,h_j(d)$. Terms (of $e_j$), code `$x$,`.\n")
     (proj / "index.qmd").write_text("<!-- shim -->\n{{< include book/index.md >}}\n")
     (proj / "book" / "references.bib").write_text(
         "@article{kurt2021, author = {Kurt, Murat}, title = {{GenSSS}}, "
@@ -197,7 +197,12 @@ def test_maths_offline_no_cdn(built):
         assert '<script defer="" src="mathjax/tex-svg-full.js"></script>' in text, page.name
         assert not re.search(r'(src|href)="(https?:)?//', text), f"{page.name} loads from the web"
     # TeX reaches the page intact for MathJax (markdown must not eat the underscores)
-    assert "$R'(x_i, d) = \\sum_j f_j(x_i)\\,h_j(d)$" in (out / "index.html").read_text()
+    index = (out / "index.html").read_text()
+    assert "$R'(x_i, d) = \\sum_j f_j(x_i)\\,h_j(d)$" in index
+    # Inline maths keeps the punctuation beside it on its line (Chromium broke before a ")"
+    # after MathJax's box); code spans are left as they are
+    assert '<span class="nowrap">$e_j$),</span>' in index and "<code>$x$,</code>" in index
+    assert "white-space: nowrap" in (out / "style.css").read_text()
 
 
 def test_reproduce_appendix(built):

@@ -49,12 +49,22 @@ class BookFigure(Figure):
     """A Figure that IPython displays as PNG by itself (``_repr_png_``), so a chapter shows
     it without pyplot or an inline backend, and exactly once."""
 
-    def _repr_png_(self) -> bytes:
+    #: Pixels drawn per displayed pixel: a sharp figure on a high-density screen, shown at
+    #: the size its inches and ``figure.dpi`` give.
+    DENSITY = 2
+
+    def _repr_png_(self) -> tuple[bytes, dict]:
+        """The PNG, drawn at :attr:`DENSITY` times ``figure.dpi``, and the ``width`` and
+        ``height`` to show it at (Jupyter and nbconvert write them on the ``<img>``)."""
         import io
+        import struct
 
         buf = io.BytesIO()
-        self.savefig(buf, format="png", bbox_inches="tight", facecolor="white")
-        return buf.getvalue()
+        self.savefig(buf, format="png", bbox_inches="tight", facecolor="white",
+                     dpi=self.dpi * self.DENSITY)
+        png = buf.getvalue()
+        width, height = struct.unpack(">II", png[16:24])  # the IHDR chunk
+        return png, {"width": round(width / self.DENSITY), "height": round(height / self.DENSITY)}
 
 
 @contextmanager

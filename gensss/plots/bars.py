@@ -18,13 +18,17 @@ def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
                      scale: str | bool | None = None) -> Figure:
     """The paper's Fig. 4: per material (sorted by the RMSE of plain SVD), the rank-1 RMSE
     of plain SVD (black) and with each transformation (one marker each; ``highlight``
-    labels are drawn as lines), log scale."""
+    labels are drawn as lines), log scale; below it, each transformation's RMSE against
+    plain SVD's as a table of colours (one row per transformation, its change in % written in
+    each cell), since on a log axis spanning a decade most of the 16 sit on one another."""
     svd = np.asarray(rmse_svd, float)
     R = np.asarray(rmse, float)
     order = np.argsort(np.log(svd))
     x = np.arange(len(order))
-    fig, axes = figure(height=3.8)
-    ax = axes[0, 0]
+    fig, axes = figure(nrows=2, height=3.6 + 0.24 * len(labels) + 0.9)
+    axes[0, 0].get_gridspec().set_height_ratios([3.6, 0.24 * len(labels) + 0.9])
+    ax, heat = axes[0, 0], axes[1, 0]
+    names = [material_label(materials[i]) for i in order]
     with _rc():
         cmap = mpl.colormaps["tab20"]
         for j, lab in enumerate(labels):
@@ -34,11 +38,28 @@ def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
                     zorder=3 if hl else 2)
         ax.plot(x, svd[order], "-s", color="black", ms=4, lw=1.4, label="plain SVD", zorder=4)
         ax.set_yscale("log")
-        ax.set_xticks(x, [material_label(materials[i]) for i in order], rotation=30,
-                      ha="right")
+        ax.set_xticks(x, names, rotation=30, ha="right")
         ax.set_ylabel("rank-1 RMSE")
         ax.set_title("rank-1 RMSE per material, sorted by plain SVD")
         ax.legend(ncols=6, fontsize=6, loc="upper left")
+
+        change = 100 * (R[order] / svd[order, None] - 1)  # (material, transformation)
+        # Colour: the log ratio, clipped at ×1.5 either way so that a few large changes do
+        # not wash out the small ones; the text gives the true change.
+        ratio = np.clip(np.log(R[order] / svd[order, None]).T, -np.log(1.5), np.log(1.5))
+        heat.imshow(np.where(np.isfinite(ratio), ratio, np.nan), cmap="RdBu_r",
+                    vmin=-np.log(1.5), vmax=np.log(1.5), aspect="auto",
+                    interpolation="nearest")
+        for (j, i), v in np.ndenumerate(change.T):
+            text = ("—" if not np.isfinite(v) else "0" if abs(v) < 0.05 else
+                    f"{v:+.0f}" if abs(v) >= 9.5 else f"{v:+.1f}")
+            heat.text(i, j, text.replace("-", "−"), ha="center", va="center", fontsize=6,
+                      color="white" if np.isfinite(v) and abs(v) > 25 else "black")
+        heat.set_xticks(x, names, rotation=30, ha="right")
+        heat.set_yticks(np.arange(len(labels)), [f"ID {lab}" for lab in labels], fontsize=7)
+        heat.grid(False)
+        heat.set_title("change of the rank-1 RMSE against plain SVD, in % "
+                       "(blue: smaller, red: larger)")
     return scale_badge(fig, scale)
 
 

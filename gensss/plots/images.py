@@ -437,7 +437,7 @@ def albedo_comparison(panels: Sequence[Mapping], *, gain: float = 10.0, cmap: st
             peak = float(_finite(ref).max(initial=0.0))
             expo = 1.0 / peak if 0 < peak < 0.05 else 1.0
             axes[i, 0].imshow(srgb(ref, expo))
-            _image_axes(axes[i, 0], "data" if i == 0 else None)
+            _image_axes(axes[i, 0], "data" if i == 0 else None, fontsize=7)  # as the models
             axes[i, 0].set_ylabel(material_label(p["material"]), fontsize=8)
             for j, lab in enumerate(labels):
                 a, b = axes[i, 1 + 2 * j], axes[i, 2 + 2 * j]

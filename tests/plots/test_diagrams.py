@@ -41,7 +41,7 @@ def test_diagrams_draw_every_stage():
     np.testing.assert_array_equal(line.get_ydata(), st["rmse_transformed"])
     assert len(plots.error_chain(st, n_terms=2).axes) == 7
     for f in (fw, r1, ch):
-        assert f._repr_png_()[:4] == b"\x89PNG"
+        assert f._repr_png_()[0][:4] == b"\x89PNG"
 
 
 def test_signed_panels_say_their_scale():
@@ -84,6 +84,8 @@ def test_albedo_comparison():
     np.testing.assert_allclose(fig.axes[4].images[0].get_array(), 0.1, rtol=1e-9)
     assert "PSNR 8.00" in fig.axes[2].get_xlabel()
     assert fig.axes[4].images[0].get_cmap().name == "jet"
+    # One size for the column titles ("data" was larger than the models' titles)
+    assert len({a.title.get_fontsize() for a in fig.axes[:5]}) == 1
     with pytest.raises(ValueError, match="no panels"):
         plots.albedo_comparison([])
 

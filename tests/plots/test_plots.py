@@ -199,7 +199,15 @@ def test_figures_display_as_png_in_notebooks():
     fig = plots.accuracy_vs_k({"K": [1, 2], "rmse": [0.2, 0.1], "fit_seconds": [0.1, 0.2]},
                               scale="smoke")
     assert isinstance(fig, plots.BookFigure)
-    assert fig._repr_png_()[:8] == b"\x89PNG\r\n\x1a\n"
+    png, shown = fig._repr_png_()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    # Drawn at twice the pixels it is shown at (sharp on a high-density screen), and shown at
+    # the size of its inches at figure.dpi: bbox_inches="tight" fits the drawn artists and pads
+    # them by savefig.pad_inches each side, so the shown width is the figure's within that.
+    width, height = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+    assert abs(width - 2 * shown["width"]) <= 1 and abs(height - 2 * shown["height"]) <= 1
+    design, pad = fig.get_figwidth() * fig.dpi, 0.1 * fig.dpi
+    assert design - 2 * pad < shown["width"] <= design + 2 * pad + 1
 
 
 def test_ga_convergence_one_shared_history():

@@ -30,6 +30,13 @@ def test_rmse_by_material_and_landscape():
                                  highlight=["2"], scale="smoke")
     labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert labels == ["b", "c", "a"]
+    # Below it, each transformation's change against plain SVD, in %, in the same order
+    # (1/1 - 1 = 0 %, 1/2 - 1 = -50 %, 1/3 - 1 = -67 %), so the 16 can be told apart; a change
+    # that rounds to 0.0 % is written 0, with no sign.
+    heat = fig.axes[1]
+    assert [t.get_text() for t in heat.get_xticklabels()] == labels
+    assert [t.get_text() for t in heat.get_yticklabels()] == ["ID 1", "ID 2"]
+    assert [t.get_text() for t in heat.texts[:3]] == ["0", "−50", "−67"]
     fig = plots.gene_landscape([0, 1], [0, 1, 2], np.arange(1, 7).reshape(2, 3),
                                points={"grid": (0, 0)}, scale="smoke")
     assert isinstance(fig, Figure)
