@@ -385,7 +385,7 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
 #: Recipe keys in a knob's label as a reader reads them (mathtext where they are symbols).
 _KNOB_WORDS = (("sigma_s", "$\\sigma_s$"), ("sigma_a", "$\\sigma_a$"),
                ("tau_per_mm", "$\\tau$ per mm"), ("theta_variation_deg", "$\\theta$ variation (°)"),
-               ("D1/D2", "$D_1/D_2$"))
+               ("D1/D2", "$D_1/D_2$"), ("e^±a/2", "$e^{\\pm a/2}$"), ("e^±a", "$e^{\\pm a}$"))
 
 
 def _wrap_knob(label: str, width: int = 44) -> str:

@@ -90,9 +90,14 @@ def _run_xml(a: argparse.Namespace, out: Path, scale: str) -> int:
     if a.shape is None:
         raise ValueError(f"--scene {a.scene}: a Mitsuba XML scene needs --shape ID, the id of "
                          "the translucent shape")
-    if a.effects is not None:
-        raise ValueError("--effects is for gensss scenes; a Mitsuba scene's effects are its "
-                         "own (its lights, integrator and BSDFs)")
+    effects = [e for e in (a.effects or "").split(",") if e]
+    own = {"shadowing": "always on (its lights' shadow rays)",
+           "specular": "the shape's own BSDF", "indirect": "its integrator's max_depth"}
+    for e in effects:
+        if e not in ("fresnel_in", "fresnel_out"):
+            why = f"in a Mitsuba scene it is {own[e]}" if e in own else "not an effect"
+            raise ValueError(f"--effects {e!r}: {why}; a Mitsuba XML scene takes fresnel_in "
+                             "and fresnel_out, the rest of its effects are its own")
     params = {}
     for item in a.param or []:
         name, eq, value = item.partition("=")
@@ -102,9 +107,11 @@ def _run_xml(a: argparse.Namespace, out: Path, scale: str) -> int:
     rep = _load(a.input, scale)
     ref = _load(a.reference, scale) if a.reference else None
     kw = {"seed": a.seed, "spp": a.spp, "unit_mm": a.unit_mm, "params": params,
-          "pitch_mm": a.pitch_mm}
+          "pitch_mm": a.pitch_mm, "fresnel_in": "fresnel_in" in effects,
+          "fresnel_out": "fresnel_out" in effects}
     print(f"Mitsuba scene {a.scene}, shape {a.shape!r}, "
-          f"{f'{a.spp} spp' if a.spp else 'its own spp'}", flush=True)
+          f"{f'{a.spp} spp' if a.spp else 'its own spp'}, effects: "
+          f"{', '.join(['shadowing', *effects])}", flush=True)
     print("[1/3] irradiance + [2/3] transport + [3/3] final image ...", end=" ", flush=True)
     res = render_in_scene(rep, a.scene, a.shape, **kw)
     s = res.log.seconds
@@ -165,7 +172,8 @@ def add_parser(sub, parents=()) -> None:
     r.add_argument("--spp", type=_int_at_least(1), default=None,
                    help="samples per pixel (default the scene's)")
     r.add_argument("--effects", default=None,
-                   help="comma-separated effects replacing the scene's ('' for none)")
+                   help="comma-separated effects replacing the scene's ('' for none); in "
+                        "a Mitsuba XML scene fresnel_in and/or fresnel_out")
     r.add_argument("--exposure", type=_positive_float, default=1.0,
                    help="PNG exposure (default 1)")
     r.add_argument("--pitch-mm", type=_positive_float, default=None,

@@ -830,7 +830,8 @@ def _check_eta(eta) -> None:
 # ---- a representation inside the user's own Mitsuba scene ----------------------------------
 def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id: str, *,
                     seed: int = 0, spp: int | None = None, light_samples: int = 16,
-                    eta: float | None = None, fresnel_out: bool = False,
+                    eta: float | None = None, fresnel_in: bool = False,
+                    fresnel_out: bool = False,
                     unit_mm: float | None = None, params: dict | None = None,
                     pitch_mm: float | None = None, variant: str | None = None,
                     device=None) -> RenderResult:
@@ -857,7 +858,12 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     seed, spp : int
     light_samples : int
     eta : float, optional
-        Index of refraction for ``fresnel_out`` (default the material's).
+        Index of refraction for ``fresnel_in`` and ``fresnel_out`` (default the material's).
+    fresnel_in : bool
+        Only the light the interface transmits enters: each light's irradiance times
+        1 − F(cos θ_i), the dielectric Fresnel reflectance at its angle (the gensss scenes'
+        ``fresnel_in`` effect). Off, all of it enters, as when the shape's BSDF is not
+        there to reflect any.
     fresnel_out : bool
         Emit through the normalised Fresnel emitter instead of a Lambertian one.
     unit_mm : float, optional
@@ -887,8 +893,10 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     Returns
     -------
     RenderResult
-        ``irradiance.scene`` is None-like (no gensss scene); ``irradiance.cos_i`` is zero (a
-        scene may have several lights); ``log`` counts what ran.
+        ``irradiance.scene`` is None-like (no gensss scene); ``irradiance.cos_i`` is the
+        cosine of incidence averaged over the lights, weighted by the irradiance each brings
+        (the one light's cosine where one light reaches a texel; 0 where none does);
+        ``log`` counts what ran.
 
     Examples
     --------
@@ -909,7 +917,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     t0 = time.perf_counter()
     mi = use(variant)
     log = RenderLog(variant=mi.variant(), effects=("shadowing",) + (
-        ("fresnel_out",) if fresnel_out else ()))
+        ("fresnel_in",) if fresnel_in else ()) + (("fresnel_out",) if fresnel_out else ()))
     _check_eta(eta)
     if isinstance(mitsuba_scene, dict):
         if params:
@@ -971,6 +979,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
         meta = getattr(rep, "meta", None) or {}
         mats = meta.get("materials") or {}
         eta = float(np.mean([m["eta"] for m in mats.values()])) if mats else 1.5
+    eta = float(eta)
     xs = (np.arange(W) + 0.5) / W
     ys = (np.arange(H) + 0.5) / H
     uu, vv = np.meshgrid(xs, ys, indexing="xy")
@@ -981,6 +990,8 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     si = shape.eval_parameterization(uv)
     valid = si.is_valid()
     E = dr.zeros(mi.Color3f, n)  # one value per texel, even where no light reaches it
+    # Σ w·cos θ_i and Σ w over the light samples, w the mean of the channels' irradiance
+    cos_sum, w_sum = dr.zeros(mi.Float, n), dr.zeros(mi.Float, n)
     # Every emitter lights the texels: point-like ones and the environment, and the area
     # lights of other shapes (sampled on their surface); only those point-like ones are
     # added to the final scene by hand, an area light comes with its shape.
@@ -1000,8 +1011,17 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
             lit = valid & (cos_i > 0) & (dr.max(spec) > 0)
             occ = world.ray_test(si.spawn_ray_to(ds.p), lit)
             log.shadow_rays += int(np.count_nonzero(np.array(lit)))
-            E += dr.select(lit & ~occ, spec * cos_i, 0.0) / m
+            w = spec * cos_i
+            if fresnel_in:
+                w = w * (1.0 - mi.fresnel(dr.maximum(cos_i, 0.0), eta)[0])
+            w = dr.select(lit & ~occ, w, 0.0) / m
+            E += w
+            grey = (w[0] + w[1] + w[2]) / 3
+            cos_sum, w_sum = cos_sum + grey * cos_i, w_sum + grey
     E = _np(E).reshape(3, H, W)
+    cos_w = _np(cos_sum).reshape(H, W)
+    w_tot = _np(w_sum).reshape(H, W)
+    cos_mean = np.where(w_tot > 0, cos_w / np.where(w_tot > 0, w_tot, 1.0), 0.0)
     # a shape with one tangent frame (a rectangle) gives width-1 derivatives: one per texel
     dpdu = np.broadcast_to(_np(si.dp_du).reshape(3, -1), (3, n))
     dpdv = np.broadcast_to(_np(si.dp_dv).reshape(3, -1), (3, n))
@@ -1034,7 +1054,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
                  mm_per_unit=s)
     irr = Irradiance(scene=None, layout=lay, mesh=None, E=E, E_direct=E,  # type: ignore
                      E_indirect=np.zeros_like(E), area=area, valid=vmask,
-                     cos_i=np.zeros((H, W)), texel_mm=tmm, eta=float(eta),
+                     cos_i=cos_mean, texel_mm=tmm, eta=eta,
                      seed=int(seed), log=log, variant=mi.variant())
     B = _transport(rep, irr, log, device)
     t1 = time.perf_counter()

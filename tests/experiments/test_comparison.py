@@ -560,3 +560,35 @@ def test_albedo_energy_is_each_models_albedo_over_the_datas(monkeypatch):
         want = [np.median(np.asarray(a)[c][ref[c] > 0] / ref[c][ref[c] > 0]) for c in range(3)]
         np.testing.assert_allclose(f["albedo"]["energy"][M1][lab], want, rtol=1e-12)
         assert all(0.5 < x < 1.5 for x in f["albedo"]["energy"][M1][lab])  # a sane model
+
+
+def test_response_texels_at_quantiles_stay_a_kernel_radius_apart():
+    """Two quantiles of blue wax's albedo had fallen on neighbouring texels (Fig 8.2 showed one
+    response twice, its markers on each other). A map whose 1/3 and 2/3 quantile texels are
+    neighbours: the picks stay a kernel radius apart, each within 5 % of the texels' ranks of
+    its quantile, the extremes where they were."""
+    from gensss.experiments.comparison.ch08_responses import _pick_texels
+
+    W = H = 26
+    k = 7  # radius 3: the inner 20 x 20 texels
+    g = np.random.default_rng(3)
+    lum = g.permutation(400).astype(float)  # ranks 0..399 over the inner texels
+    q1, q2 = 133, 266  # = linspace(0, 399, 4) rounded
+    a, b = np.flatnonzero(lum == q1)[0], 10 * 20 + 10
+    lum[[a, b]] = lum[[b, a]]  # rank 133 at inner (10, 10)
+    c, d = np.flatnonzero(lum == q2)[0], 10 * 20 + 11
+    lum[[c, d]] = lum[[d, c]]  # rank 266 beside it, at (11, 10)
+    alb = np.zeros((H, W))
+    alb[3:23, 3:23] = lum.reshape(20, 20) + 1
+    vals = np.zeros((3, W * H, k * k))
+    vals[:, :, k * k // 2] = alb.ravel()  # the albedo is the sum over d
+    data = gs.ScatteringData(vals, width=W, height=H, kernel=k)
+    pts = _pick_texels(data, 4)
+    assert pts[1] == (13, 13)  # the 1/3 quantile's own texel (inner (10, 10))
+    assert pts[2] != (14, 13)  # not its neighbour
+    for i, (x, y) in enumerate(pts):
+        for x2, y2 in pts[:i]:
+            assert np.hypot(x - x2, y - y2) >= 3
+    rank = {(x, y): int(alb[y, x] - 1) for y in range(3, 23) for x in range(3, 23)}
+    ok = [abs(rank[p] - q) <= 20 for p, q in zip(pts, (0, 133, 266, 399), strict=True)]
+    assert ok == [True] * 4

@@ -364,6 +364,12 @@ def test_sweep_knob_label_reads_recipe_symbols_as_maths():
     label = fig.axes[0].get_xlabel()
     assert "$\\sigma_s$" in label and "$\\sigma_a$" in label and "sigma_s " not in label
     assert label.count("$") % 2 == 0 and all(ln.count("$") % 2 == 0 for ln in label.split("\n"))
+    # exponents as maths too (chapter 15 wrote "e^±a" as typed)
+    fig = plots.sweep_panels([0.0, 1.0], {"SVD": [1.0, 1.1]}, {"GenSSS": [1.0, 1.0]},
+                             knob="contrast a: sigma_s varies by e^±a, sigma_a by e^±a/2",
+                             scale=False)
+    label = fig.axes[0].get_xlabel()
+    assert "$e^{\\pm a}$" in label and "$e^{\\pm a/2}$" in label and "^±" not in label
 
 
 def test_point_labels_keep_off_the_line_they_label():

@@ -131,7 +131,19 @@ def test_render_in_ones_own_mitsuba_scene(user_scene, tmp_path, capsys):
         bad = [x for x in args if x not in cut]
         assert main(bad) == 2
         assert says in capsys.readouterr().err
+    # A Mitsuba scene's shadowing, specular and indirect light are its own; the Fresnel
+    # effects are gensss's and may be asked for
     assert main(args + ["--effects", "shadowing"]) == 2
-    assert "--effects is for gensss scenes" in capsys.readouterr().err
+    assert "--effects 'shadowing': in a Mitsuba scene it is always on" in capsys.readouterr().err
+    assert main(args + ["--effects", "indirect"]) == 2
+    assert "it is its integrator's max_depth" in capsys.readouterr().err
+    assert main(args + ["--effects", "glow"]) == 2
+    assert "--effects 'glow': not an effect" in capsys.readouterr().err
+    assert main(args + ["--unit-mm", "4.6", "--effects", "fresnel_in"]) == 0
+    assert "effects: shadowing, fresnel_in" in capsys.readouterr().out
+    fin = render_in_scene(gs.load_data(tmp_path / "d.npy"), xml, "blob", params={"n": 4},
+                          unit_mm=4.6, fresnel_in=True)
+    np.testing.assert_allclose(read_exr(out), fin.image, rtol=1e-6, atol=1e-7)
+    assert fin.image.sum() < want.image.sum()  # less light entered
     assert main(args[:-2] + ["--param", "n"]) == 2
     assert "--param 'n': give NAME=VALUE" in capsys.readouterr().err

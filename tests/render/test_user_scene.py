@@ -180,3 +180,35 @@ def test_xml_parameters_and_includes(user_scene, tmp_path):
     with pytest.raises(ValueError, match=r"params= give the \$name parameters of an XML scene"):
         render_in_scene(data, _dict_scene(user_scene.with_name("blob.ply")), "blob",
                         params={"fov": 35})
+
+
+def _fresnel_entering(cos: np.ndarray, eta: float) -> np.ndarray:
+    """Unpolarized reflectance of light arriving from outside (index 1) onto a dielectric of
+    index ``eta`` at incidence cosine ``cos`` (the textbook formulas)."""
+    cos_t = np.sqrt(1 - (1 - cos ** 2) / eta ** 2)
+    rs = (cos - eta * cos_t) / (cos + eta * cos_t)
+    rp = (eta * cos - cos_t) / (eta * cos + cos_t)
+    return (rs ** 2 + rp ** 2) / 2
+
+
+def test_fresnel_in_and_the_angle_of_incidence_in_ones_own_scene(user_scene):
+    """render_in_scene had no fresnel_in (every watt of irradiance entered, which the gensss
+    scenes let one switch off or on) and left irradiance.cos_i at zero. The scene's one light
+    is a spot (a delta light): each lit texel's cosine is its own, and with fresnel_in its
+    irradiance is the plain one times 1 - F(cos) of eta = 1.5."""
+    data = homogeneous(width=24, height=16, kernel=5)
+    plain = render_in_scene(data, user_scene, "blob", seed=1, eta=1.5)
+    fin = render_in_scene(data, user_scene, "blob", seed=1, eta=1.5, fresnel_in=True)
+    cos, E = plain.irradiance.cos_i, plain.E
+    lit = E.sum(axis=0) > 0
+    assert lit.sum() > 20 and (cos[lit] > 0).all() and (cos[lit] <= 1 + 1e-6).all()
+    assert (cos[~lit] == 0).all()
+    np.testing.assert_allclose(fin.irradiance.cos_i, cos, rtol=0, atol=1e-7)
+    # Mitsuba computes in float32: 1e-5 relative is a few of its ulps over the product
+    np.testing.assert_allclose(fin.E[:, lit], E[:, lit] * (1 - _fresnel_entering(cos[lit], 1.5)),
+                               rtol=1e-5)
+    assert (fin.E[:, ~lit] == 0).all()
+    assert "fresnel_in" in fin.log.effects and "fresnel_in" not in plain.log.effects
+    # at normal incidence 4 % is reflected, at grazing all: the loss lies between
+    loss = 1 - fin.E[:, lit].sum() / E[:, lit].sum()
+    assert 0.04 <= loss < 0.5

@@ -38,21 +38,31 @@ from .common import (
 __all__ = ["responses", "albedos", "model_albedo", "findings"]
 
 
-def _pick_texels(data: ScatteringData, n_points: int = 4) -> list[tuple[int, int]]:
+def _pick_texels(data: ScatteringData, n_points: int = 4,
+                 band: float = 0.05) -> list[tuple[int, int]]:
     """Texels at evenly spaced quantiles of the albedo luminance, as far inside the sample
-    as the kernel allows (a response cut by the edge says little about the model)."""
+    as the kernel allows (a response cut by the edge says little about the model), and at
+    least a kernel radius from the texels picked before: where the quantile's texel is
+    nearer one, the texel of nearest luminance rank within ``band`` of the texels' ranks that
+    is far enough (two quantiles of blue wax had fallen on neighbouring texels, showing one
+    response twice); none there, the quantile's own."""
     alb = data.albedo().mean(axis=0)                                  # (H, W)
     H, W = alb.shape
     r = data.kernel // 2
     my, mx = min(r, (H - 1) // 2), min(r, (W - 1) // 2)
     inner = alb[my:H - my, mx:W - mx]
     order = np.argsort(inner.ravel(), kind="stable")
+    ys, xs = np.divmod(order, inner.shape[1])                 # the texels in rank order
     qs = np.linspace(0, len(order) - 1, n_points).round().astype(int)
-    pts = []
+    reach = max(1, int(band * len(order)))
+    pts: list[tuple[int, int]] = []
     for q in qs:
-        y, x = divmod(int(order[q]), inner.shape[1])
-        pts.append((x + mx, y + my))
-    return pts
+        near = np.arange(max(0, q - reach), min(len(order), q + reach + 1))
+        near = near[np.argsort(np.abs(near - q), kind="stable")]  # the quantile's own first
+        i = next((i for i in near if all(np.hypot(xs[i] - x, ys[i] - y) >= r for x, y in pts)),
+                 q)
+        pts.append((int(xs[i]), int(ys[i])))
+    return [(x + mx, y + my) for x, y in pts]
 
 
 def _relative_errors(model, data: ScatteringData) -> np.ndarray:

@@ -64,15 +64,15 @@ BASE = "jade"
 #: choice, not a measured spread: every fit here is one run with one seed.
 WIN = 0.02
 
-#: sweep -> (knob label, the recipe keys it sets, values per scale). A key path is a tuple
-#: into the recipe's TOML table; the value function maps the knob to {path: value}.
+#: sweep -> its label, "name: what its value is", as the figures' axes and the sentences
+#: read it (the name alone); the recipe keys a value sets are :func:`_changes`'.
 SWEEPS = {
-    "contrast": "heterogeneity contrast a: [variation] sigma_s = a, sigma_a = a / 2",
-    "vein_density": "vein density: [veins] levels",
-    "vein_opacity": "vein opacity: [veins] tau_per_mm, as a factor on jade's (0.8, 0.6, 0.8)/mm",
-    "anisotropy": "anisotropy strength: D1/D2 (materials.jade.anisotropy)",
-    "orientation": "orientation variation: [anisotropy] theta_variation_deg",
-    "noise": "acquisition noise: [acquisition] photons (none: no noise)",
+    "contrast": "heterogeneity contrast a: sigma_s varies by e^±a, sigma_a by e^±a/2",
+    "vein_density": "vein density: contour levels of the vein noise",
+    "vein_opacity": "vein opacity: tau_per_mm as a factor on jade's (0.8, 0.6, 0.8)/mm",
+    "anisotropy": "anisotropy strength: the fibres' diffusion ratio D1/D2",
+    "orientation": "orientation variation: the fibre axis's theta_variation_deg",
+    "noise": "acquisition noise: photons per unit value (none: no noise)",
 }
 
 
