@@ -675,7 +675,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
         notebooks[ch.rel] = nb
         _write(todo[ch.rel][2], nb=nb)
         manifest["chapters"][ch.rel] = {"key": todo[ch.rel][1], "seconds": round(seconds, 2),
-                                        "jobs": jobs,
+                                        "jobs": 1 if ch.alone else jobs,
                                         "executed": dt.datetime.now().isoformat("T", "seconds")}
         save()
         _TODO["chapters"].remove(ch.rel)

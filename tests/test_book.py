@@ -421,6 +421,10 @@ def test_a_chapter_marked_alone_runs_with_no_other_beside_it(tiny, tmp_path):
     own = os.environ.get("OMP_NUM_THREADS")                       # a user's own setting stays
     assert t["b"][2] == own                                        # every core: no share
     assert t["c"][2] == (own or str(max(1, (os.cpu_count() or 1) // 2)))
+    # and the appendix says so: b ran by itself ("At once" read 2, as the others')
+    manifest = json.loads((tmp_path / "cache" / "manifest.json").read_text())
+    assert manifest["chapters"]["book/02-b.ipynb"]["jobs"] == 1
+    assert manifest["chapters"]["book/03-c.ipynb"]["jobs"] == 2
 
 
 def test_kernel_that_cannot_start_is_reported_without_exit_noise(rebuilt, tmp_path):

@@ -170,7 +170,8 @@ def _transform_gains(scale: str) -> list[dict]:
     decide = [p for p in pairs if p["decides"]]
     better, worse = sum(p["better"] for p in decide), sum(p["worse"] for p in decide)
     v = REPRODUCED if better > worse else NOT_REPRODUCED
-    rows.append(row("per-channel transformations fit better than shared ones (IDs 1&2)",
+    rows.append(row("per-channel transformations fit better than shared ones (the paper's "
+                    "IDs 1&2; decided here by the log and saturating-exponential pairs)",
                     "per channel better", "; ".join(
                         f"{p['op']} (ID {p['per_channel']} vs {p['shared']}): better on "
                         f"{p['better']}/{p['n']}, worse on {p['worse']}/{p['n']}"

@@ -81,12 +81,15 @@ __all__ = ["render_settings", "scene_for", "representation", "rendered", "metric
            "sweep_transport", "linear_fit", "cost_fit", "exact_transport_fit", "fig10",
            "fig11", "fig14", "fig16_renders", "table4", "table2_images", "render_cost",
            "findings", "time_findings", "table4_ordering", "transport_rounds",
-           "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "SIMILAR_TIME",
+           "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "CLIP_P", "SIMILAR_TIME",
+           "nested_f_test",
            "HOMOGENEOUS_PSNR"]
 
 #: Our criterion for "K = 1 is already plausible" (the paper says so without a number): on
-#: the median over the Fig. 10 materials, image PSNR against the reference of at least
-#: 30 dB, or a mean CIEDE2000 of at most 2 (about one just-noticeable difference).
+#: every Fig. 10 material, image PSNR against the reference of at least 30 dB and a mean
+#: CIEDE2000 of at most 2 (about one just-noticeable difference). (On the median of the
+#: materials, either one, it had passed artificial stone, whose K = 1 render is visibly off
+#: colour: mean ΔE 4.3 at a PSNR of 43 dB, which its bright peak lifts.)
 PLAUSIBLE_PSNR = 30.0
 PLAUSIBLE_DE = 2.0
 #: An effect "changes the image" when switching it off moves the 95th percentile of the
@@ -95,6 +98,12 @@ VISIBLE_DE = 2.3
 #: "Render time linear in K" holds when a straight line explains at least this share of the
 #: variance of the transport seconds over K (R²), as the issue's speed target asks.
 LINEAR_R2 = 0.98
+#: "The exact transport's time is K convolutions plus its clipped entries" holds when, on
+#: top of R² ≥ LINEAR_R2, the clip's terms explain time that K alone leaves: an F-test of
+#: the fit to both against the line in K (nested least squares) below this p-value, with a
+#: positive cost per clipped entry. (R² ≥ LINEAR_R2 alone could not tell the two apart: K
+#: alone reached it too.)
+CLIP_P = 0.01
 #: "GenSSS ≈ SubEdit" in Table 4's ordering: their transport seconds within this factor of
 #: each other (the paper's differ by 1-4 %; ours are milliseconds on a shared machine).
 SIMILAR_TIME = 1.5
@@ -511,7 +520,24 @@ def cost_fit(columns: dict, y) -> dict:
     return {"intercept": float(coef[0]),
             "coef": {n: float(coef[1 + names.index(n)]) if n in names else 0.0
                      for n in columns},
-            "r2": 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0}
+            "r2": 1.0 - float((res ** 2).sum()) / tot if tot > 0 else 1.0,
+            "n": int(y.size), "n_params": int(X.shape[1])}
+
+
+def nested_f_test(small: dict, big: dict) -> dict:
+    """F-test of a least-squares fit (:func:`cost_fit`) against one with fewer columns on the
+    same points: do the extra columns explain what the smaller fit leaves? Returns ``F``
+    and its ``p`` (scipy's F distribution; p = 0 for a perfect larger fit, 1 where it has
+    no extra column or explains nothing more)."""
+    from scipy import stats
+
+    q, dof = big["n_params"] - small["n_params"], big["n"] - big["n_params"]
+    gain, left = big["r2"] - small["r2"], 1.0 - big["r2"]
+    if q <= 0 or dof <= 0 or gain <= 0:
+        return {"F": 0.0, "p": 1.0, "q": max(q, 0), "dof": max(dof, 0)}
+    F = np.inf if left <= 0 else (gain / q) / (left / dof)
+    return {"F": float(F), "p": 0.0 if not np.isfinite(F) else float(stats.f.sf(F, q, dof)),
+            "q": int(q), "dof": int(dof)}
 
 
 def exact_transport_fit(K, n_clip, n_recomputed, seconds) -> dict:
@@ -526,7 +552,8 @@ def exact_transport_fit(K, n_clip, n_recomputed, seconds) -> dict:
 def linear_fit(x, y) -> dict:
     """Least-squares line y ≈ a + b x and its R² (:func:`cost_fit` with one column)."""
     f = cost_fit({"x": x}, y)
-    return {"intercept": f["intercept"], "slope": f["coef"]["x"], "r2": f["r2"]}
+    return {"intercept": f["intercept"], "slope": f["coef"]["x"], "r2": f["r2"], "n": f["n"],
+            "n_params": f["n_params"]}
 
 
 def sweep_transport(scale: str | None = None) -> dict:
@@ -882,16 +909,21 @@ def time_findings(scale: str | None = None) -> dict:
         "sum within the range (gensss.render.transport.gensss_transport(clip=False)); "
         f"the whole frame: R² = {ks['fit_total']['r2']:.3f}")]
     c = fc["coef"]
+    ftest = nested_f_test(ft, fc)
     rows.append(_ledger.row(
         "Ours: the exact transport's time is K convolutions plus its clipped entries",
         "— (the paper's renderer has no clip)",
         f"{1e3 * c['K']:.3g} ms per term + {1e9 * c['n_clip']:.3g} ns per clipped entry, "
-        f"R² = {fc['r2']:.3f} (K alone: R² = {ft['r2']:.3f})",
-        verdict(fc["r2"] >= LINEAR_R2), src + "k_sweep_renders",
+        f"R² = {fc['r2']:.3f} (K alone: R² = {ft['r2']:.3f}; the clip's terms: F = "
+        f"{ftest['F']:.3g}, p = {ftest['p']:.2g})",
+        verdict(fc["r2"] >= LINEAR_R2 and ftest["p"] < CLIP_P and c["n_clip"] > 0),
+        src + "k_sweep_renders",
         "the exact transport (= reconstruct, clipped to [0, max] outside the range) adds a "
         "product with a sparse matrix of the entries where the model clips; their number "
         f"({int(np.min(ks['n_clip'])):,}–{int(np.max(ks['n_clip'])):,} over K here) does not grow "
-        f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both"))
+        f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both, and an F-test of it "
+        f"against the line in K alone with p < {CLIP_P:g} and a positive cost per clipped "
+        "entry (K alone reaching the R² too cannot tell them apart)"))
     m = order["mean_ratio"]
     pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
     evaluated = {r["material"]: [f"{'RGB'[c]} {p['n_inside']}/{r['n_offsets']}"
@@ -938,17 +970,20 @@ def findings(scale: str | None = None) -> dict:
             verdict(len(wins) == len(ms)), src + ("fig11" if key == "subedit" else "fig14"),
             "image RMSE in linear radiance (ours) against the paper's image RMSE; "
             + ", ".join(ms)))
-    k1 = [r for v in f10["materials"].values() for r in v["rows"] if r["K"] == 1]
-    med_psnr = float(np.median([r["psnr"] for r in k1]))
-    med_de = float(np.median([r["delta_e_mean"] for r in k1]))
+    k1 = {n: r for n, v in f10["materials"].items() for r in v["rows"] if r["K"] == 1}
+    off = [n for n, r in k1.items()
+           if not (r["psnr"] >= PLAUSIBLE_PSNR and r["delta_e_mean"] <= PLAUSIBLE_DE)]
     rows.append(_ledger.row(
         "Fig. 10: K = 1 already gives a plausible image",
         "PSNR " + ", ".join(f"{FIG10[n][1][3]:.2f}" for n in FIG10) + " dB",
-        "PSNR " + ", ".join(f"{r['psnr']:.2f}" for r in k1) + f" dB; median ΔE2000 "
-        f"{med_de:.2f}", verdict(med_psnr >= PLAUSIBLE_PSNR or med_de <= PLAUSIBLE_DE),
+        "PSNR " + ", ".join(f"{r['psnr']:.2f}" for r in k1.values()) + " dB; mean ΔE2000 "
+        + ", ".join(f"{r['delta_e_mean']:.2f}" for r in k1.values())
+        + f" (plausible on {len(k1) - len(off)} of {len(k1)})", verdict(not off),
         src + "fig10",
-        f"our criterion (the paper gives none): median PSNR ≥ {PLAUSIBLE_PSNR:g} dB or median "
-        f"mean ΔE2000 ≤ {PLAUSIBLE_DE:g}"))
+        f"our criterion (the paper gives none): on every material PSNR ≥ {PLAUSIBLE_PSNR:g} dB "
+        f"and mean ΔE2000 ≤ {PLAUSIBLE_DE:g}, about one just-noticeable difference; "
+        + (", ".join(k1) if not off else "not on " + ", ".join(off) + " (of " + ", ".join(k1)
+                                                   + ")")))
     hm = f16["materials"]
     worst = min(v["vs_homogeneous_data"]["psnr"] for v in hm.values())
     far = [v["vs_measured"]["psnr"] for v in hm.values()]
@@ -959,7 +994,13 @@ def findings(scale: str | None = None) -> dict:
         f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB; against the heterogeneous reference "
         f"{min(far):.1f}–{max(far):.1f} dB ({', '.join(hm)})"))
     return {"scale": sc, "fig10": f10, "fig11": f11, "fig14": f14, "fig16": f16,
-            "k1_median_psnr": med_psnr, "k1_median_de": med_de, "verdicts": rows}
+            "k1": {n: {"psnr": r["psnr"], "delta_e_mean": r["delta_e_mean"]}
+                   for n, r in k1.items()}, "k1_not_plausible": off,
+            "plausible_from": {n: next((r["K"] for r in sorted(v["rows"], key=lambda r: r["K"])
+                                        if r["psnr"] >= PLAUSIBLE_PSNR
+                                        and r["delta_e_mean"] <= PLAUSIBLE_DE), None)
+                               for n, v in f10["materials"].items()},
+            "verdicts": rows}
 
 
 @_ledger.claim("render-times", order=70)

@@ -24,7 +24,8 @@ display images (:func:`srgb`) show them black.
 One module per kind of figure, every public name re-exported here (``plots.albedo_image``):
 
 - :mod:`._style` -- :class:`BookFigure`, :func:`figure`, the rc ``STYLE``, colours
-  (``CHANNEL_COLOURS``, ``SERIES_COLOURS``, :func:`method_colour`, ``METHOD_MARKERS``),
+  (``CHANNEL_COLOURS``, ``SERIES_COLOURS``, :func:`method_colour`, :func:`lighter`,
+  ``METHOD_MARKERS``),
   :func:`scale_badge`, the RGB layout rule and :func:`srgb`;
 - :mod:`.images` -- albedo maps, matrices, difference and CIEDE2000 images, landscapes,
   response grids, value maps;
@@ -59,6 +60,7 @@ from ._style import (
     WIDTH,
     BookFigure,
     figure,
+    lighter,
     material_label,
     method_colour,
     scale_badge,
@@ -127,6 +129,7 @@ __all__ = [
     "material_label",
     "matrix_image",
     "matrix_pair",
+    "lighter",
     "method_colour",
     "METHOD_MARKERS",
     "pipeline_maps",

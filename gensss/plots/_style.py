@@ -288,6 +288,13 @@ def method_colour(name: str, i: int = 0) -> str:
     return SERIES_COLOURS[j % len(SERIES_COLOURS)]
 
 
+def lighter(colour: Any, share: float = 0.55) -> tuple[float, float, float]:
+    """``colour`` mixed with white (``share`` of white): a second series of the same method
+    that reads as its own, not as another method's colour."""
+    r, g, b = mpl.colors.to_rgb(colour)
+    return (r + (1 - r) * share, g + (1 - g) * share, b + (1 - b) * share)
+
+
 def _wrap(label: str, width: int = 34) -> str:
     import textwrap
 

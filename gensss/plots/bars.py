@@ -6,7 +6,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -30,18 +29,22 @@ def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
     ax, heat = axes[0, 0], axes[1, 0]
     names = [material_label(materials[i]) for i in order]
     with _rc():
-        cmap = mpl.colormaps["tab20"]
-        for j, lab in enumerate(labels):
-            hl = lab in highlight
-            ax.plot(x, R[order, j], "-o" if hl else "o", ms=4 if hl else 2.5,
-                    lw=1.2 if hl else 0, color=cmap(j % 20), label=f"ID {lab}",
-                    zorder=3 if hl else 2)
+        # the highlighted ones as lines in colours of their own; the others as grey dots
+        # under one legend entry (16 pastel colours could not be told apart: the table
+        # below names each)
+        others = [j for j, lab in enumerate(labels) if lab not in highlight]
+        for n, j in enumerate(others):
+            ax.plot(x, R[order, j], "o", ms=2.5, color="0.6", zorder=2,
+                    label="other IDs (each in the table below)" if n == 0 else "_nolegend_")
+        for n, lab in enumerate(h for h in labels if h in highlight):
+            ax.plot(x, R[order, list(labels).index(lab)], "-o", ms=4, lw=1.2, zorder=3,
+                    color=SERIES_COLOURS[(n + 1) % len(SERIES_COLOURS)], label=f"ID {lab}")
         ax.plot(x, svd[order], "-s", color="black", ms=4, lw=1.4, label="plain SVD", zorder=4)
         ax.set_yscale("log")
         ax.set_xticks(x, names, rotation=30, ha="right")
         ax.set_ylabel("rank-1 RMSE")
         ax.set_title("rank-1 RMSE per material, sorted by plain SVD")
-        ax.legend(ncols=6, fontsize=6, loc="upper left")
+        ax.legend(ncols=3, fontsize=7, loc="upper left")
 
         change = 100 * (R[order] / svd[order, None] - 1)  # (material, transformation)
         # Colour: the log ratio, clipped at ×1.5 either way so that a few large changes do
@@ -53,7 +56,7 @@ def rmse_by_material(rmse_svd: Any, rmse: Any, materials: Sequence[str],
         for (j, i), v in np.ndenumerate(change.T):
             text = ("—" if not np.isfinite(v) else "0" if abs(v) < 0.05 else
                     f"{v:+.0f}" if abs(v) >= 9.5 else f"{v:+.1f}")
-            heat.text(i, j, text.replace("-", "−"), ha="center", va="center", fontsize=6,
+            heat.text(i, j, text.replace("-", "−"), ha="center", va="center", fontsize=7,
                       color="white" if np.isfinite(v) and abs(v) > 25 else "black")
         heat.set_xticks(x, names, rotation=30, ha="right")
         heat.set_yticks(np.arange(len(labels)), [f"ID {lab}" for lab in labels], fontsize=7)

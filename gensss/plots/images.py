@@ -289,12 +289,20 @@ def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | No
                            norm=norm)
         fig.colorbar(im, ax=ax, label="relative rank-1 RMSE")
         marks = ("*", "X", "P", "D")
+        fills = ("none", "#ff7f0e", "#e377c2", "#17becf")
         for k, (lab, (pa, pr)) in enumerate((points or {}).items()):
-            # each mark smaller than the one before and drawn over it, so that two answers
-            # at one grid point both show (CMA-ES's cross hid the grid optimum's star);
-            # not clipped, so that an answer on the domain's edge shows whole
-            ax.plot([pr], [pa], marks[k % 4], ms=max(6.0, 17 - 4 * k), color="white",
-                    mec="black", label=lab, zorder=3 + k, clip_on=False)
+            # each mark smaller than the one before and drawn over it, the first an outline
+            # and the others filled in colours of their own, so that two answers at one grid
+            # point both show (CMA-ES's white cross hid the grid optimum's white star); not
+            # clipped, so that an answer on the domain's edge shows whole
+            ax.plot([pr], [pa], marks[k % 4], ms=max(6.0, 19 - 5 * k), mfc=fills[k % 4],
+                    mec="white" if k == 0 else "black", mew=2.0 if k == 0 else 0.8,
+                    label=lab, zorder=3 + k, clip_on=False)
+        if points:  # every answer inside the frame, off its edge (the GA's sat on it)
+            xs = [float(pr) for _, pr in points.values()] + [float(r.min()), float(r.max())]
+            pad = 0.04 * (max(xs) - min(xs) or 1.0)
+            lo, hi = ax.get_xlim()
+            ax.set_xlim(min(lo, min(xs) - pad), max(hi, max(xs) + pad))
         ax.grid(False)
         ax.set_xlabel(xlabel)
         _bad_note(ax, v, colour, "grid points")

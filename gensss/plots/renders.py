@@ -121,8 +121,8 @@ def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | bool | None = None
     fig, axes = figure(3, height=2.6)
     with _rc():
         for ax, (title, name, img, layout) in zip(axes[0], (
-                ("irradiance E(x_i) on the chart", "E", E, "first"),
-                ("exitance B(x_o) on the chart", "B", B, "first"),
+                ("irradiance $E(x_i)$ on the chart", "E", E, "first"),
+                ("exitance $B(x_o)$ on the chart", "B", B, "first"),
                 ("final Mitsuba image", "image", image, "last")), strict=True):
             a = _hwc(np.asarray(img, dtype=np.float64), layout, f"pipeline_maps: {name}")
             ax.imshow(srgb(a, auto_exposure(a)), interpolation="nearest")

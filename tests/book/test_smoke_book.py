@@ -58,6 +58,14 @@ def test_real_book_smoke(smoke_book):
         stderr = [o.text for c in executed.cells if c.cell_type == "code" for o in c.outputs
                   if o.output_type == "stream" and o.name == "stderr"]
         assert stderr == [], f"{ch.rel} writes to stderr: {stderr}"
+        # No f-string placeholder left unformatted in the prose a chapter writes (chapter
+        # 12 printed "{lg['shadow_rays']} shadow rays": a line of its f-string lacked the f)
+        prose = [o.data["text/markdown"] for c in executed.cells if c.cell_type == "code"
+                 for o in c.outputs if "text/markdown" in o.get("data", {})]
+        for text in prose:
+            text = re.sub(r"\$[^$]*\$|`[^`]*`", "", text)  # maths and code may hold braces
+            left = re.findall(r"\{[A-Za-z_][\w.]*(?:\[[^\]]*\])*(?:![rsa])?(?::[^{}]*)?\}", text)
+            assert left == [], f"{ch.rel} leaves {left} unformatted"
 
 
 def test_browser_check_passes_on_smoke_book(smoke_book):

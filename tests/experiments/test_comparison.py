@@ -486,9 +486,10 @@ def test_blend_ledger_row_from_table3():
     bounds = [C.ch09_storage.mean_bounds(f["rows"], "blend", k, smallest)
               for k in ("ratio", "paper_geometry_ratio")]
     assert b["bounds_paper_geometry"] == bounds[1]
-    assert row["verdict"] == (ledger.REPRODUCED if all(lo > 1 for lo, _ in bounds)
+    most = 2 * b["wins"] > len(f["rows"])
+    assert row["verdict"] == (ledger.REPRODUCED if all(lo > 1 for lo, _ in bounds) and most
                               else ledger.NOT_REPRODUCED if all(hi <= 1 for _, hi in bounds)
-                              else ledger.NOT_MEASURABLE)
+                              or not most else ledger.NOT_MEASURABLE)
     # the ledger shows the same row (it adds the section)
     assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=C.LEDGER_SECTIONS,
                                                           beside=None)
@@ -592,3 +593,32 @@ def test_response_texels_at_quantiles_stay_a_kernel_radius_apart():
     rank = {(x, y): int(alb[y, x] - 1) for y in range(3, 23) for x in range(3, 23)}
     ok = [abs(rank[p] - q) <= 20 for p, q in zip(pts, (0, 133, 266, 399), strict=True)]
     assert ok == [True] * 4
+
+
+def test_blend_claim_needs_most_materials_not_only_the_mean():
+    """Blending less than half GenSSS's size on two of four materials, never reaching its
+    accuracy on the other two (lower bounds of 3x): the mean of ratios, at least 1.7x, had
+    called GenSSS "more compact"; on two of four it is not, so the claim is not reproduced.
+    On three of four, with the same bounds, it is."""
+    from gensss.experiments.comparison.ch09_storage import _blend_finding
+
+    smallest = "/".join(map(str, C.common.comparison_settings(SC)["blend_sizes"][0]))
+
+    def t3(ratios):
+        rows = [{"material": f"m{i}", "blend": {
+            "value": "8/64", "reached": r < 1.0 or i == 2, "ratio": r,
+            "paper_geometry_ratio": r, "interior": {"value": "8/64"}}}
+            for i, r in enumerate(ratios)]
+        mean = float(np.mean(ratios))
+        return {"scale": SC, "rows": rows, "mean_ratio": {"blend": mean},
+                "mean_ratio_paper_geometry": {"blend": mean},
+                "mean_ratio_interior_paper_geometry": {"blend": mean}}
+
+    assert smallest != "8/64"  # the ratios below 1 are exact, not upper bounds
+    two = _blend_finding(t3([0.45, 0.42, 3.0, 3.0]))
+    assert two["wins"] == 2 and not two["smaller"]
+    assert two["row"]["verdict"] == ledger.NOT_REPRODUCED
+    assert "smaller on 2 of 4 materials" in two["row"]["ours"]
+    assert "(the same sizes as on all texels)" in two["row"]["note"]
+    three = _blend_finding(t3([0.45, 3.0, 3.0, 3.0]))
+    assert three["wins"] == 3 and three["row"]["verdict"] == ledger.REPRODUCED

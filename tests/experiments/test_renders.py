@@ -315,7 +315,7 @@ def _img(v):
 def test_findings_decisions_on_constructed_inputs(monkeypatch):
     K = np.arange(1, 21)
     n = 1e5 * (K % 3)
-    ks = {"K": K, "fit_transport": R.linear_fit(K, 1e-3 * K),
+    ks = {"K": K, "fit_transport": R.linear_fit(K, 1e-3 * K + 1e-9 * n),
           # no clip: a time that does not follow K (alternating), R² far below 0.98
           "fit_transport_linear": R.linear_fit(K, 1e-3 * (1 + (K % 2))),
           "fit_total": R.linear_fit(K, 1 + 1e-3 * K), "n_clip": n,
@@ -331,7 +331,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     f11 = {"K": 10, "materials": {n: pair("subedit", 0.02, 0.01) for n in FIG11}}
     f14 = {"K": 5, "materials": {n: pair("nmf", 0.02, 0.03 if n == "blue_wax" else 0.01)
                                  for n in FIG14}}
-    f10 = {"materials": {n: {"rows": [{"K": 1, "psnr": 25.0, "delta_e_mean": 1.5}]}
+    f10 = {"materials": {n: {"rows": [{"K": 1, "psnr": 35.0, "delta_e_mean": 1.5}]}
                          for n in FIG10}}
     f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 59.0},
                                   "vs_measured": {"psnr": 30.0}}}}
@@ -352,8 +352,46 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
                                  "the kernel's offsets: jade R 357/361")
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax
-    assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 25 but ΔE 1.5 ≤ 2
+    assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 35, ΔE 1.5 ≤ 2
     assert v["Fig. 16"] == ledger.NOT_REPRODUCED                   # 59 dB < 60 dB
+    # K = 1 is judged on every material: one visibly off (artificial stone's mean ΔE 4.3 at
+    # 43 dB had passed on the materials' median), or one of low PSNR, and it is not
+    for bad in ({"psnr": 43.0, "delta_e_mean": 4.3}, {"psnr": 25.0, "delta_e_mean": 1.5}):
+        worse = {"materials": dict(f10["materials"])}
+        worse["materials"][next(iter(FIG10))] = {"rows": [{"K": 1, **bad}]}
+        monkeypatch.setattr(R, "fig10", lambda scale=None, val=worse: val)
+        (row,) = [r for r in R.findings(SC)["verdicts"] if r["claim"].startswith("Fig. 10")]
+        assert row["verdict"] == ledger.NOT_REPRODUCED
+        assert f"(plausible on {len(FIG10) - 1} of {len(FIG10)})" in row["ours"]
+        assert f"not on {next(iter(FIG10))}" in row["note"]
+    # the clip's terms must explain time K alone leaves: times that follow K alone (n_clip
+    # unrelated noise-free) reach R² = 1 on the fit to both too, and are not "its clips"
+    monkeypatch.setattr(R, "k_sweep_renders", lambda scale=None: dict(
+        ks, fit_transport=R.linear_fit(K, 1e-3 * K),
+        fit_transport_cost=R.cost_fit({"K": K, "n_clip": n}, 1e-3 * K)))
+    (row,) = [r for r in R.time_findings(SC)["verdicts"] if r["claim"].startswith("Ours")]
+    assert row["verdict"] == ledger.NOT_REPRODUCED and "p = 1" in row["ours"]
+
+
+def test_nested_f_test():
+    """Do the extra columns of a least-squares fit explain what the smaller one leaves? Times
+    that follow K and the clipped entries (plus noise): a tiny p; times that follow K alone,
+    with the same noise: the clip column explains only noise (p well above 0.01)."""
+    g = np.random.default_rng(0)
+    K = np.arange(1, 21)
+    n = 1e5 * np.array([0, 5, 9, 9, 8, 7, 7, 6, 5, 5, 4, 3, 3, 3, 3, 2, 2, 2, 2, 2])
+    noise = 2e-5 * g.standard_normal(K.size)
+    both = 5e-3 + 4e-4 * K + 2e-9 * n + noise
+    f = R.nested_f_test(R.linear_fit(K, both), R.cost_fit({"K": K, "n_clip": n}, both))
+    assert f["q"] == 1 and f["dof"] == 17 and f["p"] < 1e-6
+    alone = 5e-3 + 4e-4 * K + noise
+    f = R.nested_f_test(R.linear_fit(K, alone), R.cost_fit({"K": K, "n_clip": n}, alone))
+    assert f["p"] > 0.05
+    # the F distribution's own value: F = 4.45 with (1, 17) degrees of freedom is p = 0.05
+    # (tables of the F distribution); built from R² values that give that F
+    small, big = {"r2": 0.9, "n": 20, "n_params": 2}, {"r2": 0.0, "n": 20, "n_params": 3}
+    big["r2"] = 1 - (1 - small["r2"]) / (1 + 4.451 / 17)
+    assert R.nested_f_test(small, big)["p"] == pytest.approx(0.05, abs=5e-4)
 
 
 def test_steady_allocator_reuses_freed_memory_without_page_faults():

@@ -213,3 +213,13 @@ def test_figures_display_as_png_in_notebooks():
 def test_ga_convergence_one_shared_history():
     fig = plots.ga_convergence([_history()], scale="smoke")
     assert fig.axes[0].get_legend().get_texts()[0].get_text().startswith("RGB best")
+
+
+def test_lighter_mixes_a_colour_with_white():
+    """Fig 9.1's second series of a method: its colour mixed with white, so that it reads
+    as that method's and not as another's (a lavender beside Peers et al.'s red had read
+    as SubEdit's purple)."""
+    assert plots.lighter("#000000", 0.5) == (0.5, 0.5, 0.5)
+    assert plots.lighter("white") == (1.0, 1.0, 1.0)
+    r, g, b = plots.lighter("#d62728")
+    assert r > g and r > b and min(r, g, b) > 0.5  # still red, and paler

@@ -30,6 +30,9 @@ def test_rmse_by_material_and_landscape():
                                  highlight=["2"], scale="smoke")
     labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert labels == ["b", "c", "a"]
+    # the highlighted IDs and plain SVD in the legend, the others under one grey entry
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend == ["other IDs (each in the table below)", "ID 2", "plain SVD"]
     # Below it, each transformation's change against plain SVD, in %, in the same order
     # (1/1 - 1 = 0 %, 1/2 - 1 = -50 %, 1/3 - 1 = -67 %), so the 16 can be told apart; a change
     # that rounds to 0.0 % is written 0, with no sign.
@@ -404,6 +407,15 @@ def test_landscape_marks_at_one_point_both_show():
     assert sizes == sorted(sizes, reverse=True) and sizes[0] >= sizes[1] + 3
     assert orders == sorted(orders) and len(set(orders)) == 3
     assert not any(ln.get_clip_on() for ln in marks)
+    # the first an outline, the others filled, each in a colour of its own
+    assert marks[0].get_markerfacecolor() == "none"
+    faces = [ln.get_markerfacecolor() for ln in marks[1:]]
+    assert "none" not in faces and len(set(faces)) == 2
+    # every answer inside the frame, not on its edge: one at the last cell's outer edge
+    fig = plots.gene_landscape([0, 1], [0, 1, 2], np.arange(1, 7).reshape(2, 3),
+                               points={"grid": (0, 0), "GA": (1, 2.5)}, scale=False)
+    lo, hi = fig.axes[0].get_xlim()
+    assert lo <= -0.5 and hi > 2.5 + 0.05
 
 
 def test_table_cells_as_the_book_writes_them():

@@ -209,8 +209,11 @@ def _blend_finding(t3: dict) -> dict:
     """Profile blending in Table 3's rule and its ledger row. The paper does not compare
     it, so the claim is ours: 'reproduced' means GenSSS K = 5 is the smaller one at
     comparable accuracy on average, here and at the paper's geometry, over the whole
-    interval the grid allows (:func:`mean_bounds`); 'not reproduced' that it is not
-    anywhere in it; else not measurable here."""
+    interval the grid allows (:func:`mean_bounds`), and on most materials; 'not reproduced'
+    that it is the larger one on average anywhere in that interval's reach, or the smaller
+    on at most half of the materials; else not measurable here. (A mean of ratios alone had
+    called GenSSS "more compact" where blending was less than half its size on two of four
+    materials: the lower bounds of the other two lifted the mean.)"""
     lab = _LABELS["blend"]
     ours = t3["mean_ratio"]["blend"]
     pg = t3["mean_ratio_paper_geometry"]["blend"]
@@ -221,16 +224,20 @@ def _blend_finding(t3: dict) -> dict:
                 if r["blend"]["reached"] and r["blend"]["value"] == smallest]
     bounds = [mean_bounds(t3["rows"], "blend", k, smallest)
               for k in ("ratio", "paper_geometry_ratio")]
-    smaller = all(lo > 1.0 for lo, _ in bounds)
-    larger = all(hi <= 1.0 for _, hi in bounds)
     wins = sum(r["blend"]["ratio"] > 1.0 and r["blend"]["paper_geometry_ratio"] > 1.0
                for r in t3["rows"])
+    most = 2 * wins > len(t3["rows"])
+    smaller = all(lo > 1.0 for lo, _ in bounds) and most
+    larger = all(hi <= 1.0 for _, hi in bounds) or not most
     note = ("the paper does not compare profile blending (reconstructed from its abstract, "
             "gensss.baselines.blend); comparable accuracy = smallest (n_bases, subset) of "
             "the grid with RMSE <= GenSSS K = 5's; per material: " + ", ".join(
                 f"{r['material']} {r['blend']['value']} ({r['blend']['ratio']:.2f}x)"
                 for r in t3["rows"])
-            + f"; the rule on the interior texels, at the paper's geometry: {inter:.2f}x")
+            + f"; the rule on the interior texels, at the paper's geometry: {inter:.2f}x"
+            + (" (the same sizes as on all texels)" if all(
+                r["blend"]["interior"]["value"] == r["blend"]["value"] for r in t3["rows"])
+               else ""))
     if unreached:
         note += (f"; never reached on {', '.join(unreached)} (largest size used: the ratio "
                  "there is a lower bound)")
@@ -239,7 +246,8 @@ def _blend_finding(t3: dict) -> dict:
                  ": blending's ratio there is an upper bound")
     lo, hi = bounds[1]
     note += (f"; the means the grid allows at the paper's geometry: {lo:.2f}x to "
-             f"{'no upper bound' if not np.isfinite(hi) else f'{hi:.2f}x'}")
+             f"{'no upper bound' if not np.isfinite(hi) else f'{hi:.2f}x'}; the claim needs "
+             "GenSSS the smaller on most materials as well as on average")
     row = _ledger.row(
         f"GenSSS is more compact than {lab} at comparable accuracy", "— (not compared)",
         f"{ours:.2f}x smaller here, {pg:.2f}x at the paper's geometry on average; smaller on "
