@@ -314,3 +314,10 @@ def _label_log_minors(axis, lo: float, hi: float) -> None:
         lambda v, _, keep=keep: f"{v:.2g}" if v > 0 and round(
             v / 10 ** np.floor(np.log10(v))) in keep else ""))
     axis.set_tick_params(which="both", labelsize=7)  # one size: a decade stood out among them
+    # and one line: a minor tick is shorter, so its label sat nearer the axis ("0.1" below
+    # 0.05 and 0.2 on a log x axis)
+    major = axis.get_major_ticks()[0] if axis.get_major_ticks() else None
+    minor = axis.get_minor_ticks()[0] if axis.get_minor_ticks() else None
+    if major is not None and minor is not None:
+        axis.set_tick_params(which="minor", pad=major.get_pad() + major.get_tick_padding()
+                             - minor.get_tick_padding())

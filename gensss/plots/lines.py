@@ -78,6 +78,9 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
                         label=f"{lab} mean" if len(hs) <= 3 else None)
         if (logy if logy is not None else positive) and ax.lines:
             ax.set_yscale("log")
+            # the values between the decades labelled (curves at 0.08-0.095 lay between
+            # the only two labels, 0.1 and 0.2)
+            _label_log_minors(ax.yaxis, *ax.get_ylim())
         ax.set_xlabel("seconds" if x == "seconds" else x)
         ax.set_ylabel("fitness (relative RMSE)")
         ax.set_title(title or "GA convergence")
@@ -131,13 +134,15 @@ def accuracy_vs_k(sweeps: Any, *, logy: bool = True, time_key: str = "fit_second
             if time_key in s:
                 t = np.asarray(s[time_key], float)
                 okt = np.isfinite(K) & np.isfinite(t)
-                tax.plot(K[okt], t[okt], ":s", ms=3, color=c, alpha=0.8,
-                         label=f"{name} fit time")
+                # one method: its time in a colour of its own, as its axis (the two
+                # curves were one blue, told apart by their dashes only)
+                tax.plot(K[okt], t[okt], ":s", ms=3, color=c if len(sw) > 1 else "0.35",
+                         alpha=0.8, label=f"{name} fit time")
         if logy and any_pos:
             ax.set_yscale("log")
         ax.set_xlabel("number of terms K")
-        ax.set_ylabel("RMSE")
-        tax.set_ylabel("fit time (s)")
+        ax.set_ylabel("RMSE", color=SERIES_COLOURS[0] if len(sw) == 1 else "black")
+        tax.set_ylabel("fit time (s)", color="0.35" if len(sw) == 1 else "black")
         tax.set_ylim(bottom=0)
         ks = np.concatenate([np.asarray(s["K"], float) for s in sw.values()]) if sw else []
         if len(ks) and np.all(np.mod(ks, 1) == 0) and np.ptp(ks) <= 25:

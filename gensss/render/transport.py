@@ -399,7 +399,7 @@ def _offset_major(data: ScatteringData, device: Any) -> torch.Tensor:
 
 def _measured(data: ScatteringData, e: np.ndarray, a: np.ndarray | None, device: Any,
               dt: torch.dtype) -> np.ndarray:
-    """direct gather: k^2 shifted multiply-adds of Φ_i R'(i, d), as one col2im (torch fold)
+    """direct gather: k² shifted multiply-adds of Φᵢ·R'(i, d), as one col2im (torch fold)
     per block of texel rows, on the data re-laid out offset-major once"""
     W, H, k = data.width, data.height, data.kernel
     v = data.values

@@ -38,6 +38,8 @@ def test_stage_shapes(st):
     N, D, W, H, k = d.n_texels, d.n_offsets, d.width, d.height, d.kernel
     assert (st["width"], st["height"], st["kernel"]) == (W, H, k) and K == 5
     assert st["measured"].shape == st["transformed"].shape == (N, D)
+    # the transformation as the book typesets it (chapter 1 wrote the ASCII "R^^a")
+    assert st["formula"] == st["model"].transform.formula and "\\alpha" in st["formula"]
     assert st["f"].shape == (K, H, W) and st["h"].shape == st["v"].shape == (K, k, k)
     assert st["residuals"].shape == (K, N, D) and st["rmse"].shape == (K,)
     assert st["rmse_transformed"].shape == (K + 1,)

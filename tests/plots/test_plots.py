@@ -223,3 +223,43 @@ def test_lighter_mixes_a_colour_with_white():
     assert plots.lighter("white") == (1.0, 1.0, 1.0)
     r, g, b = plots.lighter("#d62728")
     assert r > g and r > b and min(r, g, b) > 0.5  # still red, and paler
+
+
+def test_ga_convergence_labels_values_between_decades():
+    """Fig 1.3's three curves lay at 0.08-0.095, between its only two labels (0.1, 0.2)."""
+    n = 10
+    h = {"generation": np.arange(n), "best": np.linspace(0.095, 0.08, n),
+         "mean": np.linspace(0.2, 0.12, n), "seconds": np.arange(1, n + 1) * 0.1}
+    fig = plots.ga_convergence([h], scale=False)
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    shown = {t.get_text() for t in ax.yaxis.get_ticklabels(minor=True)
+             if t.get_text() and ax.get_ylim()[0] <= t.get_position()[1] <= ax.get_ylim()[1]}
+    assert shown & {"0.08", "0.09"}, shown
+
+
+def test_one_sweep_draws_rmse_and_time_in_two_colours():
+    """Fig 1.4: RMSE and fit time on twin axes were one blue, told apart by dashes only;
+    each axis's label now has its line's colour."""
+    fig = plots.accuracy_vs_k({"K": [1, 2, 3], "rmse": [0.3, 0.2, 0.1],
+                               "fit_seconds": [0.1, 0.2, 0.3]}, scale=False)
+    ax, tax = fig.axes[0], fig.axes[1]
+    c_r, c_t = ax.lines[0].get_color(), tax.lines[0].get_color()
+    assert c_r != c_t
+    assert ax.yaxis.label.get_color() == c_r and tax.yaxis.label.get_color() == c_t
+
+
+def test_log_minor_labels_sit_on_the_major_labels_line():
+    """A minor tick is shorter than a major one: its label sat nearer the axis ("0.1" below
+    0.05 and 0.2). The minor labels' pad makes up the difference."""
+    from gensss.plots._style import _label_log_minors
+
+    fig, axes = plots.figure()
+    ax = axes[0, 0]
+    ax.set_xscale("log")
+    ax.set_xlim(0.03, 0.3)
+    _label_log_minors(ax.xaxis, 0.03, 0.3)
+    major, minor = ax.xaxis.get_major_ticks()[0], ax.xaxis.get_minor_ticks()[0]
+    assert minor.get_tick_padding() < major.get_tick_padding()
+    assert minor.get_pad() + minor.get_tick_padding() == pytest.approx(
+        major.get_pad() + major.get_tick_padding())

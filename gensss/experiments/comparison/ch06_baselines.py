@@ -251,8 +251,10 @@ def findings(scale: str | None = None) -> dict:
             + ")", verdict(f7["reproduced"]), src + "fig7",
             (f"Tucker is better on {', '.join(f7['lost'])}; " if f7["lost"] else "")
             + f"interior texels only: GenSSS lower on {len(f7['won_interior'])}/{len(names7)}; "
-            + f"data-space RMSE; Tucker storage {100 * r7['rel_gap'][0, 0]:+.0f} % / "
-            f"{100 * r7['rel_gap'][0, 1]:+.0f} % of GenSSS's here"),
+            + "data-space RMSE; Tucker's storage against GenSSS's here: " + ", ".join(
+                f"{lab} {100 * r7['rel_gap'][:, j].min():+.1f} to "
+                f"{100 * r7['rel_gap'][:, j].max():+.1f} %"
+                for j, lab in enumerate(r7["labels"][:-2]))),
         _ledger.row(
             "Fig. 8: GenSSS K = 5 is more accurate than NMF (Peers et al.) at equal storage",
             "lower RMSE", f"lower on {len(f8['won_best'])}/{len(names8)} against NMF at its "
