@@ -70,7 +70,7 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  ylabel: str = "RMSE", title: str | None = None, logy: bool = False,
                  annotate: bool = True, colors: Sequence[str] | None = None,
                  legend: bool = True, xlabel: str | None = "material", ax=None,
-                 errors: Any = None, bounds: Any = None,
+                 errors: Any = None, bounds: Any = None, base: float | None = None,
                  scale: str | bool | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
     ``xlabel`` (under the group names) also keeps the scale badge clear of them.
@@ -99,6 +99,10 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         Per bar "≥" (the value is a lower bound: a size search that never reached its
         target), "≤" (an upper bound) or "" (exact), written before the value and drawn
         hatched, so that a bound does not read as a measurement.
+    base : float, optional
+        Draw each bar from this value instead of the axis' bottom, with a line there: for
+        ratios, 1, so that a bar below 1 hangs down from it (on a log axis bars from its
+        arbitrary bottom had made ratios of 0.6 rise like gains).
     """
     v = np.asarray(values, dtype=np.float64)
     if v.shape != (len(groups), len(series)):
@@ -125,8 +129,9 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         for j, s in enumerate(series):
             xj = x + (j - (len(series) - 1) / 2) * w
             # a NaN height draws no bar (an inf one would fill the axes): unknown, not 0
-            bars = ax.bar(xj, np.where(ok[:, j], v[:, j], np.nan), w * 0.95,
-                          label=_wrap(s), color=cols[j])
+            top = np.where(ok[:, j], v[:, j], np.nan)
+            bars = ax.bar(xj, top if base is None else top - base, w * 0.95,
+                          bottom=0.0 if base is None else base, label=_wrap(s), color=cols[j])
             for bar, b in zip(bars, bd[:, j], strict=True):
                 if b:
                     bar.set_hatch("////")
@@ -156,7 +161,7 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         ax.set_ylabel(ylabel)
         if xlabel:
             ax.set_xlabel(xlabel)
-        fin = v[ok]
+        fin = v[ok] if base is None else np.append(v[ok], base)
         pos = fin[fin > 0]
         inner_legend = bool(legend and not own and len(series))  # (an int once: 5 series, 5x)
         if logy and pos.size == fin.size and fin.size:
@@ -170,6 +175,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             ax.set_ylim(lo - 0.12 * (hi - lo) if lo < 0 else 0, hi + (hi - lo) * (head - 1) or 1)
             if lo < 0:
                 ax.axhline(0.0, color="0.3", lw=0.8)
+        if base is not None:
+            ax.axhline(base, color="0.3", lw=0.8)
         ax.grid(axis="x", visible=False)
         if legend and len(series):
             if own:

@@ -78,13 +78,21 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
         ``{"title": str, "reference": image, "tests": [(label, image), ...]}``; labels may
         hold a second line (RMSE, PSNR). Images are linear, (h, w, 3) as the renderer gives
         them, or (3, h, w); a (3, w, 3) image is read as (h, w, 3).
+
+    Where every row has one test image, each row is reference, test and difference side by
+    side (below the test, they had left half of a two-column figure empty).
     """
     from ..render import difference_x10
 
     if not rows:
         raise ValueError("render_rows: no rows")
-    ncols = 1 + max(len(r["tests"]) for r in rows)
-    fig, axes = figure(ncols, 2 * len(rows), height=1.75 * 2 * len(rows) + 0.4)
+    side = all(len(r["tests"]) == 1 for r in rows)
+    ncols = 3 if side else 1 + max(len(r["tests"]) for r in rows)
+    if side:
+        fig, axes = figure(3, len(rows), height=2.05 * len(rows) + 0.4)
+    else:
+        fig, axes = figure(ncols, 2 * len(rows), height=1.75 * 2 * len(rows) + 0.4)
+    what = f"|difference| ×{gain:g}"
     with _rc():
         for ax in axes.ravel():
             _image_axes(ax, None)
@@ -92,20 +100,25 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
             ref = _hwc(np.asarray(r["reference"], dtype=np.float64), "last",
                        f"render_rows: {r['title']!r} reference")
             ex = exposure if exposure is not None else auto_exposure(ref)
-            top, bot = axes[2 * i], axes[2 * i + 1]
+            top = axes[i] if side else axes[2 * i]
             top[0].imshow(srgb(ref, ex), interpolation="nearest")
             _image_axes(top[0], f"{r['title']}\nreference")
-            bot[0].text(0.5, 0.5, f"|difference| ×{gain:g}\n(jet, 0 to white/{gain:g};\n"
-                        "below: the largest,\nin % of white)",
-                        ha="center", va="center", fontsize=7, transform=bot[0].transAxes)
+            if not side:
+                axes[2 * i + 1][0].text(
+                    0.5, 0.5, f"{what}\n(jet, 0 to white/{gain:g};\nbelow: the largest,\n"
+                    "in % of white)", ha="center", va="center", fontsize=7,
+                    transform=axes[2 * i + 1][0].transAxes)
             for j, (lab, img) in enumerate(r["tests"], start=1):
                 img = _hwc(np.asarray(img, dtype=np.float64), "last", f"render_rows: {lab!r}")
                 top[j].imshow(srgb(img, ex), interpolation="nearest")
                 _image_axes(top[j], lab)
-                bot[j].imshow(difference_x10(ref, img, gain=gain, peak=1.0 / ex),
-                              interpolation="nearest")
+                d = top[2] if side else axes[2 * i + 1][j]
+                d.imshow(difference_x10(ref, img, gain=gain, peak=1.0 / ex),
+                         interpolation="nearest")
                 worst = float(np.abs(ref - img).mean(axis=-1).max()) * ex
-                bot[j].set_xlabel(f"largest {100 * worst:.2g} %", fontsize=7, labelpad=1)
+                d.set_xlabel(f"largest {100 * worst:.2g} % of white", fontsize=7, labelpad=1)
+                if side:
+                    _image_axes(d, f"{what}\n(jet, 0 to white/{gain:g})", fontsize=8)
     return scale_badge(fig, scale)
 
 

@@ -354,10 +354,17 @@ def test_render_rows_differences_relative_to_the_displayed_white():
     test[5:15, 5:15] += 0.005                            # 1 % of the white (0.5)
     fig = plots.render_rows([{"title": "t", "reference": ref, "tests": [("model", test)]}],
                             scale=False)
-    diff_ax = fig.axes[3]                                # row 2, column 2
+    # one test image per row: reference, test and difference side by side (Fig 14.4 had
+    # left half of a two-column figure empty)
+    assert len(fig.axes) == 3
+    diff_ax = fig.axes[2]
     shown = diff_ax.images[0].get_array()[10, 10, :3]
     np.testing.assert_allclose(shown, colormaps["jet"](0.1)[:3], atol=0.02)
-    assert diff_ax.get_xlabel() == "largest 1 %"
+    assert diff_ax.get_xlabel() == "largest 1 % of white"
+    # two test images: each difference below its image, as before
+    fig = plots.render_rows([{"title": "t", "reference": ref,
+                              "tests": [("a", test), ("b", ref)]}], scale=False)
+    assert len(fig.axes) == 6 and fig.axes[4].get_xlabel() == "largest 1 % of white"
 
 
 def test_sweep_knob_label_reads_recipe_symbols_as_maths():
@@ -479,3 +486,21 @@ def test_grouped_bars_mark_bounds_apart_from_measurements():
     assert hatched == [pytest.approx(3.14)]
     with pytest.raises(ValueError, match="bounds must hold"):
         plots.grouped_bars(v, ["a", "b"], ["s", "t"], bounds=[["", ">"], ["", ""]])
+
+
+def test_ratio_bars_stand_on_one():
+    """Fig 9.1: size ratios on a log axis grew from its arbitrary bottom, so 0.6 rose like a
+    gain. With base=1 a bar runs from 1 to its value: down for a ratio below 1, up above."""
+    fig = plots.grouped_bars(np.array([[0.6, 3.0], [1.5, 0.9]]), ["a", "b"], ["x", "y"],
+                             logy=True, base=1.0, scale=False)
+    ax = fig.axes[0]
+    bars = sorted((p for p in ax.patches), key=lambda p: p.get_x())
+    ends = {round(p.get_y() + p.get_height(), 6) for p in bars}
+    assert all(p.get_y() == pytest.approx(1.0) for p in bars)
+    assert ends == {0.6, 3.0, 1.5, 0.9}
+    assert [p.get_height() < 0 for p in bars] == [True, False, False, True]
+    assert any(np.allclose(ln.get_ydata(), 1.0) for ln in ax.lines)  # the line at 1
+    lo, hi = ax.get_ylim()
+    assert lo < 0.6 and hi > 3.0
+    labels = sorted(t.get_text() for t in ax.texts if t.get_text())
+    assert labels == ["0.6", "0.9", "1.5", "3"]
