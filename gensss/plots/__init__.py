@@ -100,7 +100,7 @@ from .renders import (
     transport_cost_figure,
 )
 from .scatter import accuracy_vs_time, cost_scatter
-from .tables import Markdown, markdown_table, readable
+from .tables import Markdown, markdown_table, numbers, readable
 
 __all__ = [
     "Markdown",
@@ -126,6 +126,7 @@ __all__ = [
     "gene_landscape",
     "grouped_bars",
     "markdown_table",
+    "numbers",
     "material_label",
     "matrix_image",
     "matrix_pair",

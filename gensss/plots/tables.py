@@ -63,6 +63,20 @@ _INF = re.compile(r"(?<![\w.])([-−]?)inf(?!\w)")
 _VERBATIM = re.compile(r"(`[^`]*`|\$[^$]*\$)")
 
 
+def numbers(values: Iterable, digits: int = 3) -> list[str]:
+    """Numbers that share a table column, all in one format with ``digits`` significant
+    digits: scientific ("9.64e-05") for all where any nonzero one is below 1e-3 or at least
+    10^digits, else fixed ("0.00131", "12.0"); NaN and inf as :func:`cell` writes them.
+    (Cell by cell, "9.64e-05" stood beside "0.000131" in one column.)"""
+    import math
+
+    v = [float(x) for x in values]
+    mags = [abs(x) for x in v if math.isfinite(x) and x != 0]
+    sci = bool(mags) and (min(mags) < 1e-3 or max(mags) >= 10 ** digits)
+    return [cell(x) if not math.isfinite(x) else f"{x:.{digits - 1}e}" if sci
+            else f"{x:#.{digits}g}" for x in v]
+
+
 def cell(value, names: Iterable[str] = ()) -> str:
     """One table cell as the book writes it: :func:`readable` (``names`` with the recipes'),
     a signed zero as 0 ("-0.0 %" -> "0.0 %"), ``inf`` as ∞, ``|`` escaped, on one line, and

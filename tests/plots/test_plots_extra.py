@@ -504,3 +504,13 @@ def test_ratio_bars_stand_on_one():
     assert lo < 0.6 and hi > 3.0
     labels = sorted(t.get_text() for t in ax.texts if t.get_text())
     assert labels == ["0.6", "0.9", "1.5", "3"]
+
+
+def test_numbers_of_one_column_share_a_format():
+    """Table 7.1 wrote "9.64e-05" beside "0.000131" in one column, Table 10.1 "0.0002" beside
+    six digits: one format per column, chosen by its smallest and largest magnitude."""
+    assert plots.numbers([9.64e-05, 0.000131]) == ["9.64e-05", "1.31e-04"]
+    assert plots.numbers([0.0002, 0.00131, 0.5]) == ["2.00e-04", "1.31e-03", "5.00e-01"]
+    assert plots.numbers([0.0012, 0.5, 12]) == ["0.00120", "0.500", "12.0"]
+    assert plots.numbers([1.0, 1234.0]) == ["1.00e+00", "1.23e+03"]
+    assert plots.numbers([0.0, 0.25, float("inf")]) == ["0.00", "0.250", "∞"]
