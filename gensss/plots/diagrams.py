@@ -169,7 +169,8 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
             _scale_label(fa[j], _signed(fa[j], st["f"][j], f"$f_{{{j + 1}}}(x_i)$", margin=edge))
             _scale_label(ha[j], _signed(ha[j], st["h"][j], f"$h_{{{j + 1}}}(d)$", log=True))
         fa[0].set_ylabel(f"4. K = {K} rounds\nof rank-1 SVD", fontsize=7)
-        _arrow(fig, a_t, fa[min(K - 1, ncol // 2)], xy_a=(0.5, 0.0), xy_b=(0.5, 1.0))
+        # from under R''s "d" label to above f_j's title (it ran from the one onto the other)
+        _arrow(fig, a_t, fa[min(K - 1, ncol // 2)], xy_a=(0.5, -0.2), xy_b=(0.5, 1.2))
         bot = gs[3, :].subgridspec(1, 4, wspace=0.3)
         a_rec = fig.add_subplot(bot[0, 0])
         a_err = fig.add_subplot(bot[0, 1])
@@ -189,8 +190,9 @@ def framework(st: dict, *, scale: str | bool | None = None) -> Figure:
         a_am.imshow(srgb(_hwc(st["albedo_after"][K - 1], name="albedo_after"), ex))
         _image_axes(a_am, f"albedo, K = {K}")
         a_am.set_xlabel(f"RMSE {float(st['rmse'][K - 1]):.3g}", fontsize=7)
-        # from under h_j's ±label to above the reconstruction's title
-        _arrow(fig, ha[min(K - 1, ncol // 2)], a_rec, xy_a=(0.5, -0.12), xy_b=(0.5, 1.12))
+        # from under h_j's ±label to the right end of the reconstruction's title (clear of
+        # it, and of h_1's ±label above it)
+        _arrow(fig, ha[min(K - 1, ncol // 2)], a_rec, xy_a=(0.5, -0.12), xy_b=(1.0, 1.16))
     return scale_badge(fig, _input_scale(scale, st))
 
 

@@ -117,3 +117,25 @@ def test_error_chain_rmse_axis_labels_between_decades():
     shown = [float(t.get_text()) for t in ax.yaxis.get_ticklabels(minor=True)
              if t.get_text() and lo <= float(t.get_text()) < hi]
     assert shown, "no labelled tick beside the original-domain curve"
+
+
+def test_framework_arrows_end_clear_of_text():
+    """Fig 1.5's arrow from R'' ran from its "d" label onto f_j's title, and the one into the
+    reconstruction ended on its title: every arrow's head now lies outside every text."""
+    from matplotlib.patches import ConnectionPatch
+
+    fig = plots.framework(_stages(), scale=False)
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    texts = [t for ax in fig.axes for t in (ax.title, ax.xaxis.label, ax.yaxis.label, *ax.texts)
+             if t.get_text()]
+    # each arrow's head: the last vertices of its path (the closing one is a code, not a
+    # point), in pixels
+    heads = [p.get_transform().transform(p.get_path().vertices[-6:-1])
+             for p in fig.artists if isinstance(p, ConnectionPatch)]
+    assert len(heads) >= 4
+    for head in heads:
+        for t in texts:
+            box = t.get_window_extent(r)
+            assert not any(box.contains(x, y) for x, y in head), \
+                f"an arrow ends on {t.get_text()!r}"
