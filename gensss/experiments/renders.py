@@ -970,9 +970,11 @@ def findings(scale: str | None = None) -> dict:
             verdict(len(wins) == len(ms)), src + ("fig11" if key == "subedit" else "fig14"),
             "image RMSE in linear radiance (ours) against the paper's image RMSE; "
             + ", ".join(ms)))
+    def plausible(r):  # our criterion, on one material's render
+        return r["psnr"] >= PLAUSIBLE_PSNR and r["delta_e_mean"] <= PLAUSIBLE_DE
+
     k1 = {n: r for n, v in f10["materials"].items() for r in v["rows"] if r["K"] == 1}
-    off = [n for n, r in k1.items()
-           if not (r["psnr"] >= PLAUSIBLE_PSNR and r["delta_e_mean"] <= PLAUSIBLE_DE)]
+    off = [n for n, r in k1.items() if not plausible(r)]
     rows.append(_ledger.row(
         "Fig. 10: K = 1 already gives a plausible image",
         "PSNR " + ", ".join(f"{FIG10[n][1][3]:.2f}" for n in FIG10) + " dB",
@@ -996,9 +998,7 @@ def findings(scale: str | None = None) -> dict:
     return {"scale": sc, "fig10": f10, "fig11": f11, "fig14": f14, "fig16": f16,
             "k1": {n: {"psnr": r["psnr"], "delta_e_mean": r["delta_e_mean"]}
                    for n, r in k1.items()}, "k1_not_plausible": off,
-            "plausible_from": {n: next((r["K"] for r in sorted(v["rows"], key=lambda r: r["K"])
-                                        if r["psnr"] >= PLAUSIBLE_PSNR
-                                        and r["delta_e_mean"] <= PLAUSIBLE_DE), None)
+            "plausible_from": {n: min((r["K"] for r in v["rows"] if plausible(r)), default=None)
                                for n, v in f10["materials"].items()},
             "verdicts": rows}
 

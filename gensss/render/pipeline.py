@@ -548,6 +548,14 @@ def _jacobian(mi, shape, uvn, Wc, Hc):
     return c.sum(0) / np.maximum(ok.sum(0), 1)
 
 
+def _transmitted(mi, cos_i, eta: float):
+    """1 − F(cos θ_i): the share of light arriving at cos θ_i that the dielectric interface
+    of relative index ``eta`` lets in (``fresnel_in``; a cosine below 0 is taken as 0)."""
+    import drjit as dr
+
+    return 1.0 - mi.fresnel(dr.maximum(cos_i, 0.0), eta)[0]
+
+
 def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, seed, log):
     import drjit as dr
 
@@ -569,7 +577,7 @@ def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, 
         lit = lit & ~occ
     w = spec * cos_i
     if do_fin:
-        w = w * (1.0 - mi.fresnel(dr.maximum(cos_i, 0.0), eta)[0])
+        w = w * _transmitted(mi, cos_i, eta)
     Ed = dr.select(lit, w, 0.0)
     Ei = np.zeros((3, n))
     if integ is not None:
@@ -585,7 +593,7 @@ def _irr_jit(mi, world, shape, light, uvn, eta, do_shadow, do_fin, integ, ispp, 
         L, _, _ = integ.sample(world, sampler, ray)
         L = mi.Color3f(L)
         if do_fin:
-            L = L * (1.0 - mi.fresnel(mi.Frame3f.cos_theta(wl), eta)[0])
+            L = L * _transmitted(mi, mi.Frame3f.cos_theta(wl), eta)
         Lb = _np(L).reshape(3, nv, ispp).mean(axis=2) * math.pi
         Ei[:, idx_valid] = Lb
         log.indirect_rays += m
@@ -1013,7 +1021,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
             log.shadow_rays += int(np.count_nonzero(np.array(lit)))
             w = spec * cos_i
             if fresnel_in:
-                w = w * (1.0 - mi.fresnel(dr.maximum(cos_i, 0.0), eta)[0])
+                w = w * _transmitted(mi, cos_i, eta)
             w = dr.select(lit & ~occ, w, 0.0) / m
             E += w
             grey = (w[0] + w[1] + w[2]) / 3
