@@ -1,31 +1,17 @@
 #!/usr/bin/env python
 """Build the gensss book: execute the chapters (cached), then write the HTML book.
 
-Usage::
-
     python book/build.py [--scale smoke|standard|paper] [--chapters NAME ...] [--force]
-                         [--out _book] [--project DIR] [--cache DIR]
-                         [--renderer auto|quarto|nbconvert] [--timeout SECONDS] [--jobs N]
+                         [--jobs N] [--renderer auto|quarto|nbconvert] [--out DIR] [...]
 
-Scale: ``--scale``, else ``$GENSSS_SCALE``, else ``standard``. Each notebook of ``_quarto.yml``
-runs in its own ``python3`` kernel (nbclient, over IPC sockets) with ``GENSSS_SCALE`` set, in
-the notebook's folder ``book/`` (as Quarto's ``execute-dir: file`` and JupyterLab do),
-``--jobs`` kernels at once (default one per core, at most 4; each then gets ``OMP_NUM_THREADS``
-= its share of the cores, and a result two chapters need is computed once, see ``execute``),
-except a chapter whose metadata says ``{"gensss": {"alone": true}}``: it runs by itself.
-Executed notebooks are cached in ``book/.cache/<scale>/`` and run again when their cells, any
-file of the package (all sub-packages), the recipes, the data they read (the sidecars in
-``data-synth/cache/<scale>/`` matching the metadata ``{"gensss": {"data": [...]}}``, default
-``*.json``, not the result cache's files in ``models/``, whose keys hold code and data already;
-each sidecar holds its array's SHA-256, hashed after the build so that data a chapter writes
-does not re-run it), the scale or the execution settings changed. Rendering: Quarto where
-a ``quarto`` command exists, else nbconvert with the template ``book/templates/book/``, applying
-the ``#|`` options (label, fig-cap, tbl-cap, fig-alt, echo, code-fold, code-summary, output,
-include), per-chapter figure/table numbers, ``@fig-``/``@tbl-``/``@sec-`` references, ``[@key]``
-citations (pybtex), MathJax from PyPI (no CDN) and the appendix "Reproduce this book". A chapter
-that raises stops the build (exit 1) naming chapter, cell and traceback; pages are swapped in
-only when all rendered; SIGTERM/SIGINT end the kernel, remove partial files and exit 143/130
-saying what was not written. No gensss import: a broken package must show up as a failing
+Each notebook of ``_quarto.yml`` runs in a fresh ``python3`` kernel (nbclient, IPC sockets) in
+the notebook's folder with ``GENSSS_SCALE`` set, ``--jobs`` at once, except that a chapter
+whose metadata says ``{"gensss": {"alone": true}}`` runs by itself. Executed notebooks are
+cached in ``book/.cache/<scale>/``, keyed by their cells, every file of the package, the
+recipes, the data sidecars they read, the scale and the execution settings. Quarto renders
+where a ``quarto`` command exists, else nbconvert with the template ``book/templates/book/``
+and what Quarto would do for the ``#|`` options, cross-references and citations used here
+(README, "The two commands"). No gensss import: a broken package must show up as a failing
 chapter, with its traceback.
 """
 
@@ -57,7 +43,6 @@ import nbformat
 import yaml
 
 SCALES = ("smoke", "standard", "paper")  # = gensss.scale.SCALES (tested; see docstring)
-DEFAULT_SCALE = "standard"
 DEFAULT_TIMEOUT = {"smoke": 900, "standard": 4 * 3600, "paper": 48 * 3600}  # per cell
 EXEC_VERSION = 1  # in every cache key: bump when kernel, cwd or environment change
 KERNEL = "python3"
@@ -83,7 +68,6 @@ _BREAK = re.compile(r"(?<=[A-Za-z0-9][._])(?=[A-Za-z_])|(?<=\w)(?=\()")
 # between MathJax's box and a ")" after it (Chromium breaks there, a word joiner or not).
 _MATH_EDGE = re.compile(r"(`+)[^`]*?\1|"
                         r"[(\[]?(?<![\\$])\$[^$\s](?:[^$\n]*?[^$\s\\])?\$(?![$\d])[)\],.;:]*")
-_TODO: dict = {}  # what an interrupted build has not written (main reports it)
 
 
 class BuildError(RuntimeError):
@@ -91,7 +75,9 @@ class BuildError(RuntimeError):
 
 
 class Interrupted(BaseException):
-    """SIGTERM or SIGINT arrived (``args[0]`` is the signal number)."""
+    """SIGTERM or SIGINT arrived (``args[0]`` is the signal number); ``unwritten`` says what
+    the build had not written yet."""
+    unwritten = "no chapter", "folder"
 
 
 @dataclass
@@ -132,29 +118,26 @@ def load_project(root: Path) -> Project:
     cfg = yaml.safe_load((root / "_quarto.yml").read_text()) or {}
     book, chapters = cfg.get("book") or {}, []
 
-    def walk(items, part):
+    def entries(items, part):  # (path, part) of each chapter; a part holds chapters
         for item in items or []:
             if isinstance(item, dict) and "part" in item:
-                walk(item.get("chapters"), str(item["part"]))
-                continue
-            rel = item if isinstance(item, str) else item.get("href") if isinstance(item, dict) \
-                else None
-            if rel is None:
-                raise BuildError(f"_quarto.yml: cannot read chapter entry {item!r}")
-            if not (root / rel).is_file():
-                raise BuildError(f"_quarto.yml lists chapter {rel!r}, but {root / rel} does not "
-                                 "exist")
-            ch = Chapter(rel, root / rel, part=part)
-            heading = next((m for m in _HEADING.finditer(
-                "\n".join(c.source for c in ch.cells() if c.cell_type == "markdown"))
-                if len(m.group(1)) == 1), None)
-            ch.title = heading.group(2) if heading else ch.stem
-            if not heading or ".unnumbered" not in (heading.group(3) or ""):
-                ch.number = 1 + sum(c.number is not None for c in chapters)
-            chapters.append(ch)
+                yield from entries(item.get("chapters"), str(item["part"]))
+            else:
+                yield item.get("href") if isinstance(item, dict) else item, part
 
-    walk(book.get("chapters"), None)
-    walk(book.get("appendices"), "Appendices")
+    for rel, part in [*entries(book.get("chapters"), None),
+                      *entries(book.get("appendices"), "Appendices")]:
+        if not isinstance(rel, str) or not (root / rel).is_file():
+            raise BuildError(f"_quarto.yml lists chapter {rel!r}, but {root / str(rel)} is "
+                             "not a file" if isinstance(rel, str) else
+                             f"_quarto.yml: cannot read chapter entry {rel!r}")
+        ch = Chapter(rel, root / rel, part=part)
+        heading = next((m for m in _HEADING.finditer("\n".join(
+            c.source for c in ch.cells() if c.cell_type == "markdown")) if m[1] == "#"), None)
+        ch.title = heading[2] if heading else ch.stem
+        if not heading or ".unnumbered" not in (heading[3] or ""):
+            ch.number = 1 + sum(c.number is not None for c in chapters)
+        chapters.append(ch)
     if not chapters:
         raise BuildError(f"{root / '_quarto.yml'}: book: chapters: lists no chapter")
     if len({c.stem for c in chapters}) < len(chapters):
@@ -167,14 +150,13 @@ def load_project(root: Path) -> Project:
 
 def read_markdown(path: Path) -> str:
     """A .md/.qmd page without front matter and comments, ``{{< include >}}`` resolved."""
-    text = re.sub(r"\A---\n.*?\n---[^\n]*\n+", "", path.read_text(), flags=re.S)
+    text = re.sub(r"\A---\n.*?\n---[^\n]*\n+|<!--.*?-->\s*", "", path.read_text(), flags=re.S)
 
     def include(m):
-        if not (path.parent / m.group(1)).is_file():
-            raise BuildError(f"{path}: {{{{< include {m.group(1)} >}}}}: no such file")
-        return read_markdown(path.parent / m.group(1))
+        if not (path.parent / m[1]).is_file():
+            raise BuildError(f"{path}: {{{{< include {m[1]} >}}}}: no such file")
+        return read_markdown(path.parent / m[1])
 
-    text = re.sub(r"<!--.*?-->\s*", "", text, flags=re.S)
     return re.sub(r"^\{\{<\s*include\s+(\S+)\s*>\}\}\s*$", include, text, flags=re.M)
 
 
@@ -182,16 +164,14 @@ def split_options(source: str) -> tuple[dict, str]:
     """Quarto ``#|`` options at the top of a code cell, and the source without them."""
     lines = source.splitlines()
     n = next((i for i, line in enumerate(lines) if not _OPTION.match(line)), len(lines))
-    if n == 0:
-        return {}, source
-    head = "\n".join(_OPTION.match(line).group(1) for line in lines[:n])
+    head = "\n".join(_OPTION.match(line)[1] for line in lines[:n])
     try:
         opts = yaml.safe_load(head) or {}
     except yaml.YAMLError as exc:
         raise BuildError(f"cannot read the #| cell options:\n{head}\n{exc}") from None
     if not isinstance(opts, dict):
         raise BuildError(f"#| cell options must be 'key: value' lines, got {head!r}")
-    return opts, "\n".join(lines[n:]).lstrip("\n")
+    return (opts, "\n".join(lines[n:]).lstrip("\n")) if n else ({}, source)
 
 
 # --------------------------------------------------------------------------- cache keys
@@ -202,11 +182,6 @@ def _sha(parts) -> str:
     for p in parts:
         h.update((p if isinstance(p, bytes) else str(p).encode()) + b"\0")
     return h.hexdigest()
-
-
-def notebook_hash(nb) -> str:
-    kernel = nb.metadata.get("kernelspec", {}).get("name", KERNEL)
-    return _sha([kernel] + [f"{c.cell_type}\n{c.source}" for c in nb.cells])
 
 
 def package_dir() -> Path:
@@ -233,6 +208,12 @@ def data_patterns(nb) -> list[str]:
     return [pats] if isinstance(pats, str) else list(pats)
 
 
+def chapter_key(nb, common: dict, data_dir: Path) -> dict:
+    kernel = nb.metadata.get("kernelspec", {}).get("name", KERNEL)
+    return {"notebook": _sha([kernel] + [f"{c.cell_type}\n{c.source}" for c in nb.cells]),
+            **common, "data": data_hash(data_dir, data_patterns(nb))}
+
+
 # --------------------------------------------------------------------------- execution
 
 
@@ -241,8 +222,7 @@ class Execution(threading.Thread):
     SIGTERM/SIGINT reach our handlers in the main thread (nbclient installs its own on the
     main thread only), and so that several chapters can run at once (``--jobs``)."""
 
-    def __init__(self, ch: Chapter, scale: str, timeout: int, progress=True, lane=0,
-                 threads: int | None = None):
+    def __init__(self, ch: Chapter, scale: str, timeout: int, progress, lane, threads):
         from nbclient import NotebookClient
         from tqdm import tqdm
         from traitlets.config import Config
@@ -251,16 +231,15 @@ class Execution(threading.Thread):
         self.ch, self.scale, self.timeout, self.lane = ch, scale, timeout, lane
         self.nb, self.cell, self.exc = nbformat.read(ch.path, as_version=4), None, None
         # The inline backend by name: an inherited MPLBACKEND=Agg would make plt.show() silent.
-        self.env = dict(os.environ, GENSSS_SCALE=scale, JUPYTER_PLATFORM_DIRS="1",
-                        MPLBACKEND="module://matplotlib_inline.backend_inline")
+        env = dict(os.environ, GENSSS_SCALE=scale, JUPYTER_PLATFORM_DIRS="1",
+                   MPLBACKEND="module://matplotlib_inline.backend_inline")
         if threads:  # kernels side by side share the cores (a user's own setting stays)
-            self.env.setdefault("OMP_NUM_THREADS", str(threads))
+            env.setdefault("OMP_NUM_THREADS", str(threads))
         self.bar = tqdm(total=sum(c.cell_type == "code" for c in self.nb.cells), position=lane,
                         desc=f"{ch.rel} [{scale}]", unit="cell", file=sys.stderr,
                         disable=not progress, dynamic_ncols=True)
-        # The kernel talks over IPC sockets in a folder of its own: a TCP port is picked,
-        # released and only then bound by the kernel, so kernels started at the same moment
-        # (side by side here, another build, a test worker) can take each other's port and die.
+        # IPC sockets in a folder of its own: a TCP port is picked, released and only then
+        # bound by the kernel, so kernels started at once could take each other's port.
         self.sockets = tempfile.mkdtemp(prefix="gensss-kernel-")
         self.client = NotebookClient(
             self.nb, kernel_name=KERNEL, timeout=timeout, allow_errors=False,
@@ -268,18 +247,18 @@ class Execution(threading.Thread):
             record_timing=True, resources={"metadata": {"path": str(ch.path.parent)}},
             on_cell_start=lambda cell_index, **_: setattr(self, "cell", cell_index),
             on_cell_executed=lambda **_: self.bar.update(1))
-        self.t0 = time.perf_counter()
+        self.run = lambda: self._run(env, time.perf_counter())
         self.start()
 
-    def run(self):
+    def _run(self, env, t0):
         try:
-            self.client.execute(env=self.env)
+            self.client.execute(env=env)
         except BaseException as exc:  # handed to the main thread
             self.exc = exc
         finally:  # a kernel that failed to start left nbclient's exit hook behind
             atexit.unregister(self.client._cleanup_kernel)
             shutil.rmtree(self.sockets, ignore_errors=True)
-        self.seconds = time.perf_counter() - self.t0
+        self.seconds = time.perf_counter() - t0
 
     def kill(self):
         """End the kernel and its children (jupyter_client gives it its own session)."""
@@ -310,9 +289,9 @@ class Execution(threading.Thread):
             label = split_options(self.nb.cells[self.cell].source)[0].get("label")
             n = sum(c.cell_type == "code" for c in self.nb.cells[: self.cell + 1])
             where = f"cell {self.cell} (code cell {n})" + (f" ({label})" if label else "")
-        tb = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(self.exc))
-        raise BuildError(f"chapter {self.ch.rel} {kind[type(self.exc)]} in {where}\n{'-' * 70}\n"
-                         f"{tb}\n{'-' * 70}\nFix the chapter or the code it calls; run it alone "
+        tb, rule = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", str(self.exc)), "-" * 70
+        raise BuildError(f"chapter {self.ch.rel} {kind[type(self.exc)]} in {where}\n{rule}\n"
+                         f"{tb}\n{rule}\nFix the chapter or the code it calls; run it alone "
                          f"with `python book/build.py --scale {self.scale} --chapters "
                          f"{self.ch.stem}`.")
 
@@ -353,20 +332,17 @@ def collect_refs(project: Project, notebooks: dict) -> dict[str, tuple[str, str]
     for ch in project.chapters:
         counts = {"fig": 0, "tbl": 0}
         for cell in ch.cells(notebooks.get(ch.rel)):
-            if cell.cell_type == "code":
-                opts = split_options(cell.source)[0]
-                label = str(opts.get("label", ""))
-                kind = label.split("-", 1)[0]
-                if kind in counts and opts.get("include", True) is not False:
-                    counts[kind] += 1
-                    n = f"{ch.number}.{counts[kind]}" if ch.number else str(counts[kind])
-                    refs[label] = (ch.page, ("Figure " if kind == "fig" else "Table ") + n)
-                continue
-            for m in _HEADING.finditer(cell.source):
-                for tok in (m.group(3) or "").split():
+            opts = split_options(cell.source)[0] if cell.cell_type == "code" else {}
+            label = str(opts.get("label", ""))
+            if label[:3] in counts and opts.get("include", True) is not False:
+                counts[label[:3]] += 1
+                n = f"{ch.number}.{counts[label[:3]]}" if ch.number else counts[label[:3]]
+                refs[label] = (ch.page, f"{'Figure' if label[0] == 'f' else 'Table'} {n}")
+            for m in _HEADING.finditer(cell.source) if cell.cell_type == "markdown" else ():
+                for tok in (m[3] or "").split():
                     if tok.startswith("#sec-"):  # Quarto calls a chapter's heading "Chapter N"
-                        refs[tok[1:]] = (ch.page, f"Chapter {ch.number}" if len(m.group(1)) == 1
-                                         and ch.number else f"Section {m.group(2)}")
+                        refs[tok[1:]] = (ch.page, f"Chapter {ch.number}" if m[1] == "#"
+                                         and ch.number else f"Section {m[2]}")
     return refs
 
 
@@ -405,38 +381,34 @@ class Resolver:
     def __call__(self, text: str) -> str:
         """Outside code fences: heading ids as empty spans (the heading stays markdown)."""
         def heading(m):
-            ids = [a[1:] for a in (m.group(3) or "").split() if a.startswith("#")]
-            return m.group(1) + " " + "".join(f'<span id="{html.escape(i)}"></span>'
-                                              for i in ids) + m.group(2)
+            return m[1] + " " + "".join(f'<span id="{html.escape(a[1:])}"></span>'
+                                        for a in (m[3] or "").split() if a[0] == "#") + m[2]
 
-        parts, end = [], 0
-        for m in [*_FENCE.finditer(text), None]:
-            parts.append(self.inline(_HEADING.sub(heading, text[end:m.start() if m else None])))
-            parts.append(m.group(0) if m else "")
-            end = m and m.end()
+        parts = re.split(f"({_FENCE.pattern})", text, flags=_FENCE.flags)
+        parts[::2] = [self.inline(_HEADING.sub(heading, p)) for p in parts[::2]]
         return "".join(parts)
 
     def inline(self, text: str) -> str:
         def xref(m):
-            label = f"{m.group(1).lower()}-{m.group(2)}"
+            label = f"{m[1].lower()}-{m[2]}"
             if label not in self.refs:
                 self.warn(f"{self.ch.page}: unresolved cross-reference @{label}")
                 return f"**?@{label}**"
             page, ref = self.refs[label]
-            ref = ref[0].upper() + ref[1:] if m.group(1)[0].isupper() else ref
+            ref = ref[0].upper() + ref[1:] if m[1][0].isupper() else ref
             return f"[{ref}]({'' if page == self.ch.page else page}#{label})"
 
         def group(m):
-            keys = re.findall(r"-?@([\w:.\-]*\w)", m.group(1))
+            keys = re.findall(r"-?@([\w:.\-]*\w)", m[1])
             for k in (missing := [k for k in keys if k not in self.bib.entries]):
                 self.warn(f"{self.ch.page}: citation @{k} is not in the bibliography")
-            return m.group(0) if missing else "(" + "; ".join(map(self._cite, keys)) + ")"
+            return m[0] if missing else "(" + "; ".join(map(self._cite, keys)) + ")"
 
         text = _MATH_EDGE.sub(lambda m: m[0] if m[1] or not (m[0][0] in "([" or m[0][-1] in
                               ")],.;:") else f'<span class="nowrap">{m[0]}</span>', text)
         text = _CITE_GROUP.sub(group, _XREF.sub(xref, text))
-        return _CITE_BARE.sub(lambda m: self._cite(m.group(1), True)
-                              if m.group(1) in self.bib.entries else m.group(0), text)
+        return _CITE_BARE.sub(lambda m: self._cite(m[1], True) if m[1] in self.bib.entries
+                              else m[0], text)
 
     def _cite(self, key, narrative=False):
         self.cited += [key] if key not in self.cited else []
@@ -446,7 +418,7 @@ class Resolver:
 # --------------------------------------------------------------------------- rendering
 
 
-def prepare_notebook(cells, ch: Chapter, refs, resolver, warn, fold):
+def prepare_cells(cells, ch: Chapter, refs, resolver, warn, fold):
     """The chapter's cells with the Quarto cell options applied, for the template."""
     from nbconvert.filters import markdown2html
 
@@ -468,8 +440,7 @@ def prepare_notebook(cells, ch: Chapter, refs, resolver, warn, fold):
                 o.data["text/markdown"] = resolver(o.data["text/markdown"])
         meta = {"fold": opts.get("code-fold", fold), "summary": opts.get("code-summary", "Code")}
         label = str(opts.get("label", ""))
-        kind = {"fig": "figure", "tbl": "table"}.get(label.split("-")[0])
-        if kind:
+        if kind := {"fig": "figure", "tbl": "table"}.get(label[:3]):
             cap = str(opts.get(label[:3] + "-cap", "")).strip()
             body = markdown2html(resolver.inline(cap)).strip()
             meta.update(kind=kind, label=label, number=refs[label][1] + (":" if cap else ""),
@@ -498,17 +469,16 @@ def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, 
     chs, stamp = project.chapters, dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     for i, ch in enumerate(chs):
         resolver = Resolver(refs, bib, ch, warn)
-        cells = prepare_notebook(ch.cells(notebooks.get(ch.rel)), ch, refs, resolver, warn, fold)
+        cells = prepare_cells(ch.cells(notebooks.get(ch.rel)), ch, refs, resolver, warn, fold)
         book = {"scale": scale, "project": project, "chapter": ch, "chapters": chs,
-                "prev": chs[i - 1] if i else None, "next": chs[i + 1] if i + 1 < len(chs)
-                else None, "stamp": stamp, "mathjax": MATHJAX, "notice": notices.get(ch.rel),
+                "prev": chs[i - 1] if i else None, "next": (chs[i + 1:] or [None])[0],
+                "stamp": stamp, "mathjax": MATHJAX, "notice": notices.get(ch.rel),
                 "references": bib.references(resolver.cited)}
         nb = nbformat.v4.new_notebook(cells=cells, metadata=notebooks[ch.rel].metadata
                                       if ch.is_notebook else {})
         body, _ = exporter.from_notebook_node(nb, resources={"book": book})
         body = _NUM_TD.sub(r'<td class="num">\1</td>', body)
-        body = _TEXT_TD.sub(_wrappable, body)
-        (dest / ch.page).write_text(body)
+        (dest / ch.page).write_text(_TEXT_TD.sub(_wrappable, body))
     css = (TEMPLATES / "book" / "style.css").read_text()
     (dest / "style.css").write_text(css + HtmlFormatter().get_style_defs(".highlight"))
     copy_mathjax(dest)
@@ -516,9 +486,10 @@ def render_nbconvert(project: Project, notebooks: dict, scale: str, dest: Path, 
 
 def _wrappable(m) -> str:
     """A text cell whose long identifiers (module paths, calls) may wrap: one held a table of
-    text wider than its column, its scrollbar at the table's foot."""
-    parts = re.split(r"(<[^>]*>)", m.group(1))  # (tags and their attributes stay as they are)
-    parts[::2] = [_LONG.sub(lambda t: _BREAK.sub("<wbr>", t.group(0)), p) for p in parts[::2]]
+    text wider than its column, its scrollbar at the table's foot (CSS overflow-wrap: anywhere
+    broke every word of the table's narrowed columns instead)."""
+    parts = re.split(r"(<[^>]*>)", m[1])  # (tags and their attributes stay as they are)
+    parts[::2] = [_LONG.sub(lambda t: _BREAK.sub("<wbr>", t[0]), p) for p in parts[::2]]
     return "<td>" + "".join(parts) + "</td>"
 
 
@@ -539,10 +510,11 @@ def render_quarto(quarto: str, project: Project, notebooks: dict, scale: str, de
         stage, cfg = Path(tmp), copy.deepcopy(project.config)
         cfg.setdefault("execute", {})["enabled"] = False
         cfg.setdefault("project", {})["output-dir"] = "_stage_out"
-        for d in {Path(c.rel).parent for c in project.chapters if c.text is None} - {Path(".")} | \
-                {b.parent.relative_to(project.root) for b in project.bibliography} - {Path(".")}:
-            shutil.copytree(project.root / d, stage / d, dirs_exist_ok=True,
-                            ignore=shutil.ignore_patterns(".cache", "*.pyc", "__pycache__"))
+        for d in {Path(c.rel).parent for c in project.chapters if c.text is None} | \
+                {b.parent.relative_to(project.root) for b in project.bibliography}:
+            if d != Path("."):
+                shutil.copytree(project.root / d, stage / d, dirs_exist_ok=True,
+                                ignore=shutil.ignore_patterns(".cache", "*.pyc", "__pycache__"))
         for ch in project.chapters:
             (stage / ch.rel).parent.mkdir(parents=True, exist_ok=True)
             if ch.is_notebook:
@@ -607,11 +579,6 @@ def _write(path: Path, text: str | None = None, nb=None):
         tmp.unlink(missing_ok=True)
 
 
-def default_jobs() -> int:
-    """Kernels at once: one per core, at most four (each holds up to 1.5 GiB)."""
-    return max(1, min(4, os.cpu_count() or 1))
-
-
 def _select(project: Project, names: list[str] | None) -> list[Chapter]:
     chosen = []
     for name in names or []:
@@ -642,19 +609,18 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     # sidecar only when it runs, so a changed recipe must itself trigger the run.
     common = {"package": package_hash(pkg), "scale": scale, "exec": EXEC_VERSION,
               "recipes": data_hash(pkg.parent / "data-synth" / "materials", ["**/*"])}
-    selected, warnings = _select(project, chapters), []
+    selected, warnings, notebooks, notices, cached, why, todo = \
+        _select(project, chapters), [], {}, {}, [], {}, {}
 
     def warn(msg):
         warnings.append(msg)
         print(f"warning: {msg}", file=sys.stderr)
 
-    notebooks, notices, cached, why, todo = {}, {}, [], {}, {}
     for ch in filter(lambda c: c.is_notebook, project.chapters):
         src = nbformat.read(ch.path, as_version=4)
         ch.alone = bool(src.metadata.get("gensss", {}).get("alone"))
-        key = {"notebook": notebook_hash(src), **common,
-               "data": data_hash(data_dir, data_patterns(src))}
-        entry, stored = manifest["chapters"].get(ch.rel), cache / f"{ch.stem}.ipynb"
+        key, stored = chapter_key(src, common, data_dir), cache / f"{ch.stem}.ipynb"
+        entry = manifest["chapters"].get(ch.rel)
         if entry is not None and entry.get("key") == key and stored.is_file():
             notebooks[ch.rel] = nbformat.read(stored, as_version=4)
             cached.append(ch.rel)
@@ -668,7 +634,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
                     k for k in key if entry.get("key", {}).get(k) != key[k])
             todo[ch.rel] = (ch, key, stored, data_patterns(src))
             manifest["chapters"].pop(ch.rel, None)
-    _TODO.update(chapters=list(todo), out=out)
+    Interrupted.unwritten = list(todo), out
     save()
 
     def finished(ch, nb, seconds):
@@ -678,10 +644,11 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
                                         "jobs": 1 if ch.alone else jobs,
                                         "executed": dt.datetime.now().isoformat("T", "seconds")}
         save()
-        _TODO["chapters"].remove(ch.rel)
+        Interrupted.unwritten[0].remove(ch.rel)
         log(f"executed {ch.rel} in {seconds:.1f} s ({why[ch.rel]})")
 
-    jobs, t0 = min(jobs or default_jobs(), max(1, len(todo))), time.perf_counter()
+    jobs = min(jobs or max(1, min(4, os.cpu_count() or 1)), max(1, len(todo)))
+    t0 = time.perf_counter()
     execute([t[0] for t in todo.values()], scale, timeout or DEFAULT_TIMEOUT[scale], jobs,
             progress, finished)
     if todo:
@@ -712,7 +679,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
         shutil.rmtree(old, ignore_errors=True)
     finally:
         shutil.rmtree(tmp_out, ignore_errors=True)
-    _TODO.clear()
+    Interrupted.unwritten = [], None
     report = {"scale": scale, "out": str(out), "executed": list(todo), "cached": cached,
               "why": why, "renderer": "quarto" if quarto else "nbconvert", "warnings": warnings}
     log(f"book: {len(todo)} executed, {len(cached)} cached, "
@@ -738,13 +705,13 @@ def main(argv=None) -> int:
     add("--report", type=Path, help="write a JSON build report here")
     add("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    scale = args.scale or os.environ.get("GENSSS_SCALE", "").strip() or DEFAULT_SCALE
+    scale = args.scale or os.environ.get("GENSSS_SCALE", "").strip() or "standard"
     if args.jobs is not None and args.jobs < 1:
-        print(f"error: --jobs {args.jobs}: give 1 or more chapters at once", file=sys.stderr)
-        return 2
+        return print(f"error: --jobs {args.jobs}: give 1 or more chapters at once",
+                     file=sys.stderr) or 2
     if scale not in SCALES:
-        print(f"error: GENSSS_SCALE={scale!r} is not one of {', '.join(SCALES)}", file=sys.stderr)
-        return 2
+        return print(f"error: GENSSS_SCALE={scale!r} is not one of {', '.join(SCALES)}",
+                     file=sys.stderr) or 2
 
     def stop(signum, _frame):
         raise Interrupted(signum)
@@ -758,13 +725,12 @@ def main(argv=None) -> int:
                        timeout=args.timeout, progress=not args.no_progress, jobs=args.jobs,
                        pkg=args.package_dir, data_dir=args.data_dir)
     except BuildError as exc:
-        print(f"\nbook build failed: {exc}", file=sys.stderr)
-        return 1
+        return print(f"\nbook build failed: {exc}", file=sys.stderr) or 1
     except Interrupted as exc:
+        chapters, out = Interrupted.unwritten
         print(f"\nbook build stopped by {signal.Signals(exc.args[0]).name}; not written: the "
-              f"executed notebooks of {', '.join(_TODO.get('chapters', [])) or 'no chapter'} "
-              f"and the book {_TODO.get('out', 'folder')} (the previous one is unchanged).",
-              file=sys.stderr)
+              f"executed notebooks of {', '.join(chapters) or 'no chapter'} and the book "
+              f"{out} (the previous one is unchanged).", file=sys.stderr)
         return 128 + exc.args[0]
     if args.report:
         _write(args.report, json.dumps(report, indent=1))
