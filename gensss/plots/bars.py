@@ -73,7 +73,9 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                  errors: Any = None, bounds: Any = None, base: float | None = None,
                  scale: str | bool | None = None) -> Figure:
     """A bar chart with one group of bars per material, one bar per method (Figs 7, 8).
-    ``xlabel`` (under the group names) also keeps the scale badge clear of them.
+    ``xlabel`` (under the group names) also keeps the scale badge clear of them. On a log
+    axis without ``base`` the values are dots, not bars: a bar's length there is measured
+    from wherever the axis starts, so a value 3× another drew a bar 3 or 30 times as tall.
 
     Parameters
     ----------
@@ -85,7 +87,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     groups, series : sequences of str
         Group (x axis) and series (legend) labels; ``_`` in a group reads as a space.
     logy : bool
-        Logarithmic axis (when every finite value is positive).
+        Logarithmic axis (when every finite value is positive), the values drawn as dots
+        unless ``base`` is given.
     annotate : bool
         Write each bar's value above it (3 significant digits).
     colors : sequence of str, optional
@@ -98,7 +101,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     bounds : array of str of the shape of ``values``, optional
         Per bar "≥" (the value is a lower bound: a size search that never reached its
         target), "≤" (an upper bound) or "" (exact), written before the value and drawn
-        hatched, so that a bound does not read as a measurement.
+        hatched (as a dot: an open triangle pointing to where the value lies), so that a bound
+        does not read as a measurement.
     base : float, optional
         Draw each bar from this value instead of the axis' bottom, with a line there: for
         ratios, 1, so that a bar below 1 hangs down from it (on a log axis bars from its
@@ -121,18 +125,33 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
     cols = list(colors) if colors is not None else [
         SERIES_COLOURS[j % len(SERIES_COLOURS)] for j in range(len(series))]
     own = ax is None
+    fin = v[ok] if base is None else np.append(v[ok], base)
+    pos = fin[fin > 0]
+    log = bool(logy and pos.size == fin.size and fin.size)
+    dots = log and base is None
     fig, ax = _fig_ax(ax, height=3.4)
     with _rc():
         x = np.arange(len(groups))
         w = 0.8 / max(len(series), 1)
         rot = 90 if len(series) > 1 else 0
+        for i in range(1, len(groups), 2) if dots else ():  # every other group on grey
+            ax.axvspan(i - 0.5, i + 0.5, color="0.95", lw=0, zorder=0)
         for j, s in enumerate(series):
             xj = x + (j - (len(series) - 1) / 2) * w
             # a NaN height draws no bar (an inf one would fill the axes): unknown, not 0
             top = np.where(ok[:, j], v[:, j], np.nan)
-            bars = ax.bar(xj, top if base is None else top - base, w * 0.95,
-                          bottom=0.0 if base is None else base, label=_wrap(s), color=cols[j])
-            for bar, b in zip(bars, bd[:, j], strict=True):
+            if dots:
+                ax.plot([], [], "o", color=cols[j], label=_wrap(s))
+                for mark, kind in (("o", ""), ("^", "≥"), ("v", "≤")):
+                    sel = bd[:, j] == kind
+                    ax.scatter(xj[sel], top[sel], s=30, marker=mark, zorder=3, linewidths=1.2,
+                               color="white" if kind else cols[j], edgecolors=cols[j])
+                bars = []
+            else:
+                bars = ax.bar(xj, top if base is None else top - base, w * 0.95,
+                              bottom=0.0 if base is None else base, label=_wrap(s),
+                              color=cols[j])
+            for bar, b in zip(bars, bd[:, j], strict=not dots):
                 if b:
                     bar.set_hatch("////")
                     bar.set_edgecolor("white")
@@ -142,10 +161,15 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
             # ... nor widens the x range: keep its slot (a group of NaN) inside the axes
             edges = np.concatenate([xj - w * 0.95 / 2, xj + w * 0.95 / 2])
             ax.update_datalim(np.column_stack([edges, np.zeros_like(edges)]), updatey=False)
-            if annotate:
-                ax.bar_label(bars, labels=[f"{q}{b:.3g}" if np.isfinite(b) else ""
-                                           for b, q in zip(v[:, j], bd[:, j], strict=True)],
-                             fontsize=6, padding=1, rotation=rot)
+            texts = [f"{q}{b:.3g}" if np.isfinite(b) else ""
+                     for b, q in zip(v[:, j], bd[:, j], strict=True)]
+            if annotate and dots:  # above the dot, clear of its marker
+                for xb, b, t in zip(xj, top, texts, strict=True):
+                    if t:
+                        ax.annotate(t, (xb, b), xytext=(0, 4), textcoords="offset points",
+                                    ha="center", va="bottom", fontsize=6, rotation=rot)
+            elif annotate:
+                ax.bar_label(bars, labels=texts, fontsize=6, padding=1, rotation=rot)
             for xb, b in zip(xj[~ok[:, j]], v[~ok[:, j], j], strict=True):
                 # where the value would be written, from the axis bottom (on any y scale)
                 ax.annotate("NaN" if np.isnan(b) else f"{b:g}", (xb, 0.0),
@@ -161,10 +185,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         ax.set_ylabel(ylabel)
         if xlabel:
             ax.set_xlabel(xlabel)
-        fin = v[ok] if base is None else np.append(v[ok], base)
-        pos = fin[fin > 0]
         inner_legend = bool(legend and not own and len(series))  # (an int once: 5 series, 5x)
-        if logy and pos.size == fin.size and fin.size:
+        if log:
             ax.set_yscale("log")
             head = (2.5 if annotate else 1.6) * (1 + 0.6 * len(series) * inner_legend)
             ax.set_ylim(pos.min() / 1.6, pos.max() * head)
@@ -178,6 +200,8 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
         if base is not None:
             ax.axhline(base, color="0.3", lw=0.8)
         ax.grid(axis="x", visible=False)
+        if dots:
+            ax.set_xlim(-0.5, len(groups) - 0.5)
         if legend and len(series):
             if own:
                 fig.legend(loc="outside upper center", ncols=min(len(series), 3))

@@ -477,15 +477,45 @@ def test_grouped_bars_mark_bounds_apart_from_measurements():
     """Fig 9.1: a size search that never reached GenSSS's RMSE gives a lower bound, which
     the bar drew like a measurement; such a bar is now hatched and its label reads "≥"."""
     v = np.array([[1.14, 2.26], [3.14, 2.35]])
-    fig = plots.grouped_bars(v, ["blue_wax", "jade"], ["ours", "paper"], logy=True,
+    fig = plots.grouped_bars(v, ["blue_wax", "jade"], ["ours", "paper"], logy=False,
                              bounds=[["", ""], ["≥", ""]], scale=False)
     ax = fig.axes[0]
     texts = sorted(t.get_text() for t in ax.texts if t.get_text())
     assert texts == ["1.14", "2.26", "2.35", "≥3.14"]
     hatched = [p.get_height() for p in ax.patches if p.get_hatch()]
     assert hatched == [pytest.approx(3.14)]
+    # as dots (a log axis): the bound an open triangle pointing up, to where the value lies
+    ax = plots.grouped_bars(v, ["blue_wax", "jade"], ["ours", "paper"], logy=True,
+                            bounds=[["", ""], ["≤", "≥"]], scale=False).axes[0]
+    assert sorted(t.get_text() for t in ax.texts if t.get_text()) == [
+        "1.14", "2.26", "≤3.14", "≥2.35"]
+    marks = {}  # value: (its marker, open)
+    for c in ax.collections:
+        verts = c.get_paths()[0].vertices
+        shape = "o" if len(verts) > 4 else "^" if verts[0, 1] > 0 else "v"  # apex first
+        faces = np.broadcast_to(c.get_facecolors(), (len(c.get_offsets()), 4))
+        for (_, y), face in zip(c.get_offsets(), faces, strict=True):
+            marks[round(float(y), 2)] = shape, tuple(face[:3]) == (1.0, 1.0, 1.0)
+    assert marks == {1.14: ("o", False), 2.26: ("o", False), 3.14: ("v", True),
+                     2.35: ("^", True)}
     with pytest.raises(ValueError, match="bounds must hold"):
         plots.grouped_bars(v, ["a", "b"], ["s", "t"], bounds=[["", ">"], ["", ""]])
+
+
+def test_values_on_a_log_axis_are_dots_not_bars():
+    """Figs 6.1, 6.2, 10.1: bars on a log axis rose from its arbitrary bottom, so an RMSE
+    3× another drew a bar many times as tall; there each value is a dot at its height."""
+    v = np.array([[2.17e-4, 6.75e-4], [1.87e-4, np.nan]])
+    ax = plots.grouped_bars(v, ["a", "b"], ["x", "y"], logy=True, scale=False).axes[0]
+    assert not [p for p in ax.patches if p.get_height() < 1]  # no bar (grey bands are spans)
+    ys = sorted(float(y) for c in ax.collections for _, y in c.get_offsets()
+                if np.isfinite(y))
+    np.testing.assert_allclose(ys, sorted(v[np.isfinite(v)]))
+    assert "NaN" in [t.get_text() for t in ax.texts]
+    assert [t.get_text() for t in ax.figure.legends[0].get_texts()] == ["x", "y"]
+    # with a base (ratios on 1) they stay bars, hanging from it
+    ax = plots.grouped_bars(v[:1], ["a"], ["x", "y"], logy=True, base=1e-4, scale=False).axes[0]
+    assert len(ax.patches) == 2
 
 
 def test_ratio_bars_stand_on_one():
