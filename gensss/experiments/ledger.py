@@ -245,7 +245,7 @@ def _dipole(scale: str) -> list[dict]:
         rt = dipole.total_reflectance(np.asarray(m["sigma_a"]), np.asarray(m["sigma_s"]),
                                       m["eta"])
         ok = np.allclose(np.round(rt, 4), ref, atol=1.5e-4)
-        rows.append(row(f"Jensen dipole R_tot of {name} (η = {m['eta']})",
+        rows.append(row(f"Jensen dipole $R_\\mathrm{{tot}}$ of {name} (η = {m['eta']})",
                         " ".join(f"{v:.4f}" for v in ref), " ".join(f"{v:.4f}" for v in rt),
                         REPRODUCED if ok else NOT_REPRODUCED,
                         "gensss.synth.dipole.total_reflectance"))

@@ -403,10 +403,19 @@ def effects(scale: str | None = None) -> dict:
     Returns ``{"scale", "scenes": {scene: {"material", "all": {seconds, log, image,
     rounds}, "off": {effect: {seconds, log, image, rounds, rmse, psnr, delta_e_mean,
     delta_e_p95, delta_e_max, "saves": the fastest round of the full render minus this
-    one's, "jitter": the uncertainty of that difference, the larger of the two
-    configurations' gap between their two fastest rounds (other jobs only add time, so
-    the fastest round is the estimate and the next one says how far it can be trusted)}}}}}``;
+    one's, "jitter": the larger of the two configurations' gap between their two fastest
+    rounds (other jobs only add time, so the fastest round is the estimate and the next one
+    says how far it can be trusted), "uncertainty": the larger of the jitter and the noise
+    floor}}, "control": the full render's fastest round minus that of the same render timed
+    again at the end of each round}}, "noise": the largest |control| over the scenes}``;
     ``rounds`` are the irradiance + final seconds of each round.
+
+    The control is a placebo: the same configuration against itself, so any difference it
+    shows is the timing's own error. Within a run the rounds agreed to a few milliseconds
+    (the jitter) while two runs of this timing differed by up to 0.04 s for the same
+    configuration: the torus's saving without fresnel_out read -0.029 ± 0.008 s in the
+    book's run and +0.013 s in a run by itself. The noise floor is that error as the run
+    itself measures it.
     """
     sc = _scale.current(scale)
     s = render_settings(sc)
@@ -419,6 +428,7 @@ def effects(scale: str | None = None) -> dict:
         mat = scn.material
         full = rendered(mat, "measured", sc, scene=name)
         t_all = timing[name]["all"]
+        control = min(t_all) - min(timing[name]["again"])
         off = {}
         for e in scn.effects:
             rest = [x for x in scn.effects if x != e]
@@ -430,8 +440,12 @@ def effects(scale: str | None = None) -> dict:
                       "image": r["image"]}
         out[name] = {"material": mat, "all": {"seconds": full["seconds"], "log": full["log"],
                                               "image": full["image"], "rounds": t_all},
-                     "off": off}
-    return {"scale": sc, "scenes": out, "rounds": int(s["effects_rounds"])}
+                     "off": off, "control": control}
+    noise = max((abs(v["control"]) for v in out.values()), default=0.0)
+    for v in out.values():
+        for o in v["off"].values():
+            o["uncertainty"] = max(o["jitter"], noise)
+    return {"scale": sc, "scenes": out, "rounds": int(s["effects_rounds"]), "noise": noise}
 
 
 def _gap(t) -> float:
@@ -445,9 +459,11 @@ def effects_timing(scale: str | None = None) -> dict:
     effects and with each switched off, in ``effects_rounds`` rounds (cached).
 
     Each round renders every configuration once, in turn, so that the machine's drift
-    touches them alike; one untimed round first compiles Mitsuba's kernels. The fastest
+    touches them alike, and the full render once more at its end (``"again"``, the control
+    of :func:`effects`); one untimed round first compiles Mitsuba's kernels. The fastest
     round is the closest to the work (other jobs only ever add time, as in
-    :func:`sweep_transport`). Returns ``{scene: {"all": [s, ...], "off": {effect: [s, ...]}}}``.
+    :func:`sweep_transport`). Returns ``{scene: {"all": [s, ...], "off": {effect: [s, ...]},
+    "again": [s, ...]}}``.
     """
     sc = _scale.current(scale)
     s = render_settings(sc)
@@ -458,7 +474,8 @@ def effects_timing(scale: str | None = None) -> dict:
         scn = load_scene(name)
         mat = scn.material
         configs = {None: tuple(scn.effects),
-                   **{e: tuple(x for x in scn.effects if x != e) for e in scn.effects}}
+                   **{e: tuple(x for x in scn.effects if x != e) for e in scn.effects},
+                   "again": tuple(scn.effects)}
         key = {"kind": "render.effects_timing", "data": dkey(mat, sc),
                "scene": list(scene_for(mat, sc, name).key()),
                "effects": [list(eff) for eff in configs.values()],
@@ -480,7 +497,8 @@ def effects_timing(scale: str | None = None) -> dict:
                     if r:
                         times[k].append(float(irr.log.seconds["irradiance"]
                                               + res.log.seconds["final"]))
-            return {"all": times[None], "off": {e: times[e] for e in configs if e}}
+            return {"all": times[None], "again": times["again"],
+                    "off": {e: times[e] for e in configs if e and e != "again"}}
 
         out[name] = cached_json(key, limited(sc, compute), name=f"render-effects-timing-{name}",
                                 scale=sc)
@@ -491,15 +509,16 @@ def effects_findings(scale: str | None = None) -> dict:
     """Chapter 12's statements: per scene, the effects that change the image visibly
     (95th percentile CIEDE2000 ≥ :data:`VISIBLE_DE` when switched off) and those that do
     not, and per effect the work it adds (shadow rays, indirect rays, plugins, max_depth);
-    ``costly``: per scene, the effects whose time saved exceeds its jitter; ``slower_without``
-    those whose render without them took longer by more than the jitter."""
+    ``costly``: per scene, the effects whose time saved exceeds its uncertainty (the jitter,
+    or the noise floor of :func:`effects` where larger); ``slower_without`` those whose render
+    without them took longer by more than that."""
     ef = effects(scale)
     visible, invisible, costly, slower = {}, {}, {}, {}
     for name, v in ef["scenes"].items():
         visible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] >= VISIBLE_DE]
         invisible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] < VISIBLE_DE]
-        costly[name] = [e for e, o in v["off"].items() if o["saves"] > o["jitter"]]
-        slower[name] = [e for e, o in v["off"].items() if o["saves"] < -o["jitter"]]
+        costly[name] = [e for e, o in v["off"].items() if o["saves"] > o["uncertainty"]]
+        slower[name] = [e for e, o in v["off"].items() if o["saves"] < -o["uncertainty"]]
     return dict(ef, visible=visible, invisible=invisible, costly=costly, slower_without=slower,
                 criterion=VISIBLE_DE)
 
@@ -939,7 +958,7 @@ def time_findings(scale: str | None = None) -> dict:
         + " (× GenSSS transport, mean)", verdict(order["ok"]), src + "table4",
         f"transport seconds (the stage that differs); ≈ means within {SIMILAR_TIME}×; "
         + order["said"]
-        + "; GenSSS channels evaluated at every (x_i, d) because the GA's range holds more "
+        + "; GenSSS channels evaluated at every $(x_i, d)$ because the GA's range holds more "
         f"than {100 * EVAL_FRACTION:.0f} % of the kernel's offsets: "
         + ("; ".join(f"{k} {', '.join(v)}" for k, v in evaluated.items()) or "none")))
     return {"scale": sc, "k_sweep": ks, "table4": t4, "ordering": order,

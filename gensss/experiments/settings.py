@@ -286,7 +286,7 @@ def comparison_note(scale: str | None = None) -> str:
                "so that fit times compare "
                "across methods and suffer less from other processes on the machine"
                if s["threads"] else "")
-            + ". RMSE is over all 3·N·D entries of R'(x_i, d); storage counts every scalar "
+            + ". RMSE is over all 3·N·D entries of $R'(x_i, d)$; storage counts every scalar "
             f"as a double, as the paper does. {100 * min(cuts):.0f}–{100 * max(cuts):.0f} % of "
             "the entries here have their exit texel outside the sample, and so are zero, "
             f"against {100 * min(ppr):.0f}–{100 * max(ppr):.0f} % on the paper's samples: "
@@ -307,7 +307,7 @@ def table2_note(scale: str | None = None) -> str:
             + (f"and is capped at {s['max_generations']} generations (smoke: the numbers "
                "check the pipeline, not the paper)" if s["max_generations"] else
                "with MATLAB's stopping rules")
-            + "; our RMSE is over all 3·N·D entries of R'(x_i, d).")
+            + "; our RMSE is over all 3·N·D entries of $R'(x_i, d)$.")
 
 
 def render_note(scale: str | None = None) -> str:

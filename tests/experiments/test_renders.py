@@ -93,12 +93,14 @@ def test_effects_switch_off_the_work():
         for e, o in v["off"].items():
             assert np.isfinite(o["delta_e_mean"]) and o["delta_e_mean"] >= 0
             # the fastest of the rounds, each timed; the jitter: the gap between the two
-            # fastest rounds of the full render or of this one, whichever is larger
+            # fastest rounds of the full render or of this one, whichever is larger; the
+            # uncertainty: the jitter or the noise floor, the full render against itself
             t, t_all = o["rounds"], v["all"]["rounds"]
             assert len(t) == len(t_all) == R.render_settings(SC)["effects_rounds"] >= 2
             assert min(t) > 0 and o["saves"] == min(t_all) - min(t)
             gap = [sorted(x)[1] - min(x) for x in (t, t_all)]
             assert o["jitter"] == max(gap) >= 0
+            assert o["uncertainty"] == max(o["jitter"], ef["noise"])
             lg = o["log"]
             if e == "shadowing":
                 assert lg["shadow_rays"] == 0 < full["shadow_rays"]
@@ -110,19 +112,27 @@ def test_effects_switch_off_the_work():
             if e == "specular":
                 assert "roughplastic" not in lg["plugins"]
         assert set(ef["visible"][n]) | set(ef["invisible"][n]) == set(v["off"])
+    # the placebo: the same full render timed again at the end of every round
+    timing = R.effects_timing(SC)
+    for n, v in ef["scenes"].items():
+        again = timing[n]["again"]
+        assert len(again) == len(v["all"]["rounds"]) and min(again) > 0
+        assert v["control"] == min(v["all"]["rounds"]) - min(again)
+    assert ef["noise"] == max(abs(v["control"]) for v in ef["scenes"].values())
 
 
 def test_effects_findings_criterion(monkeypatch):
     fake = {"scale": SC, "scenes": {"s": {"material": "jade", "all": {}, "off": {
-        "shadowing": {"delta_e_p95": R.VISIBLE_DE - 1e-9, "saves": 0.02, "jitter": 0.03},
-        "fresnel_out": {"delta_e_p95": 0.0, "saves": -0.1, "jitter": 0.03},
-        "indirect": {"delta_e_p95": R.VISIBLE_DE, "saves": 0.2, "jitter": 0.03}}}}}
+        "shadowing": {"delta_e_p95": R.VISIBLE_DE - 1e-9, "saves": 0.02, "uncertainty": 0.03},
+        "fresnel_in": {"delta_e_p95": 0.0, "saves": -0.02, "uncertainty": 0.03},
+        "fresnel_out": {"delta_e_p95": 0.0, "saves": -0.1, "uncertainty": 0.03},
+        "indirect": {"delta_e_p95": R.VISIBLE_DE, "saves": 0.2, "uncertainty": 0.03}}}}}
     monkeypatch.setattr(R, "effects", lambda scale=None: fake)
     f = R.effects_findings(SC)
     assert f["visible"] == {"s": ["indirect"]}
-    assert f["invisible"] == {"s": ["shadowing", "fresnel_out"]}
-    assert f["costly"] == {"s": ["indirect"]}  # a saving within the jitter is not a cost
-    assert f["slower_without"] == {"s": ["fresnel_out"]}
+    assert f["invisible"] == {"s": ["shadowing", "fresnel_in", "fresnel_out"]}
+    assert f["costly"] == {"s": ["indirect"]}  # a saving within the uncertainty is not a cost
+    assert f["slower_without"] == {"s": ["fresnel_out"]}  # nor a loss within it
 
 
 # --------------------------------------------------------------------------- chapter 13
@@ -348,7 +358,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     assert v["Ours"] == ledger.REPRODUCED                          # fit to K and clips
     assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
     (row4,) = [r for r in R.time_findings(SC)["verdicts"] if r["claim"].startswith("Table 4")]
-    assert row4["note"].endswith("(x_i, d) because the GA's range holds more than 25 % of "
+    assert row4["note"].endswith("$(x_i, d)$ because the GA's range holds more than 25 % of "
                                  "the kernel's offsets: jade R 357/361")
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax

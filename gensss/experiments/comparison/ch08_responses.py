@@ -250,7 +250,7 @@ def _albedo_row(al: dict) -> tuple[dict, dict]:
         f"albedo PSNR (dB), GenSSS K = 10 vs SubEdit: {paper}",
         f"GenSSS higher on {wins}/{n}: " + ", ".join(per), verdict(ok),
         "gensss.experiments.comparison.albedos",
-        "data space: Σ_d R'(x_i, d) of the comparison data against each model's, PSNR with "
+        "data space: $\\sum_d R'(x_i, d)$ of the comparison data against each model's, PSNR with "
         "the data albedo's maximum as peak; the paper's values are of albedo images of "
         "measured data")
 
