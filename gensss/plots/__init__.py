@@ -100,7 +100,7 @@ from .renders import (
     transport_cost_figure,
 )
 from .scatter import accuracy_vs_time, cost_scatter
-from .tables import Markdown, markdown_table, numbers, readable
+from .tables import Markdown, genes, markdown_table, numbers, readable
 
 __all__ = [
     "Markdown",
@@ -124,6 +124,7 @@ __all__ = [
     "ga_convergence",
     "k_sweep_figure",
     "gene_landscape",
+    "genes",
     "grouped_bars",
     "markdown_table",
     "numbers",

@@ -10,6 +10,7 @@ import numpy as np
 from matplotlib import patheffects
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
 from ._style import (
     WIDTH,
@@ -137,9 +138,9 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
     With ``log=True`` the colour scale is logarithmic from ``floor`` (default: max · 1e-6)
     to the maximum; entries at or below the floor (zeros: x_o outside the sample) show in
     the lowest colour. More than ``max_rows`` rows are shown as every k-th row (the label
-    says so). NaN and inf entries show in a colour not in ``cmap`` and a note counts them
-    (over the whole matrix); the colour scale is the finite entries'. A matrix with no
-    non-zero finite entry gives a panel saying so.
+    says so; the ticks still count the matrix's rows). NaN and inf entries show in a colour
+    not in ``cmap`` and a note counts them (over the whole matrix); the colour scale is the
+    finite entries'. A matrix with no non-zero finite entry gives a panel saying so.
     """
     raw = np.asarray(matrix, dtype=np.float64)
     if raw.ndim != 2:
@@ -151,7 +152,7 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
     fig, ax = _fig_ax(ax, height=3.2)
     with _rc():
         ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel + (f" (every {step}th row)" if step > 1 else ""))
+        ax.set_ylabel(ylabel + (f" (1 row in {step} shown)" if step > 1 else ""))
         peak = float(np.abs(fin).max(initial=0.0))
         kw = {"noun": "entries", "whole": raw, "aspect": "auto"}
         if peak == 0.0:
@@ -169,6 +170,8 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
             norm = Normalize(vmin=float(fin.min()), vmax=float(fin.max()) or 1.0)
             im = _false_colour(ax, a, cmap, norm=norm, **kw)
         ax.grid(False)
+        if step > 1:  # the ticks count the matrix's rows, not the rows drawn
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v * step:.0f}"))
         if title:
             ax.set_title(title)
         if norm is not None and colorbar:
@@ -262,7 +265,7 @@ def albedo_grid(maps: Mapping[str, Any], *, ncols: int = 4,
 
 
 def gene_landscape(alpha: Any, range_: Any, values: Any, *, points: Mapping | None = None,
-                   xlabel: str = "range (texels)", ylabel: str = "alpha",
+                   xlabel: str = "range (texels)", ylabel: str = r"$\alpha$",
                    title: str = "fitness over the genes (all rows)",
                    scale: str | bool | None = None) -> Figure:
     """A grid of fitness values over two genes (log colours) with the optimizers' results

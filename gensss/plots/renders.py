@@ -236,7 +236,8 @@ def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
                  title: str | None = None, scale: str | bool | None = None) -> Figure:
     """Image PSNR against render seconds, one series per method, the Pareto front (the
     labels in ``front``) joined by a line. Points with an infinite PSNR (the reference
-    itself) are drawn at the top edge and marked."""
+    itself) stand on a dotted line at the top, marked "PSNR ∞", and the front's line does not
+    run to them (a line to a point drawn at an arbitrary height read as a finite PSNR)."""
     fig, axes = figure(height=3.6)
     ax = axes[0, 0]
     finite = [p["psnr"] for p in points if np.isfinite(p["psnr"])]
@@ -252,14 +253,23 @@ def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
                     linestyle="none")
         fr = [p for p in points if p["label"] in set(front)]
         fr.sort(key=lambda p: p[x])
-        if len(fr) > 1:
-            ax.plot([p[x] for p in fr], [p["psnr"] if np.isfinite(p["psnr"]) else top
-                                         for p in fr], "-", color="0.5", lw=0.8, zorder=0,
-                    label="Pareto front")
+        line = [p for p in fr if np.isfinite(p["psnr"])]
+        if len(line) > 1:
+            ax.plot([p[x] for p in line], [p["psnr"] for p in line], "-", color="0.5", lw=0.8,
+                    zorder=0, label="Pareto front")
+        if len(finite) < len(points):
+            ax.axhline(top, ls=":", lw=0.8, color="0.5", zorder=0)
+            ax.annotate("PSNR ∞ (identical to the reference)", (0.01, top),
+                        xycoords=ax.get_yaxis_transform(), xytext=(0, 3),
+                        textcoords="offset points", fontsize=7, color="0.35", va="bottom")
+            ax.set_ylim(top=top + 0.06 * (top - min(finite, default=top - 1)))
+            lo = ax.get_ylim()[0]  # the dotted line's tick reads ∞, no number near it
+            ticks = [t for t in ax.get_yticks() if lo <= t < top - 0.04 * (top - lo)]
+            ax.set_yticks(ticks + [top], [f"{t:g}" for t in ticks] + ["∞"])
         if all(p[x] > 0 for p in points):
             ax.set_xscale("log")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("image PSNR (dB; reference at the top)")
+        ax.set_ylabel("image PSNR (dB)")
         ax.set_title(title or "image accuracy against render time")
         ax.legend(fontsize=7)
         label_points(ax, [p["label"] for p in fr],

@@ -118,3 +118,20 @@ def Markdown(text: str):  # noqa: N802 -- stands in for IPython's class of the s
     from IPython.display import Markdown as _Markdown
 
     return _Markdown(readable(text))
+
+
+#: The transformations' genes as the book writes them: maths where a gene is a symbol, and
+#: the window's range with its unit.
+_GENES = {"alpha": r"$\alpha$", "beta": r"$\beta$", "log10_alpha": r"$\log_{10}\alpha$",
+          "log10_beta": r"$\log_{10}\beta$"}
+
+
+def genes(names: Sequence[str], values: Iterable, digits: int = 4) -> str:
+    """Genes as prose, "$\\alpha$ = 0.9999, range = 16.32 texels" (``digits`` significant
+    digits); a name the table does not know stays as it is."""
+    values = list(values)
+    if len(values) != len(names):
+        raise ValueError(f"genes: {len(values)} values for the {len(names)} genes {names}")
+    return ", ".join(f"{_GENES.get(n, n)} = {float(v):.{digits}g}" + (" texels" if n == "range"
+                                                                      else "")
+                     for n, v in zip(names, values, strict=True))

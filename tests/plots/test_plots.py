@@ -96,7 +96,13 @@ def test_matrix_image_all_zero_and_nan():
 def test_matrix_image_samples_many_rows():
     fig = plots.matrix_image(np.ones((5000, 9)), max_rows=1000, scale="smoke")
     assert fig.axes[0].images[0].get_array().shape == (1000, 9)
-    assert "every 5th row" in fig.axes[0].get_ylabel()
+    assert "1 row in 5 shown" in fig.axes[0].get_ylabel()
+    # the ticks count the matrix's rows (they had counted the 1000 rows drawn)
+    ax = fig.axes[0]
+    fig.canvas.draw()
+    ticks = {t.get_text(): t.get_position()[1] for t in ax.get_yticklabels() if t.get_text()}
+    assert ticks and all(float(k) == pytest.approx(5 * y) for k, y in ticks.items()), ticks
+    assert max(map(float, ticks)) > 1000
 
 
 def test_matrix_pair_two_panels():

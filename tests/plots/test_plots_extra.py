@@ -544,3 +544,32 @@ def test_numbers_of_one_column_share_a_format():
     assert plots.numbers([0.0012, 0.5, 12]) == ["0.00120", "0.500", "12.0"]
     assert plots.numbers([1.0, 1234.0]) == ["1.00e+00", "1.23e+03"]
     assert plots.numbers([0.0, 0.25, float("inf")]) == ["0.00", "0.250", "∞"]
+
+
+def test_genes_in_prose_are_maths():
+    """Chapters 1 and 3 wrote the GA's genes as "alpha = 0.9999, range = 16.32"."""
+    assert plots.genes(("alpha", "range"), [0.99991, 16.3212]) == \
+        r"$\alpha$ = 0.9999, range = 16.32 texels"
+    assert plots.genes(("log10_alpha", "beta"), [0.5, 2], digits=3) == \
+        r"$\log_{10}\alpha$ = 0.5, $\beta$ = 2"
+    with pytest.raises(ValueError, match="1 values for the 2 genes"):
+        plots.genes(("alpha", "range"), [1.0])
+
+
+def test_infinite_psnr_is_marked_not_joined():
+    """Fig 13.3 drew the measured data (PSNR ∞) at 93 dB and ran the Pareto front's line
+    to it, as if it were a finite PSNR."""
+    from gensss.plots import renders
+
+    pts = [{"method": "GenSSS", "label": f"K={k}", "transport": 0.01 * k, "psnr": 40 + 5 * k}
+           for k in (1, 2, 3)] + [{"method": "measured", "label": "measured data",
+                                   "transport": 0.1, "psnr": np.inf}]
+    fig = renders.psnr_vs_time(pts, front=["K=1", "K=2", "K=3", "measured data"], scale=False)
+    ax = fig.axes[0]
+    front = [ln for ln in ax.lines if ln.get_label() == "Pareto front"]
+    assert len(front) == 1 and list(front[0].get_ydata()) == [45, 50, 55]
+    assert any("PSNR ∞" in t.get_text() for t in ax.texts)
+    (meas,) = [ln for ln in ax.lines if ln.get_label() == "measured"]
+    assert meas.get_ydata()[0] > 55 and ax.get_ylim()[1] > meas.get_ydata()[0]
+    labels = {t.get_text(): t.get_position()[1] for t in ax.get_yticklabels()}
+    assert labels["∞"] == pytest.approx(meas.get_ydata()[0])  # its tick reads ∞, not 58
