@@ -24,13 +24,17 @@ import numpy as np
 
 from .. import scale as _scale
 
-__all__ = ["REPRODUCED", "NOT_REPRODUCED", "NOT_MEASURABLE", "VERDICTS", "CLAIMS", "claim",
-           "unregister", "row", "ledger", "beside_text"]
+__all__ = ["REPRODUCED", "NOT_REPRODUCED", "NOT_MEASURABLE", "VERDICTS", "ORIGINS", "CLAIMS",
+           "claim", "unregister", "row", "ledger", "beside_text"]
 
 REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
 NOT_MEASURABLE = "not measurable here"
 VERDICTS = (REPRODUCED, NOT_REPRODUCED, NOT_MEASURABLE)
+#: Whose claim a row tests: the paper's, or ours (a comparison the paper does not make, or
+#: the synthetic lab's physics against values published elsewhere). The tally counts them
+#: apart: a check of our own lab reproduces nothing of the paper.
+ORIGINS = ("paper", "ours")
 
 #: section -> (order, function)
 CLAIMS: dict[str, tuple[int, Callable[[str], list[dict]]]] = {}
@@ -49,11 +53,13 @@ def unregister(section: str) -> None:
 
 
 def row(claim_text: str, paper: str, ours: str, verdict: str, source: str,
-        note: str = "") -> dict:
+        note: str = "", origin: str = "paper") -> dict:
     if verdict not in VERDICTS:
         raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
+    if origin not in ORIGINS:
+        raise ValueError(f"origin must be one of {ORIGINS}, got {origin!r}")
     return {"claim": claim_text, "paper": paper, "ours": ours, "verdict": verdict,
-            "source": source, "note": note}
+            "source": source, "note": note, "origin": origin}
 
 
 def ledger(scale: str | None = None, sections=None, beside: str | None = "paper"
@@ -181,15 +187,38 @@ def _transform_gains(scale: str) -> list[dict]:
                     "K = 1 neither can beat plain SVD (Eckart-Young): at best both reach "
                     "the identity (Table 1 is lost; the family is ours)"))
     i9, i13 = res["labels"].index("9"), res["labels"].index("13")
-    g9, g13 = res["generations"][:, i9].mean(), res["generations"][:, i13].mean()
+    g9, g13 = res["generations"][:, i9], res["generations"][:, i13]
+    d = g13 - g9
+    p = generations_test(d)
     capped = bool(res["capped"][:, [i9, i13]].any())
     if capped:
         v, nt = NOT_MEASURABLE, "GA runs hit the generation cap at this scale"
     else:
-        v, nt = (REPRODUCED if g13 < g9 else NOT_REPRODUCED), ""
+        v = REPRODUCED if g13.mean() < g9.mean() and p < GENERATIONS_P else NOT_REPRODUCED
+        nt = (f"mean generations per material (of its three channels); criterion: fewer in a "
+              f"one-sided Wilcoxon signed-rank test over the materials, p < {GENERATIONS_P:g} "
+              "(a mean over eight materials moves with two or three of them)")
     rows.append(row("max normalization cuts the GA's generations (ID 13 vs ID 9)",
-                    "fewer generations", f"{g13:.1f} vs {g9:.1f} mean generations", v, src, nt))
+                    "fewer generations",
+                    f"{g13.mean():.1f} vs {g9.mean():.1f} mean generations; fewer on "
+                    f"{int((d < 0).sum())} of {d.size} materials, more on {int((d > 0).sum())} "
+                    f"(p = {p:.2g})", v, src, nt))
     return rows
+
+
+#: Significance a paired difference of GA generations needs to count as fewer.
+GENERATIONS_P = 0.05
+
+
+def generations_test(d) -> float:
+    """One-sided p of the Wilcoxon signed-rank test that the paired differences ``d`` (one
+    per material) are below zero; 1 when every difference is 0 (nothing to rank)."""
+    from scipy.stats import wilcoxon
+
+    d = np.asarray(d, dtype=np.float64)
+    if not np.any(d):
+        return 1.0
+    return float(wilcoxon(d, alternative="less").pvalue)
 
 
 @claim("ga-optimum", order=30)
@@ -207,7 +236,7 @@ def _ga_optimum(scale: str) -> list[dict]:
     rows = [row("(comparison) CMA-ES with the GA's evaluation budget", "converges (no number)",
                 f"{gap:+.2f} % from the all-rows grid optimum in {es['seconds']:.2g} s "
                 f"({es['evaluations']} evaluations)", REPRODUCED if gap <= 1.0 else NOT_REPRODUCED,
-                src, base)]
+                src, base, origin="ours")]
     m = o["methods"]["GA"]
     gap = 100 * (m["value"] / g - 1)
     sweep = ga_sweep_summary(o)
@@ -248,7 +277,7 @@ def _dipole(scale: str) -> list[dict]:
         rows.append(row(f"Jensen dipole $R_\\mathrm{{tot}}$ of {name} (η = {m['eta']})",
                         " ".join(f"{v:.4f}" for v in ref), " ".join(f"{v:.4f}" for v in rt),
                         REPRODUCED if ok else NOT_REPRODUCED,
-                        "gensss.synth.dipole.total_reflectance"))
+                        "gensss.synth.dipole.total_reflectance", origin="ours"))
     return rows
 
 

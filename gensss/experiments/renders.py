@@ -942,7 +942,7 @@ def time_findings(scale: str | None = None) -> dict:
         f"({int(np.min(ks['n_clip'])):,}–{int(np.max(ks['n_clip'])):,} over K here) does not grow "
         f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both, and an F-test of it "
         f"against the line in K alone with p < {CLIP_P:g} and a positive cost per clipped "
-        "entry (K alone reaching the R² too cannot tell them apart)"))
+        "entry (K alone reaching the R² too cannot tell them apart)", origin="ours"))
     m = order["mean_ratio"]
     pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
     evaluated = {r["material"]: [f"{'RGB'[c]} {p['n_inside']}/{r['n_offsets']}"

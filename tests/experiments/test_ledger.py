@@ -8,6 +8,9 @@ from gensss.experiments import ledger
 def test_row_checks_verdict():
     with pytest.raises(ValueError, match="verdict"):
         ledger.row("c", "1", "1", "maybe", "src")
+    with pytest.raises(ValueError, match="origin"):
+        ledger.row("c", "1", "1", ledger.REPRODUCED, "src", origin="theirs")
+    assert ledger.row("c", "1", "1", ledger.REPRODUCED, "src")["origin"] == "paper"
 
 
 def test_register_and_failing_claim():
@@ -33,6 +36,9 @@ def test_formula_and_dipole_claims_reproduced():
     rows = ledger.ledger("smoke", sections=["table2-sizes", "dipole"])
     assert len(rows) == 6
     assert all(r["verdict"] == ledger.REPRODUCED for r in rows), rows
+    # Table 2's sizes are the paper's numbers; the dipole's check values are Jensen et al.'s,
+    # a check of our own lab, which the tally counts apart from the paper's claims
+    assert [r["origin"] for r in rows] == ["paper"] * 3 + ["ours"] * 3
 
 
 def test_verdicts_at_another_scale_are_looked_up_never_computed(tmp_path, monkeypatch):
@@ -105,3 +111,14 @@ def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, verdict):
     assert r["verdict"] == verdict
     assert f"within 1 % in {hits} of 6 runs" in r["ours"]
     assert "population 50: 5/5" in r["note"]
+
+
+def test_fewer_generations_need_a_significant_paired_difference():
+    """The max-normalization row was 'reproduced' on 63.2 vs 67.3 mean generations, a mean
+    two materials moved while the others went either way; it now needs a one-sided
+    Wilcoxon signed-rank p below GENERATIONS_P over the materials. Reference values: the
+    exact distribution for n = 8, where all eight negative gives p = 1/256."""
+    assert ledger.generations_test([-1, -2, -3, -4, -5, -6, -7, -8]) == pytest.approx(1 / 256)
+    assert ledger.generations_test([-12.7, 1, -2.7, 0, -21.3, 1, 0.3, 2]) > ledger.GENERATIONS_P
+    assert ledger.generations_test([0, 0, 0]) == 1.0
+    assert ledger.generations_test([1, 2, 3, 4, 5, 6]) > 0.9  # more, not fewer

@@ -231,7 +231,7 @@ def _blend_finding(t3: dict) -> dict:
     larger = all(hi <= 1.0 for _, hi in bounds) or not most
     note = ("the paper does not compare profile blending (reconstructed from its abstract, "
             "gensss.baselines.blend); comparable accuracy = smallest (n_bases, subset) of "
-            "the grid with RMSE <= GenSSS K = 5's; per material: " + ", ".join(
+            "the grid with RMSE ≤ GenSSS K = 5's; per material: " + ", ".join(
                 f"{r['material']} {r['blend']['value']} ({r['blend']['ratio']:.2f}x)"
                 for r in t3["rows"])
             + f"; the rule on the interior texels, at the paper's geometry: {inter:.2f}x"
@@ -255,7 +255,7 @@ def _blend_finding(t3: dict) -> dict:
         f"{ours:.2f}x here, {pg:.2f}x at the paper's geometry (ratio blending / GenSSS); "
         f"smaller on {wins} of {len(t3['rows'])} materials",
         verdict(smaller, decided=smaller or larger), "gensss.experiments.comparison.table3",
-        note)
+        note, origin="ours")
     return {"label": lab, "ours": ours, "paper_geometry": pg, "interior_paper_geometry": inter,
             "paper": None, "paper_table_mean": None, "unreached": unreached,
             "at_smallest": at_least, "bounds_paper_geometry": bounds[1], "wins": wins,
@@ -300,7 +300,7 @@ def findings(scale: str | None = None) -> dict:
                       "unreached": unreached, "smaller": smaller, "reproduced": ok,
                       "decided": ok or off, "bounds_paper_geometry": (lo, hi)}
         note = ("comparable accuracy = smallest size (every rank or sample count, by a "
-                "galloping search) with RMSE <= GenSSS K = 5's; "
+                "galloping search) with RMSE ≤ GenSSS K = 5's; "
                 f"the same sizes at the paper's geometry: {pg:.2f}x; the rule on the interior "
                 f"texels, at the paper's geometry: {inter:.2f}x")
         if unreached:
