@@ -346,13 +346,18 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
     time, the reference's included (its price in seconds).
 
     ``values`` are the knob's values, placed at equal steps and labelled as given (None
-    reads "none"); ``base`` (one of them) is marked as the recipe's own value.
+    reads "none"; the axis label says "values at equal steps" unless they are evenly
+    spaced numbers, since 1, 2, 6 drawn evenly would read as a linear scale); ``base`` (one
+    of them) is marked as the recipe's own value.
     ``ratios`` and ``seconds`` map a method label to one number per value (NaN: not
     fitted); ``seconds`` should hold the reference too.
     """
 
     fig, axes = figure(2, 1, height=3.6)
     x = np.arange(len(values))
+    num = [float(v) for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    even = len(num) == len(values) and (len(num) < 3 or np.allclose(np.diff(num), num[1] - num[0]))
+    steps = "" if even else " (values at equal steps)"
     labels = ["none" if v is None else (f"{v:.0e}".replace("e+0", "e") if isinstance(v, float)
                                         and v >= 1e4 else f"{v:g}") for v in values]
     with _rc():
@@ -367,7 +372,7 @@ def sweep_panels(values: Sequence[Any], ratios: Mapping[str, Sequence[float]],
             ax.set_yscale("log")
             ax.set_xticks(x, labels)
             ax.set_ylabel(ylabel)
-            ax.set_xlabel(_wrap_knob(knob))
+            ax.set_xlabel(_wrap_knob(knob + steps))
             if base is not None and base in list(values):
                 ax.axvline(list(values).index(base), color="0.75", lw=0.8, ls=":", zorder=0)
             _label_log_minors(ax.yaxis, *ax.get_ylim())

@@ -277,6 +277,12 @@ def test_sweep_panels_ratio_line_and_labels():
     assert "the recipe's own value" in legend
     assert {ln.get_label() for ln in right.lines} >= {"GenSSS", "Tucker", "SVD"}
     assert left.get_yscale() == right.get_yscale() == "log" and _png(fig)
+    # values not evenly spaced are drawn at equal steps, and the axis says so (chapter 15's
+    # 1, 2, 6 had read as a linear scale); evenly spaced ones need no note
+    assert "values at equal steps" in left.get_xlabel()
+    even = plots.sweep_panels([0.0, 0.5, 1.0], {"SVD": [1.0, 1.1, 1.2]}, {"GenSSS": [1, 1, 1]},
+                              knob="contrast", scale=False)
+    assert even.axes[0].get_xlabel() == "contrast"
 
 
 def test_point_labels_do_not_overlap():
