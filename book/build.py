@@ -77,7 +77,7 @@ class BuildError(RuntimeError):
 class Interrupted(BaseException):
     """SIGTERM or SIGINT arrived (``args[0]`` is the signal number); ``unwritten`` says what
     the build had not written yet."""
-    unwritten = "no chapter", "folder"
+    unwritten: tuple = ([], "folder")  # (chapters, the book folder), set by build()
 
 
 @dataclass
@@ -679,7 +679,7 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
         shutil.rmtree(old, ignore_errors=True)
     finally:
         shutil.rmtree(tmp_out, ignore_errors=True)
-    Interrupted.unwritten = [], None
+    Interrupted.unwritten = [], "folder"
     report = {"scale": scale, "out": str(out), "executed": list(todo), "cached": cached,
               "why": why, "renderer": "quarto" if quarto else "nbconvert", "warnings": warnings}
     log(f"book: {len(todo)} executed, {len(cached)} cached, "

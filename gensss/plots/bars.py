@@ -146,15 +146,14 @@ def grouped_bars(values: Any, groups: Sequence[str], series: Sequence[str], *,
                     sel = bd[:, j] == kind
                     ax.scatter(xj[sel], top[sel], s=30, marker=mark, zorder=3, linewidths=1.2,
                                color="white" if kind else cols[j], edgecolors=cols[j])
-                bars = []
             else:
                 bars = ax.bar(xj, top if base is None else top - base, w * 0.95,
                               bottom=0.0 if base is None else base, label=_wrap(s),
                               color=cols[j])
-            for bar, b in zip(bars, bd[:, j], strict=not dots):
-                if b:
-                    bar.set_hatch("////")
-                    bar.set_edgecolor("white")
+                for bar, b in zip(bars, bd[:, j], strict=True):
+                    if b:
+                        bar.set_hatch("////")
+                        bar.set_edgecolor("white")
             if err is not None:
                 ax.errorbar(xj, v[:, j], yerr=np.where(ok[:, j], err[:, j], np.nan), fmt="none",
                             ecolor="0.15", elinewidth=0.8, capsize=1.5)
