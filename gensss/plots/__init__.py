@@ -25,6 +25,7 @@ One module per kind of figure, every public name re-exported here (``plots.albed
 
 - :mod:`._style` -- :class:`BookFigure`, :func:`figure`, the rc ``STYLE``, colours
   (``CHANNEL_COLOURS``, ``SERIES_COLOURS``, :func:`method_colour`, :func:`lighter`,
+  ``MATERIAL_COLOURS`` and :func:`series_colour` for series that are materials,
   ``METHOD_MARKERS``),
   :func:`scale_badge`, the RGB layout rule and :func:`srgb`;
 - :mod:`.images` -- albedo maps, matrices, difference and CIEDE2000 images, landscapes,
@@ -54,6 +55,7 @@ from __future__ import annotations
 
 from ._style import (
     CHANNEL_COLOURS,
+    MATERIAL_COLOURS,
     METHOD_MARKERS,
     SERIES_COLOURS,
     STYLE,
@@ -64,6 +66,7 @@ from ._style import (
     material_label,
     method_colour,
     scale_badge,
+    series_colour,
     srgb,
 )
 from .bars import grouped_bars, rmse_by_material
@@ -133,6 +136,8 @@ __all__ = [
     "matrix_pair",
     "lighter",
     "method_colour",
+    "series_colour",
+    "MATERIAL_COLOURS",
     "METHOD_MARKERS",
     "pipeline_maps",
     "transport_cost_figure",

@@ -288,6 +288,21 @@ def method_colour(name: str, i: int = 0) -> str:
     return SERIES_COLOURS[j % len(SERIES_COLOURS)]
 
 
+#: Colour per material of the synthetic lab, wherever materials are the series (Figs 4.2,
+#: 7.1-7.4): the same material the same colour in every figure, from matplotlib's Dark2,
+#: none of them a method's (tab10's) colour.
+MATERIAL_COLOURS = {"blue_wax": "#7570b3", "yellow_wax": "#e6ab02", "jade": "#1b9e77",
+                    "artificial_stone": "#a6761d", "chessboard_4x4": "#e7298a",
+                    "chessboard_8x8": "#66a61e", "marble_closeup": "#666666",
+                    "veined_marble": "#d95f02"}
+
+
+def series_colour(name: Any, i: int = 0) -> str:
+    """The colour of a series: a material's own (:data:`MATERIAL_COLOURS`) where ``name`` is
+    one, else the ``i``-th series colour."""
+    return MATERIAL_COLOURS.get(str(name), SERIES_COLOURS[i % len(SERIES_COLOURS)])
+
+
 def lighter(colour: Any, share: float = 0.55) -> tuple[float, float, float]:
     """``colour`` mixed with white (``share`` of white): a second series of the same method
     that reads as its own, not as another method's colour."""

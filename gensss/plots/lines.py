@@ -24,6 +24,7 @@ from ._style import (
     material_label,
     method_colour,
     scale_badge,
+    series_colour,
 )
 
 
@@ -66,7 +67,7 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
             best = np.asarray(h["best"], float)
             mean = np.asarray(h.get("mean", np.full_like(best, np.nan)), float)
             xs = np.asarray(h[x] if x in h else np.arange(best.size), float)
-            c = colours[i % len(colours)]
+            c = series_colour(names[i], i) if names else colours[i % len(colours)]
             ok = np.isfinite(best) & np.isfinite(xs)
             okm = np.isfinite(mean) & np.isfinite(xs)
             positive &= bool((best[ok] > 0).all() and (mean[okm] > 0).all())
@@ -276,7 +277,7 @@ def series_plot(series: Any, *, xlabel: str = "number of terms K", ylabel: str =
             ok = np.isfinite(xs) & np.isfinite(ys)
             pos &= bool((ys[ok] > 0).all())
             kw = {"marker": "o", "linestyle": "-", "ms": 2.5,
-                  "color": SERIES_COLOURS[i % len(SERIES_COLOURS)], **styles.get(lab, {})}
+                  "color": series_colour(lab, i), **styles.get(lab, {})}
             ax.plot(xs[ok], ys[ok], label=material_label(lab), **kw)
         if logy and pos and ax.lines:
             ax.set_yscale("log")

@@ -579,3 +579,29 @@ def test_infinite_psnr_is_marked_not_joined():
     assert meas.get_ydata()[0] > 55 and ax.get_ylim()[1] > meas.get_ydata()[0]
     labels = {t.get_text(): t.get_position()[1] for t in ax.get_yticklabels()}
     assert labels["∞"] == pytest.approx(meas.get_ydata()[0])  # its tick reads ∞, not 58
+
+
+def test_a_material_keeps_its_colour_across_figures():
+    """Chapter 4's GA histories and chapter 7's curves drew materials in the order each
+    figure listed them, so a material changed colour between figures, and blue wax took
+    GenSSS's blue: a material now has one colour in every figure, none a method's."""
+    from gensss.plots._style import MATERIAL_COLOURS, METHOD_MARKERS
+
+    methods = {plots.method_colour(m) for m in METHOD_MARKERS}
+    assert not methods & set(MATERIAL_COLOURS.values())
+    assert len(set(MATERIAL_COLOURS.values())) == len(MATERIAL_COLOURS)
+    xy = (np.arange(1, 4), np.array([3.0, 2.0, 1.0]))
+    a = plots.series_plot({"jade": xy, "blue_wax": xy}, scale=False)
+    b = plots.series_plot({"blue_wax": xy, "chessboard_4x4": xy, "jade": xy}, scale=False)
+    colour = lambda fig: {ln.get_label(): ln.get_color() for ln in fig.axes[0].lines}  # noqa: E731
+    assert colour(a)["jade"] == colour(b)["jade"] == MATERIAL_COLOURS["jade"]
+    assert colour(a)["blue wax"] == colour(b)["blue wax"] == MATERIAL_COLOURS["blue_wax"]
+    h = {"generation": np.arange(3), "best": np.array([3.0, 2, 1]), "seconds": np.arange(3.0)}
+    g = plots.ga_convergence({"chessboard_4x4": h, "jade": h, "yellow_wax": h}, scale=False)
+    best = {ln.get_label().split(" best")[0]: ln.get_color() for ln in g.axes[0].lines
+            if " best" in ln.get_label()}
+    assert best == {"chessboard 4x4": MATERIAL_COLOURS["chessboard_4x4"],
+                    "jade": MATERIAL_COLOURS["jade"], "yellow wax": MATERIAL_COLOURS["yellow_wax"]}
+    # a series that is not a material keeps the series colours
+    c = plots.series_plot({"K rounds": xy, "LAPACK": xy}, scale=False)
+    assert list(colour(c).values()) == [plots.SERIES_COLOURS[0], plots.SERIES_COLOURS[1]]
