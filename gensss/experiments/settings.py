@@ -239,6 +239,11 @@ def settings(section: str, scale: str | None = None) -> dict:
     return dict(copy.deepcopy(SECTIONS[section][sc]), scale=sc)
 
 
+#: What "MATLAB's stopping rules" are (:func:`gensss.ga.minimize`), for the notes' readers.
+MATLAB_STOP = ("MATLAB ga's stopping rules (the best RMSE's average relative change over 50 "
+               "generations at most 10⁻⁶, or 100 generations per gene)")
+
+
 def search_note(scale: str | None = None, n_materials: int | None = None,
                 n_variants: int | None = None) -> str:
     """One Markdown paragraph: the GA settings of the search chapters at ``scale``."""
@@ -248,7 +253,7 @@ def search_note(scale: str | None = None, n_materials: int | None = None,
     return (f"Scale **{s['scale']}**: {what}the GA searches {s['search_rows']} random rows "
             + (f"and is capped at {s['max_generations']} generations (smoke: the numbers "
                "check the pipeline, not the paper)" if s["max_generations"] else
-               "with MATLAB's stopping rules")
+               f"with {MATLAB_STOP}")
             + "; every rank-1 RMSE is over all rows.")
 
 
@@ -270,12 +275,14 @@ def comparison_note(scale: str | None = None) -> str:
     return (f"Scale **{s['scale']}**: every comparison runs on {crop}. GenSSS: transformation "
             f"14, one fit of K = {s['kmax']} terms per material (smaller K are its exact "
             f"truncations), GA on {s['search_rows']} random rows, "
-            + (f"capped at {ga} generations (Table 2's fits run it to MATLAB's stopping "
-               "rules, so where the cap stops it their K = 5 differs from the truncation here, "
-               "by a few %)" if ga
-               else "MATLAB's stopping rules")
-            + ". Tucker: HOOI, " + (f"{tk} iterations" if tk else "the solver's defaults")
-            + f". Peers et al.: {s['n_clusters']} k-means clusters, HALS NMF"
+            + (f"capped at {ga} generations (Table 2's fits run it to {MATLAB_STOP}, so "
+               "where the cap stops it their K = 5 differs from the truncation here, by a few "
+               "%)" if ga
+               else MATLAB_STOP)
+            + ". Tucker: HOOI (higher-order orthogonal iteration), "
+            + (f"{tk} iterations" if tk else "the solver's defaults")
+            + f". Peers et al.: {s['n_clusters']} k-means clusters, HALS NMF (hierarchical "
+            "alternating least squares)"
             + (f" to a relative decrease of {nk['tol']:g} per sweep"
                + (f" (at most {nk['max_iter']} sweeps)" if "max_iter" in nk else "")
                + (f", {nk['n_init']} k-means start" if "n_init" in nk else "")
@@ -306,7 +313,7 @@ def table2_note(scale: str | None = None) -> str:
             f"the GA searches {s['search_rows']} random rows "
             + (f"and is capped at {s['max_generations']} generations (smoke: the numbers "
                "check the pipeline, not the paper)" if s["max_generations"] else
-               "with MATLAB's stopping rules")
+               f"with {MATLAB_STOP}")
             + "; our RMSE is over all 3·N·D entries of $R'(x_i, d)$.")
 
 
@@ -345,10 +352,11 @@ def when_note(scale: str | None = None) -> str:
             f"maps at this scale (kernel k = {g['kernel']}, pitch {g['pitch_mm']:.3g} mm, so "
             f"{100 * cut_fraction(n, n, g['kernel']):.0f} % of the entries leave the sample). "
             f"GenSSS: K = {s['K']}, transformation 14, GA on {s['search_rows']} random rows"
-            + (f", capped at {ga} generations" if ga else " with MATLAB's stopping rules")
+            + (f", capped at {ga} generations" if ga else f" with {MATLAB_STOP}")
             + "; its storage is the budget, and every baseline is sized to it by "
             "`gensss.baselines.budget.match_storage` (within 5 %; the homogeneous model has "
-            "one size, far below). Peers et al.: HALS NMF to a relative tolerance of "
+            "one size, far below). Peers et al.: HALS NMF (hierarchical alternating least "
+            "squares) to a relative tolerance of "
             f"{nmf.get('tol', 1e-5):g}"
             + (f" (at most {nmf['max_iter']} sweeps)" if "max_iter" in nmf else "")
             + (f"; every fit on {s['threads']} thread" if s["threads"] else "")
