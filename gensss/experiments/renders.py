@@ -87,13 +87,15 @@ __all__ = ["render_settings", "scene_for", "representation", "rendered", "metric
 
 #: Our criterion for "K = 1 is already plausible" (the paper says so without a number): on
 #: every Fig. 10 material, image PSNR against the reference of at least 30 dB and a mean
-#: CIEDE2000 of at most 2 (about one just-noticeable difference). (On the median of the
+#: CIEDE2000 of at most 2 (about one just-noticeable difference), both over the object's
+#: pixels (over the frame they depend on how much of it the object fills). (On the median of the
 #: materials, either one, it had passed artificial stone, whose K = 1 render is visibly off
 #: colour: mean ΔE 4.3 at a PSNR of 43 dB, which its bright peak lifts.)
 PLAUSIBLE_PSNR = 30.0
 PLAUSIBLE_DE = 2.0
 #: An effect "changes the image" when switching it off moves the 95th percentile of the
-#: per-pixel CIEDE2000 to this or more (2.3 is the usual just-noticeable difference).
+#: per-pixel CIEDE2000 over the object's pixels to this or more (2.3 is the usual
+#: just-noticeable difference).
 VISIBLE_DE = 2.3
 #: "Render time linear in K" holds when a straight line explains at least this share of the
 #: variance of the transport seconds over K (R²), as the issue's speed target asks.
@@ -307,7 +309,8 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
         lg = res.log
         b = int(rep.storage_bytes()) if hasattr(rep, "storage_bytes") else int(
             rep.values.size * 8)
-        return {"image": res.image.astype(np.float32), "E": res.E.astype(np.float32),
+        return {"image": res.image.astype(np.float32), "mask": res.mask,
+                "E": res.E.astype(np.float32),
                 "B": res.B.astype(np.float32), "area": res.area.astype(np.float32),
                 "seconds": sec, "bytes": b, "scene": scn.name, "effects": list(eff),
                 "size": list(size),
@@ -326,10 +329,12 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
 
 def metrics(reference: dict, test: dict) -> dict:
     """:func:`gensss.render.compare` of two :func:`rendered` images (RMSE, PSNR with the
-    reference's maximum as peak, CIEDE2000 mean / 95th percentile / max)."""
+    reference's maximum as peak, CIEDE2000 mean / 95th percentile / max), over the frame
+    and, ``object_`` before the names, over the reference's object pixels (its ``mask``:
+    both images share the camera)."""
     from ..render import compare
 
-    return compare(reference["image"], test["image"])
+    return compare(reference["image"], test["image"], mask=reference["mask"])
 
 
 def _row(material: str, method: str, sc: str, ref: dict | None = None, **params) -> dict:
@@ -402,7 +407,8 @@ def effects(scale: str | None = None) -> dict:
 
     Returns ``{"scale", "scenes": {scene: {"material", "all": {seconds, log, image,
     rounds}, "off": {effect: {seconds, log, image, rounds, rmse, psnr, delta_e_mean,
-    delta_e_p95, delta_e_max, "saves": the fastest round of the full render minus this
+    delta_e_p95, delta_e_max and the same over the object's pixels (``object_rmse`` …,
+    :func:`metrics`), "saves": the fastest round of the full render minus this
     one's, "jitter": the larger of the two configurations' gap between their two fastest
     rounds (other jobs only add time, so the fastest round is the estimate and the next one
     says how far it can be trusted), "uncertainty": the larger of the jitter and the noise
@@ -507,16 +513,18 @@ def effects_timing(scale: str | None = None) -> dict:
 
 def effects_findings(scale: str | None = None) -> dict:
     """Chapter 12's statements: per scene, the effects that change the image visibly
-    (95th percentile CIEDE2000 ≥ :data:`VISIBLE_DE` when switched off) and those that do
-    not, and per effect the work it adds (shadow rays, indirect rays, plugins, max_depth);
+    (95th percentile CIEDE2000 over the object's pixels ≥ :data:`VISIBLE_DE` when switched
+    off) and those that do not, and per effect the work it adds (shadow rays, indirect rays,
+    plugins, max_depth);
     ``costly``: per scene, the effects whose time saved exceeds its uncertainty (the jitter,
     or the noise floor of :func:`effects` where larger); ``slower_without`` those whose render
     without them took longer by more than that."""
     ef = effects(scale)
     visible, invisible, costly, slower = {}, {}, {}, {}
     for name, v in ef["scenes"].items():
-        visible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] >= VISIBLE_DE]
-        invisible[name] = [e for e, o in v["off"].items() if o["delta_e_p95"] < VISIBLE_DE]
+        de = {e: o["object_delta_e_p95"] for e, o in v["off"].items()}
+        visible[name] = [e for e, d in de.items() if d >= VISIBLE_DE]
+        invisible[name] = [e for e, d in de.items() if d < VISIBLE_DE]
         costly[name] = [e for e, o in v["off"].items() if o["saves"] > o["uncertainty"]]
         slower[name] = [e for e, o in v["off"].items() if o["saves"] < -o["uncertainty"]]
     return dict(ef, visible=visible, invisible=invisible, costly=costly, slower_without=slower,
@@ -654,6 +662,8 @@ def k_sweep_renders(scale: str | None = None) -> dict:
             "psnr": np.array([r["psnr"] for r in rows]),
             "rmse": np.array([r["rmse"] for r in rows]),
             "delta_e_mean": np.array([r["delta_e_mean"] for r in rows]),
+            "object_psnr": np.array([r["object_psnr"] for r in rows]),
+            "object_delta_e_mean": np.array([r["object_delta_e_mean"] for r in rows]),
             "seconds": st, "reference_seconds": ref["seconds"],
             "fit_transport": linear_fit(K, st["transport_min"]),
             "transport_linear": tt["transport_linear"],
@@ -750,8 +760,10 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
     (:func:`gensss.experiments.comparison.table3`), per stage, and as ratios to GenSSS
     K = 5's beside the paper's ratios (its minutes over GenSSS's). The transport ratios
     (``ratio_transport``) are of the fastest of :func:`transport_rounds`'s rounds
-    (``seconds[key]["transport_fastest"]``); ``ratio_total`` is of the renders' own
-    totals."""
+    (``seconds[key]["transport_fastest"]``); ``ratio_total`` is of whole frames
+    (``seconds[key]["frame"]``): the irradiance and the final image of the material, the
+    same work for every representation, once each (``shared``: the fastest of its renders),
+    plus that transport."""
     from ..render.transport import range_modes
     from .comparison.ch09_storage import table3
 
@@ -781,12 +793,21 @@ def table4(scale: str | None = None, K: int = 5) -> dict:
         # between two builds: 3.79 and 8.86 for the measured data)
         tr = transport_rounds(n, ref["scene"], plan, sc)
         r["transport_rounds"] = tr
+        # The irradiance and the final image are the same work for every representation of
+        # the material (one light, one camera, one emitter texture's size): each is timed
+        # once per render, at another moment, and differed by up to 60 % between rows
+        # (jade's irradiance 0.20 s and 0.32 s). One time for each, the fastest of the
+        # material's renders (other jobs only add time), so that a frame's total differs
+        # by the transport alone, the stage whose work differs.
+        same = {st: min(v[st] for v in r["seconds"].values()) for st in ("irradiance", "final")}
+        r["shared"] = same
         for key in plan:
-            r["seconds"][key] = dict(r["seconds"][key], transport_fastest=min(tr[key]))
+            r["seconds"][key] = dict(r["seconds"][key], transport_fastest=min(tr[key]),
+                                     frame=same["irradiance"] + min(tr[key]) + same["final"])
         g = r["seconds"]["gensss"]
         r["ratio_transport"] = {k: v["transport_fastest"] / g["transport_fastest"]
                                 for k, v in r["seconds"].items()}
-        r["ratio_total"] = {k: v["total"] / g["total"] for k, v in r["seconds"].items()}
+        r["ratio_total"] = {k: v["frame"] / g["frame"] for k, v in r["seconds"].items()}
         r["paper_minutes"] = dict(TABLE4[n])
         r["paper_ratio"] = {k: v / TABLE4[n]["gensss"] for k, v in TABLE4[n].items()}
         # profile blending has no paper value (the paper does not compare with it)
@@ -858,6 +879,7 @@ def table2_images(scale: str | None = None, K: int = 5) -> dict:
         g = _row(n, "gensss", sc, ref, K=K)
         rows.append({"material": n, "scene": ref["scene"], "rmse": g["rmse"],
                      "psnr": g["psnr"], "delta_e_mean": g["delta_e_mean"],
+                     "object_delta_e_mean": g["object_delta_e_mean"],
                      "seconds": g["seconds"], "reference_seconds": ref["seconds"],
                      "paper_rmse": TABLE2[n]["rmse"]})
     return {"scale": sc, "K": K, "rows": rows, "paper_psnr_range": TABLE2_PSNR_RANGE}
@@ -989,33 +1011,36 @@ def findings(scale: str | None = None) -> dict:
             verdict(len(wins) == len(ms)), src + ("fig11" if key == "subedit" else "fig14"),
             "image RMSE in linear radiance (ours) against the paper's image RMSE; "
             + ", ".join(ms)))
-    def plausible(r):  # our criterion, on one material's render
-        return r["psnr"] >= PLAUSIBLE_PSNR and r["delta_e_mean"] <= PLAUSIBLE_DE
+    def plausible(r):  # our criterion, on one material's render: the object's pixels
+        return r["object_psnr"] >= PLAUSIBLE_PSNR and r["object_delta_e_mean"] <= PLAUSIBLE_DE
 
     k1 = {n: r for n, v in f10["materials"].items() for r in v["rows"] if r["K"] == 1}
     off = [n for n, r in k1.items() if not plausible(r)]
     rows.append(_ledger.row(
         "Fig. 10: K = 1 already gives a plausible image",
         "PSNR " + ", ".join(f"{FIG10[n][1][3]:.2f}" for n in FIG10) + " dB",
-        "PSNR " + ", ".join(f"{r['psnr']:.2f}" for r in k1.values()) + " dB; mean ΔE2000 "
-        + ", ".join(f"{r['delta_e_mean']:.2f}" for r in k1.values())
+        "PSNR " + ", ".join(f"{r['psnr']:.2f}" for r in k1.values()) + " dB; on the object "
+        "PSNR " + ", ".join(f"{r['object_psnr']:.2f}" for r in k1.values()) + " dB, mean "
+        "ΔE2000 " + ", ".join(f"{r['object_delta_e_mean']:.2f}" for r in k1.values())
         + f" (plausible on {len(k1) - len(off)} of {len(k1)})", verdict(not off),
         src + "fig10",
-        f"our criterion (the paper gives none): on every material PSNR ≥ {PLAUSIBLE_PSNR:g} dB "
-        f"and mean ΔE2000 ≤ {PLAUSIBLE_DE:g}, about one just-noticeable difference; "
+        f"our criterion (the paper gives none), over the object's pixels (the frame's PSNR "
+        f"depends on how much of it the object fills): on every material PSNR ≥ "
+        f"{PLAUSIBLE_PSNR:g} dB and mean ΔE2000 ≤ {PLAUSIBLE_DE:g}, about one "
+        "just-noticeable difference; "
         + (", ".join(k1) if not off else "not on " + ", ".join(off) + " (of " + ", ".join(k1)
                                                    + ")")))
     hm = f16["materials"]
-    worst = min(v["vs_homogeneous_data"]["psnr"] for v in hm.values())
-    far = [v["vs_measured"]["psnr"] for v in hm.values()]
+    worst = min(v["vs_homogeneous_data"]["object_psnr"] for v in hm.values())
+    far = [v["vs_measured"]["object_psnr"] for v in hm.values()]
     rows.append(_ledger.row(
         "Fig. 16: the homogeneous model renders its homogeneous data exactly",
-        "RMSE = 0 for all materials", f"image PSNR against G' ≥ {worst:.1f} dB",
+        "RMSE = 0 for all materials", f"PSNR against G' on the object ≥ {worst:.1f} dB",
         verdict(worst >= HOMOGENEOUS_PSNR), src + "fig16_renders",
-        f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB; against the heterogeneous reference "
-        f"{min(far):.1f}–{max(far):.1f} dB ({', '.join(hm)})"))
+        f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB over the object's pixels; against the "
+        f"heterogeneous reference {min(far):.1f}–{max(far):.1f} dB ({', '.join(hm)})"))
     return {"scale": sc, "fig10": f10, "fig11": f11, "fig14": f14, "fig16": f16,
-            "k1": {n: {"psnr": r["psnr"], "delta_e_mean": r["delta_e_mean"]}
+            "k1": {n: {k: r[k] for k in ("psnr", "object_psnr", "object_delta_e_mean")}
                    for n, r in k1.items()}, "k1_not_plausible": off,
             "plausible_from": {n: min((r["K"] for r in v["rows"] if plausible(r)), default=None)
                                for n, v in f10["materials"].items()},

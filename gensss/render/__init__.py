@@ -8,7 +8,7 @@ Pipeline (see :mod:`gensss.render.pipeline`)::
     irr = irradiance("sphere", data)            # stage 1, shared by every representation
     ref = render_with(data, irr, seed=0)        # the measured data: the reference image
     img = render_with(model, irr, seed=0)       # same light, same sampler seed
-    compare(ref.image, img.image)               # RMSE, PSNR, ΔE2000
+    compare(ref.image, img.image, mask=ref.mask)  # RMSE, PSNR, ΔE2000; also on the object
 """
 
 from .image import compare, difference_x10, read_exr, save_map_png, write_exr, write_png
@@ -21,6 +21,7 @@ from .pipeline import (
     describe_scenes,
     distortion,
     irradiance,
+    object_mask,
     render,
     render_in_scene,
     render_with,
@@ -31,5 +32,5 @@ from .variants import SlowVariantWarning, available, choose, use
 __all__ = ["SlowVariantWarning", "PitchMismatch", "UnseenObject", "available", "choose", "use",
            "Scene", "SceneError", "EFFECTS", "load_scene", "list_scenes",
            "Irradiance", "RenderLog", "RenderResult", "irradiance", "render_with", "render",
-           "render_in_scene", "distortion", "describe_scenes",
+           "render_in_scene", "distortion", "describe_scenes", "object_mask",
            "compare", "difference_x10", "write_exr", "write_png", "read_exr", "save_map_png"]

@@ -133,7 +133,9 @@ def _write(out: Path, res, rr, exposure: float) -> int:
     from . import image
 
     stem = out.with_suffix("")
-    m = image.compare(rr.image, res.image, exposure=exposure) if rr is not None else None
+    seen = rr is not None and rr.mask is not None and bool(rr.mask.any())
+    m = image.compare(rr.image, res.image, exposure=exposure,
+                      mask=rr.mask if seen else None) if rr is not None else None
     written = [image.write_exr(out, res.image),
                image.write_png(stem.with_name(stem.name + ".png"), res.image, exposure),
                image.save_map_png(stem.with_name(stem.name + "_E.png"), res.E),
@@ -148,7 +150,10 @@ def _write(out: Path, res, rr, exposure: float) -> int:
                                                image.difference_x10(rr.image, res.image)))
         print(f"against the reference: RMSE {m['rmse']:.4g}, PSNR {m['psnr']:.2f} dB (peak "
               f"{m['peak']:.4g}, the reference's maximum), ΔE2000 mean {m['delta_e_mean']:.2f}"
-              f", 95th pct {m['delta_e_p95']:.2f}")
+              f", 95th pct {m['delta_e_p95']:.2f}" + (
+                  f"; on the object's {m['object_pixels']} pixels PSNR {m['object_psnr']:.2f} "
+                  f"dB, ΔE2000 mean {m['object_delta_e_mean']:.2f}, 95th pct "
+                  f"{m['object_delta_e_p95']:.2f}" if seen else "; the object covers no pixel"))
     for p in written:
         print(f"wrote {p}")
     return 0

@@ -11,6 +11,9 @@
   to [0, 1], on matplotlib's ``jet`` colour map, with the same peak as PSNR.
 - **ΔE2000** per pixel via colour-science (:func:`gensss.metrics.delta_e2000`), on the
   linear images times ``exposure`` and clipped to [0, 1] as they are displayed.
+- **The object's pixels**: every metric again over the pixels whose centre sees the
+  translucent object (``mask=``, :func:`gensss.render.object_mask`), whose share of the
+  frame is the framing's choice.
 """
 
 from __future__ import annotations
@@ -128,15 +131,23 @@ def difference_x10(reference: Any, test: Any, *, gain: float = 10.0,
 
 
 def compare(reference: Any, test: Any, *, peak: float | None = None,
-            exposure: float = 1.0) -> dict[str, float]:
+            exposure: float = 1.0, mask: Any = None) -> dict[str, float]:
     """Image metrics of ``test`` against ``reference`` (both linear, same shape).
+
+    Parameters
+    ----------
+    mask : bool array (H, W), optional
+        The object's pixels (:attr:`gensss.render.RenderResult.mask`): the same metrics
+        again over them alone, ``object_`` before each name. Over the whole frame they
+        depend on how much of it the object fills; over the mask they do not.
 
     Returns
     -------
     dict
         ``rmse``, ``psnr`` (dB, peak = the reference's maximum unless ``peak``), ``peak``,
         ``delta_e_mean``, ``delta_e_p95``, ``delta_e_max`` (CIEDE2000 of the displayed
-        images: linear × ``exposure`` clipped to [0, 1]).
+        images: linear × ``exposure`` clipped to [0, 1]); with ``mask`` also
+        ``object_pixels`` and ``object_rmse`` … ``object_delta_e_max`` (same peak).
     """
     from ..metrics import delta_e2000, psnr, rmse
 
@@ -147,6 +158,21 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
         raise ValueError("images must be finite")
     pk = float(ref.max()) if peak is None else float(peak)
     de = np.asarray(delta_e2000(np.clip(ref * exposure, 0, 1), np.clip(tst * exposure, 0, 1)))
-    return {"rmse": rmse(tst, ref), "psnr": float(psnr(tst, ref, peak=pk)), "peak": pk,
-            "delta_e_mean": float(de.mean()), "delta_e_p95": float(np.percentile(de, 95)),
-            "delta_e_max": float(de.max())}
+
+    def stats(r, t, d, pre=""):
+        return {pre + "rmse": rmse(t, r), pre + "psnr": float(psnr(t, r, peak=pk)),
+                pre + "delta_e_mean": float(d.mean()),
+                pre + "delta_e_p95": float(np.percentile(d, 95)),
+                pre + "delta_e_max": float(d.max())}
+
+    out = {**stats(ref, tst, de), "peak": pk}
+    if mask is not None:
+        m = np.asarray(mask)
+        if m.shape != ref.shape[:2] or m.dtype != bool:
+            raise ValueError(f"mask must be a bool array of the images' {ref.shape[:2]} pixels, "
+                             f"got {m.dtype} {m.shape}")
+        if not m.any():
+            raise ValueError("mask holds no pixel: the object is not in view (no metric of "
+                             "it can be taken)")
+        out.update(stats(ref[m], tst[m], de[m], "object_"), object_pixels=int(m.sum()))
+    return out

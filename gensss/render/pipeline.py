@@ -54,7 +54,7 @@ from .variants import use
 
 __all__ = ["RenderLog", "Irradiance", "RenderResult", "irradiance", "render_with", "render",
            "render_in_scene", "distortion", "material_eta", "material_geometry",
-           "describe_scenes"]
+           "describe_scenes", "object_mask"]
 
 
 @dataclass
@@ -179,6 +179,9 @@ class RenderResult:
     area : ndarray of shape (Hc, Wc)
     log : RenderLog
     irradiance : Irradiance
+    mask : ndarray of bool, shape (h, w)
+        The pixels whose centre sees the translucent object first (:func:`object_mask`):
+        where image metrics of the object are taken (:func:`gensss.render.compare`).
     """
 
     image: np.ndarray
@@ -187,6 +190,7 @@ class RenderResult:
     area: np.ndarray
     log: RenderLog
     irradiance: Irradiance
+    mask: np.ndarray | None = None
 
 
 # ---- material facts ------------------------------------------------------------------------
@@ -709,7 +713,39 @@ def _camera(mi, scene: Scene, size, spp) -> dict:
             "sampler": {"type": "independent", "sample_count": int(spp)}}
 
 
-def _final(irr: Irradiance, B: np.ndarray, log: RenderLog, *, size, spp, seed) -> np.ndarray:
+def object_mask(world: Any, shape_id: str) -> np.ndarray:
+    """The pixels of ``world``'s first sensor whose centre sees the shape ``shape_id`` first.
+
+    Returns a bool array (h, w) of the film's crop window, as ``mi.render`` lays out the
+    image. Image metrics over the whole frame depend on how much of it the object
+    fills; over this mask they are the object's own.
+    """
+    import mitsuba as mi  # in the variant that made ``world``
+
+    sensor, hits = world.sensors()[0], [s for s in world.shapes() if s.id() == shape_id]
+    if not hits:
+        raise ValueError(f"object_mask: the scene has no shape with id {shape_id!r}")
+    film = sensor.film()
+    (w, h), (ox, oy), (fw, fh) = film.crop_size(), film.crop_offset(), film.size()
+    if _is_jit(mi):
+        import drjit as dr
+
+        i = dr.arange(mi.UInt32, int(w) * int(h))
+        pos = mi.Point2f((mi.Float(i % w) + 0.5 + ox) / fw, (mi.Float(i // w) + 0.5 + oy) / fh)
+        ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+        si = world.ray_intersect(ray)
+        return np.array(si.is_valid() & (si.shape == mi.ShapePtr(hits[0]))).reshape(h, w)
+    out = np.zeros((h, w), dtype=bool)
+    for y in range(h):
+        for x in range(w):
+            pos = mi.Point2f((x + 0.5 + ox) / fw, (y + 0.5 + oy) / fh)
+            si = world.ray_intersect(sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))[0])
+            out[y, x] = bool(si.is_valid()) and si.shape.id() == shape_id
+    return out
+
+
+def _final(irr: Irradiance, B: np.ndarray, log: RenderLog, *, size, spp, seed
+           ) -> tuple[np.ndarray, np.ndarray]:
     sc = irr.scene
     t0 = time.perf_counter()
     mi = use(irr.variant)
@@ -727,7 +763,7 @@ def _final(irr: Irradiance, B: np.ndarray, log: RenderLog, *, size, spp, seed) -
     log.max_depth = sc.max_depth
     log.spp = int(spp)
     log.seconds["final"] = time.perf_counter() - t0
-    return img
+    return img, object_mask(world, "object")  # (after the clock: not the render's work)
 
 
 def render_with(rep: Any, irr: Irradiance, *, scale: str | None = None, seed: int = 0,
@@ -768,8 +804,9 @@ def render_with(rep: Any, irr: Irradiance, *, scale: str | None = None, seed: in
             raise ValueError(f"B must have shape {irr.E.shape}, got {B.shape}")
         log.seconds["transport"] = 0.0
     size = tuple(size) if size is not None else irr.scene.image_size(scale)
-    img = _final(irr, B, log, size=size, spp=spp or irr.scene.spp, seed=seed)
-    return RenderResult(image=img, E=irr.E, B=B, area=irr.area, log=log, irradiance=irr)
+    img, mask = _final(irr, B, log, size=size, spp=spp or irr.scene.spp, seed=seed)
+    return RenderResult(image=img, E=irr.E, B=B, area=irr.area, log=log, irradiance=irr,
+                        mask=mask)
 
 
 def render(rep: Any, scene: Scene | str | os.PathLike, *, scale: str | None = None,
@@ -1100,7 +1137,8 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     img = np.array(mi.render(new, seed=int(seed), spp=spp or 0), dtype=np.float64)[..., :3]
     log.spp = spp
     log.seconds["final"] = time.perf_counter() - t1
-    return RenderResult(image=img, E=E, B=B, area=area, log=log, irradiance=irr)
+    return RenderResult(image=img, E=E, B=B, area=area, log=log, irradiance=irr,
+                        mask=object_mask(new, shape_id))
 
 
 def describe_scenes(scale: str | None = None, names=None) -> list[dict]:

@@ -55,7 +55,7 @@ def test_model_image_shares_seed_with_reference():
     hom = R.rendered("yellow_wax", "homogeneous", SC)
     gd = R.rendered("yellow_wax", "homogeneous_data", SC)
     m = R.metrics(gd, hom)
-    assert m["psnr"] >= R.HOMOGENEOUS_PSNR
+    assert m["psnr"] >= R.HOMOGENEOUS_PSNR and m["object_psnr"] >= R.HOMOGENEOUS_PSNR
 
 
 def test_pipeline_energy_and_log():
@@ -92,6 +92,7 @@ def test_effects_switch_off_the_work():
         assert set(v["off"]) == set(EFFECTS)          # every scene declares all five
         for e, o in v["off"].items():
             assert np.isfinite(o["delta_e_mean"]) and o["delta_e_mean"] >= 0
+            assert o["object_pixels"] > 0 and o["object_delta_e_p95"] >= 0
             # the fastest of the rounds, each timed; the jitter: the gap between the two
             # fastest rounds of the full render or of this one, whichever is larger; the
             # uncertainty: the jitter or the noise floor, the full render against itself
@@ -122,11 +123,14 @@ def test_effects_switch_off_the_work():
 
 
 def test_effects_findings_criterion(monkeypatch):
+    # judged on the object's pixels: the frame's percentile (diluted, or raised by the
+    # floor) says nothing
+    de = lambda obj, frame: {"object_delta_e_p95": obj, "delta_e_p95": frame}  # noqa: E731
     fake = {"scale": SC, "scenes": {"s": {"material": "jade", "all": {}, "off": {
-        "shadowing": {"delta_e_p95": R.VISIBLE_DE - 1e-9, "saves": 0.02, "uncertainty": 0.03},
-        "fresnel_in": {"delta_e_p95": 0.0, "saves": -0.02, "uncertainty": 0.03},
-        "fresnel_out": {"delta_e_p95": 0.0, "saves": -0.1, "uncertainty": 0.03},
-        "indirect": {"delta_e_p95": R.VISIBLE_DE, "saves": 0.2, "uncertainty": 0.03}}}}}
+        "shadowing": {**de(R.VISIBLE_DE - 1e-9, 9.0), "saves": 0.02, "uncertainty": 0.03},
+        "fresnel_in": {**de(0.0, 0.0), "saves": -0.02, "uncertainty": 0.03},
+        "fresnel_out": {**de(0.0, 0.0), "saves": -0.1, "uncertainty": 0.03},
+        "indirect": {**de(R.VISIBLE_DE, 0.0), "saves": 0.2, "uncertainty": 0.03}}}}}
     monkeypatch.setattr(R, "effects", lambda scale=None: fake)
     f = R.effects_findings(SC)
     assert f["visible"] == {"s": ["indirect"]}
@@ -202,7 +206,7 @@ def test_fig16_renders():
     f = R.fig16_renders(SC)
     assert list(f["materials"]) == list(R.render_settings(SC)["fig16"])
     for v in f["materials"].values():
-        assert v["vs_homogeneous_data"]["psnr"] >= R.HOMOGENEOUS_PSNR
+        assert v["vs_homogeneous_data"]["object_psnr"] >= R.HOMOGENEOUS_PSNR
         assert np.isfinite(v["vs_measured"]["psnr"]) and v["vs_measured"]["rmse"] > 0
 
 
@@ -218,6 +222,16 @@ def test_table4_and_table2():
         for k, ts in rounds.items():
             assert len(ts) == R.render_settings(SC)["sweep_rounds"] and min(ts) > 0
             assert r["ratio_transport"][k] == min(ts) / min(rounds["gensss"])
+        # a frame: the material's irradiance and final image once each (the same work for
+        # every representation: the fastest of its renders) plus the representation's
+        # transport, so frames differ by the transport alone
+        sh = r["shared"]
+        for st in ("irradiance", "final"):
+            assert sh[st] == min(v[st] for v in r["seconds"].values())
+        for k, v in r["seconds"].items():
+            assert v["frame"] == pytest.approx(sh["irradiance"] + min(rounds[k]) + sh["final"])
+            g = r["seconds"]["gensss"]["frame"]
+            assert r["ratio_total"][k] == pytest.approx(v["frame"] / g)
         assert r["paper_ratio"]["gensss"] == 1.0
         # profile blending is rendered too, at Table 3's comparable size; no paper value
         assert "blend" in r["seconds"] and "blend" not in r["paper_ratio"]
@@ -341,10 +355,11 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     f11 = {"K": 10, "materials": {n: pair("subedit", 0.02, 0.01) for n in FIG11}}
     f14 = {"K": 5, "materials": {n: pair("nmf", 0.02, 0.03 if n == "blue_wax" else 0.01)
                                  for n in FIG14}}
-    f10 = {"materials": {n: {"rows": [{"K": 1, "psnr": 35.0, "delta_e_mean": 1.5}]}
+    f10 = {"materials": {n: {"rows": [{"K": 1, "psnr": 35.0, "object_psnr": 35.0,
+                                       "object_delta_e_mean": 1.5}]}
                          for n in FIG10}}
-    f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 59.0},
-                                  "vs_measured": {"psnr": 30.0}}}}
+    f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 70.0, "object_psnr": 59.0},
+                                  "vs_measured": {"psnr": 30.0, "object_psnr": 30.0}}}}
     paper4 = {k: TABLE4["jade"][k] / TABLE4["jade"]["gensss"] for k in TABLE4["jade"]}
     t4 = {"rows": [{"material": "jade", "ratio_transport": paper4, "paper_ratio": paper4,
                     "gensss_range": [{"mode": "eval", "n_inside": 357}] + 2 * [
@@ -363,10 +378,12 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax
     assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 35, ΔE 1.5 ≤ 2
-    assert v["Fig. 16"] == ledger.NOT_REPRODUCED                   # 59 dB < 60 dB
-    # K = 1 is judged on every material: one visibly off (artificial stone's mean ΔE 4.3 at
-    # 43 dB had passed on the materials' median), or one of low PSNR, and it is not
-    for bad in ({"psnr": 43.0, "delta_e_mean": 4.3}, {"psnr": 25.0, "delta_e_mean": 1.5}):
+    assert v["Fig. 16"] == ledger.NOT_REPRODUCED                   # object 59 dB < 60 dB
+    # K = 1 is judged on every material, on the object's pixels: one visibly off (artificial
+    # stone's mean ΔE 4.3 at 43 dB had passed on the materials' median), or one of low PSNR
+    # on the object though the frame's reads high, and it is not
+    for bad in ({"psnr": 43.0, "object_psnr": 43.0, "object_delta_e_mean": 4.3},
+                {"psnr": 35.0, "object_psnr": 25.0, "object_delta_e_mean": 1.5}):
         worse = {"materials": dict(f10["materials"])}
         worse["materials"][next(iter(FIG10))] = {"rows": [{"K": 1, **bad}]}
         monkeypatch.setattr(R, "fig10", lambda scale=None, val=worse: val)

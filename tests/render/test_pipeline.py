@@ -58,6 +58,53 @@ def test_same_irradiance_same_seed_is_noise_free(sphere_ref, jade):
     assert m["rmse"] == 0 and m["psnr"] == np.inf
 
 
+def _sphere_pixels(camera, radius, w, h):
+    """Pixels whose centre ray (a pinhole camera as the scene gives it, fov along x, row 0 at
+    the top) meets the sphere of ``radius`` about (0, 0, 1), the scene's unit sphere on the
+    floor."""
+    o, t, up = (np.asarray(camera[k], float) for k in ("origin", "target", "up"))
+    f = (t - o) / np.linalg.norm(t - o)
+    right = np.cross(f, up) / np.linalg.norm(np.cross(f, up))
+    tx = np.tan(np.radians(camera["fov"]) / 2)
+    x = (2 * (np.arange(w) + 0.5) / w - 1) * tx
+    y = (1 - 2 * (np.arange(h) + 0.5) / h) * tx * h / w
+    d = f + x[None, :, None] * right + y[:, None, None] * np.cross(right, f)
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    oc = np.array([0.0, 0.0, 1.0]) - o
+    along = d @ oc
+    return (oc @ oc - along**2 < radius**2) & (along > 0)
+
+
+def test_object_mask_is_where_the_object_is_seen(sphere_ref):
+    """The mask holds the pixels whose centre sees the object: it lies between the analytic
+    silhouettes of spheres 2 % smaller and larger than the scene's (the mesh's facets sag by
+    5e-4 of the radius; 2 % is a quarter of a pixel here), so a mask shifted by one pixel or
+    flipped upside down fails (measured: 10-30 pixels out)."""
+    m = sphere_ref.mask
+    assert m.shape == (32, 32) and m.dtype == bool
+    cam = load_scene("sphere").camera
+    inner, outer = _sphere_pixels(cam, 0.98, 32, 32), _sphere_pixels(cam, 1.02, 32, 32)
+    assert inner.sum() > 100                         # the sphere fills a good part of the frame
+    assert not (inner & ~m).any() and not (m & ~outer).any()
+
+
+def test_compare_on_the_object(sphere_ref, jade):
+    """``mask=`` adds the metrics over the object's pixels: a change confined to the object
+    reads larger there than diluted over the frame; a mask of no pixel, or of the wrong
+    shape or type, is refused with the reason."""
+    half = render_with(jade, sphere_ref.irradiance, size=(32, 32), B=0.5 * sphere_ref.B)
+    m = compare(sphere_ref.image, half.image, mask=sphere_ref.mask)
+    assert m["object_pixels"] == sphere_ref.mask.sum()
+    assert m["object_delta_e_mean"] > m["delta_e_mean"] > 0
+    assert m["object_rmse"] > m["rmse"] and m["object_psnr"] < m["psnr"]
+    with pytest.raises(ValueError, match="no pixel"):
+        compare(sphere_ref.image, half.image, mask=np.zeros((32, 32), bool))
+    with pytest.raises(ValueError, match="bool array"):
+        compare(sphere_ref.image, half.image, mask=np.ones((32, 31), bool))
+    with pytest.raises(ValueError, match="bool array"):
+        compare(sphere_ref.image, half.image, mask=np.ones((32, 32)))
+
+
 def test_model_differs_from_reference(sphere_ref, jade):
     """A deliberately wrong exitance (B halved) gives a measurably different image; the
     metrics see it (PSNR finite, ΔE > 0)."""

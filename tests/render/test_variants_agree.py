@@ -53,18 +53,24 @@ def both():
     out = {}
     for v in ("scalar_rgb", "llvm_ad_rgb"):
         irr = irradiance(sc, data, variant=v)
-        imgs = np.stack([render_with(data, irr, size=SIZE, seed=s).image
-                         for s in range(SEEDS)])
-        out[v] = (irr, imgs)
+        res = [render_with(data, irr, size=SIZE, seed=s) for s in range(SEEDS)]
+        out[v] = (irr, np.stack([r.image for r in res]), res[0].mask)
     V.use("llvm_ad_rgb")
     return out
 
 
 def test_irradiance_is_the_same(both):
     """E and the texel areas are deterministic: the variants agree to float32 rounding."""
-    (a, _), (b, _) = both["scalar_rgb"], both["llvm_ad_rgb"]
+    (a, _, _), (b, _, _) = both["scalar_rgb"], both["llvm_ad_rgb"]
     np.testing.assert_allclose(a.E, b.E, rtol=1e-4, atol=1e-6 * b.E.max())
     np.testing.assert_allclose(a.area, b.area, rtol=1e-4)
+
+
+def test_object_masks_agree(both):
+    """The object's pixels come from one camera ray per pixel centre: no noise, the same."""
+    a, b = both["scalar_rgb"][2], both["llvm_ad_rgb"][2]
+    assert a.any() and not a.all()
+    np.testing.assert_array_equal(a, b)
 
 
 def test_images_agree_within_noise(both):
