@@ -130,8 +130,8 @@ class Transform:
              "offpow": rf"({x}+\beta)^{{\alpha}}-\beta^{{\alpha}}",
              "logpow": rf"\ln(1+\alpha {x}^{{\beta}})",
              "sqrtlog": rf"\ln(1+\alpha\sqrt{{{x}}})"}[self.op]
-        if self.ranged:
-            f += r"\ \ (\lvert d\rvert \le \mathrm{range})"  # no "|": it splits table cells
+        if self.ranged:  # no "|": it splits table cells
+            f += rf"\ \ (\lvert d\rvert \le \mathrm{{range}};\ {x}\ \text{{elsewhere}})"
         return f
 
     def is_identity(self, genes: Any) -> bool:

@@ -72,6 +72,8 @@ def test_id14_acts_only_inside_range():
         outside = R > g[-1]
         np.testing.assert_allclose(y[:, outside], x[:, outside] / x.max(), rtol=1e-15)
         assert not np.allclose(y[:, ~outside], x[:, ~outside] / x.max())
+        # and Table 1's formula says so: the normalized value itself outside the range
+        assert t.formula.endswith(r"\mathrm{range};\ \hat R\ \text{elsewhere})")
 
 
 def test_id14_readings_are_the_stated_formulas():
