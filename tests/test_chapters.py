@@ -123,3 +123,20 @@ def test_maths_in_the_chapters_text_is_delimited():
         text = re.sub(r"\$\$.*?\$\$|\$[^$\n]+\$|`[^`\n]*`", "", text, flags=re.S)
         found += [(name, m.group(0)) for m in re.finditer(check_mod.PLAIN_TEX, text)]
     assert not found, found
+
+
+def test_a_shared_settings_note_is_printed_open_once():
+    """The comparison chapters (and the render chapters) share their settings: the first of
+    each prints the note, the rest fold it (the same paragraph read six times over), and a
+    folded note still holds the whole note."""
+    from gensss.experiments.settings import settings_note
+
+    for section in ("comparison", "render"):
+        users = [p for p in CHAPTERS if NOTE_SECTION.get(p.stem) == section]
+        folded = [p.stem for p in users if "folded=True" in _code(_cells(p))[0]]
+        assert folded == [p.stem for p in users[1:]], (section, folded)
+        note, box = settings_note(section, "smoke"), settings_note(section, "smoke", folded=True)
+        assert box.startswith("<details><summary>Settings at scale smoke") and note in box
+        assert box.endswith("\n\n</details>")
+    with pytest.raises(ValueError, match="belongs to one chapter"):
+        settings_note("table2", "smoke", folded=True)

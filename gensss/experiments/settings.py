@@ -367,10 +367,25 @@ _NOTES = {"comparison": comparison_note, "search": search_note, "table2": table2
           "render": render_note, "when": when_note}
 
 
-def settings_note(section: str, scale: str | None = None, **kw) -> str:
+#: What a folded note says it holds (:func:`settings_note` with ``folded``).
+_SHARED_BY = {"comparison": "every comparison chapter", "render": "every render chapter"}
+
+
+def settings_note(section: str, scale: str | None = None, *, folded: bool = False,
+                  **kw) -> str:
     """The settings note of ``section`` at ``scale`` (Markdown): ``comparison``,
-    ``search`` (keywords go to :func:`search_note`), ``table2``, ``render`` or ``when``."""
+    ``search`` (keywords go to :func:`search_note`), ``table2``, ``render`` or ``when``.
+
+    ``folded``: the note inside a closed ``<details>`` whose summary says the settings are
+    those of every chapter of the section: the chapters after the first that prints it open,
+    where the same paragraph read six times over."""
     if section not in _NOTES:
         raise ValueError(f"no settings note for section {section!r}; one of "
                          f"{', '.join(_NOTES)}")
-    return _NOTES[section](scale, **kw)
+    note = _NOTES[section](scale, **kw)
+    if not folded:
+        return note
+    if section not in _SHARED_BY:
+        raise ValueError(f"the {section!r} note belongs to one chapter: nothing to fold")
+    return (f"<details><summary>Settings at scale {_scale.current(scale)}: those of "
+            f"{_SHARED_BY[section]} (unfold to read them)</summary>\n\n{note}\n\n</details>")
