@@ -18,13 +18,24 @@ It is a Python plugin (``mi.register_emitter``) that wraps a C++ ``area`` emitte
 the plugin manager and forwards ``set_shape``, ``eval``, ``sample_direction``,
 ``pdf_direction`` and ``eval_direction`` (the methods the path integrator calls), weighting
 the radiance they return.
+
+``texture_area`` is the same wrapper without the weight: the object's emitter where the scene
+does not declare ``fresnel_out``. Mitsuba 3.9.1's own ``area`` emitter with the same bitmap
+renders the same image (largest difference 0) but slower when the integrator calls it
+directly: the final stage of the torus took 0.301 s with it, 0.248 s through
+``texture_area`` and 0.260 s through ``fresnel_area``; the sphere's 0.227, 0.206 and 0.219 s
+(standard scale, the fastest of 5 rounds, 2026-12-24). So switching ``fresnel_out`` off had
+made renders slower; through ``texture_area`` the two configurations differ by the
+interface's weight alone, and the time saved is the effect's. Why the direct call is slower
+is not traced (the emitter's pdf, a surface lookup by uv, is not the cause: the wrapper
+returning 0 for it changed nothing measurable).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["register", "hemispherical_transmittance", "emitter_dict"]
+__all__ = ["register", "hemispherical_transmittance", "emitter_dict", "texture_dict"]
 
 _REGISTERED: set[str] = set()
 
@@ -46,29 +57,71 @@ def emitter_dict(mi, radiance: dict, eta: float) -> dict:
             "transmittance": hemispherical_transmittance(mi, eta), "radiance": radiance}
 
 
+def texture_dict(mi, radiance: dict) -> dict:
+    """The Mitsuba dict of a ``texture_area`` emitter (Mitsuba's ``area`` through the same
+    wrapper, no weight; registered on first use) with ``sampling_weight`` 0."""
+    register(mi)
+    return {"type": "texture_area", "sampling_weight": 0.0, "radiance": radiance}
+
+
 def register(mi) -> str:
-    """Register ``fresnel_area`` for the current variant (once); returns the plugin name."""
+    """Register ``fresnel_area`` and ``texture_area`` for the current variant (once); returns
+    the Fresnel emitter's plugin name."""
     var = mi.variant()
     if var in _REGISTERED:
         return "fresnel_area"
     dr = __import__("drjit")
 
-    class FresnelArea(mi.Emitter):
+    class TextureArea(mi.Emitter):
         def __init__(self, props):
             mi.Emitter.__init__(self, props)
-            self.eta = float(props["eta"])
-            # c(η) is computed outside (see emitter_dict): Mitsuba calls in a plugin's
-            # constructor run inside the parser.
-            self.norm = 1.0 / float(props["transmittance"])
             p = mi.Properties("area")
             p["radiance"] = props["radiance"]
             p["sampling_weight"] = float(props["sampling_weight"])
             self.inner = mi.PluginManager.instance().create_object(p)
             self.m_flags = mi.EmitterFlags.Surface | mi.EmitterFlags.SpatiallyVarying
+            self.weighted = float(props["sampling_weight"]) > 0
 
         def set_shape(self, shape):
             mi.Emitter.set_shape(self, shape)
             self.inner.set_shape(shape)
+
+        def eval(self, si, active=True):
+            return self.inner.eval(si, active)
+
+        def sample_direction(self, it, sample, active=True):
+            return self.inner.sample_direction(it, sample, active)
+
+        def pdf_direction(self, it, ds, active=True):
+            # With sampling weight 0 the scene multiplies this pdf by a pmf of 0: 0 is exact,
+            # and scalar_rgb crashed (segmentation fault) in the inner emitter's
+            # pdf_direction called from here (Mitsuba 3.9.1; the LLVM variant did not).
+            if not self.weighted:
+                return dr.zeros(mi.Float, dr.width(ds.d))
+            return self.inner.pdf_direction(it, ds, active)
+
+        def eval_direction(self, it, ds, active=True):
+            return self.inner.eval_direction(it, ds, active)
+
+        def sample_position(self, *a):
+            return self.inner.sample_position(*a)
+
+        def sample_ray(self, *a):
+            return self.inner.sample_ray(*a)
+
+        def sample_wavelengths(self, *a):
+            return self.inner.sample_wavelengths(*a)
+
+        def to_string(self):
+            return "TextureArea[]"
+
+    class FresnelArea(TextureArea):
+        def __init__(self, props):
+            TextureArea.__init__(self, props)
+            self.eta = float(props["eta"])
+            # c(η) is computed outside (see emitter_dict): Mitsuba calls in a plugin's
+            # constructor run inside the parser.
+            self.norm = 1.0 / float(props["transmittance"])
 
         def _w(self, cos_o):
             F = mi.fresnel(dr.maximum(cos_o, 0.0), self.eta)[0]
@@ -81,24 +134,13 @@ def register(mi) -> str:
             ds, w = self.inner.sample_direction(it, sample, active)
             return ds, w * self._w(dr.dot(ds.n, -ds.d))
 
-        def pdf_direction(self, it, ds, active=True):
-            return self.inner.pdf_direction(it, ds, active)
-
         def eval_direction(self, it, ds, active=True):
             return self.inner.eval_direction(it, ds, active) * self._w(dr.dot(ds.n, -ds.d))
-
-        def sample_position(self, *a):
-            return self.inner.sample_position(*a)
-
-        def sample_ray(self, *a):
-            return self.inner.sample_ray(*a)
-
-        def sample_wavelengths(self, *a):
-            return self.inner.sample_wavelengths(*a)
 
         def to_string(self):
             return f"FresnelArea[eta={self.eta}]"
 
+    mi.register_emitter("texture_area", lambda props: TextureArea(props))
     mi.register_emitter("fresnel_area", lambda props: FresnelArea(props))
     _REGISTERED.add(var)
     return "fresnel_area"

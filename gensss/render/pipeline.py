@@ -16,8 +16,10 @@ Three stages, each timed and recorded in a :class:`RenderLog`:
    (:func:`gensss.render.transport.transport`) on the data's texel grid, with the texel
    areas, through the scene's mapping (scale, tile or crop; :mod:`gensss.render.objects`).
 3. **Final image**: the object's surface emits radiance B/π (a ``bitmap`` texture, raw,
-   bilinear, clamped at the chart's border) through an ``area`` emitter, or the normalised
-   ``fresnel_area`` emitter with ``fresnel_out``; its BSDF is ``roughplastic`` with a black
+   bilinear, clamped at the chart's border) through ``texture_area`` (Mitsuba's ``area``
+   emitter called through a Python wrapper, which renders the same image faster:
+   :mod:`gensss.render.emitter`), or the normalised ``fresnel_area`` emitter, the same wrapper
+   weighted, with ``fresnel_out``; its BSDF is ``roughplastic`` with a black
    diffuse lobe with ``specular`` (the interface's own reflection), else black ``diffuse``.
    The object's emitter has ``sampling_weight`` 0 so that next-event estimation always picks
    the spot (the object's glow is still found, unbiased, by BSDF sampling). The path
@@ -48,6 +50,7 @@ import numpy as np
 
 from ..data import is_int, is_positive_real
 from .emitter import emitter_dict as fresnel_emitter
+from .emitter import texture_dict as texture_emitter
 from .objects import Layout, ObjectMesh, chart_area, layout, make_object
 from .scene import Scene, load_scene
 from .variants import use
@@ -701,7 +704,7 @@ def _emitter_dict(scene: Scene, B: np.ndarray, eta: float, mi) -> dict:
            "wrap_mode": "clamp"}
     if scene.has("fresnel_out"):
         return fresnel_emitter(mi, tex, eta)
-    return {"type": "area", "sampling_weight": 0.0, "radiance": tex}
+    return texture_emitter(mi, tex)  # Mitsuba's area, as fresnel_area calls it (emitter docs)
 
 
 def _camera(mi, scene: Scene, size, spp) -> dict:
@@ -1106,10 +1109,7 @@ def render_in_scene(rep: Any, mitsuba_scene: dict | str | os.PathLike, shape_id:
     L = _radiance(B)
     tex = {"type": "bitmap", "data": mi.TensorXf(L), "raw": True, "filter_type": "bilinear",
            "wrap_mode": "clamp"}
-    if fresnel_out:
-        em = fresnel_emitter(mi, tex, eta)
-    else:
-        em = {"type": "area", "sampling_weight": 0.0, "radiance": tex}
+    em = fresnel_emitter(mi, tex, eta) if fresnel_out else texture_emitter(mi, tex)
     if not world.emitters() and "sampling_weight" in em:  # Mitsuba refuses all-zero weights
         em["sampling_weight"] = 1.0
     log.count(em)

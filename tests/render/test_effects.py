@@ -51,6 +51,7 @@ def test_each_effect_runs_only_its_own_work(runs, effect):
     assert log.indirect_rays == (4 * n_valid if effect == "indirect" else 0)
     assert log.max_depth == (5 if effect == "indirect" else 2)
     assert log.plugins["fresnel_area"] == (effect == "fresnel_out")
+    assert log.plugins["texture_area"] == (effect != "fresnel_out")  # the same, unweighted
     # roughplastic: once in the irradiance scene (the object occludes and reflects) and once
     # in the final image.
     assert log.plugins["roughplastic"] == (2 if effect == "specular" else 0)

@@ -16,7 +16,7 @@ def test_xml_scene(user_scene):
     r = render_in_scene(data, user_scene, "blob", seed=1)
     assert r.image.shape == (24, 24, 3) and np.isfinite(r.image).all()
     assert (r.image >= 0).all() and r.image.max() > 0
-    assert r.log.shadow_rays > 0 and r.log.plugins["area"] == 1
+    assert r.log.shadow_rays > 0 and r.log.plugins["texture_area"] == 1
     assert np.isfinite(r.B).all() and (r.B >= 0).all()
     out, into = (r.B * r.area).sum(axis=(1, 2)), (r.E * r.area).sum(axis=(1, 2))
     assert (out <= into).all() and (into > 0).all()
@@ -212,3 +212,4 @@ def test_fresnel_in_and_the_angle_of_incidence_in_ones_own_scene(user_scene):
     # at normal incidence 4 % is reflected, at grazing all: the loss lies between
     loss = 1 - fin.E[:, lit].sum() / E[:, lit].sum()
     assert 0.04 <= loss < 0.5
+
