@@ -31,7 +31,7 @@ llvm:
 # the workers share the smoke result cache (tests/conftest.py), so nothing is computed twice
 TEST_JOBS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile --durations=15
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile --no-loadscope-reorder --durations=15
 
 # JOBS=N: chapters executed at once (default one per core, at most 4; JOBS=1 one by one)
 book: $(STAMP)

@@ -13,6 +13,15 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 from gensss_testing import make_data  # noqa: E402
 
 
+def pytest_collection_modifyitems(config, items):
+    """The files that build books run first: the smoke book executes every chapter in kernels
+    of its own for about two minutes, and under pytest-xdist (``make test``, ``--dist
+    loadfile --no-loadscope-reorder``: whole files, in this order) the other worker runs the
+    rest meanwhile. xdist's default order, the files with the most tests first, had handed it
+    out last, and one worker ran it for 70 s after the other had finished."""
+    items.sort(key=lambda item: item.get_closest_marker("book") is None)  # a stable sort
+
+
 @pytest.fixture(scope="session")
 def smoke_results(tmp_path_factory):
     """One result cache for the smoke-scale experiment tests and the smoke book build.

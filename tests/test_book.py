@@ -32,8 +32,8 @@ pytestmark = pytest.mark.book
 FIG_CELL = """#| label: fig-line
 #| fig-cap: "A line (paper Fig. 0 analogue; computed by tiny.line)"
 #| echo: false
-from gensss import plots
-plots.accuracy_vs_k({"K": [1, 2, 3], "rmse": [0.3, 0.2, 0.1], "fit_seconds": [0.1, 0.2, 0.3]})"""
+import matplotlib.pyplot as plt  # not gensss.plots: its import (torch) cost 2 s per run, and
+plt.plot([1, 2, 3], [0.3, 0.2, 0.1]);  # the builder runs this chapter a dozen times here"""
 
 TBL_CELL = """#| label: tbl-costs
 #| tbl-cap: Costs
@@ -150,7 +150,7 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     # citations resolved against the bibliography
     assert "Kurt (2021)" in a and 'id="ref-kurt2021"' in a
     # echo: false hides the source, include: false drops the cell, output: false its output
-    assert "plots.accuracy_vs_k" not in a and "#|" not in a
+    assert "plt.plot([1, 2, 3]" not in a and "#|" not in a
     assert "INCLUDE-FALSE-MARK" not in a
     assert "OUTPUT-FALSE-MARK" in a and a.count("OUTPUT-FALSE-MARK") == 1  # source only
     # the kernel saw the scale and ran in the notebook's folder
@@ -186,7 +186,7 @@ def test_code_folded_as_quarto_does(built):
     assert re.search(r'<details class="code-fold" open(="")?><summary>Show me</summary>',
                      _cell_html(a, "SHOWN-MARK"))
     fig = _cell_html(a, 'id="fig-line"')
-    assert "<details" not in fig and "accuracy_vs_k" not in fig  # echo: false: no source
+    assert "<details" not in fig and "plt.plot" not in fig  # echo: false: no source
 
 
 def test_maths_offline_no_cdn(built):

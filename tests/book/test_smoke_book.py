@@ -1,6 +1,6 @@
 """The real book: every chapter of _quarto.yml built at smoke scale, and the browser check
-of it. (Its own file, collected early, so that under pytest-xdist its minutes of chapters
-start while the other worker runs the experiment tests whose results it shares.)"""
+of it. (Its own file, run first (tests/conftest.py), so that under pytest-xdist its minutes
+of chapters pass while the other worker runs the experiment tests whose results it shares.)"""
 
 from __future__ import annotations
 
