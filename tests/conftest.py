@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-import pytest
+# Under pytest-xdist (make test) the workers share the cores: each one's numerical libraries
+# (torch, OpenBLAS) get its share of threads, as the book builder gives the kernels it runs
+# side by side, not a thread per core each. The oversubscribed threads spun: with them the
+# suite took 8 min 47 s of CPU and 4 min 54 s, without them 7 min 56 s and 4 min 37 s.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+if _WORKERS > 1:
+    os.environ.setdefault("OMP_NUM_THREADS", str(max(1, (os.cpu_count() or 1) // _WORKERS)))
+
+import numpy as np  # noqa: E402 (after the thread limit, which it reads when loaded)
+import pytest  # noqa: E402
 
 os.environ.setdefault("GENSSS_SCALE", "smoke")
 os.environ.setdefault("MPLBACKEND", "Agg")
