@@ -137,7 +137,7 @@ def _fit(a: argparse.Namespace) -> int:
     print(f"  RMSE {tot:.4g} (R {err[0]:.4g}, G {err[1]:.4g}, B {err[2]:.4g})")
     print(f"  storage {format_size(model.storage_bytes())} vs measured {format_size(meas)}: "
           f"CR {format_cr(model.storage_bytes(), meas)}")
-    print(f"  time {model.fit_seconds:.1f} s (search {model.search_seconds:.1f} s)")
+    print(f"  time {model.search_summary()}")
     return 0
 
 
@@ -158,7 +158,8 @@ def _info(a: argparse.Namespace) -> int:
               f"texels, kernel {m.kernel}{pitch}")
         print(f"  storage {format_size(m.storage_bytes())}; CR "
               f"{format_cr(m.storage_bytes(), measured_bytes(m.width, m.height, m.kernel))}")
-        print(f"  fit time {m.fit_seconds:.2f} s")
+        timing = m.search_summary() if hasattr(m, "search_summary") else f"{m.fit_seconds:.2f} s"
+        print(f"  fit time {timing}")
         if hasattr(m, "K"):
             print(f"  K = {m.K}, transformation {m.transform.id}, genes "
                   f"{m.genes.round(4).tolist()}")

@@ -225,6 +225,16 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
     return m
 
 
+def _secs(x: float) -> str:
+    return f"{x:.2g}" if x < 1 else f"{x:.1f}"  # 0.052, 1.0 (not "1")
+
+
+def _series(items) -> str:
+    """'a', 'a and b', 'a, b and c'."""
+    items = [str(x) for x in items]
+    return " and ".join(items) if len(items) < 3 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
 def _check_model_header(p: Path, header: dict) -> None:
     """Types of the header fields every model has; errors name the file and the field."""
     def bad(key, want):
@@ -323,6 +333,33 @@ class GenSSSModel(BaseRepresentation):
                            fit_seconds=self.fit_seconds - float(self.round_seconds[K:].sum()),
                            round_seconds=self.round_seconds[:K], name=self.name,
                            search_rows=self.search_rows, ga=self.ga)._of(self)
+
+    def search_summary(self) -> str:
+        """Where the fit's seconds went, in one line: the GA search (per GA the generations,
+        why it stopped, the fitness evaluations and the rows each one fits), the K rank-1
+        rounds on every row, and the rest (the transformation of every row, the scaling).
+        ``gensss fit`` and ``gensss info`` print it; chapter 1 shows it beside the fit time."""
+        rounds = float(self.round_seconds.sum())
+        parts = [f"{self.fit_seconds:.3g} s in all: the GA search {self.search_seconds:.3g} s"]
+        if self.ga:
+            stop = {"stall": "the stall rule", "max_generations": "the generation limit"}
+            whom = ("one GA for all three channels" if len(self.ga) == 1 else
+                    "one GA per channel" if len(self.ga) == 3 else f"{len(self.ga)} GAs")
+            rows = ("all" if self.search_rows in (None, self.n_texels) else
+                    f"{self.search_rows:,} of the") + f" {self.n_texels:,} rows"
+            reasons = sorted({stop.get(g["stop_reason"], g["stop_reason"]) for g in self.ga})
+            parts[0] += (f" ({whom}: {_series(g['generations'] for g in self.ga)} generations, "
+                         f"stopped by {' or '.join(reasons)}; "
+                         f"{_series(format(g['n_evaluations'], ',') for g in self.ga)} fitness "
+                         f"evaluations, each a rank-1 fit of {rows})")
+        if self.K > 1:
+            parts.append(f"the {self.K} rank-1 rounds on every row {rounds:.3g} s "
+                         f"({_secs(self.round_seconds.min())}–"
+                         f"{_secs(self.round_seconds.max())} s each)")
+        else:
+            parts.append(f"the rank-1 round on every row {rounds:.3g} s")
+        parts.append(f"the rest {max(0.0, self.fit_seconds - self.search_seconds - rounds):.2g} s")
+        return ", ".join(parts)
 
     def reconstruct(self, rows=None) -> np.ndarray:
         from .data import radius

@@ -47,8 +47,10 @@ def test_fit_and_info(tmp_path, saved, capsys):
     assert rc == 0 and (tmp_path / "m.npz").exists()
     for word in ("RMSE", "storage", "CR 1/", "time"):
         assert word in out
+    assert "5 generations" in out  # where the seconds went (GenSSSModel.search_summary)
     assert main(["info", str(tmp_path / "m.npz")]) == 0
-    assert "K = 2" in capsys.readouterr().out
+    info = capsys.readouterr().out
+    assert "K = 2" in info and "fit time" in info and "5 generations" in info
     assert main(["info", str(saved)]) == 0
     assert "albedo" in capsys.readouterr().out
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".part")] == []

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -73,6 +75,28 @@ def test_save_load_roundtrip(tmp_path, small):
     assert n.fit_seconds == m.fit_seconds
     np.testing.assert_array_equal(n.history[0]["best"], m.history[0]["best"])
     np.testing.assert_array_equal(m.reconstruct(rows=[3, 5]), m.reconstruct()[:, [3, 5]])
+
+
+def test_search_summary_says_where_the_seconds_went(tmp_path, small):
+    """The line `gensss fit`, `gensss info` and chapter 1 print beside a fit's time: its
+    numbers are the model's own record, and search + rounds + rest is the fit's time."""
+    m = fit(small, K=3, rng=0, search_rows=20, ga_options={"max_generations": 4})
+    line = m.search_summary()
+    gens = [g["generations"] for g in m.ga]
+    assert gens == [4, 4, 4] and "one GA per channel: 4, 4 and 4 generations" in line
+    assert "stopped by the generation limit" in line
+    evals = " and ".join(f"{g['n_evaluations']:,}" for g in m.ga).replace(" and ", ", ", 1)
+    assert f"{evals} fitness evaluations, each a rank-1 fit of 20 of the {small.n_texels} rows" in line
+    times = [float(t) for t in re.findall(r"([\d.]+) s\b(?! each)", line)]
+    whole, search, rounds, rest = times[0], times[1], times[2], times[-1]
+    # each printed to 2-3 significant digits: the parts add up to the whole within rounding
+    assert whole == pytest.approx(m.fit_seconds, rel=5e-3)
+    assert search + rounds + rest == pytest.approx(m.fit_seconds, rel=0.05, abs=0.01)
+    # a shared transformation has one GA; a loaded model keeps the record; K = 1 one round
+    shared = fit(small, K=1, transform=2, rng=0, ga_options={"max_generations": 50})
+    line = gs.load_model(shared.save(tmp_path / "s")).search_summary()
+    assert "one GA for all three channels" in line and "the rank-1 round on every row" in line
+    assert ("stall rule" in line) == (shared.ga[0]["stop_reason"] == "stall")
 
 
 @pytest.mark.parametrize("K", [0, -2, 26])
