@@ -388,7 +388,7 @@ def test_chapters_run_side_by_side_and_a_failure_ends_the_other(tiny, tmp_path):
 
 
 def test_a_chapter_marked_alone_runs_with_no_other_beside_it(tiny, tmp_path):
-    """A chapter that times its work ({"gensss": {"alone": true}}, chapters 12 and 13, whose
+    """A chapter that times its work ({"gensss": {"alone": true}}, chapters 12-14, whose
     render timings moved by ±0.15 s with another chapter on the second core) waits for the
     chapters before it, runs by itself with every core (no OMP_NUM_THREADS share), and the
     chapters after it run side by side again."""

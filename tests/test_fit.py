@@ -86,7 +86,8 @@ def test_search_summary_says_where_the_seconds_went(tmp_path, small):
     assert gens == [4, 4, 4] and "one GA per channel: 4, 4 and 4 generations" in line
     assert "stopped by the generation limit" in line
     evals = " and ".join(f"{g['n_evaluations']:,}" for g in m.ga).replace(" and ", ", ", 1)
-    assert f"{evals} fitness evaluations, each a rank-1 fit of 20 of the {small.n_texels} rows" in line
+    rows = f"each a rank-1 fit of 20 of the {small.n_texels} rows"
+    assert f"{evals} fitness evaluations, {rows}" in line
     times = [float(t) for t in re.findall(r"([\d.]+) s\b(?! each)", line)]
     whole, search, rounds, rest = times[0], times[1], times[2], times[-1]
     # each printed to 2-3 significant digits: the parts add up to the whole within rounding

@@ -155,7 +155,7 @@ def _verdict_pct(ours: float, paper: float, tol_pp: float = 1.0) -> str:
 def _transform_gains(scale: str) -> list[dict]:
     from .. import transforms
     from .paper import MEAN_CHANGE as PAPER_MEAN_CHANGE
-    from .search import channel_sharing, fig4, mean_change
+    from .search import channel_sharing, fig4, mean_change, variant_label
 
     res = fig4(scale)
     M = len(res["materials"])
@@ -163,16 +163,22 @@ def _transform_gains(scale: str) -> list[dict]:
     note = (f"scale {scale}, {M} materials, tolerance ±1 percentage point; "
             f"GA rows {res['settings']['search_rows']}")
     rows = []
+    def spread(tid, reading=None):  # the paper's number is a mean: the median beside it
+        col = res["change_pct"][:, res["labels"].index(variant_label(tid, reading))]
+        lo = np.argsort(col)[:2]
+        return (f" (median {_pct(float(np.median(col)))}; the largest gains "
+                + ", ".join(f"{res['materials'][i]} {_pct(float(col[i]))}" for i in lo) + ")")
+
     for r in transforms.READINGS:
         ours = mean_change(res, 14, r)
         rows.append(row(f"ID 14 ({r} reading) lowers the mean rank-1 RMSE vs plain SVD",
-                        _pct(PAPER_MEAN_CHANGE[14]), _pct(ours),
+                        _pct(PAPER_MEAN_CHANGE[14]), _pct(ours) + spread(14, r),
                         _verdict_pct(ours, PAPER_MEAN_CHANGE[14]), src, note))
     ours = mean_change(res, 15)
     rows.append(row("ID 15 lowers the mean rank-1 RMSE vs plain SVD",
-                    _pct(PAPER_MEAN_CHANGE[15]), _pct(ours),
+                    _pct(PAPER_MEAN_CHANGE[15]), _pct(ours) + spread(15),
                     _verdict_pct(ours, PAPER_MEAN_CHANGE[15]), src, note))
-    pairs = channel_sharing(res)
+    pairs = channel_sharing(res, rtol=SHARING_RTOL)
     decide = [p for p in pairs if p["decides"]]
     better, worse = sum(p["better"] for p in decide), sum(p["worse"] for p in decide)
     v = REPRODUCED if better > worse else NOT_REPRODUCED
@@ -182,6 +188,8 @@ def _transform_gains(scale: str) -> list[dict]:
                         f"{p['op']} (ID {p['per_channel']} vs {p['shared']}): better on "
                         f"{p['better']}/{p['n']}, worse on {p['worse']}/{p['n']}"
                         for p in pairs), v, src,
+                    f"better or worse by more than {100 * SHARING_RTOL:g} % of the RMSE (one "
+                    "step of Fig. 4.1's printed change; smaller differences count as ties); "
                     "decided by the log and saturating-exponential pairs: our IDs 1&2 are "
                     "powers, and a power's rank-1 reconstruction is itself rank 1, so at "
                     "K = 1 neither can beat plain SVD (Eckart-Young): at best both reach "
@@ -208,6 +216,10 @@ def _transform_gains(scale: str) -> list[dict]:
 
 #: Significance a paired difference of GA generations needs to count as fewer.
 GENERATIONS_P = 0.05
+#: A per-channel transformation is better or worse than its shared twin by more than this
+#: fraction of the rank-1 RMSE, else a tie: 0.1 %, one step of Fig. 4.1's printed change
+#: (closer pairs showed as equal numbers, and the count had called them wins).
+SHARING_RTOL = 1e-3
 
 
 def generations_test(d) -> float:
@@ -243,13 +255,15 @@ def _ga_optimum(scale: str) -> list[dict]:
     own = [s for s in sweep if s["population"] == 10 * len(m["x"])]
     found = int(gap <= 1.0) + sum(s["found"] for s in own)
     runs = 1 + sum(s["runs"] for s in own)
-    ours = (f"{gap:+.2f} % from the all-rows grid optimum in the chapter's run "
-            f"({m['seconds']:.2g} s, {m['evaluations']} evaluations); within 1 % in {found} of "
-            f"{runs} runs at the paper's population of {10 * len(m['x'])}")
+    ours = (f"within 1 % of the all-rows grid optimum in {found} of {runs} seeded runs at the "
+            f"paper's population of {10 * len(m['x'])}; the chapter's own run "
+            f"{'is' if gap <= 1.0 else 'is not'}: {gap:+.2f} % ({m['seconds']:.2g} s, "
+            f"{m['evaluations']} evaluations)")
     rows.append(row("the GA finds the optimum of the transformation's genes",
                     "converges (no number)", ours,
                     REPRODUCED if 2 * found > runs else NOT_REPRODUCED, src,
-                    base + "; decided over the seeded runs; " + ", ".join(
+                    base + "; decided over the seeded runs (more than half within 1 %); the "
+                    "sweep's runs besides the chapter's: " + ", ".join(
                         f"population {s['population']}: {s['found']}/{s['runs']} runs within "
                         f"1 % ({s['seconds']:.2g} s a run)" for s in sweep)))
     return rows

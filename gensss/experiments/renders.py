@@ -81,22 +81,24 @@ __all__ = ["render_settings", "scene_for", "representation", "rendered", "metric
            "sweep_transport", "linear_fit", "cost_fit", "exact_transport_fit", "fig10",
            "fig11", "fig14", "fig16_renders", "table4", "table2_images", "render_cost",
            "findings", "time_findings", "table4_ordering", "transport_rounds",
-           "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "CLIP_P", "SIMILAR_TIME",
-           "nested_f_test",
+           "JND", "PLAUSIBLE_PSNR", "PLAUSIBLE_DE", "VISIBLE_DE", "LINEAR_R2", "CLIP_P",
+           "SIMILAR_TIME", "nested_f_test",
            "HOMOGENEOUS_PSNR"]
 
+#: The just-noticeable difference in CIEDE2000 that both image criteria below use (2.3, the
+#: usual value; the two had used 2 and 2.3).
+JND = 2.3
 #: Our criterion for "K = 1 is already plausible" (the paper says so without a number): on
 #: every Fig. 10 material, image PSNR against the reference of at least 30 dB and a mean
-#: CIEDE2000 of at most 2 (about one just-noticeable difference), both over the object's
-#: pixels (over the frame they depend on how much of it the object fills). (On the median of the
-#: materials, either one, it had passed artificial stone, whose K = 1 render is visibly off
-#: colour: mean ΔE 4.3 at a PSNR of 43 dB, which its bright peak lifts.)
+#: CIEDE2000 of at most :data:`JND`, both over the object's pixels (over the frame they
+#: depend on how much of it the object fills). (On the median of the materials, either one,
+#: it had passed artificial stone, whose K = 1 render is visibly off colour: mean ΔE 4.3 at
+#: a PSNR of 43 dB, which its bright peak lifts.)
 PLAUSIBLE_PSNR = 30.0
-PLAUSIBLE_DE = 2.0
+PLAUSIBLE_DE = JND
 #: An effect "changes the image" when switching it off moves the 95th percentile of the
-#: per-pixel CIEDE2000 over the object's pixels to this or more (2.3 is the usual
-#: just-noticeable difference).
-VISIBLE_DE = 2.3
+#: per-pixel CIEDE2000 over the object's pixels to :data:`JND` or more.
+VISIBLE_DE = JND
 #: "Render time linear in K" holds when a straight line explains at least this share of the
 #: variance of the transport seconds over K (R²), as the issue's speed target asks.
 LINEAR_R2 = 0.98
@@ -943,7 +945,8 @@ def time_findings(scale: str | None = None) -> dict:
     fl, ft, fc = ks["fit_transport_linear"], ks["fit_transport"], ks["fit_transport_cost"]
     rows = [_ledger.row(
         "Fig. 9d: render time grows linearly with K", "linear (no fit printed)",
-        f"{1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f}",
+        f"the transport: {1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f}; the whole "
+        f"frame: R² = {ks['fit_total']['r2']:.3f} (the shared stages do not grow with K)",
         verdict(fl["r2"] >= LINEAR_R2), src + "k_sweep_renders",
         f"R² ≥ {LINEAR_R2} on the transport, the only stage whose work grows with K, "
         "computed as the paper describes its renderer: K FFT convolutions plus the direct "
@@ -1026,19 +1029,22 @@ def findings(scale: str | None = None) -> dict:
         src + "fig10",
         f"our criterion (the paper gives none), over the object's pixels (the frame's PSNR "
         f"depends on how much of it the object fills): on every material PSNR ≥ "
-        f"{PLAUSIBLE_PSNR:g} dB and mean ΔE2000 ≤ {PLAUSIBLE_DE:g}, about one "
-        "just-noticeable difference; "
+        f"{PLAUSIBLE_PSNR:g} dB and mean ΔE2000 ≤ {PLAUSIBLE_DE:g}, the just-noticeable "
+        "difference that chapter 12's criterion uses too; "
         + (", ".join(k1) if not off else "not on " + ", ".join(off) + " (of " + ", ".join(k1)
                                                    + ")")))
     hm = f16["materials"]
     worst = min(v["vs_homogeneous_data"]["object_psnr"] for v in hm.values())
     far = [v["vs_measured"]["object_psnr"] for v in hm.values()]
+    frame = [v["vs_measured"]["psnr"] for v in hm.values()]
     rows.append(_ledger.row(
         "Fig. 16: the homogeneous model renders its homogeneous data exactly",
         "RMSE = 0 for all materials", f"PSNR against G' on the object ≥ {worst:.1f} dB",
         verdict(worst >= HOMOGENEOUS_PSNR), src + "fig16_renders",
         f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB over the object's pixels; against the "
-        f"heterogeneous reference {min(far):.1f}–{max(far):.1f} dB ({', '.join(hm)})"))
+        f"heterogeneous reference {min(far):.1f}–{max(far):.1f} dB on the object "
+        f"({min(frame):.1f}–{max(frame):.1f} dB over the frame, as the chapter's table gives "
+        f"it; {', '.join(hm)})"))
     return {"scale": sc, "fig10": f10, "fig11": f11, "fig14": f14, "fig16": f16,
             "k1": {n: {k: r[k] for k in ("psnr", "object_psnr", "object_delta_e_mean")}
                    for n, r in k1.items()}, "k1_not_plausible": off,

@@ -109,7 +109,8 @@ def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, verdict):
     rows = {r["claim"]: r for r in ledger.CLAIMS["ga-optimum"][1]("smoke")}
     r = rows["the GA finds the optimum of the transformation's genes"]
     assert r["verdict"] == verdict
-    assert f"within 1 % in {hits} of 6 runs" in r["ours"]
+    assert f"in {hits} of 6 seeded runs" in r["ours"]
+    assert "the chapter's own run is not: +50.00 %" in r["ours"]
     assert "population 50: 5/5" in r["note"]
 
 

@@ -79,6 +79,11 @@ def test_channel_sharing_counts_each_pair():
     assert (by_op["log"]["better"], by_op["log"]["worse"]) == (1, 1)
     assert (by_op["satexp"]["better"], by_op["satexp"]["worse"]) == (2, 0)
     assert np.isclose(by_op["satexp"]["change_per_channel"], -10.0)
+    # the ledger's tolerance: a difference Fig. 4.1 prints as the same number is a tie
+    from gensss.experiments.ledger import SHARING_RTOL
+    rmse[:, col["6"]] = [1 - SHARING_RTOL / 2, 1 - 2 * SHARING_RTOL, 1 + SHARING_RTOL / 2]
+    by_op = {p["op"]: p for p in search.channel_sharing(res, rtol=SHARING_RTOL)}
+    assert (by_op["satexp"]["better"], by_op["satexp"]["worse"]) == (1, 0)
 
 
 @pytest.mark.parametrize("tid", [1, 2])

@@ -245,7 +245,8 @@ def findings(scale: str | None = None) -> dict:
     rows = [
         _ledger.row(
             "Fig. 7: SVD K = 15 + ID 14 is more accurate than Tucker (T = 20, PD = 7; T = 30, "
-            "PD = 4) at nearly equal storage", f"lower RMSE on all {len(names7)} materials shown",
+            "PD = 4) at nearly equal storage", "\u201cmore visually accurate\u201d (its bars are "
+            f"lost; read here as a lower RMSE on all {len(names7)} materials shown)",
             f"lower on {len(f7['won'])}/{len(names7)} (" + ", ".join(
                 f"{n}: {g:.3g} vs {t:.3g}" for n, g, t in zip(names7, g7, t7, strict=True))
             + ")", verdict(f7["reproduced"]), src + "fig7",

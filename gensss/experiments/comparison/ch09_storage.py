@@ -308,7 +308,11 @@ def findings(scale: str | None = None) -> dict:
                      "bound there" + ("" if ok or off else f", so the mean at the paper's "
                                       f"geometry is {lo:.2f}x or more, which does not decide "
                                       "the claim") + ")")
-        note = (("GenSSS is smaller; " if smaller else "GenSSS is not smaller everywhere; ")
+        n_small = sum(r[m]["ratio"] > 1.0 for r in t3["rows"])
+        lead = (f"GenSSS is smaller on {n_small} of {len(t3['rows'])} materials"
+                + (f", {lab} on every one: the paper's direction is reversed" if n_small == 0
+                   else "") + "; ")
+        note = (lead
                 + f"the verdict asks for the paper's factor within {100 * RATIO_TOL:.0f} % at the "
                 "paper's geometry; " + note)
         rows.append(_ledger.row(
