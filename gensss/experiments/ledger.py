@@ -35,6 +35,11 @@ VERDICTS = (REPRODUCED, NOT_REPRODUCED, NOT_MEASURABLE)
 #: the synthetic lab's physics against values published elsewhere). The tally counts them
 #: apart: a check of our own lab reproduces nothing of the paper.
 ORIGINS = ("paper", "ours")
+#: What decides a row: ``"measured"``, the lab's data and fits; ``"arithmetic"``, a storage
+#: formula, an identity of linear algebra or a published check value, which any correct
+#: code reproduces whatever the data. The ledger chapter counts the two apart: the
+#: arithmetic rows had made up 8 of the 15 paper claims counted reproduced.
+KINDS = ("measured", "arithmetic")
 
 #: section -> (order, function)
 CLAIMS: dict[str, tuple[int, Callable[[str], list[dict]]]] = {}
@@ -53,13 +58,15 @@ def unregister(section: str) -> None:
 
 
 def row(claim_text: str, paper: str, ours: str, verdict: str, source: str,
-        note: str = "", origin: str = "paper") -> dict:
+        note: str = "", origin: str = "paper", kind: str = "measured") -> dict:
     if verdict not in VERDICTS:
         raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
     if origin not in ORIGINS:
         raise ValueError(f"origin must be one of {ORIGINS}, got {origin!r}")
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     return {"claim": claim_text, "paper": paper, "ours": ours, "verdict": verdict,
-            "source": source, "note": note, "origin": origin}
+            "source": source, "note": note, "origin": origin, "kind": kind}
 
 
 def ledger(scale: str | None = None, sections=None, beside: str | None = "paper"
@@ -136,14 +143,17 @@ def _table2_sizes(scale: str) -> list[dict]:
         row("Table 2 measured sizes (W·H·k²·3 doubles), eight materials",
             f"{ex['paper_measured']} … (8 values)", f"{ex['measured']} … "
             f"({8 - len(bad_m)}/8 match as printed, ±1 in the last digit)",
-            REPRODUCED if not bad_m else NOT_REPRODUCED, src, ", ".join(bad_m)),
+            REPRODUCED if not bad_m else NOT_REPRODUCED, src, ", ".join(bad_m),
+            kind="arithmetic"),
         row("Table 2 GenSSS sizes at K = 5 (5·3·(W·H + k²) + 9 doubles)",
             f"{ex['paper_factored']} … (8 values)", f"{ex['factored']} … "
             f"({8 - len(bad_f)}/8 match as printed, ±1 in the last digit)",
-            REPRODUCED if not bad_f else NOT_REPRODUCED, src, ", ".join(bad_f)),
+            REPRODUCED if not bad_f else NOT_REPRODUCED, src, ", ".join(bad_f),
+            kind="arithmetic"),
         row("Table 2 compression ratios at K = 5", f"1/{ex['paper_cr_inv']} …",
             f"1/{ex['cr_inv']:.0f} … ({8 - len(bad_c)}/8 match within ±1)",
-            REPRODUCED if not bad_c else NOT_REPRODUCED, src, ", ".join(bad_c)),
+            REPRODUCED if not bad_c else NOT_REPRODUCED, src, ", ".join(bad_c),
+            kind="arithmetic"),
     ]
 
 
@@ -291,7 +301,8 @@ def _dipole(scale: str) -> list[dict]:
         rows.append(row(f"Jensen dipole $R_\\mathrm{{tot}}$ of {name} (η = {m['eta']})",
                         " ".join(f"{v:.4f}" for v in ref), " ".join(f"{v:.4f}" for v in rt),
                         REPRODUCED if ok else NOT_REPRODUCED,
-                        "gensss.synth.dipole.total_reflectance", origin="ours"))
+                        "gensss.synth.dipole.total_reflectance", origin="ours",
+                        kind="arithmetic"))
     return rows
 
 

@@ -281,7 +281,9 @@ def comparison_note(scale: str | None = None) -> str:
                else MATLAB_STOP)
             + ". Tucker: HOOI (higher-order orthogonal iteration), "
             + (f"{tk} iterations" if tk else "the solver's defaults")
-            + f". Peers et al.: {s['n_clusters']} k-means clusters, HALS NMF (hierarchical "
+            + f". Peers et al.: {s['n_clusters']} k-means clusters at the sizes a figure "
+            "fixes (a fit at its best at a storage budget chooses its rank and cluster count "
+            "itself), HALS NMF (hierarchical "
             "alternating least squares)"
             + (f" to a relative decrease of {nk['tol']:g} per sweep"
                + (f" (at most {nk['max_iter']} sweeps)" if "max_iter" in nk else "")

@@ -444,6 +444,12 @@ def test_claims_rows(monkeypatch):
         assert r["source"].startswith("gensss.experiments.comparison.")
     homog = [r for r in rows if "almost exactly" in r["claim"]]
     assert homog and homog[0]["verdict"] == ledger.REPRODUCED
+    # the rows that formulas and identities decide, counted apart in the ledger's tally
+    assert sorted(r["claim"] for r in rows if r["kind"] == "arithmetic") == sorted([
+        "Fig. 9c: CR falls as K grows; CR at K = 5 as in Table 2",
+        "Fig. 16: homogeneous compression ratios", "Fig. 16: homogeneous model size",
+        "Fig. 16: the rank-1 SVD represents the homogeneous data almost exactly",
+        "K rounds of rank-1 SVD equal the rank-K truncated SVD"])
     alb = [r for r in rows if r["claim"].startswith("Fig. 12")]
     assert len(alb) == 1 and "42.32 vs 38.00" in alb[0]["paper"] and M1 in alb[0]["ours"]
 

@@ -11,6 +11,9 @@ def test_row_checks_verdict():
     with pytest.raises(ValueError, match="origin"):
         ledger.row("c", "1", "1", ledger.REPRODUCED, "src", origin="theirs")
     assert ledger.row("c", "1", "1", ledger.REPRODUCED, "src")["origin"] == "paper"
+    with pytest.raises(ValueError, match="kind"):
+        ledger.row("c", "1", "1", ledger.REPRODUCED, "src", kind="guess")
+    assert ledger.row("c", "1", "1", ledger.REPRODUCED, "src")["kind"] == "measured"
 
 
 def test_register_and_failing_claim():
@@ -39,6 +42,8 @@ def test_formula_and_dipole_claims_reproduced():
     # Table 2's sizes are the paper's numbers; the dipole's check values are Jensen et al.'s,
     # a check of our own lab, which the tally counts apart from the paper's claims
     assert [r["origin"] for r in rows] == ["paper"] * 3 + ["ours"] * 3
+    # both are arithmetic: formulas and check values, which any correct code reproduces
+    assert {r["kind"] for r in rows} == {"arithmetic"}
 
 
 def test_verdicts_at_another_scale_are_looked_up_never_computed(tmp_path, monkeypatch):

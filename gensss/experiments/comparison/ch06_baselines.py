@@ -271,6 +271,6 @@ def findings(scale: str | None = None) -> dict:
             "K rounds of rank-1 SVD equal the rank-K truncated SVD", "equal (theory)",
             f"max |difference| {e['relative']:.1e} of max |A| (K = {e['K']}, {e['material']})",
             verdict(f1["reproduced"]), src + "rank1_vs_svd",
-            f"tolerance {tolerance(RANK1_TOL)} of max |A|"),
+            f"tolerance {tolerance(RANK1_TOL)} of max |A|", kind="arithmetic"),
     ]
     return {"scale": sc, "fig7": f7, "fig8": f8, "rank1": f1, "verdicts": rows}

@@ -97,7 +97,7 @@ def findings(scale: str | None = None) -> dict:
             f"1/{min(cr5.values()):.0f} … 1/{max(cr5.values()):.0f} at K = 5 "
             f"({sum(cr5_ok.values())}/{len(cr5_ok)} within ±{CR_TOL:g} of Table 2)",
             verdict(all(cr5_ok.values()) and falls), src + "k_sweep",
-            "storage formulas at the paper's geometry"),
+            "storage formulas at the paper's geometry", kind="arithmetic"),
     ]
     return dict(ks, rises=rises, gain=gain, search_share=share, cr_k5=cr5,
                 cr_k5_matches=cr5_ok, cr_falls=falls, checkpoints=checkpoints, verdicts=rows)

@@ -88,19 +88,19 @@ def findings(scale: str | None = None) -> dict:
             "RMSE = 0 for all materials", f"max RMSE {worst:.1e}", verdict(worst < ROUNDOFF),
             src + "homogeneous",
             f"the homogeneous model itself is {min(rel):.0%}–{max(rel):.0%} (relative RMSE) "
-            "from the heterogeneous data"),
+            "from the heterogeneous data", kind="arithmetic"),
         _ledger.row(
             "Fig. 16: homogeneous model size",
             ", ".join(f"{printed[k]} (k = {k})" for k in sorted(printed)),
             ", ".join(f"{b} B" for b in sizes.values()) + " (3·k² doubles)",
-            verdict(sizes_ok), src + "homogeneous"),
+            verdict(sizes_ok), src + "homogeneous", kind="arithmetic"),
         _ledger.row(
             "Fig. 16: homogeneous compression ratios",
             ", ".join(f"1/{b}" for a, b in crs.values()),
             ", ".join(f"1/{a:.0f}" for a, b in crs.values()),
             verdict(max_dev < CR_REL_TOL), src + "homogeneous",
             f"W·H at the paper's geometry; within {100 * max_dev:.2f} % of the paper's (it "
-            "divides rounded sizes)"),
+            "divides rounded sizes)", kind="arithmetic"),
     ]
     return dict(h, worst_rank1=worst, exact=bool(worst < ROUNDOFF), cr_deviation=dev,
                 max_cr_deviation=max_dev, relative=(min(rel), max(rel)),
