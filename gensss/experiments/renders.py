@@ -8,7 +8,8 @@ material (``settings("render")["scenes"]``) with the whole sample mapped onto th
 and goes through the result cache (an ``.npz`` per image), so a chapter re-executes in
 seconds. A model's image and its reference (the measured data) share the irradiance E and
 the final image's sampler seed, so their difference is the representation's, not Monte
-Carlo noise.
+Carlo noise. Images are compared as they are shown (:func:`gensss.render.compare`): at the
+exposure that shows the reference's 99.5th-percentile value as white, the PSNR's peak.
 
 Times. Each render records its three stages (:class:`gensss.render.RenderLog`):
 irradiance (shared by every representation in a scene), transport and the final Mitsuba
@@ -91,9 +92,9 @@ JND = 2.3
 #: Our criterion for "K = 1 is already plausible" (the paper says so without a number): on
 #: every Fig. 10 material, image PSNR against the reference of at least 30 dB and a mean
 #: CIEDE2000 of at most :data:`JND`, both over the object's pixels (over the frame they
-#: depend on how much of it the object fills). (On the median of the materials, either one,
-#: it had passed artificial stone, whose K = 1 render is visibly off colour: mean ΔE 4.3 at
-#: a PSNR of 43 dB, which its bright peak lifts.)
+#: depend on how much of it the object fills), at the exposure the figures show. (On the
+#: median of the materials, either one, it had passed artificial stone, whose K = 1 render
+#: is visibly off colour.)
 PLAUSIBLE_PSNR = 30.0
 PLAUSIBLE_DE = JND
 #: An effect "changes the image" when switching it off moves the 95th percentile of the
@@ -330,8 +331,9 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
 
 
 def metrics(reference: dict, test: dict) -> dict:
-    """:func:`gensss.render.compare` of two :func:`rendered` images (RMSE, PSNR with the
-    reference's maximum as peak, CIEDE2000 mean / 95th percentile / max), over the frame
+    """:func:`gensss.render.compare` of two :func:`rendered` images at the exposure the
+    figures show them with (the reference's 99.5th-percentile value as white): RMSE, PSNR
+    with that white as peak, CIEDE2000 mean / 95th percentile / max, over the frame
     and, ``object_`` before the names, over the reference's object pixels (its ``mask``:
     both images share the camera)."""
     from ..render import compare

@@ -1,8 +1,6 @@
 """The book's figure style: the Figure class, rc settings, sizes, colours, the scale badge,
-the RGB layout rule and the sRGB encoding every image helper shares.
-
-Colour rules: linear RGB is encoded for display with ``colour.cctf_encoding(x, "sRGB")``,
-never an ad-hoc gamma; colour differences are CIEDE2000 (:func:`gensss.metrics.delta_e2000`).
+and, from :mod:`gensss.display`, the RGB layout rule and the sRGB encoding every image helper
+shares (colour rules there).
 """
 
 from __future__ import annotations
@@ -14,6 +12,8 @@ import matplotlib as mpl
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from ..display import LAYOUTS, finite, hwc, srgb  # noqa: F401  (re-exported)
 
 #: Line colours for the R, G, B channels (muted, distinguishable in print).
 CHANNEL_COLOURS = ("#c0392b", "#27884a", "#2c5fa8")
@@ -140,45 +140,9 @@ def scale_badge(fig: Figure, scale: str | bool | None = None) -> Figure:
     return fig
 
 
-def _finite(a: Any) -> np.ndarray:
-    """``a`` as float64 with NaN and inf replaced by 0: for display values (:func:`srgb`)
-    and exposure peaks only; false-colour maps of values show them (images._false_colour)."""
-    a = np.asarray(a, dtype=np.float64)
-    return np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)
-
-
-#: How :func:`_hwc` reads a (3, H, 3) array: "first" for texel maps (albedo, E, B: the
-#: package's (3, H, W), as :class:`gensss.ScatteringData` and the renderer's transport
-#: give them), "last" for rendered images ((h, w, 3), as :func:`gensss.render.render`).
-LAYOUTS = ("first", "last")
-
-
-def _hwc(image: Any, ambiguous: str = "first", name: str = "image") -> np.ndarray:
-    """An RGB array as (H, W, 3). The axis of length 3 holds the channels: (3, H, W) is
-    channels first, (H, W, 3) channels last; a (3, H, 3) array, where both could, is read
-    as ``ambiguous`` says (:data:`LAYOUTS`): channels first for texel maps (the package's
-    layout), last for rendered images. ``name`` names the input in the error."""
-    if ambiguous not in LAYOUTS:
-        raise ValueError(f"ambiguous must be one of {LAYOUTS}, got {ambiguous!r}")
-    a = np.asarray(image)
-    if a.ndim != 3 or 3 not in (a.shape[0], a.shape[-1]):
-        raise ValueError(f"{name}: expected an RGB image of shape (3, H, W) or (H, W, 3), "
-                         f"got {a.shape}")
-    first = a.shape[0] == 3 and (a.shape[-1] != 3 or ambiguous == "first")
-    return np.moveaxis(a, 0, -1) if first else a
-
-
-def srgb(linear: Any, exposure: float = 1.0) -> np.ndarray:
-    """Display values in [0, 1] for linear RGB: clip ``exposure * linear`` to [0, 1], then
-    encode with the sRGB transfer function of colour-science. NaN and inf become 0."""
-    import colour
-
-    from ..data import is_positive_real
-
-    if not is_positive_real(exposure):
-        raise ValueError(f"exposure must be a positive finite number, got {exposure!r}")
-    x = np.clip(_finite(linear) * exposure, 0.0, 1.0)
-    return np.clip(np.asarray(colour.cctf_encoding(x, function="sRGB")), 0.0, 1.0)
+# The display transform lives in gensss.display (the image metrics use it too); the
+# figures' helpers use it under these names.
+_finite, _hwc = finite, hwc
 
 
 def _panel_note(ax, text: str):

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..display import auto_exposure
 from ._style import (
     METHOD_MARKERS,
     _hwc,
@@ -31,14 +32,6 @@ from .images import _image_axes
 
 __all__ = ["auto_exposure", "render_images", "render_rows", "pipeline_maps",
            "k_sweep_figure", "psnr_vs_time"]
-
-
-def auto_exposure(image: Any, percentile: float = 99.5) -> float:
-    """The exposure that maps the ``percentile`` of a linear image to 1 (1 if it is 0, or so
-    small that its reciprocal overflows)."""
-    a = np.asarray(image, dtype=np.float64)
-    v = float(np.percentile(a, percentile)) if a.size else 0.0
-    return 1.0 / v if v > 0 and np.isfinite(1.0 / v) else 1.0
 
 
 def render_images(images: Mapping[str, Any], *, ncols: int = 4, exposure: float | None = None,
@@ -124,7 +117,8 @@ def render_rows(rows: Sequence[Mapping], *, gain: float = 10.0, exposure: float 
 
 def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | bool | None = None) -> Figure:
     """The three stages side by side: irradiance E and exitance B on the object's chart
-    (each at its own exposure, texel row 0 at the top) and the final image.
+    (each at its own exposure, texel row 0 at the top) and the final image; under each
+    panel the linear value shown as white.
 
     E and B are texel maps, (3, Hc, Wc) as the renderer gives them, or (Hc, Wc, 3); a
     (3, Hc, 3) map is read as (3, Hc, Wc). ``image`` is a rendered image, (h, w, 3) as
@@ -138,8 +132,11 @@ def pipeline_maps(E: Any, B: Any, image: Any, *, scale: str | bool | None = None
                 ("exitance $B(x_o)$ on the chart", "B", B, "first"),
                 ("final Mitsuba image", "image", image, "last")), strict=True):
             a = _hwc(np.asarray(img, dtype=np.float64), layout, f"pipeline_maps: {name}")
-            ax.imshow(srgb(a, auto_exposure(a)), interpolation="nearest")
+            ex = auto_exposure(a)
+            ax.imshow(srgb(a, ex), interpolation="nearest")
             _image_axes(ax, title)
+            ax.set_xlabel(f"white = {1.0 / ex:.3g} (its 99.5th percentile)", fontsize=7,
+                          labelpad=1)
     return scale_badge(fig, scale)
 
 

@@ -127,12 +127,17 @@ def _run_xml(a: argparse.Namespace, out: Path, scale: str) -> int:
     return _write(out, res, rr, a.exposure)
 
 
-def _write(out: Path, res, rr, exposure: float) -> int:
+def _write(out: Path, res, rr, exposure: float | None) -> int:
     """The image, its E and B maps and, with a reference ``rr``, the reference and the x10
-    difference; compared before anything is written, so a failure leaves no files."""
+    difference, all at one exposure (``None``: the reference's, else the image's,
+    :func:`gensss.display.auto_exposure`) at which the metrics are taken too; compared
+    before anything is written, so a failure leaves no files."""
+    from ..display import auto_exposure
     from . import image
 
     stem = out.with_suffix("")
+    if exposure is None:
+        exposure = auto_exposure(rr.image if rr is not None else res.image)
     seen = rr is not None and rr.mask is not None and bool(rr.mask.any())
     m = image.compare(rr.image, res.image, exposure=exposure,
                       mask=rr.mask if seen else None) if rr is not None else None
@@ -147,9 +152,10 @@ def _write(out: Path, res, rr, exposure: float) -> int:
         # jet's colours are display values already: written as they are, not sRGB-encoded
         # again (a zero difference was (0, 0, 188), jet's (0, 0, 128) in the book's figures)
         written.append(image.write_display_png(stem.with_name(stem.name + "_diff_x10.png"),
-                                               image.difference_x10(rr.image, res.image)))
+                                               image.difference_x10(rr.image, res.image,
+                                                                    peak=m["peak"])))
         print(f"against the reference: RMSE {m['rmse']:.4g}, PSNR {m['psnr']:.2f} dB (peak "
-              f"{m['peak']:.4g}, the reference's maximum), ΔE2000 mean {m['delta_e_mean']:.2f}"
+              f"{m['peak']:.4g}, the displayed white), ΔE2000 mean {m['delta_e_mean']:.2f}"
               f", 95th pct {m['delta_e_p95']:.2f}" + (
                   f"; on the object's {m['object_pixels']} pixels PSNR {m['object_psnr']:.2f} "
                   f"dB, ΔE2000 mean {m['object_delta_e_mean']:.2f}, 95th pct "
@@ -179,8 +185,10 @@ def add_parser(sub, parents=()) -> None:
     r.add_argument("--effects", default=None,
                    help="comma-separated effects replacing the scene's ('' for none); in "
                         "a Mitsuba XML scene fresnel_in and/or fresnel_out")
-    r.add_argument("--exposure", type=_positive_float, default=1.0,
-                   help="PNG exposure (default 1)")
+    r.add_argument("--exposure", type=_positive_float, default=None,
+                   help="exposure of the PNGs and of the comparison (default: the one that "
+                        "shows the reference's 99.5th-percentile value as white, or the "
+                        "image's without --reference)")
     r.add_argument("--pitch-mm", type=_positive_float, default=None,
                    help="texel pitch of the sample (mm), for a model file that does not hold "
                         "it (written before models kept their data's pitch)")

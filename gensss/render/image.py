@@ -2,15 +2,21 @@
 
 - **EXR** keeps the linear HDR radiance (float32, Mitsuba's own writer).
 - **PNG** is the sRGB encoding (colour-science's ``cctf_encoding``, through
-  :func:`gensss.plots.srgb`) of ``exposure`` × the linear image clipped to [0, 1]: a
+  :func:`gensss.display.srgb`) of ``exposure`` × the linear image clipped to [0, 1]: a
   display copy; metrics never read it.
-- **RMSE / PSNR** over all pixels and channels of the linear images. Peak convention: the
-  reference image's maximum over all pixels and channels (``peak=`` overrides), so PSNR is
-  independent of the exposure.
-- **False-colour difference ×10** (the paper's): ``10 · mean_c |ref − test| / peak`` clipped
-  to [0, 1], on matplotlib's ``jet`` colour map, with the same peak as PSNR.
+- **One scale for the eye and the metrics: the displayed white.** A comparison shows and
+  measures its images at one exposure, the reference's :func:`gensss.display.auto_exposure`
+  (its 99.5th-percentile value shows as white; ``exposure=`` overrides). The white is
+  1 / exposure in linear radiance, and every metric is taken relative to it, so scaling
+  both images by one factor changes none of them.
+- **RMSE** over all pixels and channels of the linear images; **PSNR** with the displayed
+  white as its peak (``peak=`` overrides). The reference's maximum, used before, is a
+  highlight's or a firefly's: it lifted the PSNR of scenes with a highlight by up to
+  ~20 dB, so PSNRs did not compare across scenes.
+- **False-colour difference ×10** (the paper's): ``10 · mean_c |ref − test| / white``
+  clipped to [0, 1], on matplotlib's ``jet`` colour map.
 - **ΔE2000** per pixel via colour-science (:func:`gensss.metrics.delta_e2000`), on the
-  linear images times ``exposure`` and clipped to [0, 1] as they are displayed.
+  linear images times the exposure and clipped to [0, 1]: the images as displayed.
 - **The object's pixels**: every metric again over the pixels whose centre sees the
   translucent object (``mask=``, :func:`gensss.render.object_mask`), whose share of the
   frame is the framing's choice.
@@ -26,18 +32,33 @@ from typing import Any
 import numpy as np
 
 from .._io import atomic_write, check_output_dir, publish_mode
+from ..display import auto_exposure, hwc, srgb
 
 __all__ = ["write_exr", "write_png", "write_display_png", "read_exr", "compare",
            "difference_x10", "to_srgb8", "save_map_png"]
 
 
 def _hwc(image: Any, ambiguous: str = "last") -> np.ndarray:
-    """An image as float64 (H, W, 3) by the plots' one layout rule
-    (:func:`gensss.plots._style._hwc`): a (3, H, 3) array read channels last, as renders
-    are, or as ``ambiguous`` says ("first" for texel maps)."""
-    from ..plots._style import _hwc as hwc
-
+    """An image as float64 (H, W, 3) by the package's one layout rule
+    (:func:`gensss.display.hwc`): a (3, H, 3) array read channels last, as renders are, or
+    as ``ambiguous`` says ("first" for texel maps)."""
     return hwc(np.asarray(image, dtype=np.float64), ambiguous)
+
+
+def _exposure(ref: np.ndarray, exposure: float | None) -> float:
+    """The display exposure of a comparison: the reference's :func:`auto_exposure` unless
+    given; refused for an all-zero reference (it has no white) or a bad value."""
+    from ..data import is_positive_real
+
+    if exposure is not None:
+        if not is_positive_real(exposure):
+            raise ValueError(f"exposure must be a positive finite number, got {exposure!r}")
+        return float(exposure)
+    if not ref.max() > 0:
+        raise ValueError("the reference image is all zero: no white to scale by (nothing of "
+                         "the scene is lit and seen: check the camera, the light and the "
+                         "object's size)")
+    return auto_exposure(ref)
 
 
 def write_exr(path: str | os.PathLike, image: Any) -> Path:
@@ -69,8 +90,6 @@ def read_exr(path: str | os.PathLike) -> np.ndarray:
 
 def to_srgb8(image: Any, exposure: float = 1.0) -> np.ndarray:
     """8-bit sRGB display values (H, W, 3) of a linear image (colour-science encoding)."""
-    from ..plots import srgb
-
     return _to8(srgb(_hwc(image), exposure))
 
 
@@ -103,8 +122,6 @@ def save_map_png(path: str | os.PathLike, texture: Any, exposure: float | None =
 
     ``exposure`` defaults to 1 / the map's 99.5th percentile, so the map fills the range.
     """
-    from ..plots import auto_exposure
-
     t = _hwc(texture, "first")  # a texel map: (3, H, 3) is three rows of three texels
     return write_png(path, t, auto_exposure(t) if exposure is None else exposure)
 
@@ -114,28 +131,33 @@ def difference_x10(reference: Any, test: Any, *, gain: float = 10.0,
     """The paper's false-colour difference: RGB (H, W, 3) in [0, 1] on ``jet``.
 
     ``gain · mean_c |reference − test| / peak`` clipped to [0, 1]; ``peak`` defaults to the
-    reference's maximum (the PSNR convention).
+    reference's displayed white, 1 / its :func:`gensss.display.auto_exposure`, as in
+    :func:`compare`.
     """
     import matplotlib
 
     ref, tst = _hwc(reference), _hwc(test)
     if ref.shape != tst.shape:
         raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
-    pk = float(ref.max()) if peak is None else float(peak)
-    if pk <= 0:
-        raise ValueError("the reference image is all zero: no peak to scale by (nothing of "
-                         "the scene is lit and seen: check the camera, the light and the "
-                         "object's size)")
+    pk = 1.0 / _exposure(ref, None) if peak is None else float(peak)
+    if not pk > 0:
+        raise ValueError(f"peak must be positive, got {peak!r}")
     d = np.clip(gain * np.abs(ref - tst).mean(axis=-1) / pk, 0.0, 1.0)
     return matplotlib.colormaps["jet"](d)[..., :3]
 
 
 def compare(reference: Any, test: Any, *, peak: float | None = None,
-            exposure: float = 1.0, mask: Any = None) -> dict[str, float]:
-    """Image metrics of ``test`` against ``reference`` (both linear, same shape).
+            exposure: float | None = None, mask: Any = None) -> dict[str, float]:
+    """Image metrics of ``test`` against ``reference`` (both linear, same shape), at the
+    exposure both are displayed with (module docstring).
 
     Parameters
     ----------
+    exposure : float, optional
+        The display exposure; default the reference's :func:`gensss.display.auto_exposure`,
+        the one the book's figures and ``gensss render`` use.
+    peak : float, optional
+        PSNR's peak; default the displayed white, 1 / exposure.
     mask : bool array (H, W), optional
         The object's pixels (:attr:`gensss.render.RenderResult.mask`): the same metrics
         again over them alone, ``object_`` before each name. Over the whole frame they
@@ -144,10 +166,10 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
     Returns
     -------
     dict
-        ``rmse``, ``psnr`` (dB, peak = the reference's maximum unless ``peak``), ``peak``,
-        ``delta_e_mean``, ``delta_e_p95``, ``delta_e_max`` (CIEDE2000 of the displayed
-        images: linear × ``exposure`` clipped to [0, 1]); with ``mask`` also
-        ``object_pixels`` and ``object_rmse`` … ``object_delta_e_max`` (same peak).
+        ``rmse``, ``psnr`` (dB), ``peak``, ``exposure``, ``delta_e_mean``, ``delta_e_p95``,
+        ``delta_e_max`` (CIEDE2000 of the displayed images); with ``mask`` also
+        ``object_pixels`` and ``object_rmse`` … ``object_delta_e_max`` (same peak and
+        exposure).
     """
     from ..metrics import delta_e2000, psnr, rmse
 
@@ -156,8 +178,11 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
         raise ValueError(f"reference {ref.shape} and test {tst.shape} differ in shape")
     if not (np.isfinite(ref).all() and np.isfinite(tst).all()):
         raise ValueError("images must be finite")
-    pk = float(ref.max()) if peak is None else float(peak)
-    de = np.asarray(delta_e2000(np.clip(ref * exposure, 0, 1), np.clip(tst * exposure, 0, 1)))
+    ex = _exposure(ref, exposure)
+    pk = 1.0 / ex if peak is None else float(peak)
+    if not pk > 0:
+        raise ValueError(f"peak must be positive, got {peak!r}")
+    de = np.asarray(delta_e2000(np.clip(ref * ex, 0, 1), np.clip(tst * ex, 0, 1)))
 
     def stats(r, t, d, pre=""):
         return {pre + "rmse": rmse(t, r), pre + "psnr": float(psnr(t, r, peak=pk)),
@@ -165,7 +190,7 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
                 pre + "delta_e_p95": float(np.percentile(d, 95)),
                 pre + "delta_e_max": float(d.max())}
 
-    out = {**stats(ref, tst, de), "peak": pk}
+    out = {**stats(ref, tst, de), "peak": pk, "exposure": ex}
     if mask is not None:
         m = np.asarray(mask)
         if m.shape != ref.shape[:2] or m.dtype != bool:
