@@ -31,7 +31,7 @@ from .settings import settings
 
 __all__ = ["variants", "variant_label", "fit_kwargs", "fig4", "fig4_cell", "svd_rank1",
            "reading_verdict", "optimizer_comparison", "ga_sweep_summary", "channel_sharing",
-           "sharing_pairs", "table1"]
+           "sharing_pairs", "table1", "price"]
 
 def variants() -> list[tuple[int, str | None]]:
     """(ID, reading) of every transformation variant: IDs 1-15, ID 14 in both readings."""
@@ -189,8 +189,26 @@ def table1(res: dict | None = None, kernel: int = 35) -> list[dict]:
     for row in rows:
         lab = variant_label(row["id"], row["reading"])
         if res is not None and lab in res["labels"]:
-            row["mean_change_pct"] = float(res["mean_change_pct"][res["labels"].index(lab)])
+            j = res["labels"].index(lab)
+            row["mean_change_pct"] = float(res["mean_change_pct"][j])
+            row["median_search_s"] = float(np.median(res["search_seconds"][:, j]))
     return rows
+
+
+def price(res: dict) -> dict:
+    """What each variant's accuracy costs in search time, from :func:`fig4`: per variant
+    its ``label``, ``seconds`` (the GA search, median over the materials: one material's
+    slow run does not move it), ``relative`` (rank-1 RMSE / plain SVD's, mean over the
+    materials) and ``change_pct`` (the mean change, Table 1's column); ``front``, the labels
+    no other variant beats in both (:func:`gensss.metrics.pareto_front`), fastest first."""
+    from ..metrics import pareto_front
+
+    rel = (res["rmse"] / res["rmse_svd"][:, None]).mean(axis=0)
+    rows = [{"label": lab, "seconds": float(np.median(res["search_seconds"][:, j])),
+             "relative": float(rel[j]), "change_pct": float(res["mean_change_pct"][j])}
+            for j, lab in enumerate(res["labels"])]
+    return {"rows": rows, "front": [p["label"] for p in pareto_front(rows, "seconds",
+                                                                     "relative")]}
 
 
 # --------------------------------------------------------------------------- optimizers

@@ -108,3 +108,19 @@ def test_a_power_never_beats_rank1_svd(tid):
     for a in np.linspace(max(lo[0], 0.2), min(hi[0], 3.0), 9):
         m = gs.fit(data, K=1, transform=tid, genes=np.full((3, 1), a))
         assert gs.metrics.model_rmse(m, data) >= svd * (1 - 1e-9), a
+
+
+def test_price_gives_each_variant_its_seconds_and_the_front():
+    """Per variant: the median search seconds over the materials (one slow material does
+    not move it), the mean RMSE relative to plain SVD, and the Pareto front of the two."""
+    res = {"labels": ["a", "b", "c"], "rmse_svd": np.array([1.0, 2.0]),
+           "rmse": np.array([[0.9, 0.8, 1.0], [1.8, 1.5, 2.0]]),
+           "search_seconds": np.array([[1.0, 3.0, 2.0], [1.2, 3.0, 90.0]]),
+           "mean_change_pct": np.array([-10.0, -22.5, 0.0])}
+    p = search.price(res)
+    got = {r["label"]: r for r in p["rows"]}
+    assert got["c"]["seconds"] == pytest.approx(46.0)  # the median of two is their mean
+    assert got["a"]["seconds"] == pytest.approx(1.1)
+    assert got["b"]["relative"] == pytest.approx((0.8 + 0.75) / 2)
+    assert got["b"]["change_pct"] == -22.5
+    assert p["front"] == ["a", "b"]  # c is slower than both and no more accurate

@@ -97,7 +97,7 @@ def _response_panel(fig: str, name: str, sc: str, n_points: int, meths) -> dict:
         p = {"figure": fig, "material": name, "albedo": d.albedo(), "points": pts,
              "measured": meas.transpose(1, 0, 2).reshape(len(pts), 3, k, k),
              "models": {}, "psnr": {}, "bytes": {}, "paper_bytes": {}, "rmse": {},
-             "relative_error": {}, "method": {}, "params": {}}
+             "seconds": {}, "relative_error": {}, "method": {}, "params": {}}
         for label, method, params in meths:
             model = fit_representation(name, method, sc, **params)
             rec = model.reconstruct(rows)
@@ -106,6 +106,7 @@ def _response_panel(fig: str, name: str, sc: str, n_points: int, meths) -> dict:
                                          for i in range(len(pts))])
             ev = evaluated(name, method, sc, **params)
             p["bytes"][label], p["rmse"][label] = ev["bytes"], ev["rmse"]
+            p["seconds"][label] = ev["seconds"]
             kw = {"n_clusters": comparison_settings(sc)["n_clusters"]} if method == "nmf" else {}
             p["paper_bytes"][label] = storage_of(method, (W, H, kp), **params, **kw)
             p["relative_error"][label] = _relative_errors(model, d)
@@ -134,8 +135,8 @@ def responses(scale: str | None = None, n_points: int = 4, fig13=FIG13,
     Returns ``{"scale", "panels": [{"figure", "material", "albedo" (3, H, W), "points"
     [(x, y)], "measured" (P, 3, k, k), "models": {label: (P, 3, k, k)}, "psnr": {label:
     (P,)}, "bytes": {label}, "paper_bytes": {label} (the same sizes at the paper's
-    geometry), "rmse": {label}, "relative_error": {label: (N,)}, "method": {label},
-    "params": {label}}]}``. Each panel is cached.
+    geometry), "rmse": {label}, "seconds": {label} (the fit's, as cached), "relative_error":
+    {label: (N,)}, "method": {label}, "params": {label}}]}``. Each panel is cached.
     """
     sc = _scale.current(scale)
     s = comparison_settings(sc)

@@ -338,7 +338,7 @@ def best_at_budget(name: str, method: str, sc: str, budget: int, **fixed) -> dic
     for p in grid:
         e = evaluated(name, method, sc, **p, **screen)
         table.append({"params": dict(p), "rmse": e["rmse"], "bytes": e["bytes"],
-                      "rel_gap": e["bytes"] / budget - 1.0})
+                      "rel_gap": e["bytes"] / budget - 1.0, "seconds": e["seconds"]})
     best = min(table, key=lambda r: r["rmse"])
     return {"params": best["params"], "eval": evaluated(name, method, sc, **best["params"]),
             "rel_gap": best["rel_gap"], "rule": rule, "table": table, "screen": screen}
