@@ -115,7 +115,8 @@ def reparam_example(scale: str | None = None, name: str = "veined_marble", side:
     for transformation 14 (the fit of the Table 2 chapter, from the cache).
 
     Returns ``{"name", "scale", "crop": (x0, y0, side), "full" (n, n), "reparam" (n, D),
-    "transformed" (n, D), "genes" (3, 2), "gene_names", "channel", "reading"}`` of ``channel``.
+    "transformed" (n, D), "genes" (3, 2), "gene_names", "channel", "reading", "kernel"}`` of
+    ``channel``.
     """
     from .. import transforms
     from ..data import ScatteringData
@@ -139,4 +140,5 @@ def reparam_example(scale: str | None = None, name: str = "veined_marble", side:
                   scale=channel_max(data.values)[channel])
     return {"name": name, "scale": sc, "crop": (x0, y0, s), "full": full,
             "reparam": vals[channel], "transformed": np.asarray(T), "genes": model.genes,
-            "gene_names": list(t.gene_names), "channel": channel, "reading": t.reading}
+            "gene_names": list(t.gene_names), "channel": channel, "reading": t.reading,
+            "kernel": int(data.kernel)}

@@ -244,12 +244,18 @@ METHOD_MARKERS = {"GenSSS": "o", "SVD": "s", "Tucker": "^", "Peers et al.": "D",
                   "SubEdit": "v", "homogeneous": "*", "profile blending (Yatagawa et al.)": "P"}
 
 
+#: Colour per method in every comparison figure: tab10's, in ``METHOD_MARKERS`` order, but
+#: profile blending's cyan, not pink (pink beside SubEdit's purple read as one method where
+#: their curves lie on each other, Fig. 8.9).
+METHOD_COLOURS = dict(zip(METHOD_MARKERS, SERIES_COLOURS[:6] + ("#17becf",), strict=True))
+
+
 def method_colour(name: str, i: int = 0) -> str:
-    """The colour of a method in every comparison figure (``METHOD_MARKERS`` order); a name
+    """The colour of a method in every comparison figure (:data:`METHOD_COLOURS`); a name
     not listed there gets the ``i``-th series colour after them."""
-    order = list(METHOD_MARKERS)
-    j = order.index(name) if name in order else len(order) + i
-    return SERIES_COLOURS[j % len(SERIES_COLOURS)]
+    if name in METHOD_COLOURS:
+        return METHOD_COLOURS[name]
+    return SERIES_COLOURS[(len(METHOD_COLOURS) + i) % len(SERIES_COLOURS)]
 
 
 #: Colour per material of the synthetic lab, wherever materials are the series (Figs 4.2,

@@ -316,6 +316,7 @@ def error_cdf(errors: Mapping[str, Any], *, xlabel: str = "relative error per te
             # the name and its median wrapped: a long one ran the legend out of a panel of
             # a 2 x 2 figure, over its axis label and ticks
             ax.step(e, np.arange(1, e.size + 1) / e.size, where="post", color=c,
+                    ls=("-", "--", "-.", ":")[i % 4],  # curves on each other stay apart
                     label=_wrap(f"{lab}: {np.median(e):.3g}", 28))
         if logx and ax.lines and all((ln.get_xdata() > 0).all() for ln in ax.lines):
             from matplotlib.ticker import NullFormatter
