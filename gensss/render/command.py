@@ -153,10 +153,10 @@ def _write(out: Path, res, rr, exposure: float | None) -> int:
         # again (a zero difference was (0, 0, 188), jet's (0, 0, 128) in the book's figures)
         written.append(image.write_display_png(stem.with_name(stem.name + "_diff_x10.png"),
                                                image.difference_x10(rr.image, res.image,
-                                                                    peak=m["peak"])))
-        print(f"against the reference: RMSE {m['rmse']:.4g}, PSNR {m['psnr']:.2f} dB (peak "
-              f"{m['peak']:.4g}, the displayed white), ΔE2000 mean {m['delta_e_mean']:.2f}"
-              f", 95th pct {m['delta_e_p95']:.2f}" + (
+                                                                    peak=m["white"])))
+        print(f"against the reference, as displayed (white = {m['white']:.4g}): RMSE "
+              f"{m['rmse']:.4g} (linear), PSNR {m['psnr']:.2f} dB, ΔE2000 mean "
+              f"{m['delta_e_mean']:.2f}, 95th pct {m['delta_e_p95']:.2f}" + (
                   f"; on the object's {m['object_pixels']} pixels PSNR {m['object_psnr']:.2f} "
                   f"dB, ΔE2000 mean {m['object_delta_e_mean']:.2f}, 95th pct "
                   f"{m['object_delta_e_p95']:.2f}" if seen else "; the object covers no pixel"))

@@ -9,10 +9,12 @@
   (its 99.5th-percentile value shows as white; ``exposure=`` overrides). The white is
   1 / exposure in linear radiance, and every metric is taken relative to it, so scaling
   both images by one factor changes none of them.
-- **RMSE** over all pixels and channels of the linear images; **PSNR** with the displayed
-  white as its peak (``peak=`` overrides). The reference's maximum, used before, is a
-  highlight's or a firefly's: it lifted the PSNR of scenes with a highlight by up to
-  ~20 dB, so PSNRs did not compare across scenes.
+- **RMSE** over all pixels and channels of the linear images; **PSNR** of the displayed
+  images (sRGB-encoded values in [0, 1], peak 1: the PSNR of 8-bit images, without their
+  rounding). Of the linear radiance, PSNR had needed a peak: the reference's maximum, a
+  highlight's or a firefly's, lifted the PSNR of scenes with one by tens of dB, and the
+  displayed white let a hot pixel's error (10⁹ times white on the globe) drive it below
+  zero.
 - **False-colour difference ×10** (the paper's): ``10 · mean_c |ref − test| / white``
   clipped to [0, 1], on matplotlib's ``jet`` colour map.
 - **ΔE2000** per pixel via colour-science (:func:`gensss.metrics.delta_e2000`), on the
@@ -146,8 +148,8 @@ def difference_x10(reference: Any, test: Any, *, gain: float = 10.0,
     return matplotlib.colormaps["jet"](d)[..., :3]
 
 
-def compare(reference: Any, test: Any, *, peak: float | None = None,
-            exposure: float | None = None, mask: Any = None) -> dict[str, float]:
+def compare(reference: Any, test: Any, *, exposure: float | None = None,
+            mask: Any = None) -> dict[str, float]:
     """Image metrics of ``test`` against ``reference`` (both linear, same shape), at the
     exposure both are displayed with (module docstring).
 
@@ -156,8 +158,6 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
     exposure : float, optional
         The display exposure; default the reference's :func:`gensss.display.auto_exposure`,
         the one the book's figures and ``gensss render`` use.
-    peak : float, optional
-        PSNR's peak; default the displayed white, 1 / exposure.
     mask : bool array (H, W), optional
         The object's pixels (:attr:`gensss.render.RenderResult.mask`): the same metrics
         again over them alone, ``object_`` before each name. Over the whole frame they
@@ -166,10 +166,10 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
     Returns
     -------
     dict
-        ``rmse``, ``psnr`` (dB), ``peak``, ``exposure``, ``delta_e_mean``, ``delta_e_p95``,
+        ``rmse`` (linear), ``psnr`` (dB, of the displayed images), ``exposure``, ``white``
+        (1 / exposure, the linear value shown as white), ``delta_e_mean``, ``delta_e_p95``,
         ``delta_e_max`` (CIEDE2000 of the displayed images); with ``mask`` also
-        ``object_pixels`` and ``object_rmse`` … ``object_delta_e_max`` (same peak and
-        exposure).
+        ``object_pixels`` and ``object_rmse`` … ``object_delta_e_max`` (same exposure).
     """
     from ..metrics import delta_e2000, psnr, rmse
 
@@ -179,18 +179,16 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
     if not (np.isfinite(ref).all() and np.isfinite(tst).all()):
         raise ValueError("images must be finite")
     ex = _exposure(ref, exposure)
-    pk = 1.0 / ex if peak is None else float(peak)
-    if not pk > 0:
-        raise ValueError(f"peak must be positive, got {peak!r}")
     de = np.asarray(delta_e2000(np.clip(ref * ex, 0, 1), np.clip(tst * ex, 0, 1)))
+    shown = srgb(ref, ex), srgb(tst, ex)
 
-    def stats(r, t, d, pre=""):
-        return {pre + "rmse": rmse(t, r), pre + "psnr": float(psnr(t, r, peak=pk)),
+    def stats(r, t, d, s_r, s_t, pre=""):
+        return {pre + "rmse": rmse(t, r), pre + "psnr": float(psnr(s_t, s_r, peak=1.0)),
                 pre + "delta_e_mean": float(d.mean()),
                 pre + "delta_e_p95": float(np.percentile(d, 95)),
                 pre + "delta_e_max": float(d.max())}
 
-    out = {**stats(ref, tst, de), "peak": pk, "exposure": ex}
+    out = {**stats(ref, tst, de, *shown), "white": 1.0 / ex, "exposure": ex}
     if mask is not None:
         m = np.asarray(mask)
         if m.shape != ref.shape[:2] or m.dtype != bool:
@@ -199,5 +197,6 @@ def compare(reference: Any, test: Any, *, peak: float | None = None,
         if not m.any():
             raise ValueError("mask holds no pixel: the object is not in view (no metric of "
                              "it can be taken)")
-        out.update(stats(ref[m], tst[m], de[m], "object_"), object_pixels=int(m.sum()))
+        out.update(stats(ref[m], tst[m], de[m], shown[0][m], shown[1][m], "object_"),
+                   object_pixels=int(m.sum()))
     return out

@@ -4,7 +4,7 @@ relative to the displayed white (no Mitsuba needed: plain arrays)."""
 import numpy as np
 import pytest
 
-from gensss.display import auto_exposure
+from gensss.display import auto_exposure, srgb
 from gensss.metrics import delta_e2000
 from gensss.render import compare, difference_x10
 
@@ -20,11 +20,12 @@ def test_compare_measures_at_the_displayed_exposure(pair):
     ref, tst = pair
     m = compare(ref, tst)
     ex = auto_exposure(ref)
-    assert m["exposure"] == ex and m["peak"] == pytest.approx(1.0 / ex)
+    assert m["exposure"] == ex and m["white"] == pytest.approx(1.0 / ex)
     de = np.asarray(delta_e2000(np.clip(ref * ex, 0, 1), np.clip(tst * ex, 0, 1)))
     assert m["delta_e_mean"] == pytest.approx(float(de.mean()), rel=1e-12)
-    mse = float(np.mean((ref - tst) ** 2))
-    assert m["psnr"] == pytest.approx(10 * np.log10(m["peak"] ** 2 / mse), rel=1e-9)
+    mse = float(np.mean((srgb(ref, ex) - srgb(tst, ex)) ** 2))  # the displayed values, peak 1
+    assert m["psnr"] == pytest.approx(10 * np.log10(1.0 / mse), rel=1e-9)
+    assert m["rmse"] == pytest.approx(float(np.sqrt(np.mean((ref - tst) ** 2))), rel=1e-9)
 
 
 @pytest.mark.parametrize("c", [1e-3, 7.0, 1e4])
@@ -39,13 +40,17 @@ def test_compare_is_unchanged_when_both_images_are_scaled(pair, c):
         assert b[k] == pytest.approx(a[k], rel=1e-9), k
 
 
-def test_a_highlight_does_not_set_the_psnr_scale(pair):
-    """A firefly or a highlight in one pixel of both images leaves the PSNR where it was
-    (within 0.01 dB); with the reference's maximum as peak it had lifted it by
-    20·log10(100 / 0.4) ≈ 48 dB."""
+def test_a_highlight_or_a_hot_pixel_does_not_set_the_psnr(pair):
+    """A highlight in one pixel of both images leaves the PSNR where it was (within
+    0.01 dB): with the reference's maximum as peak it had lifted it by
+    20·log10(100 / 0.4) ≈ 48 dB. A hot pixel that differs, at 10⁹ times white, shows
+    white in both: of the linear values with the displayed white as peak, its error had
+    sent the PSNR below zero."""
     ref, tst = (x.copy() for x in pair)
     before = compare(ref, tst)["psnr"]
     ref[5, 5] = tst[5, 5] = 100.0
+    assert abs(compare(ref, tst)["psnr"] - before) < 0.01
+    ref[7, 7], tst[7, 7] = 1e9, 3e9
     assert abs(compare(ref, tst)["psnr"] - before) < 0.01
 
 
@@ -68,7 +73,5 @@ def test_bad_inputs_are_refused_with_the_reason(pair):
         difference_x10(np.zeros_like(ref), tst)
     with pytest.raises(ValueError, match="exposure must be a positive finite number"):
         compare(ref, tst, exposure=float("nan"))
-    with pytest.raises(ValueError, match="peak must be positive"):
-        compare(ref, tst, peak=0.0)
     with pytest.raises(ValueError, match="differ in shape"):
         compare(ref, tst[:-1])
