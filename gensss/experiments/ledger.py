@@ -2,7 +2,8 @@
 
 A claim is a function ``fn(scale) -> list[dict]`` registered with :func:`claim`; each row
 has ``claim``, ``paper``, ``ours`` (strings as printed), ``verdict`` (one of
-:data:`VERDICTS`), ``source`` (the experiment function that measured it) and optional
+:data:`VERDICTS`: a claim of ours *holds* or *does not hold*, it reproduces nothing),
+``source`` (the experiment function that measured it) and optional
 ``note``. Claim functions read the other experiments' results, which come from the result
 cache when those chapters ran first. Another module appends its rows by decorating a
 function with ``@ledger.claim("section")`` and importing it before :func:`ledger` runs.
@@ -24,17 +25,25 @@ import numpy as np
 
 from .. import scale as _scale
 
-__all__ = ["REPRODUCED", "NOT_REPRODUCED", "NOT_MEASURABLE", "VERDICTS", "ORIGINS", "CLAIMS",
-           "claim", "unregister", "row", "ledger", "beside_text"]
+__all__ = ["REPRODUCED", "NOT_REPRODUCED", "NOT_MEASURABLE", "HOLDS", "DOES_NOT_HOLD",
+           "VERDICTS", "ORIGIN_VERDICTS", "ORIGINS", "CLAIMS", "claim", "unregister", "row",
+           "ledger", "beside_text"]
 
 REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
 NOT_MEASURABLE = "not measurable here"
-VERDICTS = (REPRODUCED, NOT_REPRODUCED, NOT_MEASURABLE)
+HOLDS = "holds"
+DOES_NOT_HOLD = "does not hold"
+VERDICTS = (REPRODUCED, NOT_REPRODUCED, NOT_MEASURABLE, HOLDS, DOES_NOT_HOLD)
 #: Whose claim a row tests: the paper's, or ours (a comparison the paper does not make, or
 #: the synthetic lab's physics against values published elsewhere). The tally counts them
 #: apart: a check of our own lab reproduces nothing of the paper.
 ORIGINS = ("paper", "ours")
+#: The verdicts a row of each origin reads (:func:`row` words an "ours" row's
+#: reproduced / not reproduced as holds / does not hold: there is no original to reproduce).
+ORIGIN_VERDICTS = {"paper": (REPRODUCED, NOT_REPRODUCED, NOT_MEASURABLE),
+                   "ours": (HOLDS, DOES_NOT_HOLD, NOT_MEASURABLE)}
+_OURS = {REPRODUCED: HOLDS, NOT_REPRODUCED: DOES_NOT_HOLD}
 #: What decides a row: ``"measured"``, the lab's data and fits; ``"arithmetic"``, a storage
 #: formula, an identity of linear algebra or a published check value, which any correct
 #: code reproduces whatever the data. The ledger chapter counts the two apart: the
@@ -59,10 +68,12 @@ def unregister(section: str) -> None:
 
 def row(claim_text: str, paper: str, ours: str, verdict: str, source: str,
         note: str = "", origin: str = "paper", kind: str = "measured") -> dict:
-    if verdict not in VERDICTS:
-        raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
     if origin not in ORIGINS:
         raise ValueError(f"origin must be one of {ORIGINS}, got {origin!r}")
+    verdict = _OURS.get(verdict, verdict) if origin == "ours" else verdict
+    if verdict not in ORIGIN_VERDICTS[origin]:
+        raise ValueError(f"verdict of a row of origin {origin!r} must be one of "
+                         f"{ORIGIN_VERDICTS[origin]}, got {verdict!r}")
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     return {"claim": claim_text, "paper": paper, "ours": ours, "verdict": verdict,

@@ -493,8 +493,8 @@ def test_blend_ledger_row_from_table3():
               for k in ("ratio", "paper_geometry_ratio")]
     assert b["bounds_paper_geometry"] == bounds[1]
     most = 2 * b["wins"] > len(f["rows"])
-    assert row["verdict"] == (ledger.REPRODUCED if all(lo > 1 for lo, _ in bounds) and most
-                              else ledger.NOT_REPRODUCED if all(hi <= 1 for _, hi in bounds)
+    assert row["verdict"] == (ledger.HOLDS if all(lo > 1 for lo, _ in bounds) and most  # ours
+                              else ledger.DOES_NOT_HOLD if all(hi <= 1 for _, hi in bounds)
                               or not most else ledger.NOT_MEASURABLE)
     # the ledger shows the same row (it adds the section)
     assert [{k: r[k] for k in row} for r in ledger.ledger(SC, sections=C.LEDGER_SECTIONS,
@@ -623,8 +623,8 @@ def test_blend_claim_needs_most_materials_not_only_the_mean():
     assert smallest != "8/64"  # the ratios below 1 are exact, not upper bounds
     two = _blend_finding(t3([0.45, 0.42, 3.0, 3.0]))
     assert two["wins"] == 2 and not two["smaller"]
-    assert two["row"]["verdict"] == ledger.NOT_REPRODUCED
+    assert two["row"]["verdict"] == ledger.DOES_NOT_HOLD  # a claim of ours
     assert "smaller on 2 of 4 materials" in two["row"]["ours"]
     assert "(the same sizes as on all texels)" in two["row"]["note"]
     three = _blend_finding(t3([0.45, 3.0, 3.0, 3.0]))
-    assert three["wins"] == 3 and three["row"]["verdict"] == ledger.REPRODUCED
+    assert three["wins"] == 3 and three["row"]["verdict"] == ledger.HOLDS

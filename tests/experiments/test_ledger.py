@@ -16,6 +16,17 @@ def test_row_checks_verdict():
     assert ledger.row("c", "1", "1", ledger.REPRODUCED, "src")["kind"] == "measured"
 
 
+def test_a_claim_of_ours_holds_or_not_and_a_paper_claim_is_reproduced_or_not():
+    """Our own claims have no original to reproduce: a row of origin "ours" words the
+    verdict it is given as holds / does not hold; a paper row refuses those words."""
+    ours = [ledger.row("c", "—", "1", v, "src", origin="ours")["verdict"]
+            for v in (ledger.REPRODUCED, ledger.NOT_REPRODUCED, ledger.NOT_MEASURABLE,
+                      ledger.HOLDS)]
+    assert ours == [ledger.HOLDS, ledger.DOES_NOT_HOLD, ledger.NOT_MEASURABLE, ledger.HOLDS]
+    with pytest.raises(ValueError, match="origin 'paper' must be one of"):
+        ledger.row("c", "1", "1", ledger.HOLDS, "src")
+
+
 def test_register_and_failing_claim():
     @ledger.claim("test-ok", order=1000)
     def ok(scale):
@@ -38,7 +49,8 @@ def test_register_and_failing_claim():
 def test_formula_and_dipole_claims_reproduced():
     rows = ledger.ledger("smoke", sections=["table2-sizes", "dipole"])
     assert len(rows) == 6
-    assert all(r["verdict"] == ledger.REPRODUCED for r in rows), rows
+    # the paper's rows reproduced, our own (the dipole's check values) hold
+    assert [r["verdict"] for r in rows] == [ledger.REPRODUCED] * 3 + [ledger.HOLDS] * 3, rows
     # Table 2's sizes are the paper's numbers; the dipole's check values are Jensen et al.'s,
     # a check of our own lab, which the tally counts apart from the paper's claims
     assert [r["origin"] for r in rows] == ["paper"] * 3 + ["ours"] * 3

@@ -122,7 +122,10 @@ def test_findings_logic_on_constructed_inputs():
     f = W.findings_from({"a": sw, "b": _sweep({"svd": [2.0, 3.0, 1.5]})}, SC)
     assert f["holds"] == ["b"] and f["fails"] == ["a"]
     v = {r["source"].rsplit(".", 1)[1]: r["verdict"] for r in f["verdicts"]}
-    assert v == {"a": ledger.NOT_REPRODUCED, "b": ledger.REPRODUCED}
+    # one paper claim ("more accurate at equal storage") tested six ways by our own sweeps:
+    # rows of ours, which hold or do not (counted as six paper claims, they had made it six)
+    assert v == {"a": ledger.DOES_NOT_HOLD, "b": ledger.HOLDS}
+    assert {r["origin"] for r in f["verdicts"]} == {"ours"}
     assert "beats GenSSS at 3" in f["sentences"]["a"]
 
 
@@ -132,5 +135,5 @@ def test_findings_registers_a_ledger_row_per_sweep(monkeypatch):
     fake = {n: _sweep({"svd": [1.5, 1.5, 1.5]}) for n in W.SWEEPS}
     monkeypatch.setattr(W, "findings", lambda scale=None: W.findings_from(fake, SC))
     rows = ledger.CLAIMS["when"][1](SC)
-    assert len(rows) == len(W.SWEEPS) and all(r["verdict"] == ledger.REPRODUCED for r in rows)
+    assert len(rows) == len(W.SWEEPS) and all(r["verdict"] == ledger.HOLDS for r in rows)
     assert C.CHAPTERS["15-when-gensss-wins"] is W

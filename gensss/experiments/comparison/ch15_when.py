@@ -520,7 +520,7 @@ def findings_from(sweeps: dict, sc: str) -> dict:
             f"{sw['knob'].split(':')[0]} (lab sweep on {BASE})",
             "more accurate at equal storage (Figs 7, 8, 14, 15)", ours,
             _ledger.REPRODUCED if sm["holds"] else _ledger.NOT_REPRODUCED,
-            src + n, sent[n]))
+            src + n, sent[n], origin="ours"))
     trends = {m: {n: summ[n]["by_method"][m]["trend"] for n in sweeps
                   if m in summ[n]["by_method"]}
               for m in {m for n in sweeps for m in summ[n]["by_method"]}}
