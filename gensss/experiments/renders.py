@@ -9,7 +9,8 @@ and goes through the result cache (an ``.npz`` per image), so a chapter re-execu
 seconds. A model's image and its reference (the measured data) share the irradiance E and
 the final image's sampler seed, so their difference is the representation's, not Monte
 Carlo noise. Images are compared as they are shown (:func:`gensss.render.compare`): at the
-exposure that shows the reference's 99.5th-percentile value as white, the PSNR's peak.
+exposure that shows the reference's 99.5th-percentile value as white, PSNR and CIEDE2000
+of the displayed images.
 
 Times. Each render records its three stages (:class:`gensss.render.RenderLog`):
 irradiance (shared by every representation in a scene), transport and the final Mitsuba
@@ -325,15 +326,15 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
     tag = "-".join(f"{k}{v}" for k, v in sorted(params.items()))
     name = f"render-{scn.name}-{material}-{method}{'-' + tag if tag else ''}"
     if effects is not None:
-        name += "-without-" + "-".join(e for e in scene_for(material, sc, scene).effects
-                                       if e not in eff)
+        name += "-effects-" + ("-".join(eff) or "none")
     return cached(key, limited(sc, compute), _save_npz, _load_npz, name=name, scale=sc)
 
 
 def metrics(reference: dict, test: dict) -> dict:
     """:func:`gensss.render.compare` of two :func:`rendered` images at the exposure the
-    figures show them with (the reference's 99.5th-percentile value as white): RMSE, PSNR
-    with that white as peak, CIEDE2000 mean / 95th percentile / max, over the frame
+    figures show them with (the reference's 99.5th-percentile value as white): RMSE of the
+    linear radiance, PSNR and CIEDE2000 (mean / 95th percentile / max) of the displayed
+    images, over the frame
     and, ``object_`` before the names, over the reference's object pixels (its ``mask``:
     both images share the camera)."""
     from ..render import compare
@@ -402,15 +403,18 @@ def scene_objects(scale: str | None = None) -> dict:
 
 
 def effects(scale: str | None = None) -> dict:
-    """Per scene of ``effects_scenes``: the measured data rendered with every declared
-    effect, and with each switched off in turn (same irradiance seed, same sampler seed).
+    """Per scene of ``effects_scenes``: the measured data rendered with every effect the
+    renderer has (:data:`gensss.render.EFFECTS`), with each switched off in turn, and with
+    the effects the scene file declares (same irradiance seed, same sampler seed), so that
+    :func:`effects_findings` can check the declaration against what each effect changes.
 
     Seconds are the irradiance and final stages (those an effect changes) timed in
     ``effects_rounds`` rounds (:func:`effects_timing`): a single run's difference was the
     machine's jitter as often as the effect's cost (savings of -0.14 s on 0.5 s renders).
 
-    Returns ``{"scale", "scenes": {scene: {"material", "all": {seconds, log, image,
-    rounds}, "off": {effect: {seconds, log, image, rounds, rmse, psnr, delta_e_mean,
+    Returns ``{"scale", "scenes": {scene: {"material", "declared" (the scene file's
+    effects), "all": {seconds, log, image, rounds}, "as_declared" (as each "off" entry,
+    against "all"), "off": {effect: {seconds, log, image, rounds, rmse, psnr, delta_e_mean,
     delta_e_p95, delta_e_max and the same over the object's pixels (``object_rmse`` …,
     :func:`metrics`), "saves": the fastest round of the full render minus this
     one's, "jitter": the larger of the two configurations' gap between their two fastest
@@ -432,28 +436,33 @@ def effects(scale: str | None = None) -> dict:
     timing = effects_timing(sc)
     out = {}
     for name in s["effects_scenes"]:
-        from ..render import load_scene
+        from ..render import EFFECTS, load_scene
 
         scn = load_scene(name)
         mat = scn.material
-        full = rendered(mat, "measured", sc, scene=name)
+        full = rendered(mat, "measured", sc, scene=name, effects=list(EFFECTS))
         t_all = timing[name]["all"]
         control = min(t_all) - min(timing[name]["again"])
-        off = {}
-        for e in scn.effects:
-            rest = [x for x in scn.effects if x != e]
-            r = rendered(mat, "measured", sc, scene=name, effects=rest)
-            t = timing[name]["off"][e]
-            off[e] = {"seconds": r["seconds"], "log": r["log"], **metrics(full, r),
-                      "rounds": t, "saves": min(t_all) - min(t),
-                      "jitter": max(_gap(t_all), _gap(t)),
-                      "image": r["image"]}
-        out[name] = {"material": mat, "all": {"seconds": full["seconds"], "log": full["log"],
-                                              "image": full["image"], "rounds": t_all},
-                     "off": off, "control": control}
+
+        def against_full(r, t, full=full, t_all=t_all):
+            return {"seconds": r["seconds"], "log": r["log"], "effects": r["effects"],
+                    **metrics(full, r),
+                    "rounds": t, "saves": min(t_all) - min(t),
+                    "jitter": max(_gap(t_all), _gap(t)), "image": r["image"]}
+
+        off = {e: against_full(rendered(mat, "measured", sc, scene=name,
+                                        effects=[x for x in EFFECTS if x != e]),
+                               timing[name]["off"][e]) for e in EFFECTS}
+        declared = against_full(rendered(mat, "measured", sc, scene=name),
+                                timing[name]["declared"])
+        out[name] = {"material": mat, "declared": list(scn.effects),
+                     "all": {"seconds": full["seconds"], "log": full["log"],
+                             "effects": full["effects"],
+                             "image": full["image"], "rounds": t_all},
+                     "off": off, "as_declared": declared, "control": control}
     noise = max((abs(v["control"]) for v in out.values()), default=0.0)
     for v in out.values():
-        for o in v["off"].values():
+        for o in [*v["off"].values(), v["as_declared"]]:
             o["uncertainty"] = max(o["jitter"], noise)
     return {"scale": sc, "scenes": out, "rounds": int(s["effects_rounds"]), "noise": noise}
 
@@ -465,27 +474,27 @@ def _gap(t) -> float:
 
 
 def effects_timing(scale: str | None = None) -> dict:
-    """The irradiance + final seconds of each scene of ``effects_scenes`` with all its
-    effects and with each switched off, in ``effects_rounds`` rounds (cached).
+    """The irradiance + final seconds of each scene of ``effects_scenes`` with every effect,
+    with each switched off and as the scene declares them, in ``effects_rounds`` rounds
+    (cached).
 
     Each round renders every configuration once, in turn, so that the machine's drift
     touches them alike, and the full render once more at its end (``"again"``, the control
     of :func:`effects`); one untimed round first compiles Mitsuba's kernels. The fastest
     round is the closest to the work (other jobs only ever add time, as in
     :func:`sweep_transport`). Returns ``{scene: {"all": [s, ...], "off": {effect: [s, ...]},
-    "again": [s, ...]}}``.
+    "declared": [s, ...], "again": [s, ...]}}``.
     """
     sc = _scale.current(scale)
     s = render_settings(sc)
     out = {}
     for name in s["effects_scenes"]:
-        from ..render import load_scene
+        from ..render import EFFECTS, load_scene
 
         scn = load_scene(name)
         mat = scn.material
-        configs = {None: tuple(scn.effects),
-                   **{e: tuple(x for x in scn.effects if x != e) for e in scn.effects},
-                   "again": tuple(scn.effects)}
+        configs = {None: EFFECTS, **{e: tuple(x for x in EFFECTS if x != e) for e in EFFECTS},
+                   "declared": tuple(scn.effects), "again": EFFECTS}
         key = {"kind": "render.effects_timing", "data": dkey(mat, sc),
                "scene": list(scene_for(mat, sc, name).key()),
                "effects": [list(eff) for eff in configs.values()],
@@ -507,8 +516,9 @@ def effects_timing(scale: str | None = None) -> dict:
                     if r:
                         times[k].append(float(irr.log.seconds["irradiance"]
                                               + res.log.seconds["final"]))
-            return {"all": times[None], "again": times["again"],
-                    "off": {e: times[e] for e in configs if e and e != "again"}}
+            return {"all": times[None], "again": times["again"], "declared": times["declared"],
+                    "off": {e: times[e] for e in configs if e not in (None, "again",
+                                                                         "declared")}}
 
         out[name] = cached_json(key, limited(sc, compute), name=f"render-effects-timing-{name}",
                                 scale=sc)
@@ -518,21 +528,51 @@ def effects_timing(scale: str | None = None) -> dict:
 def effects_findings(scale: str | None = None) -> dict:
     """Chapter 12's statements: per scene, the effects that change the image visibly
     (95th percentile CIEDE2000 over the object's pixels ≥ :data:`VISIBLE_DE` when switched
-    off) and those that do not, and per effect the work it adds (shadow rays, indirect rays,
-    plugins, max_depth);
+    off from the render with every effect: those it *calls for*) and those that do not, and
+    per effect the work it adds (shadow rays, indirect rays, plugins, max_depth);
     ``costly``: per scene, the effects whose time saved exceeds its uncertainty (the jitter,
     or the noise floor of :func:`effects` where larger); ``slower_without`` those whose render
-    without them took longer by more than that."""
+    without them took longer by more than that; ``missing`` the effects a scene calls for and
+    does not declare, ``needless`` those it declares and does not call for, ``suffices``
+    whether its render as declared is within the criterion of the one with every effect
+    (all of them left out at once, not one at a time); ``verdicts`` the ledger's row."""
+    from ..render import EFFECTS
+
     ef = effects(scale)
-    visible, invisible, costly, slower = {}, {}, {}, {}
+    visible, invisible, costly, slower, missing, needless, suffices = ({} for _ in range(7))
     for name, v in ef["scenes"].items():
         de = {e: o["object_delta_e_p95"] for e, o in v["off"].items()}
         visible[name] = [e for e, d in de.items() if d >= VISIBLE_DE]
         invisible[name] = [e for e, d in de.items() if d < VISIBLE_DE]
         costly[name] = [e for e, o in v["off"].items() if o["saves"] > o["uncertainty"]]
         slower[name] = [e for e, o in v["off"].items() if o["saves"] < -o["uncertainty"]]
+        missing[name] = [e for e in visible[name] if e not in v["declared"]]
+        needless[name] = [e for e in v["declared"] if e in invisible[name]]
+        suffices[name] = v["as_declared"]["object_delta_e_p95"] < VISIBLE_DE
+    ok = not any(missing.values()) and not any(needless.values()) and all(suffices.values())
+    said = "; ".join(
+        f"{n}: {', '.join(v['declared']) or 'none'} (as declared p95 ΔE "
+        f"{v['as_declared']['object_delta_e_p95']:.2f}, saves "
+        f"{v['as_declared']['saves']:+.3f} s)" for n, v in ef["scenes"].items())
+    wrong = "; ".join(
+        f"{n}: " + ", ".join([f"calls for {', '.join(missing[n])} undeclared"] * bool(missing[n])
+                             + [f"declares {', '.join(needless[n])} needlessly"]
+                             * bool(needless[n])
+                             + ["its declared render is visibly off"] * (not suffices[n]))
+        for n in ef["scenes"] if missing[n] or needless[n] or not suffices[n])
+    rows = [_ledger.row(
+        "Ours: each scene computes only the effects it calls for, and they suffice",
+        "— (the paper renders every scene with the same setup)",
+        said, _ledger.REPRODUCED if ok else _ledger.NOT_REPRODUCED,
+        "gensss.experiments.renders.effects_findings",
+        (wrong + ". " if wrong else "") + "an effect is called for when switching it off "
+        f"from the render with all {len(EFFECTS)} effects moves the object's 95th-percentile "
+        f"CIEDE2000 to {VISIBLE_DE:g} or more; the declared render must stay below that "
+        "against the render with all of them",
+        origin="ours")]
     return dict(ef, visible=visible, invisible=invisible, costly=costly, slower_without=slower,
-                criterion=VISIBLE_DE)
+                missing=missing, needless=needless, suffices=suffices, criterion=VISIBLE_DE,
+                verdicts=rows)
 
 
 # =========================================================================== chapter 13
@@ -1053,6 +1093,12 @@ def findings(scale: str | None = None) -> dict:
             "plausible_from": {n: min((r["K"] for r in v["rows"] if plausible(r)), default=None)
                                for n, v in f10["materials"].items()},
             "verdicts": rows}
+
+
+@_ledger.claim("effects", order=69)
+def _effects_claims(scale: str) -> list[dict]:
+    """Chapter 12's row of the claims ledger (:func:`effects_findings`)."""
+    return effects_findings(scale)["verdicts"]
 
 
 @_ledger.claim("render-times", order=70)

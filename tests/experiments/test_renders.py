@@ -66,9 +66,10 @@ def test_pipeline_energy_and_log():
     _finite_image(p["image"])
     # energy: the power leaving the chart is at most what entered (rest absorbed or lost)
     assert 0 < p["power_out"] <= p["power_in"]
-    lg = p["log"]
-    assert lg["shadow_rays"] > 0 and lg["indirect_rays"] > 0
-    assert lg["max_depth"] == 5 and lg["spp"] == 16
+    lg = p["log"]  # the work of the effects the scene declares, and of no other
+    assert (lg["shadow_rays"] > 0) == ("shadowing" in p["effects"])
+    assert (lg["indirect_rays"] > 0) == ("indirect" in p["effects"])
+    assert lg["max_depth"] == (5 if "indirect" in p["effects"] else 2) and lg["spp"] == 16
 
 
 def test_scene_objects():
@@ -89,7 +90,12 @@ def test_effects_switch_off_the_work():
     assert list(ef["scenes"]) == list(R.render_settings(SC)["effects_scenes"])
     for n, v in ef["scenes"].items():
         full = v["all"]["log"]
-        assert set(v["off"]) == set(EFFECTS)          # every scene declares all five
+        assert set(v["off"]) == set(EFFECTS)          # every effect tried, whatever is declared
+        from gensss.render import load_scene
+
+        assert v["declared"] == list(load_scene(n).effects)
+        assert v["as_declared"]["effects"] == v["declared"]
+        assert tuple(v["all"]["effects"]) == EFFECTS
         for e, o in v["off"].items():
             assert np.isfinite(o["delta_e_mean"]) and o["delta_e_mean"] >= 0
             assert o["object_pixels"] > 0 and o["object_delta_e_p95"] >= 0
@@ -126,17 +132,31 @@ def test_effects_findings_criterion(monkeypatch):
     # judged on the object's pixels: the frame's percentile (diluted, or raised by the
     # floor) says nothing
     de = lambda obj, frame: {"object_delta_e_p95": obj, "delta_e_p95": frame}  # noqa: E731
-    fake = {"scale": SC, "scenes": {"s": {"material": "jade", "all": {}, "off": {
-        "shadowing": {**de(R.VISIBLE_DE - 1e-9, 9.0), "saves": 0.02, "uncertainty": 0.03},
-        "fresnel_in": {**de(0.0, 0.0), "saves": -0.02, "uncertainty": 0.03},
-        "fresnel_out": {**de(0.0, 0.0), "saves": -0.1, "uncertainty": 0.03},
-        "indirect": {**de(R.VISIBLE_DE, 0.0), "saves": 0.2, "uncertainty": 0.03}}}}}
+    off = {"shadowing": {**de(R.VISIBLE_DE - 1e-9, 9.0), "saves": 0.02, "uncertainty": 0.03},
+           "fresnel_in": {**de(0.0, 0.0), "saves": -0.02, "uncertainty": 0.03},
+           "fresnel_out": {**de(0.0, 0.0), "saves": -0.1, "uncertainty": 0.03},
+           "indirect": {**de(R.VISIBLE_DE, 0.0), "saves": 0.2, "uncertainty": 0.03}}
+
+    def scene(declared, p95):
+        return {"material": "jade", "all": {}, "off": off, "declared": declared,
+                "as_declared": {**de(p95, 0.0), "saves": 0.05, "uncertainty": 0.03}}
+
+    fake = {"scale": SC, "scenes": {"s": scene(["indirect"], 1.0)}}
     monkeypatch.setattr(R, "effects", lambda scale=None: fake)
     f = R.effects_findings(SC)
     assert f["visible"] == {"s": ["indirect"]}
     assert f["invisible"] == {"s": ["shadowing", "fresnel_in", "fresnel_out"]}
     assert f["costly"] == {"s": ["indirect"]}  # a saving within the uncertainty is not a cost
     assert f["slower_without"] == {"s": ["fresnel_out"]}  # nor a loss within it
+    # the declaration: exactly what is called for, and its render within the criterion
+    (row,) = f["verdicts"]
+    assert row["verdict"] == ledger.HOLDS and row["origin"] == "ours"
+    for declared, p95, says in ((["shadowing", "indirect"], 1.0, "declares shadowing needlessly"),
+                                ([], 1.0, "calls for indirect undeclared"),
+                                (["indirect"], R.VISIBLE_DE, "its declared render is visibly off")):
+        fake["scenes"]["s"] = scene(declared, p95)
+        (row,) = R.effects_findings(SC)["verdicts"]
+        assert row["verdict"] == ledger.DOES_NOT_HOLD and says in row["note"], row["note"]
 
 
 # --------------------------------------------------------------------------- chapter 13
@@ -370,7 +390,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     v = {r["claim"].split(":")[0].split(" beats")[0]: r["verdict"]
          for r in R.time_findings(SC)["verdicts"] + R.findings(SC)["verdicts"]}
     assert v["Fig. 9d"] == ledger.NOT_REPRODUCED                   # the paper's form bends
-    assert v["Ours"] == ledger.REPRODUCED                          # fit to K and clips
+    assert v["Ours"] == ledger.HOLDS                               # fit to K and clips
     assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
     (row4,) = [r for r in R.time_findings(SC)["verdicts"] if r["claim"].startswith("Table 4")]
     assert row4["note"].endswith("$(x_i, d)$ because the GA's range holds more than 25 % of "
@@ -397,7 +417,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
         ks, fit_transport=R.linear_fit(K, 1e-3 * K),
         fit_transport_cost=R.cost_fit({"K": K, "n_clip": n}, 1e-3 * K)))
     (row,) = [r for r in R.time_findings(SC)["verdicts"] if r["claim"].startswith("Ours")]
-    assert row["verdict"] == ledger.NOT_REPRODUCED and "p = 1" in row["ours"]
+    assert row["verdict"] == ledger.DOES_NOT_HOLD and "p = 1" in row["ours"]
 
 
 def test_nested_f_test():
