@@ -8,7 +8,7 @@ Each notebook of ``_quarto.yml`` runs in a fresh ``python3`` kernel (nbclient, I
 the notebook's folder with ``GENSSS_SCALE`` set, ``--jobs`` at once, except that a chapter
 whose metadata says ``{"gensss": {"alone": true}}`` runs by itself. Executed notebooks are
 cached in ``book/.cache/<scale>/``, keyed by their cells, every file of the package, the
-recipes, the data sidecars they read, the scale and the execution settings. Quarto renders
+lab's recipes and scenes, the data sidecars they read, the scale and the execution settings. Quarto renders
 where a ``quarto`` command exists, else nbconvert with the template ``book/templates/book/``
 and what Quarto would do for the ``#|`` options, cross-references and citations used here
 (README, "The two commands"). No gensss import: a broken package must show up as a failing
@@ -605,10 +605,11 @@ def build(project_dir: Path, scale: str, out: Path, cache: Path | None = None,
     save = lambda: _write(manifest_path, json.dumps(manifest, indent=1))  # noqa: E731
     pkg = pkg or package_dir()
     data_dir = data_dir or pkg.parent / "data-synth" / "cache" / scale
-    # Recipes are inputs too: a chapter building its material on demand rewrites the
-    # sidecar only when it runs, so a changed recipe must itself trigger the run.
+    # The lab's recipes and scene files are inputs too: a chapter building its material on
+    # demand rewrites the sidecar only when it runs, and a scene is read only by the render
+    # chapters' kernels, so a changed file must itself trigger the run.
     common = {"package": package_hash(pkg), "scale": scale, "exec": EXEC_VERSION,
-              "recipes": data_hash(pkg.parent / "data-synth" / "materials", ["**/*"])}
+              "lab": data_hash(pkg.parent / "data-synth", ["materials/**/*", "scenes/**/*"])}
     selected, warnings, notebooks, notices, cached, why, todo = \
         _select(project, chapters), [], {}, {}, [], {}, {}
 

@@ -245,6 +245,12 @@ def test_cache_reexecutes_only_what_changed(rebuilt, tmp_path):
     (tmp_path / "data" / "jade.json").write_text('{"sha256": "aa"}')
     _, rep = run_build(*args)
     assert set(rep["why"].values()) == {"changed: data"}
+    # and the lab's scene files and recipes: only the render chapters' kernels read a scene
+    for sub in ("scenes", "materials"):
+        (tmp_path / "data-synth" / sub).mkdir(parents=True, exist_ok=True)
+        (tmp_path / "data-synth" / sub / "x.toml").write_text('name = "x"\n')
+        _, rep = run_build(*args)
+        assert set(rep["why"].values()) == {"changed: lab"}, (sub, rep["why"])
     # --force rebuilds from scratch
     _, rep = run_build(*args, "--force")
     assert len(rep["executed"]) == 2
