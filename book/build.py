@@ -8,11 +8,11 @@ Each notebook of ``_quarto.yml`` runs in a fresh ``python3`` kernel (nbclient, I
 the notebook's folder with ``GENSSS_SCALE`` set, ``--jobs`` at once, except that a chapter
 whose metadata says ``{"gensss": {"alone": true}}`` runs by itself. Executed notebooks are
 cached in ``book/.cache/<scale>/``, keyed by their cells, every file of the package, the
-lab's recipes and scenes, the data sidecars they read, the scale and the execution settings. Quarto renders
-where a ``quarto`` command exists, else nbconvert with the template ``book/templates/book/``
-and what Quarto would do for the ``#|`` options, cross-references and citations used here
-(README, "The two commands"). No gensss import: a broken package must show up as a failing
-chapter, with its traceback.
+lab's recipes and scenes, the data sidecars they read, the scale and the execution
+settings. Quarto renders where a ``quarto`` command exists, else nbconvert with the
+template ``book/templates/book/`` and what Quarto would do for the ``#|`` options,
+cross-references and citations used here (README, "The two commands"). No gensss import:
+a broken package must show up as a failing chapter, with its traceback.
 """
 
 from __future__ import annotations

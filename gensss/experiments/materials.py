@@ -108,15 +108,21 @@ def validation_summary(res: dict) -> dict:
 
 
 def reparam_example(scale: str | None = None, name: str = "veined_marble", side: int = 12,
-                    channel: int = 1, rng: int = 0) -> dict:
+                    channel: int | None = None, rng: int = 0) -> dict:
     """The paper's Fig. 2: R(x_i, x_o) of a ``side`` x ``side`` texel crop of a veined
     material (``ScatteringData.to_full`` of the crop; exits outside the crop are dropped),
     R'(x_i, d) of the same rows, and R''(x_i, d) transformed with the genes the GA chose
     for transformation 14 (the fit of the Table 2 chapter, from the cache).
 
+    ``channel`` None: the channel the transformation changes most, by ``change``: per
+    channel the largest |R'' − R'/max R'| over the crop, as a fraction of that maximum
+    (what the transformation does beyond the normalization; 0 for the identity). Paper
+    Fig. 2c shows a transformation at work: a channel whose genes came out as the identity
+    (α = 1) shows two panels that differ only in their colour bars.
+
     Returns ``{"name", "scale", "crop": (x0, y0, side), "full" (n, n), "reparam" (n, D),
-    "transformed" (n, D), "genes" (3, 2), "gene_names", "channel", "reading", "kernel"}`` of
-    ``channel``.
+    "transformed" (n, D), "genes" (3, 2), "gene_names", "channel", "reading", "kernel",
+    "change" (3,)}`` of ``channel``.
     """
     from .. import transforms
     from ..data import ScatteringData
@@ -132,13 +138,15 @@ def reparam_example(scale: str | None = None, name: str = "veined_marble", side:
     rows = np.array([(y0 + y) * data.width + (x0 + x) for y in range(s) for x in range(s)])
     vals = np.asarray(data.values[:, rows], dtype=np.float64)
     crop = ScatteringData(vals, width=s, height=s, kernel=data.kernel, pitch_mm=data.pitch_mm)
-    full = crop.to_full()[channel]
     kw = fit_kwargs(sc, 14, None, rng)
     model = cached_fit(data, scale=sc, **kw)
     t = transforms.get(14, reading=model.transform.reading)
-    T = t.forward(vals[channel], model.genes[channel], radius=data.radius,
-                  scale=channel_max(data.values)[channel])
-    return {"name": name, "scale": sc, "crop": (x0, y0, s), "full": full,
-            "reparam": vals[channel], "transformed": np.asarray(T), "genes": model.genes,
-            "gene_names": list(t.gene_names), "channel": channel, "reading": t.reading,
-            "kernel": int(data.kernel)}
+    mx = channel_max(data.values)
+    T = [np.asarray(t.forward(vals[c], model.genes[c], radius=data.radius, scale=mx[c]))
+         for c in range(3)]
+    change = np.array([float(np.abs(T[c] - vals[c] / mx[c]).max()) for c in range(3)])
+    c = int(np.argmax(change)) if channel is None else int(channel)
+    return {"name": name, "scale": sc, "crop": (x0, y0, s), "full": crop.to_full()[c],
+            "reparam": vals[c], "transformed": T[c], "genes": model.genes,
+            "gene_names": list(t.gene_names), "channel": c, "reading": t.reading,
+            "kernel": int(data.kernel), "change": change}

@@ -386,7 +386,7 @@ def response_grid(measured: Any, models: Mapping[str, Any], *, psnr: Mapping | N
                     a.set_xlabel(f"PSNR {float(np.asarray(psnr[lab])[i]):.1f}", fontsize=7)
         if im is not None:
             fig.colorbar(im, ax=axes[:, -1].tolist(), shrink=0.8, pad=0.02,
-                         label=f"|difference| × {gain:g}")
+                         label=f"|difference| × {gain:g}, in the row's white")
         if title:
             fig.suptitle(title)
     return scale_badge(fig, scale)

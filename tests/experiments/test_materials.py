@@ -38,3 +38,7 @@ def test_reparam_example(tmp_path, monkeypatch):
     assert ex["transformed"].shape == ex["reparam"].shape and ex["genes"].shape == (3, 2)
     # the full matrix holds the reparameterized values (those whose exit is in the crop)
     assert ex["full"].sum() <= ex["reparam"].sum() + 1e-12
+    # by default the channel the transformation changes most (beyond the normalization)
+    assert ex["change"].shape == (3,) and ex["channel"] == int(np.argmax(ex["change"]))
+    g = materials.reparam_example("smoke", side=6, channel=1)
+    assert g["channel"] == 1 and np.array_equal(g["change"], ex["change"])
