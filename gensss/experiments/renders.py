@@ -948,8 +948,9 @@ def _cost_plan(sc: str, n: str) -> list[tuple[str, str, dict]]:
 def render_cost(scale: str | None = None) -> dict:
     """Accuracy against render time in the sweep scene: every representation and size of
     :func:`_cost_plan` as a point (transport seconds, total seconds, image RMSE, PSNR,
-    storage), with the Pareto front on (transport seconds, image RMSE), which is the
-    front on PSNR too (same peak, PSNR falls as RMSE grows). The transport seconds are the
+    storage), with the Pareto front on (transport seconds, image PSNR): the accuracy of the
+    displayed image, which the figure shows (the RMSE of the linear radiance ranks points
+    otherwise where the display clips a highlight). The transport seconds are the
     fastest of :func:`transport_rounds` (each render's median of its own transports, timed
     at other moments, put GenSSS K = 1 above K = 2..4); ``total`` is each render's own."""
     sc = _scale.current(scale)
@@ -969,7 +970,9 @@ def render_cost(scale: str | None = None) -> dict:
                 "transport": min(tr["measured"]),
                 "total": ref["seconds"]["total"], "rmse": 0.0, "psnr": float("inf"),
                 "bytes": ref["bytes"]})
-    front = pareto_front(pts, "transport", "rmse")
+    # the displayed images' mean squared error, 10^(-PSNR/10): 0 for the measured data
+    front = pareto_front([dict(p, mse=10.0 ** (-p["psnr"] / 10)) for p in pts], "transport",
+                         "mse")
     return {"scale": sc, "scene": scene, "material": mat, "points": pts,
             "front": [p["label"] for p in front]}
 

@@ -7,8 +7,9 @@
 - **One scale for the eye and the metrics: the displayed white.** A comparison shows and
   measures its images at one exposure, the reference's :func:`gensss.display.auto_exposure`
   (its 99.5th-percentile value shows as white; ``exposure=`` overrides). The white is
-  1 / exposure in linear radiance, and every metric is taken relative to it, so scaling
-  both images by one factor changes none of them.
+  1 / exposure in linear radiance, and PSNR, CIEDE2000 and the ×10 differences are taken
+  relative to it, so scaling both images by one factor changes none of them (the RMSE,
+  of the linear radiance, scales with them).
 - **RMSE** over all pixels and channels of the linear images; **PSNR** of the displayed
   images (sRGB-encoded values in [0, 1], peak 1: the PSNR of 8-bit images, without their
   rounding). Of the linear radiance, PSNR had needed a peak: the reference's maximum, a

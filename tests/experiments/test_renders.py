@@ -282,11 +282,17 @@ def test_render_cost_front():
             "profile blending (Yatagawa et al.)", "measured"} == {
                 p["method"] for p in rc["points"]}
     assert rc["front"] and set(rc["front"]) <= set(labels)
-    # no point off the front is both faster and more accurate than a point on it
+    # no point is both faster and more accurate, in the PSNR the figure shows, than a point
+    # on the front; every point off it has one that is (at least as good in both)
     pts = {p["label"]: p for p in rc["points"]}
     for f in rc["front"]:
         for p in rc["points"]:
-            assert not (p["transport"] < pts[f]["transport"] and p["rmse"] < pts[f]["rmse"])
+            assert not (p["transport"] < pts[f]["transport"] and p["psnr"] > pts[f]["psnr"])
+    for p in rc["points"]:
+        if p["label"] not in rc["front"]:
+            assert any(pts[f]["transport"] <= p["transport"] and pts[f]["psnr"] >= p["psnr"]
+                       for f in rc["front"]), p["label"]
+    assert "measured data" in rc["front"]  # PSNR ∞: nothing is more accurate
     # the transports timed side by side in rounds, as Table 4's (each render's median of its
     # own, timed at another moment, put GenSSS K = 1 above K = 2..4 in the standard book)
     scene, mat = R.render_settings(SC)["sweep"]
