@@ -949,8 +949,8 @@ def render_cost(scale: str | None = None) -> dict:
     """Accuracy against render time in the sweep scene: every representation and size of
     :func:`_cost_plan` as a point (transport seconds, total seconds, image RMSE, PSNR,
     storage), with the Pareto front on (transport seconds, image PSNR): the accuracy of the
-    displayed image, which the figure shows (the RMSE of the linear radiance ranks points
-    otherwise where the display clips a highlight). The transport seconds are the
+    displayed image, which the figure shows (the RMSE of the linear radiance can rank points
+    otherwise: at standard it left GenSSS K = 17 off the front). The transport seconds are the
     fastest of :func:`transport_rounds` (each render's median of its own transports, timed
     at other moments, put GenSSS K = 1 above K = 2..4); ``total`` is each render's own."""
     sc = _scale.current(scale)
