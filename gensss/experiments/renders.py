@@ -554,16 +554,15 @@ def effects_findings(scale: str | None = None) -> dict:
         f"{n}: {', '.join(v['declared']) or 'none'} (as declared p95 ΔE "
         f"{v['as_declared']['object_delta_e_p95']:.2f}, saves "
         f"{v['as_declared']['saves']:+.3f} s)" for n, v in ef["scenes"].items())
-    wrong = "; ".join(
-        f"{n}: " + ", ".join([f"calls for {', '.join(missing[n])} undeclared"] * bool(missing[n])
-                             + [f"declares {', '.join(needless[n])} needlessly"]
-                             * bool(needless[n])
-                             + ["its declared render is visibly off"] * (not suffices[n]))
-        for n in ef["scenes"] if missing[n] or needless[n] or not suffices[n])
+    faults = {n: ([f"calls for {', '.join(missing[n])} undeclared"] if missing[n] else [])
+              + ([f"declares {', '.join(needless[n])} needlessly"] if needless[n] else [])
+              + ([] if suffices[n] else ["its declared render is visibly off"])
+              for n in ef["scenes"]}
+    wrong = "; ".join(f"{n}: {', '.join(f)}" for n, f in faults.items() if f)
     rows = [_ledger.row(
         "Ours: each scene computes only the effects it calls for, and they suffice",
         "— (the paper renders every scene with the same setup)",
-        said, _ledger.REPRODUCED if ok else _ledger.NOT_REPRODUCED,
+        said, _ledger.HOLDS if ok else _ledger.DOES_NOT_HOLD,
         "gensss.experiments.renders.effects_findings",
         (wrong + ". " if wrong else "") + "an effect is called for when switching it off "
         f"from the render with all {len(EFFECTS)} effects moves the object's 95th-percentile "

@@ -186,12 +186,11 @@ def table1(res: dict | None = None, kernel: int = 35) -> list[dict]:
     """Rows of the reconstructed Table 1 with, where ``res`` (from :func:`fig4`) is given,
     the measured mean rank-1 RMSE change over its materials."""
     rows = transforms.table(kernel)
+    measured = {} if res is None else {p["label"]: p for p in price(res)["rows"]}
     for row in rows:
-        lab = variant_label(row["id"], row["reading"])
-        if res is not None and lab in res["labels"]:
-            j = res["labels"].index(lab)
-            row["mean_change_pct"] = float(res["mean_change_pct"][j])
-            row["median_search_s"] = float(np.median(res["search_seconds"][:, j]))
+        p = measured.get(variant_label(row["id"], row["reading"]))
+        if p is not None:
+            row["mean_change_pct"], row["median_search_s"] = p["change_pct"], p["seconds"]
     return rows
 
 
