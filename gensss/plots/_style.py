@@ -169,11 +169,14 @@ def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> 
     Each label goes to the first of four places around its point (``offset`` up and right,
     then down right, up left, down left) whose box overlaps no label already written nor the
     legend, and stays inside the axes clear of their lines, nearer its own point than any
-    other (a Pareto front ran through its labels). Where no place is clear: the first place
-    if it overlaps no label, else none, the label is left out (labels of points close
-    together were drawn over each other, unreadable; in another place a label reads as
-    another point's). Call it once the axes' scales and limits are set. Returns the labels
-    written (matplotlib Annotations)."""
+    other (a Pareto front ran through its labels). Where none is clear, the label moves
+    farther out (three distances, eight directions) to a place that covers no point, with a
+    thin leader line to its point, if that point's centre is off the other markers (half a
+    marker's width or more from their centres): beside a cluster of points, a label next to
+    the wrong one read as that one's (Fig. 13.3's "GenSSS K=18" stood by K = 19). Where no
+    such place is either: the first place if it overlaps no label, else none, the label is
+    left out (labels drawn over each other were unreadable). Call it once the axes' scales
+    and limits are set. Returns the labels written (matplotlib Annotations)."""
     fig = ax.figure
     if not hasattr(fig.canvas, "get_renderer"):  # a bare Figure(): measured on Agg
         FigureCanvasAgg(fig)
@@ -192,13 +195,26 @@ def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> 
         return np.hypot(np.maximum.reduce([box.x0 - pts[:, 0], 0 * pts[:, 0], pts[:, 0] - box.x1]),
                         np.maximum.reduce([box.y0 - pts[:, 1], 0 * pts[:, 1], pts[:, 1] - box.y1]))
 
+    def outside(box):
+        return box.x0 < frame.x0 or box.x1 > frame.x1 or box.y0 < frame.y0 or box.y1 > frame.y1
+
+    def on_line(box):
+        return any(path.intersects_bbox(box, filled=False) for path in paths)
+
     def crosses(box, own):  # out of the axes, on a line, or as near another point as its own
-        if box.x0 < frame.x0 or box.x1 > frame.x1 or box.y0 < frame.y0 or box.y1 > frame.y1:
-            return True
         near = marks[np.hypot(*(marks - own).T) > 0.5] if len(marks) else marks
         mine = float(gap(box, own[None])[0])
-        return bool((gap(box, near) < mine + 2 * pad).any()) or any(
-            path.intersects_bbox(box, filled=False) for path in paths)
+        return outside(box) or bool((gap(box, near) < mine + 2 * pad).any()) or on_line(box)
+
+    def taken(box):
+        return any(box.overlaps(p.get_window_extent(renderer)) for p in placed + obstacles)
+
+    def far(w, h):  # places farther out: the box's nearest edge r points from the point
+        for r in (12, 20, 30):
+            for a in np.deg2rad(np.arange(8) * 45.0 + 45.0):
+                c, s = np.cos(a), np.sin(a)
+                yield (r * c - (w if c < -0.3 else w / 2 if abs(c) <= 0.3 else 0),
+                       r * s - (h if s < -0.3 else h / 2 if abs(s) <= 0.3 else 0))
 
     dx, dy = offset
     placed = []
@@ -208,20 +224,31 @@ def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> 
         t = ax.annotate(text, (x, y), xytext=offset, textcoords="offset points", **text_kw)
         own = ax.transData.transform((x, y))
         w, h = (t.get_window_extent(renderer).size * 72 / fig.dpi)
-        best = None
+        best, leader = None, False
         for k, pos in enumerate(((dx, dy), (dx, -dy - h), (-dx - w, dy), (-dx - w, -dy - h))):
             t.xyann = pos
             box = t.get_window_extent(renderer)
-            if any(box.overlaps(p.get_window_extent(renderer)) for p in placed + obstacles):
+            if taken(box):
                 continue
             if not crosses(box, own):
                 best = pos
                 break
             best = pos if k == 0 else best
-        if best is None:
-            t.remove()
-        else:
-            t.xyann = best
+        else:  # a leader line only to a point drawn apart from the others, or it says nothing
+            others = marks[np.hypot(*(marks - own).T) > 0.5] if len(marks) else marks
+            apart = not len(others) or float(np.hypot(*(others - own).T).min()) >= pad
+            for pos in far(w, h) if apart else ():
+                t.xyann = pos
+                box = t.get_window_extent(renderer)
+                if not (taken(box) or outside(box) or on_line(box)
+                        or (len(marks) and (gap(box, marks) < 2 * pad).any())):
+                    best, leader = pos, True
+                    break
+        t.remove()
+        if best is not None:
+            t = ax.annotate(text, (x, y), xytext=best, textcoords="offset points", **text_kw,
+                            **({"arrowprops": {"arrowstyle": "-", "lw": 0.5, "color": "0.45",
+                                               "shrinkA": 0, "shrinkB": 2}} if leader else {}))
             placed.append(t)
     return placed
 

@@ -407,6 +407,30 @@ def test_point_labels_keep_off_the_line_they_label():
         assert frame.x0 <= box.x0 <= box.x1 <= frame.x1 and frame.y0 <= box.y0 <= box.y1 <= frame.y1
 
 
+def test_labels_in_a_cluster_get_leader_lines_and_cover_no_point():
+    """Fig. 13.3: four points of a front close together; "GenSSS K=18" stood beside K = 19,
+    read as its label. Where no place beside its point is clear, a label now stands farther
+    out with a leader line to its own point, its box over no point."""
+    fig, axes = plots.figure()
+    ax = axes[0, 0]
+    xs, ys = np.array([5.0, 5.1, 5.2, 5.3]), np.array([5.0, 5.3, 5.6, 5.9])
+    ax.plot(xs, ys, "o")
+    ax.set_xlim(0, 10), ax.set_ylim(0, 10)
+    labels = [f"GenSSS K={k}" for k in (17, 18, 19, 20)]
+    placed = plots._style.label_points(ax, labels, list(zip(xs, ys, strict=True)))
+    assert [t.get_text() for t in placed] == labels  # none left out
+    marks = ax.lines[0].get_transform().transform(ax.lines[0].get_xydata())
+    led = [t for t in placed if t.arrow_patch is not None]
+    assert led, "a cluster this tight leaves no clear place beside every point"
+    for t, (x, y) in zip(placed, zip(xs, ys, strict=True), strict=True):
+        assert t.xy == (x, y)  # the label (and its leader) points at its own point
+        box = t.get_window_extent()
+        if t.arrow_patch is not None:
+            assert not any(box.contains(*m) for m in marks), t.get_text()
+    boxes = [t.get_window_extent() for t in placed]
+    assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+
 def test_landscape_marks_at_one_point_both_show():
     """Fig 4.3: CMA-ES's cross, drawn at the grid optimum, hid its star; each mark is now
     smaller than the one before it and drawn over it, and none is clipped at the domain's
