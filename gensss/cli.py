@@ -85,8 +85,40 @@ def run(func: Callable[[], int], *, debug: bool = False,
 
 
 def _model_path(out: str) -> Path:
+    """The model file ``-o`` names: ``.npz`` added to a bare stem. A directory, or a data
+    set's ``.npy``/``.json``, is refused (``-o data.npy`` wrote ``data.npy.npz``)."""
     p = Path(out)
+    if not p.name or out.endswith(os.sep):
+        raise IsADirectoryError(f"-o {out}: a directory; name the model file, e.g. "
+                                f"-o {Path(out) / 'model.npz'}")
+    if p.suffix in (".npy", ".json"):
+        raise ValueError(f"-o {out}: {p.suffix} names a data set's file; a model is written "
+                         f"as a .npz (e.g. -o {p.with_suffix('.npz')})")
     return p if p.suffix == ".npz" else p.with_name(p.name + ".npz")
+
+
+def input_kind(spec: str | os.PathLike) -> tuple[str, Path] | None:
+    """What a command's input names: ``("model", path)`` for a ``.npz`` (or a stem with one),
+    ``("data", path)`` for a ``.npy``/``.json`` (or a stem with them), None for nothing on
+    disk. A stem that has both a model and a data set is refused: ``info my-jade`` changed
+    meaning once ``fit my-jade -o my-jade`` had written my-jade.npz beside the data."""
+    p = Path(spec)
+    if p.is_dir():
+        raise IsADirectoryError(f"input {p} is a directory; name a data set (.npy/.json) or "
+                                "a model (.npz)")
+    if p.suffix == ".npz":
+        return "model", p
+    if p.suffix in (".npy", ".json"):
+        return "data", p
+    model, data = p.with_name(p.name + ".npz"), p.with_name(p.name + ".npy")
+    if model.exists() and data.exists():
+        raise ValueError(f"{p}: both a model ({model.name}) and a data set ({data.name}) have "
+                         "this name; give the one you mean with its extension")
+    if model.exists():
+        return "model", model
+    if data.exists() or p.with_name(p.name + ".json").exists():
+        return "data", p
+    return ("data", p) if p.exists() else None
 
 
 def _fit(a: argparse.Namespace) -> int:
@@ -144,14 +176,16 @@ def _fit(a: argparse.Namespace) -> int:
 def _info(a: argparse.Namespace) -> int:
     import json
 
+    import numpy as np
+
     import gensss as gs
     from gensss.storage import format_cr, format_size, measured_bytes
 
-    p = Path(a.file)
-    if p.is_dir():
-        raise IsADirectoryError(f"input {p} is a directory; name a data set (.npy/.json) or a "
-                                "model (.npz)")
-    if p.suffix == ".npz" or (not p.exists() and p.with_name(p.name + ".npz").exists()):
+    kind, p = input_kind(a.file) or ("data", Path(a.file))  # (load_data names what is missing)
+    if a.data is not None and kind != "model":
+        raise ValueError(f"--data {a.data}: compares a model with data, but {a.file} is a data "
+                         "set; give a model file (.npz)")
+    if kind == "model":
         m = gs.load_model(p)
         pitch = "" if m.pitch_mm is None else f", pitch {m.pitch_mm:g} mm"
         print(f"{p}: {m.kind} model of {m.name or 'unnamed data'}, {m.width}x{m.height} "
@@ -163,6 +197,15 @@ def _info(a: argparse.Namespace) -> int:
         if hasattr(m, "K"):
             print(f"  K = {m.K}, transformation {m.transform.id}, genes "
                   f"{m.genes.round(4).tolist()}")
+        if a.data is not None:
+            from gensss.metrics import model_rmse
+
+            d = gs.load_data(a.data)
+            err = model_rmse(m, d, per_channel=True)
+            tot = float((err ** 2).mean() ** 0.5)
+            top = float(np.abs(np.asarray(d.values)).max())
+            print(f"  against {a.data}: RMSE {tot:.4g} (R {err[0]:.4g}, G {err[1]:.4g}, "
+                  f"B {err[2]:.4g}), {tot / top if top else 0:.3%} of the data's largest value")
         return 0
     d = gs.load_data(p)
     alb = d.albedo().reshape(3, -1)
@@ -171,6 +214,10 @@ def _info(a: argparse.Namespace) -> int:
     print(f"  measured size as the paper counts it: "
           f"{format_size(measured_bytes(d.width, d.height, d.kernel))}")
     print("  albedo mean R/G/B: " + " / ".join(f"{x:.3f}" for x in alb.mean(1)))
+    if alb.max() > 1:  # the fit does not mind; the renders and the homogeneous model do
+        print(f"  note: the albedo reaches {alb.max():.4g}; values are the fraction of the "
+              "incident power leaving through each exit texel, so a row sums to at most 1: "
+              "data in percent, counts or per mm² render too bright (convert them first)")
     if d.meta:
         print("  meta: " + json.dumps(d.meta)[:400])
     return 0
@@ -250,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
     f.set_defaults(func=_fit)
     i = sub.add_parser("info", parents=[dbg], help="describe a data set or a model file")
     i.add_argument("file", help="a data set (.npy/.json) or a model file (.npz)")
+    i.add_argument("--data", default=None, metavar="DATA",
+                   help="with a model: its RMSE against this data set")
     i.set_defaults(func=_info)
     from .render.command import add_parser as _add_render  # the render sub-command
 

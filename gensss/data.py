@@ -14,6 +14,7 @@ import math
 import numbers
 import os
 import re
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,13 @@ __all__ = ["ScatteringData", "load_data", "offsets", "radius", "exit_index", "ex
 
 FORMAT_VERSION = 1
 _FLOATS = (np.float32, np.float64)
+#: Outside this range of texel sizes (millimetres) :class:`ScatteringData` warns: a pitch
+#: given in metres (1e-4) or in micrometres (200) is a unit slip no render would show.
+PITCH_RANGE_MM = (1e-3, 10.0)
+
+
+class DataWarning(UserWarning):
+    """Values or metadata of a data set that are allowed but look like a unit slip."""
 
 
 def _check_kernel(kernel: Any) -> int:
@@ -138,6 +146,10 @@ class ScatteringData:
     allow_negative: bool = False
     meta: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        return (f"<ScatteringData {self.name or '(unnamed)'} {self.width}x{self.height} "
+                f"k={self.kernel} {self.dtype} {self.nbytes / 2**20:.3g} MB>")
+
     def __post_init__(self) -> None:
         v = self.values
         if not isinstance(v, np.ndarray):
@@ -187,6 +199,26 @@ class ScatteringData:
                             f"numpy arrays), for the sidecar: {e}") from None
         _check_values(v, self.allow_negative, "values")
         self.values = v
+        self._check_units()
+        if self.width != self.height:
+            here, swapped = _outside_energy(self)
+            if here > 0 and swapped == 0:
+                raise ValueError(
+                    f"values are zero wherever an exit texel falls outside a {self.height}x"
+                    f"{self.width} sample but not outside the {self.width}x{self.height} one "
+                    f"given: width {self.width} and height {self.height} look swapped (rows "
+                    "are i = y * width + x)")
+
+    def _check_units(self) -> None:
+        """Warn (:class:`DataWarning`) of a pitch outside :data:`PITCH_RANGE_MM`: one in
+        metres or micrometres is accepted but almost surely wrong. (The values' scale is
+        free: the fit is the same at any scale. An albedo above 1 only means that the values
+        are not fractions of the incident power; ``gensss info`` says so.)"""
+        lo, hi = PITCH_RANGE_MM
+        if not lo <= self.pitch_mm <= hi:
+            warnings.warn(f"{self.name or 'values'}: pitch_mm = {self.pitch_mm:g} is outside "
+                          f"{lo:g}-{hi:g} mm: the texel size is in millimetres (a pitch in "
+                          "metres or micrometres?)", DataWarning, stacklevel=4)
 
     # ---- geometry -------------------------------------------------------------------
     @property
@@ -385,6 +417,9 @@ def write_data_file(path: str | os.PathLike, header: dict, blocks: Iterable, *,
     a sidecar whose geometry was changed (width and height swapped) without refusing data
     that never followed the convention.
     """
+    if Path(path).suffix == ".npz":
+        raise ValueError(f"{path}: a .npz names a model file; save a data set under its stem "
+                         "or its .npy name (it is written as STEM.npy with STEM.json)")
     npy, js = _paths(path)
     check_output_dir(npy)
     check_output_dir(js)
@@ -592,6 +627,9 @@ def load_data(path: str | os.PathLike, *, mmap: bool = True, verify: bool = True
     if Path(path).suffix == ".npz":
         raise ValueError(f"{path}: a .npz is a model file, not a data set (a .npy plus its .json "
                          "sidecar); load it with gensss.load_model")
+    if Path(path).is_file() and Path(path).suffix not in (".npy", ".json"):
+        raise ValueError(f"{path}: not a data set's file (a data set is STEM.npy with its "
+                         "sidecar STEM.json); name the .npy, the .json or their stem")
     npy, js = _paths(path)
     for p in (npy, js):
         if p.is_dir():
@@ -653,5 +691,5 @@ def _outside_energy(d: ScatteringData) -> tuple[float, float]:
         r = rows[s:s + step]
         blk = np.abs(np.asarray(d.values[:, r]))
         for j, (w, hh) in enumerate(geos):
-            tot[j] += float(blk[:, ~exit_inside(w, hh, d.kernel, r)].sum())
+            tot[j] += float(blk[:, ~exit_inside(w, hh, d.kernel, r)].sum(dtype=np.float64))
     return tot[0], tot[1]

@@ -38,8 +38,9 @@ import torch
 
 from . import ga as _ga
 from . import transforms
-from .data import ScatteringData
+from .data import ScatteringData, is_int
 from .factor import rank1_batched, rank1_terms
+from .metrics import rmse
 from .model import GenSSSModel
 from .runtime import as_tensor, mul_pow2, threads_for
 
@@ -407,8 +408,14 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
     if K <= 0 or K > min(N, D):
         raise ValueError(f"K must be in 1..min(N, D) = {min(N, D)} for this data "
                          f"(N={N}, D={D}); got {K}")
-    if search_rows is not None and (int(search_rows) <= 0):
-        raise ValueError(f"search_rows must be a positive integer or None, got {search_rows!r}")
+    if search_rows is not None and not is_int(search_rows):  # 2.5 ran on 2 rows, True on 1
+        raise TypeError(f"search_rows must be an integer number of rows or None (all rows), "
+                        f"got {search_rows!r}")
+    if search_rows is not None and search_rows < 2:
+        raise ValueError(f"search_rows must be 2 or more (or None: all rows), got "
+                         f"{search_rows!r}" + ("; one row is exactly rank 1, so every "
+                                               "transformation fits it and the search cannot "
+                                               "choose" if search_rows == 1 else ""))
     try:
         rng = np.random.default_rng(rng)
     except (TypeError, ValueError) as e:
@@ -507,6 +514,13 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
                              f"overflows on channel {'RGB'[c]} of {data.name or 'the data'} "
                              f"(values up to {scales[c]:.3g}); use a max-normalized "
                              "transformation (IDs 10-15) or rescale the data")
+        if not bool((T != 0).any()):  # R'^alpha below the dtype's smallest value: all 0
+            raise ValueError(f"transformation {t.id} with genes {genes_out[c].tolist()} "
+                             f"underflows to zero on channel {'RGB'[c]} of "
+                             f"{data.name or 'the data'} (values up to {scales[c]:.3g}, in "
+                             f"{np.dtype(dtype).name}): its model would be all zeros; use a "
+                             "max-normalized transformation (IDs 10-15), give the data as "
+                             "float64 or rescale them")
         with threads_for(N * D):
             Fc, Hc, info = _timed_rounds(T, K)
         round_seconds += info
@@ -523,6 +537,8 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
                         kernel=data.kernel, history=history, search_seconds=search_seconds,
                         round_seconds=round_seconds, name=data.name,
                         search_rows=search_rows_used, ga=ga_info)._of(data)
+    if genes is not None:  # (the search's own fitness is checked where it ends)
+        _warn_if_model_no_better_than_zeros(model, data, t, scales)
     model.fit_seconds = time.perf_counter() - t_start
     return model
 
@@ -551,6 +567,31 @@ def _warn_if_no_better_than_zeros(t: transforms.Transform, ga_info: list, scales
                           f"(values up to {scales[chans].max():.3g}): the best rank-1 fit the "
                           f"GA found has relative RMSE {info['fun']:.3g}, no better than a model "
                           f"of zeros (1); {hint}", TransformMisfit, stacklevel=3)
+
+
+def _warn_if_model_no_better_than_zeros(model: GenSSSModel, data: ScatteringData,
+                                        t: transforms.Transform, scales: np.ndarray,
+                                        n_rows: int = 1024) -> None:
+    """Warn where a model of given genes reconstructs a channel with a relative RMSE of 1
+    or more, on up to ``n_rows`` evenly spaced rows: transformation 1 at alpha = 0.02 (its
+    lower bound) gave a model 1.8e6 times the data's largest value, silently."""
+    import warnings
+
+    rows = np.unique(np.linspace(0, data.n_texels - 1, min(n_rows, data.n_texels)).astype(int))
+    ref = np.asarray(data.values[:, rows], dtype=np.float64)
+    err = rmse(model.reconstruct(rows), ref, per_channel=True)
+    size = rmse(ref, np.zeros_like(ref), per_channel=True)
+    bad = [c for c in range(3) if scales[c] > 0 and size[c] > 0 and err[c] >= size[c]]
+    if bad:
+        hint = ("its genes act on raw values, so give R' in its units (a fraction of the "
+                "power entering x_i, at most 1) or use a max-normalized transformation "
+                "(IDs 10-15)" if not t.normalized else "try other genes")
+        worst = max(bad, key=lambda c: err[c] / size[c])
+        warnings.warn(f"transformation {t.id} with the genes given, on channel(s) "
+                      f"{''.join('RGB'[c] for c in bad)} of {data.name or 'the data'}: the "
+                      f"model's relative RMSE is {err[worst] / size[worst]:.3g} (channel "
+                      f"{'RGB'[worst]}), no better than a model of zeros (1); {hint}",
+                      TransformMisfit, stacklevel=3)
 
 
 def _warn_if_negative(data: ScatteringData, c: int, block: int) -> None:

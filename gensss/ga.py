@@ -208,6 +208,12 @@ def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
                          f"{upper.shape}")
     if not (np.isfinite(lower).all() and np.isfinite(upper).all()):
         raise ValueError("bounds must be finite")
+    with np.errstate(over="ignore"):
+        width = upper - lower
+    if not np.isfinite(width).all():  # [-1e308, 1e308] returned x = inf
+        j = int(np.flatnonzero(~np.isfinite(width))[0])
+        raise ValueError(f"gene {j}: upper - lower ({upper[j]:.3g} - {lower[j]:.3g}) overflows "
+                         "float64; give bounds whose width is a finite number")
     if np.any(lower >= upper):
         j = int(np.flatnonzero(lower >= upper)[0])
         raise ValueError(f"lower must be < upper for every gene; gene {j} has lower "
@@ -244,7 +250,11 @@ def minimize(fun: Callable[[np.ndarray], np.ndarray], lower, upper, *, rng=None,
     if initial_population is None:
         pop = lower + rng.random((P, n)) * (upper - lower)
     else:
-        pop = np.array(initial_population, dtype=np.float64).reshape(-1, n)[:P]
+        pop = np.array(initial_population, dtype=np.float64)
+        if pop.ndim > 2 or pop.size % n or (pop.ndim == 2 and pop.shape[1] != n):
+            raise ValueError(f"initial_population must have shape (rows, {n}), one column per "
+                             f"gene of the bounds; got shape {pop.shape}")
+        pop = pop.reshape(-1, n)[:P]
         if len(pop) < P:
             pop = np.vstack([pop, lower + rng.random((P - len(pop), n)) * (upper - lower)])
         pop = np.clip(pop, lower, upper)

@@ -58,8 +58,10 @@ def rmse(a: Any, b: Any, *, per_channel: bool = False) -> Any:
     if per_channel:
         if not a.size:  # no entries: 0 per channel, as the total is 0 (not 0/0)
             return np.zeros(a.shape[0] if a.ndim else 0)
-        s, e = _scaled_sse(d, axis=tuple(range(1, a.ndim)))
-        return np.ldexp(np.sqrt(s / (a.size / a.shape[0])), e)
+        # each channel on its own scale: one scale from the largest channel gave a channel
+        # 1e-170 times smaller an RMSE of exactly 0
+        return np.array([math.ldexp(float(np.sqrt(s / (a.size / a.shape[0]))), e)
+                         for s, e in map(_scaled_sse, d)])
     if not a.size:
         return 0.0
     s, e = _scaled_sse(d)
@@ -92,6 +94,10 @@ def _same_sample(model: Any, data: Any, who: str) -> None:
     """Refuse a representation and data of different samples (width, height, kernel): a
     transposed sample has the same N and D and gave a number without a word. A model that
     declares no sample (any object with ``reconstruct``) is checked by its blocks' shape."""
+    if hasattr(data, "reconstruct") and hasattr(model, "values") and not hasattr(
+            model, "reconstruct"):
+        raise TypeError(f"{who}(model, data): the arguments are swapped; got the data "
+                        f"({type(model).__name__}) first and a {type(data).__name__} second")
     try:
         d = (int(data.width), int(data.height), int(data.kernel))
     except (AttributeError, TypeError, ValueError):
@@ -132,7 +138,9 @@ def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int =
                          f"{block!r}")  # (a negative one returned 0.0, 0 a bare range error)
     _same_sample(model, data, "model_rmse")
     N = data.n_texels
-    acc, scale = np.zeros(3), None  # the sums of squares are acc * 4**scale
+    # each channel's sum of squares is acc[c] * 4**scale[c]: a channel far below the others
+    # keeps its digits (one scale for all three gave it an RMSE of exactly 0)
+    acc, scale = np.zeros(3), [None] * 3
     for s in range(0, N, block):
         rows = np.arange(s, min(N, s + block))
         rec = np.asarray(model.reconstruct(rows))
@@ -141,16 +149,21 @@ def model_rmse(model: Any, data: Any, *, per_channel: bool = False, block: int =
             raise ValueError(f"model_rmse: the model's reconstruct(rows) gave shape {rec.shape} "
                              f"for {len(rows)} rows; the data need {ref.shape} (3, rows, "
                              "offsets): a model of another sample?")
-        part, e = _scaled_sse(rec.astype(np.float64) - ref.astype(np.float64), axis=(1, 2))
-        if not part.any():
-            continue  # an exact block adds nothing (and must not set the scale)
-        if scale is None or e > scale:  # rescale what came before (exact, or negligible)
-            acc, scale = (acc if scale is None else np.ldexp(acc, 2 * (scale - e))), e
-        acc = acc + np.ldexp(part, 2 * (e - scale))
-    scale = scale or 0
-    per = np.ldexp(np.sqrt(acc / (N * data.n_offsets)), scale)
-    return per if per_channel else math.ldexp(
-        float(np.sqrt(acc.sum() / (3 * N * data.n_offsets))), scale)
+        diff = rec.astype(np.float64) - ref.astype(np.float64)
+        for c in range(3):
+            part, e = _scaled_sse(diff[c])
+            if not part:
+                continue  # an exact block adds nothing (and must not set the scale)
+            if scale[c] is None or e > scale[c]:  # rescale what came before (exact or tiny)
+                acc[c] = acc[c] if scale[c] is None else math.ldexp(acc[c], 2 * (scale[c] - e))
+                scale[c] = e
+            acc[c] += math.ldexp(part, 2 * (e - scale[c]))
+    sc = np.array([e or 0 for e in scale])
+    if per_channel:
+        return np.ldexp(np.sqrt(acc / (N * data.n_offsets)), sc)
+    top = int(sc.max())
+    return math.ldexp(float(np.sqrt(np.ldexp(acc, 2 * (sc - top)).sum()
+                                    / (3 * N * data.n_offsets))), top)
 
 
 def delta_e2000(rgb_a: Any, rgb_b: Any) -> np.ndarray:

@@ -140,6 +140,9 @@ class BaseRepresentation:
     def save(self, path: str | os.PathLike) -> Path:
         """Write a ``.npz`` (arrays + JSON header) atomically; returns the path."""
         p = Path(path)
+        if p.suffix in (".npy", ".json"):
+            raise ValueError(f"{path}: {p.suffix} names a data set's file; a model is written "
+                             f"as a .npz (e.g. {p.with_suffix('.npz')})")
         if p.suffix != ".npz":
             p = p.with_name(p.name + ".npz")
         check_output_dir(p)
@@ -171,6 +174,12 @@ def load_model(path: str | os.PathLike) -> BaseRepresentation:
     if not p.exists():
         raise FileNotFoundError(f"{p}: no such model file; check the path (models are "
                                 "written by model.save or python -m gensss fit)")
+    with open(p, "rb") as f:  # np.load of other bytes told the user to unpickle them
+        magic = f.read(6)
+    if not magic.startswith((b"PK\x03\x04", b"PK\x05\x06", b"\x93NUMPY")):
+        raise ValueError(f"{p}: not a model file (a .npz written by model.save or python -m "
+                         "gensss fit): its bytes are neither a zip nor a numpy array; it is "
+                         "another kind of file, or corrupt or truncated")
     try:
         z = np.load(p, allow_pickle=False)
         arrays = None
@@ -322,8 +331,10 @@ class GenSSSModel(BaseRepresentation):
         return int(self.F.shape[1])
 
     def truncate(self, K: int) -> GenSSSModel:
-        """The model with the first K rounds: exactly what a K-round fit with the same genes
-        gives, since each round only depends on the rounds before it."""
+        """The model with the first K rounds: what a K-round fit with the same genes gives,
+        since each round only depends on the rounds before it, to the eigensolver's
+        tolerance (its starting subspace depends on the number of rounds asked for: 4e-13 of
+        the largest value apart in float64, 2e-7 in float32, measured at K = 3 of 10)."""
         if not 1 <= K <= self.K:
             raise ValueError(f"K must be in 1..{self.K}, got {K}")
         return GenSSSModel(F=self.F[:, :K], H=self.H[:, :K], genes=self.genes, scale=self.scale,

@@ -67,6 +67,56 @@ def test_fit_says_when_the_model_is_larger_than_its_data(tmp_path, capsys):
     assert "CR 1/0.76: the model is 1.3x" in capsys.readouterr().out
 
 
+def test_a_stem_that_names_a_model_and_a_data_set_is_refused(tmp_path, capsys):
+    """``info my-jade`` described the data set until ``fit my-jade -o my-jade`` wrote
+    my-jade.npz beside it, then the model: a stem of both is now refused, by name."""
+    make_data(6, 5, 3).save(tmp_path / "d")
+    assert main(["info", str(tmp_path / "d")]) == 0
+    assert ": data " in capsys.readouterr().out
+    assert main(["fit", str(tmp_path / "d"), "-o", str(tmp_path / "d"), "-q", "--K", "1",
+                 "--max-generations", "2"]) == 0
+    capsys.readouterr()
+    for cmd in (["info", str(tmp_path / "d")], ["render", str(tmp_path / "d"), "--scene", "plane",
+                                                 "-o", str(tmp_path / "r.exr")]):
+        _err(capsys, main(cmd), 2, "both a model (d.npz) and a data set (d.npy) have this name")
+    assert not (tmp_path / "r.exr").exists()
+    assert main(["info", str(tmp_path / "d.npz")]) == 0 and main(
+        ["info", str(tmp_path / "d.npy")]) == 0
+
+
+def test_info_of_a_model_against_its_data(tmp_path, capsys):
+    """The command line could not say how well a saved model fits (RMSE only at the end of
+    fit): ``info MODEL --data DATA`` does, as ``gensss.metrics.model_rmse`` computes it."""
+    d = make_data(6, 5, 3)
+    d.save(tmp_path / "d")
+    assert main(["fit", str(tmp_path / "d.npy"), "-o", str(tmp_path / "m"), "-q", "--K", "2",
+                 "--max-generations", "2"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(tmp_path / "m.npz"), "--data", str(tmp_path / "d")]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if x.startswith("  against ")][0]
+    err = gensss.metrics.model_rmse(gensss.load_model(tmp_path / "m.npz"), d, per_channel=True)
+    assert f"RMSE {float((err ** 2).mean() ** 0.5):.4g} (R {err[0]:.4g}" in line
+    _err(capsys, main(["info", str(tmp_path / "d.npy"), "--data", str(tmp_path / "d")]), 2,
+         "is a data set; give a model file")
+    make_data(5, 6, 3).save(tmp_path / "other")  # another sample's data: refused by name
+    _err(capsys, main(["info", str(tmp_path / "m.npz"), "--data", str(tmp_path / "other")]), 2,
+         "compare a model with the data it was fitted to")
+
+
+def test_info_notes_an_albedo_above_one(tmp_path, capsys):
+    """Data in percent were accepted and described without a word (the fit does not mind
+    the scale; a render of them is 100 times too bright)."""
+    d = make_data(6, 5, 3)
+    gensss.ScatteringData(d.values * 100, width=6, height=5, kernel=3).save(tmp_path / "pct")
+    assert main(["info", str(tmp_path / "pct")]) == 0
+    out = capsys.readouterr().out
+    top = float((d.values * 100).sum(axis=2).max())
+    assert f"note: the albedo reaches {top:.4g}" in out and "percent" in out
+    d.save(tmp_path / "d")
+    assert main(["info", str(tmp_path / "d")]) == 0
+    assert "note:" not in capsys.readouterr().out
+
+
 def _err(capsys, rc, code, msg):
     line = _one_line(capsys.readouterr().err)
     assert rc == code, line
@@ -89,6 +139,10 @@ def _err(capsys, rc, code, msg):
     (["fit", "OUT", "-o", "OUT/x"], "is a directory"),
     (["info", "OUT"], "is a directory"),
     (["fit", "MISSING.npy", "-o", "/sys/m"], "/sys is not writable"),
+    # wrote ".npz" as a file name, and "x.npy.npz" beside a data set
+    (["fit", "MISSING.npy", "-o", "."], "-o .: a directory; name the model file"),
+    (["fit", "MISSING.npy", "-o", "OUT/x.npy"], ".npy names a data set's file"),
+    (["info", "OUT/x.npz", "--data", "MISSING"], "x.npz: no such model file"),
 ])
 def test_errors_are_one_line(tmp_path, capsys, no_fit, args, msg):
     if "/sys/m" in args and (not os.path.isdir("/sys") or os.access("/sys", os.W_OK)

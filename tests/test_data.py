@@ -221,3 +221,49 @@ def test_sha256_remembered_only_while_the_file_is_unchanged(tmp_path):
     assert _io.sha256_file(q) == hashlib.sha256(b"z" + b"y" * 9).hexdigest() != first
     _io.atomic_write(q, b"w" * 10)  # a rename: a new inode
     assert _io.sha256_file(q) == hashlib.sha256(b"w" * 10).hexdigest()
+
+
+def test_width_and_height_swapped_in_the_constructor():
+    """A 16 x 12 array given as width=12, height=16 was saved, loaded and fitted without a
+    word (the sidecar check only catches a sidecar edited after saving): data that are zero
+    outside the swapped sample only are refused, naming both sizes."""
+    d = make_data(9, 8, 5)  # zeros where x_o leaves the 9 x 8 sample
+    with pytest.raises(ValueError, match="width 8 and height 9 look swapped"):
+        gs.ScatteringData(d.values, width=8, height=9, kernel=5)
+    # data that ignore the zero-outside convention are not second-guessed
+    assert gs.ScatteringData(np.full((3, 72, 25), 0.01), width=8, height=9, kernel=5).width == 8
+
+
+def test_a_pitch_outside_millimetres_warns(small):
+    """A pitch in metres (0.0002) or micrometres (200) was accepted silently, and no render
+    shows it."""
+    for pitch in (2e-4, 200.0):
+        with pytest.warns(gs.data.DataWarning, match=f"pitch_mm = {pitch:g} is outside"):
+            gs.ScatteringData(small.values, width=9, height=8, kernel=5, pitch_mm=pitch)
+    lo, hi = gs.data.PITCH_RANGE_MM
+    for pitch in (lo, 0.3, hi):  # the range's ends included; filterwarnings=error fails a warning
+        gs.ScatteringData(small.values, width=9, height=8, kernel=5, pitch_mm=pitch)
+
+
+def test_repr_is_one_line(small):
+    """The dataclass printed the whole array (many lines for a data set)."""
+    d = gs.ScatteringData(small.values.astype(np.float32), width=9, height=8, kernel=5,
+                          name="jade")
+    assert repr(d) == f"<ScatteringData jade 9x8 k=5 float32 {d.nbytes / 2**20:.3g} MB>"
+
+
+def test_file_names_of_the_other_kind_are_refused(tmp_path, small):
+    """save("x.npz") wrote x.npz.npy, which load_data("x.npz") then refused; load_data of a
+    script looked for "script.py.npy"; load_model of a PNG told the user to unpickle it."""
+    with pytest.raises(ValueError, match="x.npz: a .npz names a model file"):
+        small.save(tmp_path / "x.npz")
+    (tmp_path / "make_data.py").write_text("print(1)\n")
+    with pytest.raises(ValueError, match="make_data.py: not a data set's file"):
+        gs.load_data(tmp_path / "make_data.py")
+    (tmp_path / "albedo.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    with pytest.raises(ValueError, match="albedo.png: not a model file.*neither a zip"):
+        gs.load_model(tmp_path / "albedo.png")
+    m = gs.fit(small, K=1, genes=np.ones((3, 2)))
+    with pytest.raises(ValueError, match="m.npy: .npy names a data set's file"):
+        m.save(tmp_path / "m.npy")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["albedo.png", "make_data.py"]

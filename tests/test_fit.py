@@ -123,6 +123,13 @@ def test_bad_args(small):
         fit(small, rng=-1)
     with pytest.raises(ValueError, match="search_rows"):
         fit(small, search_rows=0)
+    # 2.5 ran on 2 rows, True on 1, "3" raised "'>=' not supported"; one row is rank 1, so
+    # every member of the population scored ~0 and the genes came out arbitrary
+    for bad in (2.5, True, "3"):
+        with pytest.raises(TypeError, match="search_rows must be an integer number of rows"):
+            fit(small, search_rows=bad)
+    with pytest.raises(ValueError, match="one row is exactly rank 1"):
+        fit(small, search_rows=1)
 
 
 def test_model_file_errors(tmp_path, small):
@@ -274,6 +281,35 @@ def test_a_transformation_no_better_than_zeros_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         fit(d, K=2, transform=4, rng=0, ga_options={"max_generations": 8}, progress=False)
+
+
+def test_given_genes_no_better_than_zeros_warn():
+    """Transformation 1 at alpha = 0.02, its lower bound, given as genes: the model came out
+    1.8e6 times the data's largest value (relative RMSE 5.6e5), silently (only the GA's own
+    fitness was checked). At genes that suit the data it stays quiet."""
+    import warnings
+
+    d = make_data(10, 9, 7, rng=7)
+    with pytest.warns(TransformMisfit, match=r"transformation 1 with the genes given, on "
+                                             r"channel\(s\) RGB .* no better than a model of "
+                                             r"zeros"):
+        fit(d, K=3, transform=1, genes=np.full((3, 1), 0.02))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fit(d, K=3, transform=1, genes=np.full((3, 1), 0.5))
+
+
+def test_a_transformation_that_underflows_to_zero_is_refused():
+    """R'^2 of float32 values of 1e-26 is below float32's smallest number: the model was all
+    zeros (relative RMSE 1.0) without a word, where an overflow was refused by name."""
+    v = (make_data(10, 9, 7, rng=5).values * 1e-25).astype(np.float32)
+    s = gs.ScatteringData(v, width=10, height=9, kernel=7)
+    with pytest.raises(ValueError, match="transformation 1 with genes \\[2.0\\] underflows to "
+                                         "zero on channel R .* float32.*give the data as float64"):
+        fit(s, K=3, transform=1, genes=np.full((3, 1), 2.0))
+    m = fit(gs.ScatteringData(v.astype(np.float64), width=10, height=9, kernel=7), K=3,
+            transform=1, genes=np.full((3, 1), 2.0))  # float64 holds 1e-52
+    assert (m.reconstruct() > 0).any()
 
 
 def test_offset_power_fits_small_data_as_well_as_unit_data():

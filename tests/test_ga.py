@@ -103,10 +103,21 @@ def test_nonfinite_fitness_is_worst():
     ([0, 0], [0, 1], "lower must be < upper"),
     ([0], [0, 1], "equal length"),
     ([0], [np.inf], "finite"),
+    ([-1e308], [1e308], "upper - lower .* overflows float64"),  # returned x = [inf]
 ])
 def test_bad_bounds(lo, hi, msg):
     with pytest.raises(ValueError, match=msg):
         ga.minimize(sphere, lo, hi)
+
+
+def test_initial_population_of_the_wrong_width_is_named():
+    """Three genes for two bounds raised numpy's "cannot reshape array of size 3"."""
+    with pytest.raises(ValueError, match=r"initial_population must have shape \(rows, 2\).*"
+                                         r"got shape \(1, 3\)"):
+        ga.minimize(sphere, [0, 0], [1, 1], initial_population=[[0.1, 0.2, 0.3]], rng=0)
+    res = ga.minimize(sphere, [0, 0], [1, 1], initial_population=[0.1, 0.2], rng=0,
+                      max_generations=2)  # one row given flat, as before
+    assert res.x.shape == (2,)
 
 
 def test_fitness_shape_checked():

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 import gensss as gs
+from gensss.fit import TransformMisfit
 from gensss.metrics import model_rmse, relative_rmse
 from gensss_testing import make_data
 
@@ -145,14 +146,19 @@ def test_genes_at_bounds(reading, where):
     t = gs.transforms.get(14, reading=reading)
     lo, hi = t.bounds(d)
     g = np.tile(lo if where == "lower" else hi, (3, 1))  # alpha and range both at a bound
-    m = gs.fit(d, K=3, transform=14, reading=reading, genes=g)
     # the worst corners (e.g. ln(1 + 1e6 R) over the whole kernel) are poor models, but
     # bounded: every error below the channel maximum (checked in _check), and the relative
-    # RMSE below 2 (predicting 0 everywhere scores 1)
-    _check(m, d, 2.0)
-    for rng_ in (0.0, float(hi[1])):  # range -> 0 and range -> max at a middle alpha
-        g2 = np.tile([0.5 * (lo[0] + hi[0]), rng_], (3, 1))
-        _check(gs.fit(d, K=3, transform=14, reading=reading, genes=g2), d, 2.0)
+    # RMSE below 2 (predicting 0 everywhere scores 1); a channel no better than zeros is
+    # said, and only then (fit's TransformMisfit for given genes)
+    for genes in (g, *(np.tile([0.5 * (lo[0] + hi[0]), r], (3, 1))  # range -> 0, -> max
+                       for r in (0.0, float(hi[1])))):
+        with warnings.catch_warnings(record=True) as said:
+            warnings.simplefilter("always")
+            m = gs.fit(d, K=3, transform=14, reading=reading, genes=genes)
+        _check(m, d, 2.0)
+        rec = m.reconstruct()
+        worse = [relative_rmse(rec[c], d.values[c]) >= 1 for c in range(3)]
+        assert [w.category for w in said] == [TransformMisfit] * any(worse), (worse, said)
 
 
 def test_negative_factorized_values_clamped():

@@ -175,3 +175,31 @@ def test_model_rmse_block_is_checked():
             gs.metrics.model_rmse(m, d, block=b)
     assert gs.metrics.model_rmse(m, d, block=1) == pytest.approx(gs.metrics.model_rmse(m, d),
                                                                   rel=1e-12)  # (round-off)
+
+
+def test_per_channel_rmse_of_a_channel_far_below_the_others():
+    """One power-of-two scale, taken from the largest channel, made the RMSE of a channel
+    1e-170 times smaller exactly 0 (its 18 % error was lost); each channel has its own scale
+    now. Tolerance 1e-12 relative: the scaled sums are exact up to float64 rounding."""
+    a = np.array([[1.0, 2.0], [3e-170, 4e-170]])
+    got = M.rmse(a, np.zeros_like(a), per_channel=True)
+    want = [np.sqrt(2.5), np.sqrt((9 + 16) / 2) * 1e-170]
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    d = make_data(6, 5, 3, rng=5)
+    v = d.values.copy()
+    v[2] *= 1e-200
+    s = gs.ScatteringData(v, width=6, height=5, kernel=3)
+    m = gs.fit(s, K=1, genes=np.ones((3, 2)))
+    per = M.model_rmse(m, s, per_channel=True)
+    f = np.array([1.0, 1.0, 1e200])[:, None, None]  # channel B lifted before squaring
+    ref = np.sqrt(np.mean(((m.reconstruct() - v) * f) ** 2, axis=(1, 2))) / f.ravel()
+    assert per[2] > 0
+    np.testing.assert_allclose(per, ref, rtol=1e-9)
+
+
+def test_swapped_arguments_are_named():
+    d = make_data(6, 5, 3)
+    m = gs.fit(d, K=1, genes=np.ones((3, 2)))
+    for f in (M.model_rmse, M.compression_ratio):
+        with pytest.raises(TypeError, match="the arguments are swapped"):
+            f(d, m)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -160,9 +160,13 @@ def _data(draw):
     name = draw(st.text(max_size=8))
     meta = draw(st.dictionaries(st.text(max_size=4), st.integers() | st.text(max_size=4),
                                 max_size=3))
-    pitch = draw(st.floats(1e-3, 1e3))
-    return gs.ScatteringData(v, width=w, height=h, kernel=k, pitch_mm=pitch, name=name,
-                             allow_negative=neg, meta=meta)
+    pitch = draw(st.floats(*gs.data.PITCH_RANGE_MM))  # (outside it the constructor warns)
+    try:
+        return gs.ScatteringData(v, width=w, height=h, kernel=k, pitch_mm=pitch, name=name,
+                                 allow_negative=neg, meta=meta)
+    except ValueError as e:  # zero outside the swapped sample only: refused, as it should be
+        assume("look swapped" not in str(e))
+        raise
 
 
 def _same(a, b):

@@ -22,11 +22,12 @@ __all__ = ["add_parser", "run"]
 def _load(spec: str, scale: str | None):
     import gensss as gs
 
-    p = Path(spec)
-    if p.suffix == ".npz" or p.with_name(p.name + ".npz").exists() and p.suffix != ".npy":
-        return gs.load_model(p)
-    if p.suffix == ".npy" or p.with_suffix(".json").exists():
-        return gs.load_data(p)
+    from ..cli import input_kind
+
+    found = input_kind(spec)
+    if found is not None:
+        kind, p = found
+        return gs.load_model(p) if kind == "model" else gs.load_data(p)
     from ..synth.recipes import list_materials, load_material
 
     if spec in list_materials():

@@ -313,7 +313,10 @@ def transport(rep: Any, E: Any, *, area: Any = None, device: Any = None,
         Where torch computes (default CPU).
     dtype : {None, float32, float64}
         Working precision of the convolutions and sums (default float64; float32 is about
-        twice as fast and agrees with the oracle to ~1e-5 relative).
+        twice as fast and agrees with the oracle to ~1e-5 relative). Where a float32
+        exitance stays below :data:`FLOAT32_FLOOR` under a positive irradiance, it is
+        computed again in float64: there float32's products leave its normal range (data of
+        1e-45 gave zeros, of 1e-40 errors of 3e-4).
 
     Returns
     -------
@@ -335,7 +338,15 @@ def transport(rep: Any, E: Any, *, area: Any = None, device: Any = None,
     if B.shape != (3, H, W):
         raise RuntimeError(f"transport of {type(rep).__name__} returned shape {B.shape}, not "
                            f"(3, {H}, {W})")
+    if tdt == torch.float32 and not float(np.max(B, initial=0.0)) >= FLOAT32_FLOOR and (
+            float(np.max(e, initial=0.0)) > 0):
+        return transport(rep, E, area=area, device=device, dtype=np.float64)
     return B.astype(np.float64, copy=False)
+
+
+#: The smallest largest-exitance a float32 transport is trusted with: the products it sums
+#: reach ~1e8 below the largest (a profile's tail), and float32's normal range ends at 1.2e-38.
+FLOAT32_FLOOR = 1e-30
 
 
 # ---- shared torch kernels ------------------------------------------------------------------

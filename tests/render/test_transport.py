@@ -254,6 +254,24 @@ def test_every_fast_transport_equals_the_oracle(shape):
         assert rel(T.transport(rep, E, area=A, dtype=np.float32), ref) < F32_TOL, name
 
 
+@pytest.mark.parametrize("scale", [1e-40, 1e-45])
+def test_float32_transport_of_data_near_float32s_bottom_equals_the_oracle(scale):
+    """Data of 1e-45 gave a float32 exitance of zeros for every representation, of 1e-40
+    errors of 3e-4, without a word (an overflow was refused by name): below FLOAT32_FLOOR
+    the transport is computed again in float64, so it equals the oracle to F64_TOL."""
+    d = make_data(9, 8, 5)
+    tiny = gs.ScatteringData(d.values * scale, width=9, height=8, kernel=5)
+    E = np.random.default_rng(4).random((3, 8, 9))
+    for name, rep in representations(tiny).items():
+        if name == "gensss-random-clip":
+            continue  # its factors are random, of 1, not of the data's scale
+        ref = T.gather(rep, E)
+        assert 0 < np.abs(ref).max() < T.FLOAT32_FLOOR, name
+        assert rel(T.transport(rep, E, dtype=np.float32), ref) < F64_TOL, name
+    z = np.zeros((3, 8, 9))  # no light: zeros, in float32 as in float64
+    assert not T.transport(tiny, z, dtype=np.float32).any()
+
+
 def test_random_gensss_clips_both_ways(monkeypatch):
     """The stress model really needs the clip correction (else the tests above are weaker),
     in both of its forms: sparse triples and recomputed per call."""
