@@ -448,8 +448,9 @@ def prepare_cells(cells, ch: Chapter, refs, resolver, warn, fold):
             media = {"image/png", "image/jpeg", "image/svg+xml"} if kind == "figure" else None
             shown = [o for o in cell.outputs if o.output_type != "error"
                      and (media is None or media & set(o.get("data", {})))]
-            for o in shown if media else []:
-                o.setdefault("metadata", {})["alt"] = str(opts.get("fig-alt", cap or label))
+            alt = opts.get("fig-alt") or html.unescape(re.sub(r"<[^>]+>", "", body)) or label
+            for o in shown if media else []:  # (the caption as text: its references resolved)
+                o.setdefault("metadata", {})["alt"] = str(alt)
             if not shown:
                 warn(f"{ch.rel}: cell {label} made no {'image' if media else 'table output'}")
         cell.metadata["book"] = meta  # NotebookNode copies a dict: set it once complete

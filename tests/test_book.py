@@ -83,7 +83,8 @@ def _make_tiny(root: Path) -> Path:
     _notebook(proj / "book" / "02-b.ipynb", [
         ("md", "# Beta\n\nBack to @fig-line."),
         # plain pyplot, shown by the inline backend (not a gensss.plots figure)
-        ("code", "#| label: fig-two\n#| fig-cap: Two\nimport matplotlib.pyplot as plt\n"
+        ("code", "#| label: fig-two\n#| fig-cap: Two, beside @fig-line\n"
+                 "import matplotlib.pyplot as plt\n"
                  "plt.plot([1, 2]);"),
     ])
     return proj
@@ -138,6 +139,9 @@ def test_tiny_book_renders_figures_captions_navigation(built):
     assert "Figure 1.1:</span> A line (paper Fig. 0 analogue" in a
     assert "Table 1.1:</span> Costs" in a and "<table>" in a
     assert "Figure 2.1:</span> Two" in b
+    # an image's alt text is its caption as text, references resolved ("@fig-line" had stood
+    # in the alt text of Figs 9.1 and 13.3, where a screen reader reads it)
+    assert 'alt="Two, beside Figure 1.1"' in b
     # cross-references, within a chapter and across chapters and from the index
     assert '<a href="#fig-line">Figure 1.1</a>' in a
     assert '<a href="#tbl-costs">Table 1.1</a>' in a

@@ -190,27 +190,35 @@ def _transform_gains(scale: str) -> list[dict]:
         return (f" (median {_pct(float(np.median(col)))}; the largest gains "
                 + ", ".join(f"{res['materials'][i]} {_pct(float(col[i]))}" for i in lo) + ")")
 
+    def direction(ours, paper):  # the verdict is on the amount; the sign said beside it
+        if abs(ours - paper) <= 1.0:
+            return ""
+        return ("; ours lowers it too, by more" if ours < paper else
+                "; ours lowers it too, by less" if ours < 0 else "; ours does not lower it")
+
     for r in transforms.READINGS:
         ours = mean_change(res, 14, r)
-        rows.append(row(f"ID 14 ({r} reading) lowers the mean rank-1 RMSE vs plain SVD",
-                        _pct(PAPER_MEAN_CHANGE[14]), _pct(ours) + spread(14, r),
-                        _verdict_pct(ours, PAPER_MEAN_CHANGE[14]), src, note))
+        rows.append(row(f"ID 14 ({r} reading) lowers the mean rank-1 RMSE vs plain SVD by the "
+                        "paper's amount", _pct(PAPER_MEAN_CHANGE[14]),
+                        _pct(ours) + spread(14, r), _verdict_pct(ours, PAPER_MEAN_CHANGE[14]),
+                        src, note + direction(ours, PAPER_MEAN_CHANGE[14])))
     ours = mean_change(res, 15)
-    rows.append(row("ID 15 lowers the mean rank-1 RMSE vs plain SVD",
+    rows.append(row("ID 15 lowers the mean rank-1 RMSE vs plain SVD by the paper's amount",
                     _pct(PAPER_MEAN_CHANGE[15]), _pct(ours) + spread(15),
-                    _verdict_pct(ours, PAPER_MEAN_CHANGE[15]), src, note))
+                    _verdict_pct(ours, PAPER_MEAN_CHANGE[15]), src,
+                    note + direction(ours, PAPER_MEAN_CHANGE[15])))
     pairs = channel_sharing(res, rtol=SHARING_RTOL)
-    decide = [p for p in pairs if p["decides"]]
-    better, worse = sum(p["better"] for p in decide), sum(p["worse"] for p in decide)
-    v = REPRODUCED if better > worse else NOT_REPRODUCED
+    v = sharing_verdict(pairs)
     rows.append(row("per-channel transformations fit better than shared ones (the paper's "
                     "IDs 1&2; decided here by the log and saturating-exponential pairs)",
                     "per channel better", "; ".join(
                         f"{p['op']} (ID {p['per_channel']} vs {p['shared']}): better on "
                         f"{p['better']}/{p['n']}, worse on {p['worse']}/{p['n']}"
                         for p in pairs), v, src,
-                    f"better or worse by more than {100 * SHARING_RTOL:g} % of the RMSE (one "
-                    "step of Fig. 4.1's printed change; smaller differences count as ties); "
+                    f"criterion: per channel better on more than half of the materials in "
+                    f"each deciding pair, better or worse meaning by more than "
+                    f"{100 * SHARING_RTOL:g} % of the RMSE (one step of Fig. 4.1's printed "
+                    "change; smaller differences are ties, which are not better); "
                     "decided by the log and saturating-exponential pairs: our IDs 1&2 are "
                     "powers, and a power's rank-1 reconstruction is itself rank 1, so at "
                     "K = 1 neither can beat plain SVD (Eckart-Young): at best both reach "
@@ -243,6 +251,16 @@ GENERATIONS_P = 0.05
 SHARING_RTOL = 1e-3
 
 
+def sharing_verdict(pairs: list[dict]) -> str:
+    """Per-channel genes fit better than shared ones when, in every pair of
+    :func:`gensss.experiments.search.channel_sharing` that decides, the per-channel variant
+    is better on more than half of the materials (2 wins and 6 ties of 8 had counted as
+    reproduced, wins against losses with the ties left out)."""
+    decide = [p for p in pairs if p["decides"]]
+    ok = bool(decide) and all(2 * p["better"] > p["n"] for p in decide)
+    return REPRODUCED if ok else NOT_REPRODUCED
+
+
 def generations_test(d) -> float:
     """One-sided p of the Wilcoxon signed-rank test that the paired differences ``d`` (one
     per material) are below zero; 1 when every difference is 0 (nothing to rank)."""
@@ -266,7 +284,7 @@ def _ga_optimum(scale: str) -> list[dict]:
     base = f"{o['material']}, channel {'RGB'[o['channel']]}, ID 14; tolerance 1 %"
     es = o["methods"]["CMA-ES"]
     gap = 100 * (es["value"] / g - 1)
-    rows = [row("(comparison) CMA-ES with the GA's evaluation budget", "converges (no number)",
+    rows = [row("(comparison) CMA-ES with the GA's evaluation budget", "—",
                 f"{gap:+.2f} % from the all-rows grid optimum in {es['seconds']:.2g} s "
                 f"({es['evaluations']} evaluations)", REPRODUCED if gap <= 1.0 else NOT_REPRODUCED,
                 src, base, origin="ours")]

@@ -73,18 +73,24 @@ def run_method(scale: str | None = None, rng: int = 0, transform: int = 14,
     Returns
     -------
     dict with ``data`` (ScatteringData), ``model`` (GenSSSModel with K_max terms),
-    ``channel`` (the channel shown), ``transformed`` ((N, D) R'' of that channel),
+    ``channel`` (the channel shown: the one the transformation changes most), ``change``
+    (per channel the largest |R'' − R'/max R'|, what the transformation does beyond the
+    normalization), ``transformed`` ((N, D) R'' of that channel),
     ``k_sweep`` (see :func:`k_sweep`), ``scale``, ``seconds`` (of this call: with the fit
     in the result cache, loading it; the fit's own time is ``model.fit_seconds``).
     """
     t0 = time.perf_counter()
     s, data, model = method_fit(scale, rng, transform, reading)
-    c = 1
-    T = model.transform.forward(np.asarray(data.values[c]), model.genes[c], radius=data.radius,
-                                scale=model.scale[c])
+    Ts = [model.transform.forward(np.asarray(data.values[c]), model.genes[c],
+                                  radius=data.radius, scale=model.scale[c]) for c in range(3)]
+    # the channel the transformation changes most beyond the normalization (G, shown before,
+    # came out as the identity: its two panels looked the same)
+    change = np.array([float(np.abs(Ts[c] - np.asarray(data.values[c]) / model.scale[c]).max())
+                       if model.scale[c] > 0 else 0.0 for c in range(3)])
+    c = int(np.argmax(change))
     sweep = k_sweep(model, data, range(1, s["kmax"] + 1))
-    return {"data": data, "model": model, "channel": c, "transformed": T, "k_sweep": sweep,
-            "scale": s["scale"], "seconds": time.perf_counter() - t0}
+    return {"data": data, "model": model, "channel": c, "transformed": Ts[c], "change": change,
+            "k_sweep": sweep, "scale": s["scale"], "seconds": time.perf_counter() - t0}
 
 
 def stages(scale: str | None = None, rng: int = 0, transform: int = 14,

@@ -544,8 +544,11 @@ def effects_findings(scale: str | None = None) -> dict:
         de = {e: o["object_delta_e_p95"] for e, o in v["off"].items()}
         visible[name] = [e for e, d in de.items() if d >= VISIBLE_DE]
         invisible[name] = [e for e, d in de.items() if d < VISIBLE_DE]
-        costly[name] = [e for e, o in v["off"].items() if o["saves"] > o["uncertainty"]]
-        slower[name] = [e for e, o in v["off"].items() if o["saves"] < -o["uncertainty"]]
+        # beyond the uncertainty as the table prints both, to the millisecond (-0.016 s
+        # against ±0.016 s read as "beyond" on the unrounded numbers)
+        ms = {e: (round(o["saves"], 3), round(o["uncertainty"], 3)) for e, o in v["off"].items()}
+        costly[name] = [e for e, (sv, u) in ms.items() if sv > u]
+        slower[name] = [e for e, (sv, u) in ms.items() if sv < -u]
         missing[name] = [e for e in visible[name] if e not in v["declared"]]
         needless[name] = [e for e in v["declared"] if e in invisible[name]]
         suffices[name] = v["as_declared"]["object_delta_e_p95"] < VISIBLE_DE

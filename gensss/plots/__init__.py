@@ -103,7 +103,7 @@ from .renders import (
     transport_cost_figure,
 )
 from .scatter import accuracy_vs_time, cost_scatter
-from .tables import Markdown, genes, markdown_table, numbers, readable
+from .tables import Markdown, genes, markdown_table, numbers, readable, span
 
 __all__ = [
     "Markdown",
@@ -117,6 +117,7 @@ __all__ = [
     "BookFigure",
     "CHANNEL_COLOURS",
     "cost_scatter",
+    "span",
     "sweep_panels",
     "delta_e_image",
     "difference_image",

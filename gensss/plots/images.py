@@ -181,12 +181,28 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
 
 def matrix_pair(before: Any, after: Any, *, titles: Sequence[str] = (
         "measured $R'(x_i, d)$", "transformed $R''(x_i, d)$"), log: Sequence[bool] = (True, True),
-        max_rows: int = 2048, scale: str | bool | None = None) -> Figure:
-    """Two (N, D) matrices side by side: the data before and after the transformation."""
-    fig, axes = figure(2, 1, height=3.4)
-    for ax, m, t, lg in zip(axes[0], (before, after), titles, log, strict=True):
+        change: bool = False, max_rows: int = 2048, scale: str | bool | None = None) -> Figure:
+    """Two (N, D) matrices side by side: the data before and after the transformation.
+
+    ``change``: a third panel, what the transformation does beyond the normalization,
+    ``after - before / max(before)`` on a linear diverging scale symmetric about 0 (on log
+    scales that differ by the normalization alone, two panels of a transformation acting
+    only at d = 0 looked the same)."""
+    fig, axes = figure(3 if change else 2, 1, height=3.4)
+    for ax, m, t, lg in zip(axes[0], (before, after), titles, log, strict=False):
         matrix_image(m, log=lg, title=t, ax=ax, max_rows=max_rows, scale=scale)
     axes[0, 1].set_ylabel("")
+    if change:
+        b = np.asarray(before, dtype=np.float64)
+        top = float(np.nanmax(np.abs(b), initial=0.0)) or 1.0
+        d = np.asarray(after, dtype=np.float64) - b / top
+        ax = axes[0, 2]
+        matrix_image(d, log=False, cmap="RdBu_r", title=r"$R'' - R'/\max R'$", ax=ax,
+                     max_rows=max_rows, scale=scale)
+        m = float(np.nanmax(np.abs(d), initial=0.0)) or 1.0
+        if ax.images:
+            ax.images[0].set_clim(-m, m)
+        ax.set_ylabel("")
     return scale_badge(fig, scale)
 
 

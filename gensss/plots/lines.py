@@ -72,8 +72,11 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
             okm = np.isfinite(mean) & np.isfinite(xs)
             positive &= bool((best[ok] > 0).all() and (mean[okm] > 0).all())
             secs = float(np.nanmax(h["seconds"])) if "seconds" in h and len(h["seconds"]) else 0
+            # generations as the GA counts them (its result's ``generations``): after the
+            # initial population, generation 0 (the legend said 64 where the text said 63)
+            gens = int(np.max(h["generation"])) if len(h.get("generation", ())) else best.size
             ax.plot(xs[ok], best[ok], "-", color=c,
-                    label=f"{lab} best ({best.size} gen., {secs:.3g} s)")
+                    label=f"{lab} best ({gens} gen., {secs:.3g} s)")
             if okm.any():
                 ax.plot(xs[okm], mean[okm], "--", color=c, alpha=0.7, lw=1.0,
                         label=f"{lab} mean" if len(hs) <= 3 else None)

@@ -40,7 +40,8 @@ def _readable_log_ticks(axis, values) -> None:
 
 def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str = "RMSE",
                      logx: bool = True, logy: bool = True, front: bool = True,
-                     title: str | None = None, ax=None, scale: str | bool | None = None) -> Figure:
+                     label_front: bool = False, title: str | None = None, ax=None,
+                     scale: str | bool | None = None) -> Figure:
     """RMSE against seconds, one point per method or setting, named in the legend.
 
     Parameters
@@ -50,7 +51,11 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
         ``seconds``, ``rmse``. With ``front=True`` the Pareto front (no point both faster
         and more accurate) is joined by a line. Each point has its own marker and colour,
         drawn hollow, so points at the same place stay visible (labels beside the points
-        ran into each other there).
+        ran into each other there); no two of up to 100 points share both (the colour and
+        marker cycles, ten each, had repeated their pair every ten points: Fig. 4.2's ID 14
+        looked like ID 4).
+    label_front : bool
+        Also write the front's labels beside their points (:func:`label_points`).
     """
     if isinstance(points, Mapping):
         rows = [(str(k), float(v[0]), float(v[1])) for k, v in points.items()]
@@ -60,7 +65,8 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
     fig, ax = _fig_ax(ax, height=3.4)
     with _rc():
         for i, (lab, t, e) in enumerate(rows):
-            ax.plot([t], [e], ls="", marker=_POINT_MARKERS[i % len(_POINT_MARKERS)], ms=8,
+            n = len(_POINT_MARKERS)
+            ax.plot([t], [e], ls="", marker=_POINT_MARKERS[(i + i // n) % n], ms=8,
                     mfc="none", mew=1.6, color=SERIES_COLOURS[i % len(SERIES_COLOURS)],
                     label=lab)
         if front and len(rows) > 1:
@@ -81,6 +87,10 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
         ax.set_title(title or "accuracy against time")
         if not rows:
             ax.text(0.5, 0.5, "no points", transform=ax.transAxes, ha="center")
+        if label_front and front and len(rows) > 1:
+            at = {(t, e): lab for lab, t, e in rows}
+            label_points(ax, [at[p["t"], p["e"]] for p in fr], [(p["t"], p["e"]) for p in fr],
+                         fontsize=7)
     return scale_badge(fig, scale)
 
 

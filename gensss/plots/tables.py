@@ -77,6 +77,16 @@ def numbers(values: Iterable, digits: int = 3) -> list[str]:
             else f"{x:#.{digits}g}" for x in v]
 
 
+def span(values: Iterable, fmt: str = ".3g", unit: str = "") -> str:
+    """The range of ``values`` as prose writes it, "0.47–2.11 s", or one value where both
+    ends print alike ("4.2–4.2 times" read as a bug)."""
+    v = [float(x) for x in values]
+    if not v:
+        raise ValueError("span: no values")
+    lo, hi = format(min(v), fmt), format(max(v), fmt)
+    return (lo if lo == hi else f"{lo}–{hi}") + unit
+
+
 def cell(value, names: Iterable[str] = ()) -> str:
     """One table cell as the book writes it: :func:`readable` (``names`` with the recipes'),
     a signed zero as 0 ("-0.0 %" -> "0.0 %"), ``inf`` as ∞, ``|`` escaped, on one line, and

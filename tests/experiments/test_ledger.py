@@ -140,3 +140,17 @@ def test_fewer_generations_need_a_significant_paired_difference():
     assert ledger.generations_test([-12.7, 1, -2.7, 0, -21.3, 1, 0.3, 2]) > ledger.GENERATIONS_P
     assert ledger.generations_test([0, 0, 0]) == 1.0
     assert ledger.generations_test([1, 2, 3, 4, 5, 6]) > 0.9  # more, not fewer
+
+
+def test_per_channel_genes_need_most_materials_in_every_deciding_pair():
+    """2 wins and 6 ties of 8 materials had read "reproduced" (wins against losses, the
+    ties left out); the claim now needs more than half of the materials better, in every
+    pair that decides (the power pair cannot: channel_sharing)."""
+    def pair(better, worse=0, decides=True):
+        return {"better": better, "worse": worse, "n": 8, "decides": decides}
+
+    assert ledger.sharing_verdict([pair(2), pair(2)]) == ledger.NOT_REPRODUCED
+    assert ledger.sharing_verdict([pair(5), pair(4)]) == ledger.NOT_REPRODUCED  # 4 of 8: half
+    assert ledger.sharing_verdict([pair(5), pair(6, 1)]) == ledger.REPRODUCED
+    assert ledger.sharing_verdict([pair(5), pair(0, 8, decides=False)]) == ledger.REPRODUCED
+    assert ledger.sharing_verdict([pair(8, decides=False)]) == ledger.NOT_REPRODUCED

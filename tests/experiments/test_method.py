@@ -30,6 +30,12 @@ def test_run_method_and_stages_share_one_cached_fit(cache_dir, st):
     assert len(list(cache_dir.rglob("*.npz"))) == 1, "one fit for the whole chapter"
     sw = r["k_sweep"]
     assert list(sw["K"]) == list(range(1, r["model"].K + 1))
+    # the channel shown is the one the transformation changes most beyond the normalization
+    # (G had come out as the identity, its two panels alike)
+    d, m, c = r["data"], r["model"], r["channel"]
+    assert c == int(np.argmax(r["change"]))
+    assert r["change"][c] == pytest.approx(float(np.abs(r["transformed"] - np.asarray(
+        d.values[c]) / m.scale[c]).max()), rel=1e-12)
     assert np.all(np.diff(sw["storage_bytes"]) > 0)
 
 

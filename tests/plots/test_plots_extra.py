@@ -629,3 +629,35 @@ def test_a_material_keeps_its_colour_across_figures():
     # a series that is not a material keeps the series colours
     c = plots.series_plot({"K rounds": xy, "LAPACK": xy}, scale=False)
     assert list(colour(c).values()) == [plots.SERIES_COLOURS[0], plots.SERIES_COLOURS[1]]
+
+
+def test_accuracy_vs_time_gives_every_point_its_own_marker_and_colour():
+    """Fig. 4.2 has 16 variants: the ten-long marker and colour cycles repeated their pair
+    every ten points, so ID 14 (power) looked like ID 4 and ID 11 like ID 1."""
+    pts = {f"ID {i}": (0.1 * (i + 1), 1.0 / (i + 1)) for i in range(16)}
+    fig = plots.accuracy_vs_time(pts, label_front=True, scale=False)
+    lines = [ln for ln in fig.axes[0].lines if ln.get_label().startswith("ID ")]
+    pairs = {(ln.get_marker(), ln.get_color()) for ln in lines}
+    assert len(lines) == 16 and len(pairs) == 16
+    written = {t.get_text() for t in fig.axes[0].texts}
+    assert written and written <= set(pts)  # front labels (all 16 are on this front)
+
+
+def test_ga_convergence_counts_generations_as_the_ga_does():
+    """Fig. 1.3's legend said 64, 67 and 53 generations where the text (the GA's result)
+    said 63, 66 and 52: the history holds generation 0, the initial population, too."""
+    from gensss import ga
+
+    res = ga.minimize(lambda p: ((p - 0.3) ** 2).sum(1), [0, 0], [1, 1], rng=0,
+                      max_generations=7)
+    fig = plots.ga_convergence(res.history, scale=False)
+    label = fig.axes[0].lines[0].get_label()
+    assert f"({res.generations} gen.," in label, (label, res.generations)
+
+
+def test_span_writes_one_value_where_both_ends_print_alike():
+    """Chapter 5 wrote "4.2–4.2 times weaker"."""
+    assert plots.span([4.21, 4.24], ".1f", " times") == "4.2 times"
+    assert plots.span([0.47, 2.113, 1.0], ".2f", " s") == "0.47–2.11 s"
+    with pytest.raises(ValueError, match="no values"):
+        plots.span([])
