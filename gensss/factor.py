@@ -66,6 +66,18 @@ def _gram_subspace(E: torch.Tensor, m: int, tol: float = 1e-10, max_iter: int = 
     return V
 
 
+#: A round still unconverged after STALL_AFTER iterations stops once, over the last
+#: STALL_WINDOW of them, its Ritz residual has not halved and its squared singular value
+#: has moved by at most sqrt(``tol``) of itself: the top singular values then form a
+#: cluster wider than the block, where any vector of the cluster is as good a rank-1 term
+#: and none converges. A 2000 x 121 matrix of 121 near-equal singular values ran the 1000
+#: iterations of four of its five rounds (1.5 s here, 23.6 s in a review's run) for an
+#: error 1.6e-6 above the optimal; with the rule, 50 each (0.12 s), 1.8e-6 above it. The
+#: book's fits converge in at most 19 iterations (measured on every Table 2 fit at
+#: K = 20), so they never reach the rule.
+STALL_AFTER, STALL_WINDOW = 50, 25
+
+
 def _top_triplet(E: torch.Tensor, V: torch.Tensor, tol: float, max_iter: int
                  ) -> tuple[torch.Tensor, float, torch.Tensor, torch.Tensor, int]:
     """Largest singular triplet of E by block subspace iteration.
@@ -74,6 +86,7 @@ def _top_triplet(E: torch.Tensor, V: torch.Tensor, tol: float, max_iter: int
     V = _orth(V)
     it = 0
     fresh = False
+    seen: list[tuple[float, float]] = []  # (theta_1, residual) per iteration
     for it in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
         U = E @ V                                   # (N, b) in the data dtype
         U64 = U.to(torch.float64)
@@ -89,6 +102,11 @@ def _top_triplet(E: torch.Tensor, V: torch.Tensor, tol: float, max_iter: int
         resid = float(torch.linalg.vector_norm(Z[:, 0].to(torch.float64) - t1 * v1)) / t1
         if resid <= tol:
             break
+        seen.append((t1, resid))
+        if it >= STALL_AFTER:
+            t_old, r_old = seen[-1 - STALL_WINDOW]
+            if resid > 0.5 * r_old and abs(t1 - t_old) <= math.sqrt(tol) * t1:
+                break  # a cluster: stalled (see STALL_AFTER)
         V = _orth(Z)
         fresh = False
     ritz = V.to(torch.float64) @ W

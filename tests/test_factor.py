@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from gensss.factor import rank1_batched, rank1_terms
+from gensss.factor import STALL_AFTER, STALL_WINDOW, rank1_batched, rank1_terms
 
 
 def _decaying(n=120, d=49, rng=0):
@@ -145,3 +145,21 @@ def test_batched_rank1_far_from_one(c):
     s1 = rank1_batched(T, tol=1e-12, max_iter=2000)[1]
     sc = rank1_batched(T * c, tol=1e-12, max_iter=2000)[1]
     np.testing.assert_allclose((sc / c).numpy(), s1.numpy(), rtol=1e-7 if c < 1e-300 else 1e-9)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_a_cluster_of_equal_singular_values_stops_at_the_stall_rule(dtype):
+    """121 near-equal top singular values, more than the block holds: no vector of the
+    cluster converges, and every round ran its 1000 iterations (up to 23.6 s) for an error
+    already the optimal one. The stall rule ends each round after STALL_AFTER iterations;
+    the error stays within 1e-5 (relative) of the truncated SVD's, the optimum: the cluster's
+    width, 1e-4 of noise, bounds what any vector of it can lose."""
+    g = np.random.default_rng(0)
+    A = np.zeros((2000, 121))
+    A[np.arange(2000), np.arange(2000) % 121] = 1
+    A += 1e-4 * g.random(A.shape)
+    F, H, info = rank1_terms(A.astype(dtype), 5, return_info=True)
+    assert max(info["iterations"]) <= STALL_AFTER + STALL_WINDOW
+    s = np.linalg.svd(A, compute_uv=False)
+    err = np.linalg.norm(A - F.T.astype(np.float64) @ H.astype(np.float64))
+    assert err <= np.linalg.norm(s[5:]) * (1 + 1e-5)

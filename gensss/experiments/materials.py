@@ -122,7 +122,8 @@ def reparam_example(scale: str | None = None, name: str = "veined_marble", side:
 
     Returns ``{"name", "scale", "crop": (x0, y0, side), "full" (n, n), "reparam" (n, D),
     "transformed" (n, D), "genes" (3, 2), "gene_names", "channel", "reading", "kernel",
-    "change" (3,)}`` of ``channel``.
+    "change" (3,), "channel_max" (the whole channel's maximum, which R'' is normalized by,
+    not the crop's)}`` of ``channel``.
     """
     from .. import transforms
     from ..data import ScatteringData
@@ -149,4 +150,4 @@ def reparam_example(scale: str | None = None, name: str = "veined_marble", side:
     return {"name": name, "scale": sc, "crop": (x0, y0, s), "full": crop.to_full()[c],
             "reparam": vals[c], "transformed": T[c], "genes": model.genes,
             "gene_names": list(t.gene_names), "channel": c, "reading": t.reading,
-            "kernel": int(data.kernel), "change": change}
+            "kernel": int(data.kernel), "change": change, "channel_max": float(mx[c])}

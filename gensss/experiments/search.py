@@ -227,7 +227,9 @@ def _grid_axes(t, data, n_alpha: int, n_range: int):
     a = np.linspace(lo[0], hi[0], n_alpha)
     # Only the thresholds at the kernel's distinct radii change the transformation.
     radii = np.unique(np.round(data.radius, 9))
-    radii = radii[radii <= hi[1]]
+    # (the radii are rounded to merge equal ones: the corner's, hypot(8, 8), rounded above
+    # the bound and was dropped, so the axis stopped at the next radius, 10.6 of 11.3)
+    radii = radii[radii <= hi[1] * (1 + 1e-9)]
     idx = np.unique(np.round(np.linspace(0, len(radii) - 1, min(n_range, len(radii)))))
     return a, radii[idx.astype(int)]
 

@@ -181,28 +181,39 @@ def matrix_image(matrix: Any, *, log: bool = True, floor: float | None = None,
 
 def matrix_pair(before: Any, after: Any, *, titles: Sequence[str] = (
         "measured $R'(x_i, d)$", "transformed $R''(x_i, d)$"), log: Sequence[bool] = (True, True),
-        change: bool = False, max_rows: int = 2048, scale: str | bool | None = None) -> Figure:
+        change: bool = False, top: float | None = None, max_rows: int = 2048,
+        scale: str | bool | None = None) -> Figure:
     """Two (N, D) matrices side by side: the data before and after the transformation.
 
-    ``change``: a third panel, what the transformation does beyond the normalization,
-    ``after - before / max(before)`` on a linear diverging scale symmetric about 0 (on log
-    scales that differ by the normalization alone, two panels of a transformation acting
-    only at d = 0 looked the same)."""
+    ``change``: a third panel, where over the offsets the transformation acts beyond the
+    normalization: ``max_i |after - before / top|`` per offset d, as the k x k kernel
+    (d = 0 at the centre; D must be a square). ``top`` is the maximum the transformation
+    divides by (default ``before``'s; pass the whole channel's where ``before`` is a crop).
+    (On log scales that differ by the normalization alone, two panels of a transformation
+    acting at d = 0 only looked the same, and one changed column of 625 drawn as a
+    column of the matrix was a line too faint to see.)"""
     fig, axes = figure(3 if change else 2, 1, height=3.4)
     for ax, m, t, lg in zip(axes[0], (before, after), titles, log, strict=False):
         matrix_image(m, log=lg, title=t, ax=ax, max_rows=max_rows, scale=scale)
     axes[0, 1].set_ylabel("")
     if change:
         b = np.asarray(before, dtype=np.float64)
-        top = float(np.nanmax(np.abs(b), initial=0.0)) or 1.0
-        d = np.asarray(after, dtype=np.float64) - b / top
+        top = top if top is not None else float(np.nanmax(np.abs(b), initial=0.0)) or 1.0
+        k = int(round(np.sqrt(b.shape[1])))
+        if k * k != b.shape[1]:
+            raise ValueError(f"matrix_pair(change=True): D = {b.shape[1]} offsets is not a "
+                             "k x k kernel")
+        d = np.nanmax(np.abs(np.asarray(after, dtype=np.float64) - b / top), axis=0)
         ax = axes[0, 2]
-        matrix_image(d, log=False, cmap="RdBu_r", title=r"$R'' - R'/\max R'$", ax=ax,
-                     max_rows=max_rows, scale=scale)
-        m = float(np.nanmax(np.abs(d), initial=0.0)) or 1.0
-        if ax.images:
-            ax.images[0].set_clim(-m, m)
-        ax.set_ylabel("")
+        with _rc():
+            im = ax.imshow(d.reshape(k, k), cmap="viridis", vmin=0,
+                           vmax=float(d.max()) or 1.0, interpolation="nearest",
+                           extent=(-k / 2, k / 2, k / 2, -k / 2))
+            ax.set_title("$|R'' - R'/\\max R'|$,\nlargest over $x_i$")
+            ax.set_xlabel("offset $d_x$ (texels)")
+            ax.set_ylabel("offset $d_y$ (texels)")
+            ax.grid(False)
+            fig.colorbar(im, ax=ax, shrink=0.6, pad=0.02)
     return scale_badge(fig, scale)
 
 

@@ -32,7 +32,8 @@ def _readable_log_ticks(axis, values) -> None:
     if v.size == 0:
         return
     span = np.log10(v.max() / v.min()) if v.size > 1 else 0.0
-    subs = (1.0, 2.0, 5.0) if span >= 1 else tuple(np.arange(1.0, 10.0))
+    # (1.5 too under a decade: Fig. 4.2's points at 1.45-1.8 s had no tick past 1)
+    subs = (1.0, 2.0, 5.0) if span >= 1 else (1.0, 1.5, *np.arange(2.0, 10.0))
     axis.set_major_locator(ticker.LogLocator(subs=subs))
     axis.set_major_formatter(ticker.FuncFormatter(lambda x, _: f"{x:.3g}"))
     axis.set_minor_formatter(ticker.NullFormatter())

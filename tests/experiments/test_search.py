@@ -124,3 +124,17 @@ def test_price_gives_each_variant_its_seconds_and_the_front():
     assert got["b"]["relative"] == pytest.approx((0.8 + 0.75) / 2)
     assert got["b"]["change_pct"] == -22.5
     assert p["front"] == ["a", "b"]  # c is slower than both and no more accurate
+
+
+def test_grid_range_axis_reaches_the_kernels_corner():
+    """The grid's range axis stopped at 10.6 texels of k = 17's 11.3: the corner radius,
+    rounded to merge equal radii, came out above the bound and was dropped."""
+    import gensss as gs
+    from gensss_testing import make_data
+
+    for k in (5, 17, 19):
+        d = make_data(4, 3, k)
+        t = gs.transforms.get(14)
+        _, radii = search._grid_axes(t, d, 3, 200)
+        assert radii[-1] == pytest.approx(float(d.radius.max()), rel=1e-9)
+        assert radii[-1] <= t.bounds(d)[1][1] * (1 + 1e-9)

@@ -661,3 +661,23 @@ def test_span_writes_one_value_where_both_ends_print_alike():
     assert plots.span([0.47, 2.113, 1.0], ".2f", " s") == "0.47–2.11 s"
     with pytest.raises(ValueError, match="no values"):
         plots.span([])
+
+
+def test_matrix_pair_change_panel_shows_where_in_the_kernel_the_transformation_acts():
+    """Figs 1.2 and 3.2: a transformation acting at d = 0 alone changed one column of 625,
+    drawn as a line too faint to see, and Fig. 3.2 normalized its crop by the crop's own
+    maximum instead of the channel's (a spurious -17 % copy of R'). The panel is now the
+    k x k kernel of max_i |after - before / top|, ``top`` the channel's maximum."""
+    rng = np.random.default_rng(0)
+    before = rng.uniform(0.1, 1.0, (30, 25))
+    top = 2.0  # the whole channel's maximum, above this crop's
+    after = before / top
+    after[:, 12] += 0.3  # d = 0 alone (the centre of the 5 x 5 kernel)
+    fig = plots.matrix_pair(before, after, change=True, top=top, scale=False)
+    img = fig.axes[2].images[0].get_array()
+    assert img.shape == (5, 5)
+    expect = np.zeros((5, 5))
+    expect[2, 2] = 0.3
+    np.testing.assert_allclose(img, expect, atol=1e-12)
+    with pytest.raises(ValueError, match="D = 24 offsets is not a k x k kernel"):
+        plots.matrix_pair(before[:, :24], after[:, :24], change=True, scale=False)
