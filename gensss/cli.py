@@ -121,6 +121,16 @@ def input_kind(spec: str | os.PathLike) -> tuple[str, Path] | None:
     return ("data", p) if p.exists() else None
 
 
+def _rmse_text(model, data) -> tuple[str, float]:
+    """"RMSE t (R r, G g, B b)" of a model against its data, as fit and info print it, and
+    t (the RMSE over every entry: the channels have as many each)."""
+    from gensss.metrics import model_rmse
+
+    err = model_rmse(model, data, per_channel=True)
+    tot = float((err ** 2).mean() ** 0.5)
+    return f"RMSE {tot:.4g} (R {err[0]:.4g}, G {err[1]:.4g}, B {err[2]:.4g})", tot
+
+
 def _fit(a: argparse.Namespace) -> int:
     # checks first, cheapest first: nothing is loaded or computed before they pass
     from ._io import check_output_file
@@ -137,7 +147,6 @@ def _fit(a: argparse.Namespace) -> int:
                                 ".json sidecar)")
 
     import gensss as gs
-    from gensss.metrics import model_rmse
     from gensss.storage import format_cr, format_size, measured_bytes
 
     data = gs.load_data(a.data)
@@ -157,8 +166,6 @@ def _fit(a: argparse.Namespace) -> int:
                    progress=not a.quiet)
     path = model.save(out)
     a.pending = None
-    err = model_rmse(model, data, per_channel=True)
-    tot = float((err ** 2).mean() ** 0.5)
     meas = measured_bytes(data.width, data.height, data.kernel)
     print(f"wrote {path}")
     print(f"  transformation {model.transform.id}"
@@ -166,7 +173,7 @@ def _fit(a: argparse.Namespace) -> int:
           f"{model.K}; genes {model.transform.gene_names}:")
     for c, g in zip("RGB", model.genes, strict=True):
         print(f"    {c}: " + ", ".join(f"{x:.4g}" for x in g))
-    print(f"  RMSE {tot:.4g} (R {err[0]:.4g}, G {err[1]:.4g}, B {err[2]:.4g})")
+    print(f"  {_rmse_text(model, data)[0]}")
     print(f"  storage {format_size(model.storage_bytes())} vs measured {format_size(meas)}: "
           f"CR {format_cr(model.storage_bytes(), meas)}")
     print(f"  time {model.search_summary()}")
@@ -198,14 +205,11 @@ def _info(a: argparse.Namespace) -> int:
             print(f"  K = {m.K}, transformation {m.transform.id}, genes "
                   f"{m.genes.round(4).tolist()}")
         if a.data is not None:
-            from gensss.metrics import model_rmse
-
             d = gs.load_data(a.data)
-            err = model_rmse(m, d, per_channel=True)
-            tot = float((err ** 2).mean() ** 0.5)
+            text, tot = _rmse_text(m, d)
             top = float(np.abs(np.asarray(d.values)).max())
-            print(f"  against {a.data}: RMSE {tot:.4g} (R {err[0]:.4g}, G {err[1]:.4g}, "
-                  f"B {err[2]:.4g}), {tot / top if top else 0:.3%} of the data's largest value")
+            print(f"  against {a.data}: {text}, {tot / top if top else 0:.3%} of the data's "
+                  "largest value")
         return 0
     d = gs.load_data(p)
     alb = d.albedo().reshape(3, -1)

@@ -547,6 +547,15 @@ class TransformMisfit(UserWarning):
     """The best genes the GA found leave the rank-1 fit no better than a model of zeros."""
 
 
+def _misfit_hint(t: transforms.Transform, otherwise: str) -> str:
+    """What to do about a fit no better than zeros: for an unnormalized transformation, whose
+    genes act on raw values, the data's units or a normalized one; else ``otherwise``."""
+    if t.normalized:
+        return otherwise
+    return ("its genes act on raw values, so give R' in its units (a fraction of the power "
+            "entering x_i, at most 1) or use a max-normalized transformation (IDs 10-15)")
+
+
 def _warn_if_no_better_than_zeros(t: transforms.Transform, ga_info: list, scales: np.ndarray,
                                   data: ScatteringData) -> None:
     """Warn where the search's best fitness (relative rank-1 RMSE) is 1 or more on a channel
@@ -559,9 +568,7 @@ def _warn_if_no_better_than_zeros(t: transforms.Transform, ga_info: list, scales
         # 1 - 1e-6: a fit of relative RMSE 0.9999999 is a model of zeros to round-off (ID 6
         # saturated at 1 on data of 1e20 gave one)
         if math.isfinite(info["fun"]) and info["fun"] >= 1.0 - 1e-6 and scales[chans].max() > 0:
-            hint = ("its genes act on raw values, so give R' in its units (a fraction of the "
-                    "power entering x_i, at most 1) or use a max-normalized transformation "
-                    "(IDs 10-15)" if not t.normalized else "try another transformation")
+            hint = _misfit_hint(t, "try another transformation")
             warnings.warn(f"transformation {t.id} on channel(s) "
                           f"{''.join('RGB'[c] for c in chans)} of {data.name or 'the data'} "
                           f"(values up to {scales[chans].max():.3g}): the best rank-1 fit the "
@@ -583,9 +590,7 @@ def _warn_if_model_no_better_than_zeros(model: GenSSSModel, data: ScatteringData
     size = rmse(ref, np.zeros_like(ref), per_channel=True)
     bad = [c for c in range(3) if scales[c] > 0 and size[c] > 0 and err[c] >= size[c]]
     if bad:
-        hint = ("its genes act on raw values, so give R' in its units (a fraction of the "
-                "power entering x_i, at most 1) or use a max-normalized transformation "
-                "(IDs 10-15)" if not t.normalized else "try other genes")
+        hint = _misfit_hint(t, "try other genes")
         worst = max(bad, key=lambda c: err[c] / size[c])
         warnings.warn(f"transformation {t.id} with the genes given, on channel(s) "
                       f"{''.join('RGB'[c] for c in bad)} of {data.name or 'the data'}: the "

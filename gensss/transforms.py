@@ -59,6 +59,10 @@ _ALPHA_POW = (0.02, 3.0)     # exponent of the power operator
 #: A fraction of the channel maximum: genes that move no normalized value by more are the
 #: identity (:meth:`Transform.snap`).
 IDENTITY_TOL = 1e-6
+#: A fraction of the channel maximum: genes within it of the identity, by
+#: :meth:`Transform.identity_deviation`, fit as plain SVD does, or all but (the book's
+#: chapters 3 and 4 count them so).
+NEAR_IDENTITY_TOL = 1e-3
 _LOG10_RATE = (-3.0, 6.0)    # log10 of the rate of log / saturating-exp operators
 _LOG10_OFFSET = (-8.0, 0.0)  # log10 of the offset of the offset power
 _BETA = (0.1, 1.0)           # exponent inside the log-power
