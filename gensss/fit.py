@@ -391,6 +391,10 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
 
     Notes
     -----
+    A channel with no positive value has zeros as its best model (models are >= 0): it gets
+    no search (``model.ga`` says ``stop_reason="zero"``) and the identity genes where the
+    operator has them (else its lower bounds), and a channel of negative values warns.
+
     Memory: besides the data (which may stay memory-mapped), the fit holds one channel's
     residual in the data's dtype, the search sample and the factors. Measured on float32
     data with the default ``search_rows``, the peak resident memory above what the data take
@@ -443,6 +447,17 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
         bar = _bar(progress, len(groups), max_gen)
         try:
             for gi, chans in enumerate(groups):
+                if not scales[chans].any():  # no positive value: any genes model it (zeros)
+                    genes_out[chans] = _zero_channel_genes(t, lo)
+                    history.append({k: np.zeros(0) for k in ("generation", "best", "mean",
+                                                             "seconds")})
+                    ga_info.append({"channels": chans, "x": genes_out[chans[0]].tolist(),
+                                    "fun": 0.0, "generations": 0, "stop_reason": "zero",
+                                    "n_evaluations": 0, "dtype": "none"})
+                    if bar is not None:
+                        bar.total -= max_gen
+                        bar.refresh()
+                    continue
                 sdt = search_dtype(sample[chans], scales[chans] if t.normalized else None)
                 fun = make_fitness(As[chans], t, radius, scales[chans], dtype=sdt)
                 cb = _callback(bar, gi, chans)
@@ -545,6 +560,17 @@ def fit(data: ScatteringData, K: int = 5, transform: int = 14, *, reading: str |
 
 class TransformMisfit(UserWarning):
     """The best genes the GA found leave the rank-1 fit no better than a model of zeros."""
+
+
+def _zero_channel_genes(t: transforms.Transform, lo: np.ndarray) -> np.ndarray:
+    """The genes of a channel with no positive value, whose model is zeros whatever its
+    genes: the identity where the operator has one (an exponent of 1, a range of 0), else
+    the lower bounds (the smallest rate, under which the operator is closest to linear), so
+    that no search runs and no renderer evaluates a transformation for it."""
+    g = np.array(lo, dtype=np.float64, copy=True)
+    for j, name in enumerate(t.gene_names):
+        g[j] = 1.0 if name in ("alpha", "beta") else g[j]
+    return g
 
 
 def _misfit_hint(t: transforms.Transform, otherwise: str) -> str:

@@ -352,17 +352,24 @@ class GenSSSModel(BaseRepresentation):
         ``gensss fit`` and ``gensss info`` print it; chapter 1 shows it beside the fit time."""
         rounds = float(self.round_seconds.sum())
         parts = [f"{self.fit_seconds:.3g} s in all: the GA search {self.search_seconds:.3g} s"]
-        if self.ga:
+        searched = [g for g in self.ga if g["stop_reason"] != "zero"]
+        notes = []
+        if searched:
             stop = {"stall": "the stall rule", "max_generations": "the generation limit"}
             whom = ("one GA for all three channels" if len(self.ga) == 1 else
                     "one GA per channel" if len(self.ga) == 3 else f"{len(self.ga)} GAs")
             rows = ("all" if self.search_rows in (None, self.n_texels) else
                     f"{self.search_rows:,} of the") + f" {self.n_texels:,} rows"
-            reasons = sorted({stop.get(g["stop_reason"], g["stop_reason"]) for g in self.ga})
-            parts[0] += (f" ({whom}: {_series(g['generations'] for g in self.ga)} generations, "
+            reasons = sorted({stop.get(g["stop_reason"], g["stop_reason"]) for g in searched})
+            notes.append(f"{whom}: {_series(g['generations'] for g in searched)} generations, "
                          f"stopped by {' or '.join(reasons)}; "
-                         f"{_series(format(g['n_evaluations'], ',') for g in self.ga)} fitness "
-                         f"evaluations, each a rank-1 fit of {rows})")
+                         f"{_series(format(g['n_evaluations'], ',') for g in searched)} "
+                         f"fitness evaluations, each a rank-1 fit of {rows}")
+        if zero := [("RGB"[c]) for g in self.ga if g["stop_reason"] == "zero"
+                    for c in g["channels"]]:
+            notes.append(f"no search on channel{'s' * (len(zero) > 1)} {_series(zero)}: no "
+                         "positive value, so the model is zeros there")
+        parts[0] += f" ({'; '.join(notes)})" if notes else ""
         if self.K > 1:
             parts.append(f"the {self.K} rank-1 rounds on every row {rounds:.3g} s "
                          f"({_secs(self.round_seconds.min())}–"

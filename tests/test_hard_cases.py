@@ -322,6 +322,12 @@ def test_a_channel_without_positive_values_is_zeros_and_said():
         assert [str(w.message)[:10] for w in rec].count("channel R ") == 1, rec
         out = m.reconstruct()
         assert (out[:2] == 0).all()
+        # no search on R and G (any genes model them): the identity genes (an exponent of 1,
+        # a range of 0), so that no renderer transforms them; the summary says so
+        assert [(g["stop_reason"], g["n_evaluations"]) for g in m.ga[:2]] == [("zero", 0)] * 2
+        np.testing.assert_array_equal(m.genes[:2], [[1.0, 0.0]] * 2 if t == 14 else [[1.0]] * 2)
+        assert m.transform.is_identity(m.genes[0]) and len(m.history[0]["best"]) == 0
+        assert "no search on channels R and G: no positive value" in m.search_summary()
         # channel B is fitted as in the data without the change (per-channel searches and
         # rounds, the same seeds): the same numbers
         ref = gs.fit(d, K=3, transform=t, rng=0, ga_options={"max_generations": 10})

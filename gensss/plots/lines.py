@@ -75,8 +75,9 @@ def ga_convergence(histories: Any, *, labels: Sequence[str] | None = None,
             # generations as the GA counts them (its result's ``generations``): after the
             # initial population, generation 0 (the legend said 64 where the text said 63)
             gens = int(np.max(h["generation"])) if len(h.get("generation", ())) else best.size
-            ax.plot(xs[ok], best[ok], "-", color=c,
-                    label=f"{lab} best ({gens} gen., {secs:.3g} s)")
+            ax.plot(xs[ok], best[ok], "-", color=c,  # (fit: none on a channel of zeros)
+                    label=f"{lab} best ({gens} gen., {secs:.3g} s)" if best.size else
+                    f"{lab}: no search")
             if okm.any():
                 ax.plot(xs[okm], mean[okm], "--", color=c, alpha=0.7, lw=1.0,
                         label=f"{lab} mean" if len(hs) <= 3 else None)

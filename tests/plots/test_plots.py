@@ -130,6 +130,10 @@ def test_ga_convergence_edge_cases():
     _render(fig)
     empty = {"generation": [], "best": [], "mean": [], "seconds": []}
     _render(plots.ga_convergence(empty, scale="smoke"))
+    # a channel of zeros has no search (gensss.fit): the legend says so, the axis stays log
+    fig = plots.ga_convergence([_history(rng=1), _history(rng=2), empty], scale="smoke")
+    texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "B: no search" in texts and fig.axes[0].get_yscale() == "log"
 
 
 def test_accuracy_vs_k_twin_axis():
