@@ -19,7 +19,7 @@ Three stages, each timed and recorded in a :class:`RenderLog`:
    bilinear, clamped at the chart's border) through ``texture_area`` (Mitsuba's ``area``
    emitter called through a Python wrapper, which renders the same image faster:
    :mod:`gensss.render.emitter`), or the normalised ``fresnel_area`` emitter, the same wrapper
-   weighted, with ``fresnel_out``; its BSDF is ``roughplastic`` with a black
+   weighted, with ``fresnel_out``; its BSDF is a GGX ``roughplastic`` with a black
    diffuse lobe with ``specular`` (the interface's own reflection), else black ``diffuse``.
    The object's emitter has ``sampling_weight`` 0 so that next-event estimation always picks
    the spot (the object's glow is still found, unbiased, by BSDF sampling). The path
@@ -36,6 +36,7 @@ texels, without ``indirect`` no ray leaves a texel and the final max_depth is 2,
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -307,11 +308,25 @@ def _up(o, t):
     return [0.0, 1.0, 0.0] if abs(d[2]) > 0.99 else [0.0, 0.0, 1.0]
 
 
-def _interface_bsdf(scene: Scene, eta: float) -> dict:
+#: The interface BSDFs loaded so far, by variant and dict: a roughplastic takes 12 ms to
+#: build (48 ms with Mitsuba's default Beckmann lobe), built twice a frame (irradiance and
+#: final world) it was most of what ``specular`` seemed to cost in time (chapter 12).
+_BSDFS: dict[tuple[str, str], Any] = {}
+
+
+def _interface_bsdf(mi, scene: Scene, eta: float, log: RenderLog) -> Any:
+    """The object's BSDF, loaded once per variant and setting (a BSDF holds no state of
+    the scene it is in): a GGX ``roughplastic`` with a black diffuse lobe for ``specular``,
+    else a black ``diffuse``."""
     if scene.has("specular"):
-        return {"type": "roughplastic", "alpha": scene.interface["alpha"], "int_ior": eta,
-                "diffuse_reflectance": {"type": "rgb", "value": 0.0}}
-    return {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
+        d = {"type": "roughplastic", "distribution": "ggx", "alpha": scene.interface["alpha"],
+             "int_ior": eta, "diffuse_reflectance": {"type": "rgb", "value": 0.0}}
+    else:
+        d = {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
+    key = (mi.variant(), json.dumps(log.count(d), sort_keys=True))
+    if key not in _BSDFS:
+        _BSDFS[key] = mi.load_dict(d)
+    return _BSDFS[key]
 
 
 def _surroundings(mi, scene: Scene, mesh: ObjectMesh, log: RenderLog) -> dict:
@@ -369,16 +384,28 @@ def _in_view(camera: dict, P: np.ndarray, sizes) -> bool:
     return any(bool(np.any((x <= tx * z) & (y <= tx * z * h / w))) for w, h in sizes)
 
 
+#: A valid texel whose area is below this fraction of the valid texels' median is flat: the
+#: exitance B = sum(Phi R') / A of a texel on a degenerate triangle (the pole fan of a UV
+#: sphere: areas of round-off, down to 9e-19 of the median on the globe) reached 1.5e17 x
+#: the median B and made hot pixels of 3e13 x white. A real chart's smallest texels, a UV
+#: sphere's pole row of 64, are sin(pi/128) = 0.025 of its largest: far above 1e-3.
+FLAT_AREA = 1e-3
+
+
 def _fill_flat(area: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Texel areas (H, W) where a valid texel of zero area (on a zero-area triangle, e.g. the
-    pole fan of a sphere mesh) gets the mean area of its row's other texels, so that its light
-    counts (a zero area gives B = 0: a black dot)."""
-    flat = valid & (area <= 0)
+    """Texel areas (H, W) where a valid texel of (nearly) zero area, below :data:`FLAT_AREA`
+    of the median (on a degenerate triangle, e.g. the pole fan of a sphere mesh), gets the
+    mean area of its row's other texels, so that its light counts and stays finite (a zero
+    area gives B = 0, a black dot; an area of round-off a hot pixel)."""
+    pos = valid & (area > 0)
+    if not pos.any():
+        return area
+    flat = valid & (area <= FLAT_AREA * float(np.median(area[pos])))
     if not flat.any():
         return area
-    pos = area > 0
-    rows = np.where(pos.any(1), (area * pos).sum(1) / np.maximum(pos.sum(1), 1),
-                    area[pos].mean() if pos.any() else 0.0)
+    ok = valid & ~flat
+    rows = np.where(ok.any(1), (area * ok).sum(1) / np.maximum(ok.sum(1), 1),
+                    area[ok].mean() if ok.any() else 0.0)
     return np.where(flat, rows[:, None], area)
 
 
@@ -457,8 +484,8 @@ def irradiance(scene: Scene | str | os.PathLike, rep: Any = None, *, seed: int =
     lay.mm_per_unit = math.sqrt(Wc * Hc * tu * tv / chart_area(mesh))
 
     log.plugins["mesh"] += 1
-    bsdf = log.count(_interface_bsdf(sc, eta))
-    obj = _mesh(mi, "object", mesh.P, mesh.F, mesh.N, mesh.UV, bsdf=mi.load_dict(bsdf))
+    obj = _mesh(mi, "object", mesh.P, mesh.F, mesh.N, mesh.UV,
+                bsdf=_interface_bsdf(mi, sc, eta, log))
     d = {"type": "scene", "object": obj}
     d.update(_surroundings(mi, sc, mesh, log))
     world = mi.load_dict(d)
@@ -753,10 +780,9 @@ def _final(irr: Irradiance, B: np.ndarray, log: RenderLog, *, size, spp, seed
     t0 = time.perf_counter()
     mi = use(irr.variant)
     em = log.count(_emitter_dict(sc, B, irr.eta, mi))
-    bsdf = log.count(_interface_bsdf(sc, irr.eta))
     log.plugins["mesh"] += 1
     obj = _mesh(mi, "object", irr.mesh.P, irr.mesh.F, irr.mesh.N, irr.mesh.UV,
-                bsdf=mi.load_dict(bsdf), emitter=mi.load_dict(em))
+                bsdf=_interface_bsdf(mi, sc, irr.eta, log), emitter=mi.load_dict(em))
     d = {"type": "scene", "object": obj,
          "integrator": log.count({"type": "path", "max_depth": sc.max_depth}),
          "sensor": log.count(_camera(mi, sc, size, spp))}

@@ -120,3 +120,21 @@ def test_shadowing_matters_on_the_torus():
     both = faced & ~shadowed
     np.testing.assert_array_equal(with_s.E_direct[:, both], without.E_direct[:, both])
     assert with_s.log.shadow_rays == int(faced.sum()) and without.log.shadow_rays == 0
+
+
+def test_specular_is_a_ggx_lobe_built_once():
+    """``interface.alpha`` is a GGX roughness (scene files and docs say so): Mitsuba's
+    roughplastic defaults to Beckmann, whose exp(-tan^2 / alpha^2) tail left the plane's
+    highlight at 4e-16 (GGX: 8e-4). The BSDF is loaded once per setting: built twice a frame
+    it cost 2 x 48 ms, most of what `specular` seemed to cost."""
+    from gensss.render import use
+    from gensss.render.pipeline import RenderLog, _interface_bsdf
+
+    mi = use(None)
+    sc = load_scene("plane").with_effects(["specular"])
+    log = RenderLog(variant=mi.variant(), effects=sc.effects)
+    a = _interface_bsdf(mi, sc, 1.5, log)
+    assert "ggx" in str(a).lower() and f"{sc.interface['alpha']}" in str(a)
+    assert _interface_bsdf(mi, sc, 1.5, log) is a and _interface_bsdf(mi, sc, 1.3, log) is not a
+    assert log.plugins["roughplastic"] == 3  # (the record still counts each use)
+    assert "diffuse" in str(_interface_bsdf(mi, sc.with_effects([]), 1.5, log)).lower()

@@ -126,6 +126,23 @@ def test_irradiance_shapes_and_area(jade):
     assert abs(irr.area.sum() / total - 1) < 0.01
 
 
+def test_a_texel_of_round_off_area_gets_its_rows_area(jade):
+    """The globe's pole fan has degenerate triangles whose texels got areas of round-off
+    (9.5e-9 of the median here, 9e-19 at the book's geometry), so B = sum(Phi R') / A made
+    hot pixels (3e13 x white in the book's globe reference). Every valid texel's area is now
+    at least FLAT_AREA of the median: those texels take their row's mean, the others keep
+    theirs (the chart's smallest real texels are 0.02 of the median here)."""
+    from gensss.render.pipeline import FLAT_AREA, _fill_flat
+
+    irr = irradiance(load_scene("globe").with_effects([]), jade)
+    a, v = irr.area, irr.valid
+    assert a[v].min() >= FLAT_AREA * np.median(a[v])
+    row = np.array([[2.0, 2.0, 1e-12, 0.0, 4.0], [1.0, 1.0, 1.0, 1.0, 1.0]])
+    valid = np.array([[True, True, True, True, True], [True, True, True, True, False]])
+    np.testing.assert_array_equal(_fill_flat(row, valid), [[2, 2, 8 / 3, 8 / 3, 4],
+                                                           [1, 1, 1, 1, 1]])
+
+
 def test_texel_areas_cached_per_object(jade):
     """The areas depend on the object only: a second irradiance of the same object (other
     light, other effects) reuses them, identical; another object computes its own."""
