@@ -13,6 +13,11 @@
 - :mod:`~gensss.baselines.budget`: parameters at equal storage (within 5 %), and among
   those, the setting with the lowest RMSE (:func:`best_at_budget`).
 
+Every ``fit_*`` records ``fit_seconds``: the fit's own work, its libraries imported before
+the clock starts (a first import of scikit-learn's k-means cost 1.9 s here, tensorly 0.6 s;
+GenSSS's torch is imported with the package), and plain SVD at the precision GenSSS's own
+rounds use (float32 data in float32).
+
 Examples
 --------
 >>> import numpy as np, gensss as gs

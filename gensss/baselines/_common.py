@@ -47,15 +47,17 @@ def check_float(name: str, v: Any, who: str, *, lo: float = 0.0, strict: bool = 
     return v
 
 
-def values64(data: ScatteringData) -> np.ndarray:
-    """The data as an in-memory, writable float64 (3, N, D) array.
+def values64(data: ScatteringData, *, keep_float32: bool = False) -> np.ndarray:
+    """The data as an in-memory, writable float64 (3, N, D) array (float32 data stay float32
+    with ``keep_float32``: the precision GenSSS's own rank-1 rounds use).
 
     A memory-mapped data set (``load_data`` maps read-only) is read into memory here: torch
     warns on non-writable arrays, and every baseline reads the whole array anyway.
     """
-    v = np.asarray(data.values, dtype=np.float64)
+    dt = np.float32 if keep_float32 and data.values.dtype == np.float32 else np.float64
+    v = np.asarray(data.values, dtype=dt)
     if isinstance(v, np.memmap) or not v.flags.writeable:
-        v = np.array(v, dtype=np.float64, copy=True)
+        v = np.array(v, dtype=dt, copy=True)
     return v
 
 
@@ -67,16 +69,11 @@ def seed_from(rng: Any) -> int:
 def truncated_svd(A: np.ndarray, K: int, *, device: Any = None) -> tuple[np.ndarray, np.ndarray]:
     """Rank-K truncated SVD ``A ≈ F.T @ H``, F (K, N), H (K, D) with the singular values in H.
 
-    Uses the project's ``gensss.factor.rank1_terms`` (K rounds of rank-1 SVD on the
-    residual, the same kernel GenSSS uses) when it exists, else LAPACK's SVD, so that the
-    plain-SVD baseline and GenSSS share one factorization.
+    Uses ``gensss.factor.rank1_terms`` (K rounds of rank-1 SVD on the residual, the kernel
+    GenSSS uses), so that the plain-SVD baseline and GenSSS share one factorization, at the
+    precision and tolerance of ``A``'s dtype (float32: 1e-6; float64: 1e-12).
     """
-    try:
-        from ..factor import rank1_terms
-    except ImportError:
-        rank1_terms = None
-    if rank1_terms is not None:
-        F, H = rank1_terms(A, K, device=device)
-        return np.asarray(F, dtype=np.float64), np.asarray(H, dtype=np.float64)
-    u, s, vt = np.linalg.svd(A, full_matrices=False)
-    return u[:, :K].T.copy(), s[:K, None] * vt[:K]
+    from ..factor import rank1_terms
+
+    F, H = rank1_terms(A, K, device=device)
+    return np.asarray(F, dtype=np.float64), np.asarray(H, dtype=np.float64)

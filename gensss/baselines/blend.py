@@ -628,6 +628,7 @@ class BlendModel(BaseRepresentation):
 def fit_blend(data: ScatteringData, n_bases: int = 8, subset: int = 2, **kw: Any
               ) -> BlendModel:
     """Fit a :class:`BlendModel`; keywords go to :func:`blend_fit`; records ``fit_seconds``."""
+    import sklearn.cluster  # noqa: F401  (imported before the clock: see gensss.baselines)
     t0 = time.perf_counter()
     bases, index, weights, offset, info = blend_fit(data, n_bases, subset, **kw)
     return BlendModel(bases, index, weights, offset, width=data.width, height=data.height,

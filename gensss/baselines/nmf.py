@@ -425,6 +425,7 @@ class NMFModel(BaseRepresentation):
 
 def fit_nmf(data: ScatteringData, rank: int = 5, n_clusters: int = 8, **kw: Any) -> NMFModel:
     """Fit an :class:`NMFModel`; keywords go to :func:`nmf_fit`; records ``fit_seconds``."""
+    import sklearn.cluster  # noqa: F401  (imported before the clock: see gensss.baselines)
     t0 = time.perf_counter()
     profiles, labels, W, H, info = nmf_fit(data, rank, n_clusters, **kw)
     return NMFModel(profiles, labels, W, H, width=data.width, height=data.height,

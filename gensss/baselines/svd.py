@@ -62,7 +62,10 @@ def svd_terms(data: ScatteringData, K: int, *, device: Any = None
     """
     data = check_data(data, "svd_terms")
     K = _check_K(K, data.n_texels, data.n_offsets, "svd_terms")
-    v = values64(data)
+    # float32 data in float32, as GenSSS's own rounds (same precision and tolerance, so the
+    # two fit times compare: in float64 at tol 1e-12, SVD took 2.2x as long for the same
+    # RMSE to 7 digits, jade's G channel at K = 15)
+    v = values64(data, keep_float32=True)
     F = np.empty((3, K, data.n_texels))
     H = np.empty((3, K, data.n_offsets))
     for c in range(3):

@@ -350,6 +350,7 @@ def fit_tucker(data: ScatteringData, rank: int = 20, degree: int = 7, **kw: Any)
 
     Keywords go to :func:`tucker_fit`.
     """
+    import tensorly.decomposition  # noqa: F401  (imported before the clock: see gensss.baselines)
     t0 = time.perf_counter()
     core, factors, coeffs, info = tucker_fit(data, rank, degree, **kw)
     return TuckerModel(core, factors, coeffs, width=data.width, height=data.height,

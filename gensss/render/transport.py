@@ -52,6 +52,14 @@ Fast transports (each equals :func:`gather` to round-off; tests/render/test_tran
   row-normalized intensity and the clamp at 0, per entry in torch, then fold: the
   normalization by the row maximum, the polynomial and the clamp have no convolution form.
 
+What is computed once. Every fast transport keeps, per model and device, the work that does
+not depend on the light (kept with the model, :func:`clear_cache` drops it; no transport
+time includes it): the measured data's offset-major copy, GenSSS's kernel spectra, sparse
+clip correction and values within the range, SVD's and the homogeneous model's spectra, NMF's
+cluster maps and spectra, SubEdit's p(ρ) of every texel and ring. Where that work is the
+whole N·D reconstruction (Tucker, GenSSS without a range or evaluated per entry) it is done
+per call: keeping it would be the measured data's gather.
+
 FFTs are zero-padded (no wrap-around, see ``_Conv``); the default working precision is
 float64. Results of representations whose R' is non-negative are clamped at 0 (FFT round-off
 next to texels that receive nothing is ~1e-16 of max B, of either sign).
@@ -654,8 +662,19 @@ def _gensss_prepare(m: Any, device: Any, dt: torch.dtype, clip: bool = True) -> 
                                  device)
         del srcs, dsts, vals
     F4 = torch.as_tensor(np.asarray(m.F), dtype=dt, device=device).reshape(3, K, H, W)
+    # R' at the offsets within the range (N x n_in a channel): the model's values there,
+    # whatever the light
+    from ..data import radius
+
+    rad = radius(k)
+    Rin = {}
+    for c in range(3):
+        idx = inside[c]
+        if mode[c] != "eval" and len(idx):
+            Tin = Ft[c].T.to(device) @ Ht[c][:, idx].to(device)                # (N, n_in)
+            Rin[c] = t.inverse(Tin, m.genes[c], radius=rad[idx], scale=m.scale[c])
     return {"conv": conv, "Kf": Kf, "inside": inside, "mode": mode, "fft": fft,
-            "offs": offsets(k), "sparse": sparse, "F": F4[fft], "scale": scale}
+            "offs": offsets(k), "sparse": sparse, "F": F4[fft], "scale": scale, "Rin": Rin}
 
 
 def gensss_plan(m: Any, *, device: Any = None, dtype: Any = None) -> list[dict]:
@@ -720,21 +739,14 @@ def _gensss(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch.
     fft = p["fft"]
     if fft:
         acc[fft] = p["conv"](phi[fft, None] * p["F"], p["Kf"], (1,))
-    from ..data import radius
-
-    rad = radius(m.kernel)
-    Ft = torch.as_tensor(np.asarray(m.F), device=device)
-    Ht = torch.as_tensor(np.asarray(m.H), device=device)
     for c in range(3):
         if p["mode"][c] == "eval":
             acc[c] = _fold_rows(m.width, m.height, m.kernel, phi[c:c + 1],
                                 _eval_rows_gensss(m, device, [c]), fresh=True)[0]
             continue
         idx = p["inside"][c]
-        if len(idx):
-            Tin = Ft[c].T @ Ht[c][:, idx]                                   # (N, n_in)
-            Rin = t.inverse(Tin, m.genes[c], radius=rad[idx], scale=m.scale[c])
-            acc[c] += _direct(phi[c], Rin, p["offs"][idx])
+        if c in p["Rin"]:
+            acc[c] += _direct(phi[c], p["Rin"][c], p["offs"][idx])
         if not clip:
             continue
         if c in p["sparse"]:
@@ -863,16 +875,21 @@ def _subedit(m: Any, e: np.ndarray, a: np.ndarray | None, device: Any, dt: torch
     d = offsets(k)
     key2 = d[:, 0] ** 2 + d[:, 1] ** 2                   # exact ring label |d|^2
     rings, first = np.unique(key2, return_index=True)
+
+    def build() -> torch.Tensor:  # p(rho) of every texel and ring: the model's, not the light's
+        # log-profile of each channel at each ring's radius; the channels may have different
+        # sample counts S_c (logp[c, :, :S_c] with that channel's hat basis)
+        L = torch.stack([torch.as_tensor(m.logp[c, :, :S], device=device) @ torch.as_tensor(
+            hat[first].T, device=device)
+            for c, (S, hat) in enumerate(zip(m._S, m._phi, strict=True))])  # (3, N, rings)
+        return torch.exp(L).to(dt).permute(2, 0, 1).reshape(len(rings), 3, H, W)
+
+    P = _cached(m, ("subedit", str(device), dt, _fingerprint(m.logp)), build)
     phi = _phi(e, a, device, dt)
-    # log-profile of each channel at each ring's radius; the channels may have different
-    # sample counts S_c (logp[c, :, :S_c] with that channel's hat basis)
-    L = torch.stack([torch.as_tensor(m.logp[c, :, :S], device=device) @ torch.as_tensor(
-        phi[first].T, device=device) for c, (S, phi) in enumerate(zip(m._S, m._phi, strict=True))
-    ])                                                    # (3, N, n_rings), float64
     acc = torch.zeros((3, H, W), dtype=dt, device=phi.device)
     pad = torch.zeros((3, H + 2 * r, W + 2 * r), dtype=dt, device=phi.device)
     for q, ring in enumerate(rings):
-        p = torch.exp(L[:, :, q]).to(dt).reshape(3, H, W)
+        p = P[q]
         pad[:, r:r + H, r:r + W] = phi * p
         ring_sum = torch.zeros((3, H, W), dtype=dt, device=phi.device)
         for dy, dx in d[key2 == ring]:

@@ -72,3 +72,21 @@ def test_memory_mapped_data(tmp_path, data):
     m = fit_svd(d, K=2)
     np.testing.assert_allclose(m.reconstruct(), fit_svd(data, K=2).reconstruct(),
                                rtol=0, atol=1e-14)
+
+
+def test_float32_data_are_factorized_as_gensss_rounds_them():
+    """Plain SVD runs GenSSS's own rounds at GenSSS's precision: float32 data in float32 at
+    tolerance 1e-6 (in float64 at 1e-12 it took 2.2x as long for the same RMSE to 7 digits,
+    so the fit times of chapter 11 did not compare), float64 data in float64."""
+    from gensss.factor import rank1_terms
+
+    d = planted(3)
+    d32 = gs.ScatteringData(d.values.astype(np.float32), width=W, height=H, kernel=5)
+    for data in (d, d32):
+        m = fit_svd(data, K=2)
+        for c in range(3):
+            F, H_ = rank1_terms(np.asarray(data.values[c]), 2)
+            np.testing.assert_array_equal(m.F[c], np.asarray(F, dtype=np.float64))
+            np.testing.assert_array_equal(m.H[c], np.asarray(H_, dtype=np.float64))
+    # (float32 rounds: the rank-3 data fitted at K = 3 to float32's precision, not 1e-12)
+    assert rel_max(fit_svd(d32, K=3).reconstruct(), d32.values) < 1e-5
