@@ -253,6 +253,16 @@ def label_points(ax, labels: Any, xy: Any, *, offset=(3, 3), **text_kw: Any) -> 
     return placed
 
 
+def draw_front(ax, xs: Any, ys: Any, **line_kw: Any) -> None:
+    """A Pareto front as a staircase through its points (sorted by cost ``xs``): the best
+    accuracy reachable at a cost is the last front point's until the next one (a straight
+    segment between two points promised trade-offs in between that no method reaches)."""
+    order = np.argsort(np.asarray(xs, float), kind="stable")
+    xs, ys = np.asarray(xs, float)[order], np.asarray(ys, float)[order]
+    if len(xs) > 1:
+        ax.step(xs, ys, where="post", **{"label": "Pareto front", **line_kw})
+
+
 def _fig_ax(ax, *, width=WIDTH, height=None):
     if ax is not None:
         return ax.figure, ax

@@ -21,6 +21,7 @@ from ._style import (
     _hwc,
     _input_scale,
     _rc,
+    draw_front,
     figure,
     label_points,
     material_label,
@@ -251,9 +252,8 @@ def psnr_vs_time(points: Sequence[Mapping], *, x: str = "transport",
         fr = [p for p in points if p["label"] in set(front)]
         fr.sort(key=lambda p: p[x])
         line = [p for p in fr if np.isfinite(p["psnr"])]
-        if len(line) > 1:
-            ax.plot([p[x] for p in line], [p["psnr"] for p in line], "-", color="0.5", lw=0.8,
-                    zorder=0, label="Pareto front")
+        draw_front(ax, [p[x] for p in line], [p["psnr"] for p in line], color="0.5", lw=0.8,
+                   zorder=0)
         if len(finite) < len(points):
             ax.axhline(top, ls=":", lw=0.8, color="0.5", zorder=0)
             ax.annotate("PSNR ∞ (identical to the reference)", (0.01, top),

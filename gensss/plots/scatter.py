@@ -14,6 +14,7 @@ from ._style import (
     SERIES_COLOURS,
     _fig_ax,
     _rc,
+    draw_front,
     label_points,
     method_colour,
     scale_badge,
@@ -72,8 +73,8 @@ def accuracy_vs_time(points: Any, *, xlabel: str = "fit time (s)", ylabel: str =
                     label=lab)
         if front and len(rows) > 1:
             fr = pareto_front([{"t": t, "e": e} for _, t, e in rows], "t", "e")
-            ax.plot([p["t"] for p in fr], [p["e"] for p in fr], "-", color="0.6", lw=0.8,
-                    zorder=0, label="Pareto front")
+            draw_front(ax, [p["t"] for p in fr], [p["e"] for p in fr], color="0.6", lw=0.8,
+                       zorder=0)
         if rows:
             ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0),
                       borderaxespad=0.0)
@@ -130,8 +131,8 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
                 labels += [(p["label"], (xx, yy)) for p, xx, yy in zip(mp, xs, ys, strict=True)]
         if front and len(pts) > 1:
             fr = pareto_front(pts, x)
-            ax.plot([p[x] / div for p in fr], [p["rmse"] for p in fr], "--", color="0.4",
-                    lw=1.0, zorder=0, label="Pareto front")
+            draw_front(ax, [p[x] / div for p in fr], [p["rmse"] for p in fr], ls="--",
+                       color="0.4", lw=1.0, zorder=0)
         if pts:
             ax.set_xscale("log")
             if all(p["rmse"] > 0 for p in pts):

@@ -168,6 +168,8 @@ def test_accuracy_vs_time_labels_and_front():
     assert len({ln.get_marker() for ln in ax.lines if ln.get_label() in pts}) == len(pts)
     front = [ln for ln in ax.lines if ln.get_label() == "Pareto front"][0]
     assert list(front.get_xdata()) == [0.5, 2.0]  # NMF is dominated
+    # a staircase: no straight segment promising trade-offs no method reaches
+    assert front.get_drawstyle() == "steps-post"
     _render(fig)
     assert "0.5" in {t.get_text() for t in ax.get_xticklabels()}
     assert not any(t.get_text() for t in ax.get_xminorticklabels())

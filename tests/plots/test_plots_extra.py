@@ -239,6 +239,7 @@ def test_cost_scatter_front_matches_pareto():
     assert len(front) == 1
     np.testing.assert_allclose(front[0].get_xdata(), [0.01, 1, 2])     # MB of 2^20 bytes
     np.testing.assert_allclose(front[0].get_ydata(), [0.9, 0.5, 0.2])
+    assert front[0].get_drawstyle() == "steps-post"
     assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
     fig = plots.cost_scatter(pts, x="seconds", scale="smoke")
     front = [ln for ln in fig.axes[0].lines if ln.get_label() == "Pareto front"][0]
