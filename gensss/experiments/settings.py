@@ -103,7 +103,12 @@ _COMMON = dict(kmax=20, svd_K=(1, 2, 5, 10, 15), tucker=((20, 7), (30, 4)),
                gensss_K_fig13=10,
                # profile blending's (n_bases, subset) sizes for Table 3 and the Pareto
                # fronts: 7, 11, 15, 23 and 35 doubles per texel (GenSSS K = 5: ~15)
-               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)))
+               blend_sizes=((8, 1), (8, 2), (16, 3), (32, 5), (64, 8)),
+               # Chapter 11's fit times: the points that can decide (none beats them in
+               # RMSE at a third of their single-run time: the same fit's seconds differed
+               # by up to 2x between builds, 54 % of settings by more than 1.6x) fitted again
+               # this many rounds, interleaved, on one process (comparison.ch11_cost.retimed)
+               time_rounds=5, retime_within=3.0)
 
 _RENDER = dict(
     scenes={"artificial_stone": "torus", "chessboard_8x8": "plane", "chessboard_4x4": "plane",
@@ -159,7 +164,7 @@ SECTIONS: dict[str, dict[str, dict]] = {
                       subedit_kw={}, pareto=paper.TABLE3_MATERIALS, threads=1,
                       table3_nmf_ranks=tuple(range(1, 13)),
                       table3_subedit_samples=tuple(range(1, 9)),
-                      blend_sizes=((8, 1), (16, 3), (32, 5))),
+                      blend_sizes=((8, 1), (16, 3), (32, 5)), time_rounds=2),
         "standard": dict(_COMMON, crop=None, search_rows=128,
                          ga_options={"max_generations": 40}, tucker_kw={},
                          nmf_kw={"tol": 1e-4, "max_iter": 3000, "n_init": 1}, subedit_kw={},

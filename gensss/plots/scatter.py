@@ -104,7 +104,9 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
     Parameters
     ----------
     points : sequence of mappings
-        Keys ``method``, ``label``, ``rmse`` and ``x`` (e.g. ``bytes`` or ``seconds``).
+        Keys ``method``, ``label``, ``rmse`` and ``x`` (e.g. ``bytes`` or ``seconds``);
+        ``x + "_max"`` where the cost was measured over rounds (the point is the fastest, a
+        bar reaches the slowest).
         Points of one method are joined in the order given (their sizes, say, so that a
         noisy fit time does not zigzag the line); with ``front=True`` the Pareto front over
         all points (no point both cheaper and more accurate) is drawn dashed. Points whose
@@ -127,6 +129,11 @@ def cost_scatter(points: Sequence[Mapping], *, x: str = "bytes", xlabel: str | N
             ys = np.array([p["rmse"] for p in mp])
             ax.plot(xs, ys, "-", marker=METHOD_MARKERS.get(m, "o"), ms=4, lw=0.9,
                     color=method_colour(m, i), label=m)
+            # a cost measured over several rounds: its fastest (the point) to its slowest
+            hi = np.array([p.get(f"{x}_max", p[x]) for p in mp]) / div
+            if (hi > xs).any():
+                ax.errorbar(xs, ys, xerr=[np.zeros_like(xs), hi - xs], fmt="none", lw=0.7,
+                            capsize=1.5, color=method_colour(m, i))
             if annotate and len(mp) <= 6:
                 labels += [(p["label"], (xx, yy)) for p, xx, yy in zip(mp, xs, ys, strict=True)]
         if front and len(pts) > 1:

@@ -377,6 +377,17 @@ def test_accuracy_cost_points():
     # plain SVD is the optimal rank-K approximation: its RMSE never rises with K
     svd = [p["rmse"] for p in pts if p["method"] == "SVD"]
     assert np.all(np.diff(svd) <= 1e-12 * svd[0])
+    # the points that can decide were fitted again, time_rounds rounds each: their seconds
+    # are the fastest round (the single run kept beside), the others keep their single run
+    from gensss.experiments.comparison.ch11_cost import deciding
+
+    again = [p for p in pts if "seconds_rounds" in p]
+    single = [dict(p, seconds=p.get("seconds_single", p["seconds"])) for p in pts]
+    assert len(again) == len(deciding(single, s["retime_within"])) > 0
+    for p in again:
+        assert len(p["seconds_rounds"]) == s["time_rounds"]
+        assert p["seconds"] == min(p["seconds_rounds"]) and p["seconds_max"] == max(
+            p["seconds_rounds"]) and p["seconds_single"] > 0
     front = C.pareto_front(pts)
     assert front and all(q in pts for q in front)
 
@@ -389,26 +400,45 @@ def test_cheapest():
     assert C.cheapest(pts, 2.0) is pts[1] and C.cheapest(pts, 0.1) is None
 
 
-def test_cheapest_in_time_names_every_point_within_the_timing_noise():
+def test_cheapest_in_time_names_every_point_the_rounds_do_not_tell_apart():
     # Chapter 11's "least fit time" flipped between profile blending n=8,m=1 and n=8,m=2
-    # from build to build (0.146 s and 0.152 s, then the other way round): both are named,
-    # in an order that does not depend on their seconds.
-    # One point per method, its tied setting of least storage (exact, unlike the seconds).
-    pts = [{"method": "blend", "label": "m=2", "seconds": 0.152, "rmse": 0.9, "bytes": 20},
-           {"method": "blend", "label": "m=1", "seconds": 0.146, "rmse": 1.0, "bytes": 10},
-           {"method": "GenSSS", "label": "K=6", "seconds": 0.2, "rmse": 0.45, "bytes": 60},
-           {"method": "GenSSS", "label": "K=5", "seconds": 0.19, "rmse": 0.5, "bytes": 50},
-           {"method": "Tucker", "label": "T=9", "seconds": 0.146 * C.TIME_NOISE * 1.01,
-            "rmse": 0.5, "bytes": 5},
+    # from build to build: now each point has its fastest and slowest of several rounds,
+    # and a point ties the fastest where its fastest round is not slower than the fastest
+    # point's slowest; one point per method, its tied setting of least storage (exact,
+    # unlike the seconds), in an order that does not depend on their seconds.
+    pts = [{"method": "blend", "label": "m=2", "seconds": 0.152, "seconds_max": 0.17,
+            "rmse": 0.9, "bytes": 20},
+           {"method": "blend", "label": "m=1", "seconds": 0.146, "seconds_max": 0.16,
+            "rmse": 1.0, "bytes": 10},
+           {"method": "GenSSS", "label": "K=6", "seconds": 0.2, "seconds_max": 0.21,
+            "rmse": 0.45, "bytes": 60},
+           {"method": "GenSSS", "label": "K=5", "seconds": 0.155, "seconds_max": 0.2,
+            "rmse": 0.5, "bytes": 50},
+           {"method": "Tucker", "label": "T=9", "seconds": 0.161, "seconds_max": 0.3,
+            "rmse": 0.5, "bytes": 5},   # its fastest round 0.161 > 0.16: told apart
            {"method": "SVD", "label": "K=9", "seconds": 0.01, "rmse": 3.0, "bytes": 1}]
     tied = C.cheapest_in_time(pts, 1.0)
     assert [(p["method"], p["label"]) for p in tied] == [("GenSSS", "K=5"), ("blend", "m=1")]
-    swapped = [dict(p, seconds={0.152: 0.146, 0.146: 0.152}.get(p["seconds"], p["seconds"]))
-               for p in pts]
+    swap = {0.152: 0.146, 0.146: 0.152, 0.17: 0.16, 0.16: 0.17}   # the two blends' rounds
+    swapped = [dict(p, **{k: swap.get(p[k], p[k]) for k in ("seconds", "seconds_max")
+                          if k in p}) for p in pts]
     assert [(p["method"], p["label"]) for p in C.cheapest_in_time(swapped, 1.0)] == [
         ("GenSSS", "K=5"), ("blend", "m=1")]
     assert [p["label"] for p in C.cheapest_in_time(pts, 0.46)] == ["K=6"]  # alone: clear
     assert C.cheapest_in_time(pts, 0.1) == []
+    # single runs (no seconds_max): only equal times tie
+    single = [{k: v for k, v in p.items() if k != "seconds_max"} for p in pts]
+    assert [p["label"] for p in C.cheapest_in_time(single, 1.0)] == ["m=1"]
+
+
+def test_deciding_points_are_those_no_point_beats_at_a_third_of_their_time():
+    from gensss.experiments.comparison.ch11_cost import deciding
+
+    pts = [{"rmse": 1.0, "seconds": 1.0}, {"rmse": 1.0, "seconds": 2.9},   # within 3x: kept
+           {"rmse": 1.2, "seconds": 3.1},                                  # beaten at < 1/3
+           {"rmse": 0.5, "seconds": 10.0}, {"rmse": 0.6, "seconds": 40.0}]
+    assert deciding(pts, 3.0) == [0, 1, 3]
+    assert deciding(pts, 1.0) == [0, 3]
 
 
 def test_pareto_front_hand_made():

@@ -240,11 +240,18 @@ def test_cost_scatter_front_matches_pareto():
     np.testing.assert_allclose(front[0].get_xdata(), [0.01, 1, 2])     # MB of 2^20 bytes
     np.testing.assert_allclose(front[0].get_ydata(), [0.9, 0.5, 0.2])
     assert front[0].get_drawstyle() == "steps-post"
+    assert not ax.collections  # no rounds: no bars
     assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
     fig = plots.cost_scatter(pts, x="seconds", scale="smoke")
     front = [ln for ln in fig.axes[0].lines if ln.get_label() == "Pareto front"][0]
     # the homogeneous model's 0 s cannot sit on a log axis: it is left out, not hidden
     np.testing.assert_allclose(front.get_xdata(), [0.1, 0.2, 3.0])
+    # times over rounds: a bar from the fastest (the point) to the slowest
+    pts[1]["seconds_max"] = 4.5
+    ax = plots.cost_scatter(pts, x="seconds", scale="smoke").axes[0]
+    (bars,) = [c for c in ax.collections if len(c.get_segments())]
+    seg = [s for s in bars.get_segments() if s[0][0] != s[1][0]]
+    np.testing.assert_allclose(seg, [[[3.0, 0.2], [4.5, 0.2]]])
     assert _png(plots.cost_scatter([], scale="smoke"))
 
 

@@ -46,7 +46,6 @@ from .ch10_homogeneous import homogeneous
 from .ch11_cost import accuracy_cost
 from .common import (
     METHOD_LABELS,
-    TIME_NOISE,
     cheapest,
     cheapest_in_time,
     comparison_data,
@@ -60,7 +59,7 @@ from .common import (
 )
 
 __all__ = ["METHOD_LABELS", "crop", "comparison_data", "nmf_rank_at_paper_geometry",
-           "pareto_front", "cheapest", "cheapest_in_time", "TIME_NOISE", "cut_fraction",
+           "pareto_front", "cheapest", "cheapest_in_time", "cut_fraction",
            "interior_rows", "fit_representation",
            "evaluate", "fig7", "fig8", "rank1_vs_svd", "k_sweep", "responses", "albedos", "table3",
            "homogeneous", "accuracy_cost", "CHAPTERS", "common", "ch06_baselines",

@@ -1,26 +1,34 @@
 """Chapter 11, "What accuracy costs": every representation and size of chapters 6-10 as a
 point (storage, fit seconds, RMSE) per material, with the Pareto fronts.
 
-- :func:`accuracy_cost` -- the points.
+- :func:`accuracy_cost` -- the points, the fit times of those that can decide measured again
+  (:func:`retimed`).
 - :func:`findings` -- the points with what they show: who is on each front, what each
   accuracy costs at the least (the paper makes no claim here, so there are no verdicts).
 """
 
 from __future__ import annotations
 
+import numpy as np
+
 from ... import scale as _scale
+from ..cache import cached_json
 from .common import (
     METHOD_LABELS,
     cheapest,
     cheapest_in_time,
     comparison_data,
     comparison_settings,
+    dkey,
     evaluated,
+    gensss_kwargs,
+    limited,
+    method_kwargs,
     nmf_rank_at_paper_geometry,
     pareto_front,
 )
 
-__all__ = ["accuracy_cost", "findings", "PRICE_K"]
+__all__ = ["accuracy_cost", "retimed", "deciding", "findings", "PRICE_K"]
 
 #: The GenSSS sizes whose RMSE the "what an accuracy costs" table prices.
 PRICE_K = (1, 2, 5, 10, 20)
@@ -34,7 +42,9 @@ def accuracy_cost(scale: str | None = None, materials=None) -> dict:
     at the paper's geometry), SubEdit at ``subedit_samples``, profile blending (Yatagawa et
     al. 2020; not in the paper) at ``blend_sizes`` and the homogeneous model.
     Returns ``{"scale", "materials": {name: [{"method", "label", "bytes", "seconds",
-    "rmse", "cr_inv"}]}}``.
+    "rmse", "cr_inv", "kind", "params"}]}}``; the points of :func:`deciding` have their
+    ``seconds`` from :func:`retimed` (the fastest of its rounds), with ``seconds_max`` (the
+    slowest), ``seconds_rounds`` and ``seconds_single`` (the fit's own record, one run).
     """
     sc = _scale.current(scale)
     s = comparison_settings(sc)
@@ -56,9 +66,84 @@ def accuracy_cost(scale: str | None = None, materials=None) -> dict:
         pts = []
         for method, label, params in plan:
             e = evaluated(n, method, sc, **params)
-            pts.append({"method": METHOD_LABELS[method], "label": label, **e})
+            pts.append({"method": METHOD_LABELS[method], "label": label, **e, "kind": method,
+                        "params": params})
+        rt = retimed(n, sc, pts)
+        for i, rounds in zip(rt["points"], rt["seconds"], strict=True):
+            p = pts[i]
+            p.update(seconds_single=p["seconds"], seconds=min(rounds), seconds_max=max(rounds),
+                     seconds_rounds=list(rounds))
         out[n] = pts
     return {"scale": sc, "materials": out}
+
+
+def deciding(points, within: float) -> list[int]:
+    """The indices of the points that no other point beats in RMSE (at most theirs) at less
+    than ``1/within`` of their fit time: those that may lie on the fit-time front, or be the
+    fastest to reach some accuracy, if their single-run times are off by up to ``within``x."""
+    return [i for i, p in enumerate(points)
+            if not any(q["rmse"] <= p["rmse"] and within * q["seconds"] < p["seconds"]
+                       for q in points)]
+
+
+def retimed(name: str, sc: str, points) -> dict:
+    """The fit times of :func:`deciding` points measured again, cached: ``time_rounds`` rounds
+    (comparison settings) of every such fit, in a new random order each round, on one process
+    and on the settings' threads, after one untimed fit of each method (first calls of a
+    library and first touches of memory cost up to 2x: profile blending 0.47 s, then 0.27 s).
+    GenSSS is one K_max fit a round (its K = 1..K_max times are the search plus the first K
+    rounds), its seed that of the cached fit, so every round computes the same model.
+
+    Returns ``{"points": indices into points, "seconds": [[one per round], ...]}``.
+    """
+    from ... import baselines
+    from ...fit import fit
+
+    s = comparison_settings(sc)
+    idx = deciding(points, s["retime_within"])
+    jobs = list(dict.fromkeys((points[i]["kind"], tuple(sorted(points[i]["params"].items())))
+                              if points[i]["kind"] != "gensss" else ("gensss", ())
+                              for i in idx))
+    R = int(s["time_rounds"])
+    key = {"kind": "comparison.retime", "data": dkey(name, sc), "rounds": R,
+           "jobs": [[k, [list(kv) for kv in p],
+                     gensss_kwargs(sc) if k == "gensss" else method_kwargs(k, sc, dict(p))]
+                    for k, p in jobs]}
+
+    def compute():
+        data = comparison_data(name, sc)
+        gkw = gensss_kwargs(sc)
+
+        def run(kind, params, first=False):
+            if kind == "gensss":
+                m = fit(data, **(dict(gkw, K=1, ga_options={"max_generations": 2}) if first
+                                 else gkw))
+                return [m.fit_seconds - float(m.round_seconds[K:].sum())
+                        for K in range(1, m.K + 1)]
+            return baselines.fit(kind, data, **method_kwargs(kind, sc, dict(params))).fit_seconds
+
+        for kind in dict.fromkeys(k for k, _ in jobs):  # warm-up: one setting of each
+            run(kind, next(p for k, p in jobs if k == kind), first=True)
+        order = np.random.default_rng(s["rng"])
+        times: list[list] = [[] for _ in jobs]
+        for _ in range(R):
+            for j in order.permutation(len(jobs)):
+                times[j].append(run(*jobs[j]))
+        return {"jobs": [[k, [list(kv) for kv in p]] for k, p in jobs], "times": times}
+
+    res = cached_json(key, limited(sc, compute), name=f"{name}-retime", scale=sc)
+    where = {(k, tuple(tuple(kv) for kv in p)): t
+             for (k, p), t in zip(res["jobs"], res["times"], strict=True)}
+    secs = []
+    for i in idx:
+        p = points[i]
+        if p["kind"] == "gensss":
+            K = int(p["params"]["K"])
+            secs.append([float(r[K - 1]) for r in where[("gensss", ())]])
+        else:
+            secs.append([float(t) for t in where[(p["kind"],
+                                                  tuple(sorted(p["params"].items())))]])
+    return {"points": idx, "seconds": secs}
 
 
 def findings(scale: str | None = None) -> dict:
@@ -70,11 +155,13 @@ def findings(scale: str | None = None) -> dict:
     "K", "target", "least_storage", "least_time", "least_time_tied"}] (for GenSSS's RMSE
     at each K of :data:`PRICE_K`, the cheapest point reaching it in storage and in fit time,
     see :func:`gensss.experiments.comparison.common.cheapest`, and the points whose fit
-    times are within the timing noise of the least, which a single run cannot rank:
+    times the rounds do not tell apart from the least:
     :func:`~gensss.experiments.comparison.common.cheapest_in_time`), ``steps`` {material:
     {"rmse_gain", "storage", "time"}} (GenSSS K = 1 to K = 5: how much lower the RMSE
-    and how many times the storage and fit time) and ``verdicts`` (none: the paper has
-    no such claim).
+    and how many times the storage and fit time), ``timing`` (how the fit times were
+    measured: ``rounds``, ``points`` fitted again of ``of``, the median and largest ratio
+    of a point's slowest to fastest round, and of its single run to its fastest round) and
+    ``verdicts`` (none: the paper has no such claim).
     """
     sc = _scale.current(scale)
     ac = accuracy_cost(sc)
@@ -98,5 +185,15 @@ def findings(scale: str | None = None) -> dict:
             a, b = g["K=1"], g["K=5"]
             steps[n] = {"rmse_gain": a["rmse"] / b["rmse"], "storage": b["bytes"] / a["bytes"],
                         "time": b["seconds"] / a["seconds"]}
+    again = [p for pts in mats.values() for p in pts if "seconds_rounds" in p]
+    spread = [p["seconds_max"] / p["seconds"] for p in again if p["seconds"] > 0]
+    off = [p["seconds_single"] / p["seconds"] for p in again if p["seconds"] > 0]
+    timing = {"rounds": int(comparison_settings(sc)["time_rounds"]), "points": len(again),
+              "of": sum(map(len, mats.values())),
+              "within": float(comparison_settings(sc)["retime_within"]),
+              "spread_median": float(np.median(spread)) if spread else float("nan"),
+              "spread_max": max(spread, default=float("nan")),
+              "single_median": float(np.median(off)) if off else float("nan"),
+              "single_range": (min(off, default=float("nan")), max(off, default=float("nan")))}
     return dict(ac, front=front, gensss_owns_storage_front=owns, price=price, steps=steps,
-                verdicts=[])
+                timing=timing, verdicts=[])

@@ -27,7 +27,7 @@ __all__ = ["METHOD_LABELS", "comparison_settings", "crop", "cut_fraction", "inte
            "comparison_data", "geometry_here", "fit_representation", "evaluate", "evaluated",
            "gensss_sweep", "blend_at_budget", "best_at_budget", "screen_settings",
            "nmf_rank_at_paper_geometry",
-           "cheapest", "cheapest_in_time", "TIME_NOISE", "pareto_front", "verdict", "tolerance",
+           "cheapest", "cheapest_in_time", "pareto_front", "verdict", "tolerance",
            "thread_limit"]
 
 
@@ -353,12 +353,6 @@ def nmf_rank_at_paper_geometry(name: str, K: int = 5, n_clusters: int = 8):
     return match_storage("nmf", (W, H, k), gensss_bytes(W, H, k, K), n_clusters=n_clusters)
 
 
-#: How far apart two fit times must be to rank them: the same fit's seconds differ by up
-#: to 1.55x between two `make book` runs on this machine (chessboard_4x4's profile blending
-#: n=8, m=2: 0.544 s and 0.844 s, two chapters computing side by side on 2 shared cores).
-TIME_NOISE = 1.6
-
-
 def cheapest(points, target: float, x: str = "bytes") -> dict | None:
     """The point with the smallest ``x`` among those with RMSE <= ``target`` (ties: the
     lower RMSE), or None: what reaching that accuracy costs at the least."""
@@ -367,19 +361,20 @@ def cheapest(points, target: float, x: str = "bytes") -> dict | None:
 
 
 def cheapest_in_time(points, target: float) -> list[dict]:
-    """The methods whose fit reaching RMSE <= ``target`` takes within :data:`TIME_NOISE` of
-    the least fit time: for each, its tied setting of least storage (bytes are exact, seconds
-    are not: GenSSS K = 5..14 of one nested fit, or profile blending m = 1 and m = 2, are
-    not told apart by their seconds), sorted by method (not by seconds: which one is the
-    fastest changes from run to run). One point where the least time is clear; [] where none
-    reaches the target."""
+    """The methods whose fit reaching RMSE <= ``target`` is not told apart from the least
+    fit time: those whose fastest round (``seconds``) is at most the slowest round
+    (``seconds_max``; a single run: its ``seconds``) of the fastest point, each at its tied
+    setting of least storage (bytes are exact, seconds are not: GenSSS K = 5..14 of one
+    nested fit are not told apart by their seconds), sorted by method. One point where the
+    least time is clear; [] where none reaches the target."""
     ok = _reaching(points, target, "seconds")
     if not ok:
         return []
-    least = min(p["seconds"] for p in ok)
+    best = min(ok, key=lambda p: p["seconds"])
+    top = best.get("seconds_max", best["seconds"])
     per: dict = {}
     for p in sorted(ok, key=lambda p: (p["bytes"], p["label"])):
-        if p["seconds"] <= TIME_NOISE * least:
+        if p["seconds"] <= top:
             per.setdefault(p["method"], p)
     return [per[m] for m in sorted(per)]
 
