@@ -298,10 +298,19 @@ def _ga_optimum(scale: str) -> list[dict]:
             f"paper's population of {10 * len(m['x'])}; the chapter's own run "
             f"{'is' if gap <= 1.0 else 'is not'}: {gap:+.2f} % ({m['seconds']:.2g} s, "
             f"{m['evaluations']} evaluations)")
+    from scipy.stats import binomtest
+
+    # more than half of the runs within 1 %, at 5 % significance (one-sided binomial test
+    # against a coin): 5 of 6 runs (p = 0.11) do not establish it, 6 of 6 (p = 0.016) do
+    p_most = binomtest(found, runs, 0.5, alternative="greater").pvalue
+    p_few = binomtest(found, runs, 0.5, alternative="less").pvalue
+    verdict = REPRODUCED if p_most < 0.05 else NOT_REPRODUCED if p_few < 0.05 else \
+        NOT_MEASURABLE
     rows.append(row("the GA finds the optimum of the transformation's genes",
-                    "converges (no number)", ours,
-                    REPRODUCED if 2 * found > runs else NOT_REPRODUCED, src,
-                    base + "; decided over the seeded runs (more than half within 1 %); the "
+                    "converges (no number)", ours, verdict, src,
+                    base + "; decided over the seeded runs: more than half within 1 % at 5 % "
+                    f"significance (one-sided binomial test, p = {p_most:.2g}; fewer than "
+                    f"half: p = {p_few:.2g}; else too few runs to tell); the "
                     "sweep's runs besides the chapter's: " + ", ".join(
                         f"population {s['population']}: {s['found']}/{s['runs']} runs within "
                         f"1 % ({s['seconds']:.2g} s a run)" for s in sweep)))

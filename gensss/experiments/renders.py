@@ -113,8 +113,8 @@ CLIP_P = 0.01
 #: "GenSSS ≈ SubEdit" in Table 4's ordering: their transport seconds within this factor of
 #: each other (the paper's differ by 1-4 %; ours are milliseconds on a shared machine).
 SIMILAR_TIME = 1.5
-#: The homogeneous model's image equals that of its homogeneous data G' (the paper's "RMSE
-#: = 0", in the image) when the PSNR between them is at least this: both go through a
+#: The image of the rank-1 SVD of the homogeneous data G' equals that of G' (the paper's
+#: "RMSE = 0", in the image) when the PSNR between them is at least this: both go through a
 #: float32 texture (about 7 digits, ~140 dB), and 60 dB is far below any visible change.
 HOMOGENEOUS_PSNR = 60.0
 
@@ -176,13 +176,18 @@ def _homogeneous_data(material: str, scale: str) -> ScatteringData:
 
 def representation(material: str, method: str, scale: str | None = None, **params):
     """What transports the light: ``"measured"`` (the comparison data), ``"homogeneous_data"``
-    (the homogeneous data G' itself, transported by the direct gather) or a cached fit of
+    (the homogeneous data G' itself, transported by the direct gather), ``"homogeneous_rank1"``
+    (the rank-1 SVD f_1 h_1 of G', Sect. 6's representation) or a cached fit of
     :func:`gensss.experiments.comparison.common.fit_representation`."""
     sc = _scale.current(scale)
     if method == "measured":
         return comparison_data(material, sc)
     if method == "homogeneous_data":
         return _homogeneous_data(material, sc)
+    if method == "homogeneous_rank1":  # Sect. 6: "we represent it with a rank-1 ... SVD"
+        from ..baselines import fit_svd
+
+        return fit_svd(_homogeneous_data(material, sc), K=1)
     return fit_representation(material, method, sc, **params)
 
 
@@ -253,7 +258,7 @@ def _method_key(material: str, method: str, sc: str, params: dict) -> dict:
     if method == "gensss":
         return {"gensss": gensss_kwargs(sc), "K": int(params.get("K", comparison_settings(
             sc)["kmax"]))}
-    if method in ("measured", "homogeneous_data"):
+    if method in ("measured", "homogeneous_data", "homogeneous_rank1"):
         return {}
     return {"params": method_kwargs(method, sc, params)}
 
@@ -265,8 +270,8 @@ def rendered(material: str, method: str = "measured", scale: str | None = None, 
     Parameters
     ----------
     material : str
-    method : {'measured', 'homogeneous_data', 'gensss', 'svd', 'tucker', 'nmf', 'subedit',
-        'homogeneous'}
+    method : {'measured', 'homogeneous_data', 'homogeneous_rank1', 'gensss', 'svd', 'tucker',
+        'nmf', 'subedit', 'homogeneous'}
     scene : str, optional
         Default: the material's scene of the render settings.
     effects : sequence of str, optional
@@ -783,9 +788,11 @@ def fig14(scale: str | None = None, K: int = 5) -> dict:
 
 
 def fig16_renders(scale: str | None = None) -> dict:
-    """Fig. 16's renders: per material of ``fig16``, the homogeneous model g(d), its
-    homogeneous data G' (direct gather) and the measured heterogeneous reference, same
-    irradiance and seed: the model against G' (the paper's "RMSE = 0", in the image) and
+    """Fig. 16's renders: per material of ``fig16``, the homogeneous model g(d), the rank-1
+    SVD f_1 h_1 of its homogeneous data G' (what Sect. 6 stores), G' itself (direct gather)
+    and the measured heterogeneous reference, same irradiance and seed: the rank-1 SVD
+    against G' (the paper's "RMSE = 0 ... as h_1(d) mostly equals g(d)", in the image), the
+    model g(d) against G' (the same numbers by construction: a check of the transport) and
     against the heterogeneous material (what the conversion gives up)."""
     sc = _scale.current(scale)
     out = {}
@@ -793,9 +800,10 @@ def fig16_renders(scale: str | None = None) -> dict:
         ref = rendered(n, "measured", sc)
         hom = rendered(n, "homogeneous", sc)
         gd = rendered(n, "homogeneous_data", sc)
+        r1 = rendered(n, "homogeneous_rank1", sc)
         out[n] = {"scene": ref["scene"], "reference": ref["image"], "model": hom["image"],
                   "vs_homogeneous_data": metrics(gd, hom), "vs_measured": metrics(ref, hom),
-                  "paper": FIG16[n]}
+                  "rank1_vs_homogeneous_data": metrics(gd, r1), "paper": FIG16[n]}
     return {"scale": sc, "materials": out}
 
 
@@ -899,18 +907,24 @@ def transport_rounds(material: str, scene: str, plan: dict, scale: str) -> dict:
 
 
 def table4_ordering(rows) -> dict:
-    """Table 4's ordering "measured < GenSSS ≈ SubEdit < Peers et al." on the mean over
-    materials of the transport ratios to GenSSS (the stage whose work differs): measured
-    below 1, SubEdit within :data:`SIMILAR_TIME` of GenSSS, Peers et al. above both."""
-    m = {k: float(np.mean([r["ratio_transport"][k] for r in rows]))
-         for k in ("measured", "nmf", "subedit", "gensss")}
+    """Table 4's ordering "measured < GenSSS ≈ SubEdit < Peers et al." on the geometric mean
+    over materials of the transport ratios to GenSSS (the stage whose work differs; ratios
+    average geometrically: the arithmetic mean let one material's 4x outweigh another's
+    0.2x): measured below 1, SubEdit within :data:`SIMILAR_TIME` of GenSSS, Peers et al.
+    above both. ``frame_ratio``: the same mean of the whole frames' ratios."""
+    def gmean(key, k):
+        return float(np.exp(np.mean([np.log(r[key][k]) for r in rows])))
+
+    m = {k: gmean("ratio_transport", k) for k in ("measured", "nmf", "subedit", "gensss")}
+    frame = {k: gmean("ratio_total", k) for k in m} if all("ratio_total" in r for r in rows) \
+        else {}
     checks = {"measured_fastest": m["measured"] < 1.0 and m["measured"] < m["subedit"],
               "gensss_like_subedit": 1 / SIMILAR_TIME <= m["subedit"] <= SIMILAR_TIME,
               "peers_slowest": m["nmf"] > max(1.0, m["subedit"])}
     said = {"measured_fastest": "measured below GenSSS and SubEdit",
             "gensss_like_subedit": f"SubEdit within {SIMILAR_TIME}× of GenSSS",
             "peers_slowest": "Peers et al. above both"}
-    return {"mean_ratio": m, "checks": checks, "ok": all(checks.values()),
+    return {"mean_ratio": m, "frame_ratio": frame, "checks": checks, "ok": all(checks.values()),
             "said": ", ".join(f"{said[k]}: {'yes' if v else 'no'}" for k, v in checks.items())}
 
 
@@ -991,14 +1005,19 @@ def time_findings(scale: str | None = None) -> dict:
     order = table4_ordering(t4["rows"])
     fl, ft, fc = ks["fit_transport_linear"], ks["fit_transport"], ks["fit_transport_cost"]
     rows = [_ledger.row(
-        "Fig. 9d: render time grows linearly with K", "linear (no fit printed)",
+        "Fig. 9d: render time grows linearly with K (here: the transport)",
+        "linear (no fit printed)",
         f"the transport: {1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f}; the whole "
         f"frame: R² = {ks['fit_total']['r2']:.3f} (the shared stages do not grow with K)",
         verdict(fl["r2"] >= LINEAR_R2), src + "k_sweep_renders",
-        f"R² ≥ {LINEAR_R2} on the transport, the only stage whose work grows with K, "
-        "computed as the paper describes its renderer: K FFT convolutions plus the direct "
-        "sum within the range (gensss.render.transport.gensss_transport(clip=False)); "
-        f"the whole frame: R² = {ks['fit_total']['r2']:.3f}")]
+        f"R² ≥ {LINEAR_R2} on the transport, the only stage whose work grows with K: the "
+        "model's linear part, K FFT convolutions plus the direct sum within the range "
+        "(gensss.render.transport.gensss_transport(clip=False), the clip left out; the "
+        "paper's renderer integrates the K terms at blue-noise points with a hierarchical "
+        "technique [17] instead, and the images here come from the exact transport); the "
+        f"whole frame, the paper's quantity, shows no such growth here (R² = "
+        f"{ks['fit_total']['r2']:.3f}): the Mitsuba stages, the same for every K, dominate "
+        "it")]
     c = fc["coef"]
     ftest = nested_f_test(ft, fc)
     rows.append(_ledger.row(
@@ -1015,20 +1034,27 @@ def time_findings(scale: str | None = None) -> dict:
         f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both, and an F-test of it "
         f"against the line in K alone with p < {CLIP_P:g} and a positive cost per clipped "
         "entry (K alone reaching the R² too cannot tell them apart)", origin="ours"))
-    m = order["mean_ratio"]
-    pm = {k: float(np.mean([r["paper_ratio"][k] for r in t4["rows"]])) for k in m}
+    m, fr = order["mean_ratio"], order["frame_ratio"]
+    pm = {k: float(np.exp(np.mean([np.log(r["paper_ratio"][k]) for r in t4["rows"]])))
+          for k in m}
     evaluated = {r["material"]: [f"{'RGB'[c]} {p['n_inside']}/{r['n_offsets']}"
                                  for c, p in enumerate(r["gensss_range"]) if p["mode"] == "eval"]
                  for r in t4["rows"]}
     evaluated = {k: v for k, v in evaluated.items() if v}
+    keys = ("measured", "gensss", "subedit", "nmf")
     rows.append(_ledger.row(
-        "Table 4: measured < GenSSS ≈ SubEdit < Peers et al. in render time",
-        ", ".join(f"{METHOD_LABELS.get(k, k)} {pm[k]:.2f}"
-                  for k in ("measured", "gensss", "subedit", "nmf")) + " (× GenSSS, mean)",
-        ", ".join(f"{METHOD_LABELS.get(k, k)} {m[k]:.2f}"
-                  for k in ("measured", "gensss", "subedit", "nmf"))
-        + " (× GenSSS transport, mean)", verdict(order["ok"]), src + "table4",
-        f"transport seconds (the stage that differs); ≈ means within {SIMILAR_TIME}×; "
+        "Table 4: measured < GenSSS ≈ SubEdit < Peers et al. in render time (here: the "
+        "transport)",
+        ", ".join(f"{METHOD_LABELS.get(k, k)} {pm[k]:.2f}" for k in keys)
+        + " (× GenSSS's whole render, geometric mean)",
+        ", ".join(f"{METHOD_LABELS.get(k, k)} {m[k]:.2f}" for k in keys)
+        + " (× GenSSS's transport, geometric mean)"
+        + ("; whole frames: " + ", ".join(f"{METHOD_LABELS.get(k, k)} {fr[k]:.2f}"
+                                          for k in keys) if fr else ""),
+        verdict(order["ok"]), src + "table4",
+        "decided on the transport seconds, the stage whose work differs (the paper's minutes "
+        "are whole renders; the whole frames' ratios, beside, add the irradiance and final "
+        f"image, the same work for every representation); ≈ means within {SIMILAR_TIME}×; "
         + order["said"]
         + "; GenSSS channels evaluated at every $(x_i, d)$ because the GA's range holds more "
         f"than {100 * EVAL_FRACTION:.0f} % of the kernel's offsets: "
@@ -1081,14 +1107,17 @@ def findings(scale: str | None = None) -> dict:
         + (", ".join(k1) if not off else "not on " + ", ".join(off) + " (of " + ", ".join(k1)
                                                    + ")")))
     hm = f16["materials"]
-    worst = min(v["vs_homogeneous_data"]["object_psnr"] for v in hm.values())
+    worst = min(v["rank1_vs_homogeneous_data"]["object_psnr"] for v in hm.values())
+    check = min(v["vs_homogeneous_data"]["object_psnr"] for v in hm.values())
     far = [v["vs_measured"]["object_psnr"] for v in hm.values()]
     frame = [v["vs_measured"]["psnr"] for v in hm.values()]
     rows.append(_ledger.row(
-        "Fig. 16: the homogeneous model renders its homogeneous data exactly",
-        "RMSE = 0 for all materials", f"PSNR against G' on the object ≥ {worst:.1f} dB",
+        "Fig. 16: the rank-1 SVD of the homogeneous data renders them exactly",
+        "RMSE = 0 for all materials", f"PSNR of f₁h₁ against G' on the object ≥ {worst:.1f} dB",
         verdict(worst >= HOMOGENEOUS_PSNR), src + "fig16_renders",
-        f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB over the object's pixels; against the "
+        f"criterion PSNR ≥ {HOMOGENEOUS_PSNR:g} dB over the object's pixels; g(d) itself "
+        f"against G': ≥ {check:.1f} dB (equal by construction: a check of the transport); "
+        f"g(d) against the "
         f"heterogeneous reference {min(far):.1f}–{max(far):.1f} dB on the object "
         f"({min(frame):.1f}–{max(frame):.1f} dB over the frame, as the chapter's table gives "
         f"it; {', '.join(hm)})"))

@@ -102,11 +102,16 @@ def test_lookup_only_refuses_to_build_a_material(tmp_path):
     assert not list(tmp_path.glob("*.npy"))
 
 
-@pytest.mark.parametrize("hits, verdict", [(3, ledger.NOT_REPRODUCED), (4, ledger.REPRODUCED)])
-def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, verdict):
-    # The chapter's own GA run misses the grid optimum by 50 %; of 5 further runs at the
+@pytest.mark.parametrize("hits, own, verdict", [
+    (0, 0.5, ledger.NOT_REPRODUCED),   # 0 of 6: fewer than half, p = 0.016
+    (3, 0.5, ledger.NOT_MEASURABLE),
+    (5, 0.5, ledger.NOT_MEASURABLE),   # 5 of 6: p = 0.11, not established (was reproduced)
+    (5, 0.0, ledger.REPRODUCED)])      # 6 of 6: p = 0.016
+def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, own, verdict):
+    # The chapter's own GA run misses the grid optimum by ``own``; of 5 further runs at the
     # paper's population (10 per gene = 20) ``hits`` come within 1 %: the verdict needs
-    # more than half of the 6 runs, and the runs at population 50 do not count.
+    # more than half of the 6 runs at 5 % significance (one-sided binomial test), and the
+    # runs at population 50 do not count.
     import numpy as np
 
     from gensss.experiments import search
@@ -116,7 +121,7 @@ def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, verdict):
                 "value_search": 1.0, "seconds": 0.1, "evaluations": 50 * P, "generations": 50}
 
     cmp = {"material": "m", "channel": 1, "grid": {"value": 1.0},
-           "methods": {"GA": {"x": np.zeros(2), "value": 1.5, "seconds": 0.2,
+           "methods": {"GA": {"x": np.zeros(2), "value": 1.0 + own, "seconds": 0.2,
                               "evaluations": 1000},
                        "CMA-ES": {"x": np.zeros(2), "value": 1.0, "seconds": 0.3,
                                   "evaluations": 1000}},
@@ -126,9 +131,10 @@ def test_ga_optimum_is_decided_over_its_seeded_runs(monkeypatch, hits, verdict):
     rows = {r["claim"]: r for r in ledger.CLAIMS["ga-optimum"][1]("smoke")}
     r = rows["the GA finds the optimum of the transformation's genes"]
     assert r["verdict"] == verdict
-    assert f"in {hits} of 6 seeded runs" in r["ours"]
-    assert "the chapter's own run is not: +50.00 %" in r["ours"]
-    assert "population 50: 5/5" in r["note"]
+    assert f"in {hits + (own == 0)} of 6 seeded runs" in r["ours"]
+    if own:
+        assert "the chapter's own run is not: +50.00 %" in r["ours"]
+    assert "population 50: 5/5" in r["note"] and "binomial" in r["note"]
 
 
 def test_fewer_generations_need_a_significant_paired_difference():

@@ -226,7 +226,10 @@ def test_fig16_renders():
     f = R.fig16_renders(SC)
     assert list(f["materials"]) == list(R.render_settings(SC)["fig16"])
     for v in f["materials"].values():
+        # g(d) and G' are the same numbers: a check of the two transports
         assert v["vs_homogeneous_data"]["object_psnr"] >= R.HOMOGENEOUS_PSNR
+        # the rank-1 SVD of G' (what Sect. 6 stores): finite, against G'
+        assert v["rank1_vs_homogeneous_data"]["object_psnr"] > 0
         assert np.isfinite(v["vs_measured"]["psnr"]) and v["vs_measured"]["rmse"] > 0
 
 
@@ -384,7 +387,9 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     f10 = {"materials": {n: {"rows": [{"K": 1, "psnr": 35.0, "object_psnr": 35.0,
                                        "object_delta_e_mean": 1.5}]}
                          for n in FIG10}}
-    f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 70.0, "object_psnr": 59.0},
+    f16 = {"materials": {"jade": {"vs_homogeneous_data": {"psnr": 70.0, "object_psnr": 140.0},
+                                  "rank1_vs_homogeneous_data": {"psnr": 70.0,
+                                                                "object_psnr": 59.0},
                                   "vs_measured": {"psnr": 30.0, "object_psnr": 30.0}}}}
     paper4 = {k: TABLE4["jade"][k] / TABLE4["jade"]["gensss"] for k in TABLE4["jade"]}
     t4 = {"rows": [{"material": "jade", "ratio_transport": paper4, "paper_ratio": paper4,
@@ -404,7 +409,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     assert v["GenSSS K = 10"] == ledger.REPRODUCED                 # wins on all four
     assert v["GenSSS K = 5"] == ledger.NOT_REPRODUCED              # loses on blue wax
     assert v["Fig. 10"] == ledger.REPRODUCED                       # PSNR 35, ΔE 1.5 ≤ 2
-    assert v["Fig. 16"] == ledger.NOT_REPRODUCED                   # object 59 dB < 60 dB
+    assert v["Fig. 16"] == ledger.NOT_REPRODUCED   # the rank-1 SVD's 59 dB < 60 dB (g(d): 140)
     # K = 1 is judged on every material, on the object's pixels: one visibly off (artificial
     # stone's mean ΔE 4.3 at 43 dB had passed on the materials' median), or one of low PSNR
     # on the object though the frame's reads high, and it is not
