@@ -95,9 +95,13 @@ def test_other_knobs_change_the_data():
 
 
 def _sweep(ratios, values=(1, 2, 3)):
+    # the points: tucker's first fit stopped at its cap (converged False), svd has no flag
     return {"values": list(values), "knob": "knob: test", "ratio": ratios,
             "seconds": {m: [1.0] * len(values) for m in ratios},
-            "gensss_seconds": [4.0] * len(values)}
+            "gensss_seconds": [4.0] * len(values),
+            "points": [{"methods": {m: {"seconds": 1.0, **({"converged": i > 0}
+                                                           if m == "tucker" else {})}
+                                    for m in ratios}} for i in range(len(values))]}
 
 
 def test_findings_logic_on_constructed_inputs():
@@ -109,7 +113,8 @@ def test_findings_logic_on_constructed_inputs():
     assert sm["rivals"] == ["svd", "tucker"]
     assert sm["by_method"]["tucker"] == {"gensss_wins": [1], "loses": [3], "ties": [2],
                                          "min_ratio": 0.8, "max_ratio": 1.3,
-                                         "time_ratio": 0.25, "first": 1.3, "last": 0.8,
+                                         "time_ratio": 0.25, "capped": 1, "fits": 3,
+                                         "first": 1.3, "last": 0.8,
                                          "trend": "falls"}
     assert sm["wins_all"] == [1] and sm["loses_any"] == [3] and not sm["holds"]
     assert [b["method"] for b in sm["best_rival"]] == ["tucker", "tucker", "tucker"]

@@ -410,7 +410,9 @@ def summarize(sw: dict, win: float = WIN) -> dict:
     dict
         ``by_method`` {method: {"gensss_wins": [values], "loses": [values], "ties":
         [values], "min_ratio", "max_ratio", "time_ratio" (median over the values of its fit
-        time over GenSSS's), "first", "last" (the ratio at the first and last value),
+        time over GenSSS's), "capped" of "fits" (fits that stopped at their iteration cap,
+        not converged: their time is the cap's), "first", "last" (the ratio at the first and
+        last value),
         "trend" ('rises': GenSSS gains on it along the sweep; 'falls'; 'flat' within
         ``win``)}}, ``rivals`` (methods judged), ``wins_all``
         (values where GenSSS beats every rival), ``loses_any`` (values where some rival
@@ -432,7 +434,12 @@ def summarize(sw: dict, win: float = WIN) -> dict:
                                                   / np.asarray(sw["gensss_seconds"],
                                                                dtype=float))),
                  "first": float(r[0]), "last": float(r[-1]),
-                 "trend": _trend(r[0], r[-1], win)}
+                 "trend": _trend(r[0], r[-1], win),
+                 # fits that stopped at their iteration cap: their time is the cap's
+                 "capped": sum(p["methods"].get(m, {}).get("converged") is False
+                               for p in sw.get("points", [])),
+                 "fits": sum("seconds" in p["methods"].get(m, {})
+                             for p in sw.get("points", []))}
     wins_all = [v for v in vals if rivals and all(v in by[m]["gensss_wins"] for m in rivals)]
     loses_any = [v for v in vals if any(v in by[m]["loses"] for m in rivals)]
     best = []
