@@ -1120,7 +1120,9 @@ def findings(scale: str | None = None) -> dict:
         f"g(d) against the "
         f"heterogeneous reference {min(far):.1f}–{max(far):.1f} dB on the object "
         f"({min(frame):.1f}–{max(frame):.1f} dB over the frame, as the chapter's table gives "
-        f"it; {', '.join(hm)})"))
+        f"it; {', '.join(hm)}); G' is g(d) on every row, rank 1 by construction, so the SVD "
+        "recovers it to round-off: the image-side counterpart of chapter 10's arithmetic row",
+        kind="arithmetic"))
     return {"scale": sc, "fig10": f10, "fig11": f11, "fig14": f14, "fig16": f16,
             "k1": {n: {k: r[k] for k in ("psnr", "object_psnr", "object_delta_e_mean")}
                    for n, r in k1.items()}, "k1_not_plausible": off,

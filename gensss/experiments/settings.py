@@ -168,7 +168,9 @@ SECTIONS: dict[str, dict[str, dict]] = {
         "standard": dict(_COMMON, crop=None, search_rows=128,
                          ga_options={"max_generations": 40}, tucker_kw={},
                          nmf_kw={"tol": 1e-4, "max_iter": 3000, "n_init": 1}, subedit_kw={},
-                         pareto=paper.TABLE3_MATERIALS, threads=1),
+                         pareto=paper.TABLE3_MATERIALS, threads=1,
+                         # (5 rounds took 243 s of chapter 11's, alone, on a slow day)
+                         time_rounds=3),
         "paper": dict(_COMMON, crop=None, search_rows=1024, ga_options=None, tucker_kw={},
                       nmf_kw={"tol": 1e-5, "n_init": 1}, subedit_kw={}, pareto=paper.ALL,
                       threads=None),
