@@ -719,6 +719,7 @@ def k_sweep_renders(scale: str | None = None) -> dict:
             "fit_transport": linear_fit(K, st["transport_min"]),
             "transport_linear": tt["transport_linear"],
             "fit_transport_linear": linear_fit(K, tt["transport_linear"]),
+            "fit_transport_linear_median": linear_fit(K, tt["transport_linear_median"]),
             "n_clip": tt["n_clip"], "n_recomputed": tt["n_recomputed"],
             "fit_transport_cost": exact_transport_fit(K, tt["n_clip"], tt["n_recomputed"],
                                                       st["transport_min"]),
@@ -1004,13 +1005,20 @@ def time_findings(scale: str | None = None) -> dict:
     ks, t4 = k_sweep_renders(sc), table4(sc)
     order = table4_ordering(t4["rows"])
     fl, ft, fc = ks["fit_transport_linear"], ks["fit_transport"], ks["fit_transport_cost"]
+    fm = ks["fit_transport_linear_median"]
+    # both estimators over the rounds must agree: the fastest round per K (other jobs only
+    # add time) and the median (a fast outlier moves the fastest: at 7a468bc R² was 0.969
+    # on the minima, 0.998 on the medians, and 0.991 on the minima a build earlier)
+    lin = (fl["r2"] >= LINEAR_R2, fm["r2"] >= LINEAR_R2)
     rows = [_ledger.row(
         "Fig. 9d: render time grows linearly with K (here: the transport)",
         "linear (no fit printed)",
-        f"the transport: {1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f}; the whole "
+        f"the transport: {1e3 * fl['slope']:.3g} ms per term, R² = {fl['r2']:.3f} on the "
+        f"fastest of {ks['rounds']} rounds per K, {fm['r2']:.3f} on their median; the whole "
         f"frame: R² = {ks['fit_total']['r2']:.3f} (the shared stages do not grow with K)",
-        verdict(fl["r2"] >= LINEAR_R2), src + "k_sweep_renders",
-        f"R² ≥ {LINEAR_R2} on the transport, the only stage whose work grows with K: the "
+        verdict(all(lin), decided=lin[0] == lin[1]), src + "k_sweep_renders",
+        f"R² ≥ {LINEAR_R2} on both estimators (where they disagree, the rounds cannot "
+        "decide: not measurable) on the transport, the only stage whose work grows with K: the "
         "model's linear part, K FFT convolutions plus the direct sum within the range "
         "(gensss.render.transport.gensss_transport(clip=False), the clip left out; the "
         "paper's renderer integrates the K terms at blue-noise points with a hierarchical "

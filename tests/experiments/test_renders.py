@@ -183,6 +183,8 @@ def test_k_sweep_renders():
     np.testing.assert_array_equal(ks["transport_linear"], st["transport_linear"])
     assert ks["fit_transport"] == R.linear_fit(ks["K"], st["transport"])
     assert ks["fit_transport_linear"] == R.linear_fit(ks["K"], st["transport_linear"])
+    assert ks["fit_transport_linear_median"] == R.linear_fit(ks["K"],
+                                                             st["transport_linear_median"])
     # the exact transport's work: its clip entries per K, from the plan transport built
     from gensss.render.transport import gensss_plan
     for i, K in enumerate(ks["K"]):
@@ -371,6 +373,7 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     ks = {"K": K, "fit_transport": R.linear_fit(K, 1e-3 * K + 1e-9 * n),
           # no clip: a time that does not follow K (alternating), R² far below 0.98
           "fit_transport_linear": R.linear_fit(K, 1e-3 * (1 + (K % 2))),
+          "fit_transport_linear_median": R.linear_fit(K, 1e-3 * (1 + (K % 2))), "rounds": 15,
           "fit_total": R.linear_fit(K, 1 + 1e-3 * K), "n_clip": n,
           # exact: a time that follows K and its clipped entries
           "fit_transport_cost": R.cost_fit({"K": K, "n_clip": n}, 1e-3 * K + 1e-9 * n)}
@@ -401,6 +404,13 @@ def test_findings_decisions_on_constructed_inputs(monkeypatch):
     v = {r["claim"].split(":")[0].split(" beats")[0]: r["verdict"]
          for r in R.time_findings(SC)["verdicts"] + R.findings(SC)["verdicts"]}
     assert v["Fig. 9d"] == ledger.NOT_REPRODUCED                   # the paper's form bends
+    # the fastest rounds and the medians disagree: the rounds cannot decide
+    ks["fit_transport_linear_median"] = R.linear_fit(K, 1e-3 * K)
+    v2 = {r["claim"].split(":")[0]: r["verdict"] for r in R.time_findings(SC)["verdicts"]}
+    assert v2["Fig. 9d"] == ledger.NOT_MEASURABLE
+    ks["fit_transport_linear"] = R.linear_fit(K, 1e-3 * K)
+    v3 = {r["claim"].split(":")[0]: r["verdict"] for r in R.time_findings(SC)["verdicts"]}
+    assert v3["Fig. 9d"] == ledger.REPRODUCED
     assert v["Ours"] == ledger.HOLDS                               # fit to K and clips
     assert v["Table 4"] == ledger.REPRODUCED                       # the paper's own ratios
     (row4,) = [r for r in R.time_findings(SC)["verdicts"] if r["claim"].startswith("Table 4")]
