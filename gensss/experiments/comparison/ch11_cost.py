@@ -9,9 +9,12 @@ point (storage, fit seconds, RMSE) per material, with the Pareto fronts.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from ... import scale as _scale
+from ...data import json_default
 from ..cache import cached_json
 from .common import (
     METHOD_LABELS,
@@ -101,48 +104,45 @@ def retimed(name: str, sc: str, points) -> dict:
 
     s = comparison_settings(sc)
     idx = deciding(points, s["retime_within"])
-    jobs = list(dict.fromkeys((points[i]["kind"], tuple(sorted(points[i]["params"].items())))
-                              if points[i]["kind"] != "gensss" else ("gensss", ())
-                              for i in idx))
+
+    def job(p) -> str:  # one fit a job; GenSSS's K are truncations of its one K_max fit
+        return json.dumps(["gensss", {}] if p["kind"] == "gensss" else [p["kind"], p["params"]],
+                          sort_keys=True, default=json_default)
+
+    jobs = list(dict.fromkeys(job(points[i]) for i in idx))
     R = int(s["time_rounds"])
     key = {"kind": "comparison.retime", "data": dkey(name, sc), "rounds": R,
-           "jobs": [[k, [list(kv) for kv in p],
-                     gensss_kwargs(sc) if k == "gensss" else method_kwargs(k, sc, dict(p))]
-                    for k, p in jobs]}
+           "jobs": jobs, "gensss": gensss_kwargs(sc),
+           "solvers": {k: method_kwargs(k, sc, p) for k, p in map(json.loads, jobs)
+                       if k != "gensss"}}
 
     def compute():
         data = comparison_data(name, sc)
         gkw = gensss_kwargs(sc)
 
-        def run(kind, params, first=False):
+        def run(j: str, first=False):
+            kind, params = json.loads(j)
             if kind == "gensss":
                 m = fit(data, **(dict(gkw, K=1, ga_options={"max_generations": 2}) if first
                                  else gkw))
                 return [m.fit_seconds - float(m.round_seconds[K:].sum())
                         for K in range(1, m.K + 1)]
-            return baselines.fit(kind, data, **method_kwargs(kind, sc, dict(params))).fit_seconds
+            return baselines.fit(kind, data, **method_kwargs(kind, sc, params)).fit_seconds
 
-        for kind in dict.fromkeys(k for k, _ in jobs):  # warm-up: one setting of each
-            run(kind, next(p for k, p in jobs if k == kind), first=True)
+        for kind in dict.fromkeys(json.loads(j)[0] for j in jobs):  # warm-up: one of each
+            run(next(j for j in jobs if json.loads(j)[0] == kind), first=True)
         order = np.random.default_rng(s["rng"])
         times: list[list] = [[] for _ in jobs]
         for _ in range(R):
-            for j in order.permutation(len(jobs)):
-                times[j].append(run(*jobs[j]))
-        return {"jobs": [[k, [list(kv) for kv in p]] for k, p in jobs], "times": times}
+            for i in order.permutation(len(jobs)):
+                times[i].append(run(jobs[i]))
+        return {"jobs": jobs, "times": times}
 
     res = cached_json(key, limited(sc, compute), name=f"{name}-retime", scale=sc)
-    where = {(k, tuple(tuple(kv) for kv in p)): t
-             for (k, p), t in zip(res["jobs"], res["times"], strict=True)}
-    secs = []
-    for i in idx:
-        p = points[i]
-        if p["kind"] == "gensss":
-            K = int(p["params"]["K"])
-            secs.append([float(r[K - 1]) for r in where[("gensss", ())]])
-        else:
-            secs.append([float(t) for t in where[(p["kind"],
-                                                  tuple(sorted(p["params"].items())))]])
+    where = dict(zip(res["jobs"], res["times"], strict=True))
+    secs = [[float(r[int(points[i]["params"]["K"]) - 1]) for r in where[job(points[i])]]
+            if points[i]["kind"] == "gensss" else [float(t) for t in where[job(points[i])]]
+            for i in idx]
     return {"points": idx, "seconds": secs}
 
 
