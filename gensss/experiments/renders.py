@@ -912,20 +912,23 @@ def table4_ordering(rows) -> dict:
     over materials of the transport ratios to GenSSS (the stage whose work differs; ratios
     average geometrically: the arithmetic mean let one material's 4x outweigh another's
     0.2x): measured below 1, SubEdit within :data:`SIMILAR_TIME` of GenSSS, Peers et al.
-    above both. ``frame_ratio``: the same mean of the whole frames' ratios."""
-    def gmean(key, k):
-        return float(np.exp(np.mean([np.log(r[key][k]) for r in rows])))
+    above both. ``frame_ratio`` and ``paper_ratio``: the same mean of the whole frames'
+    ratios and of the paper's (where the rows have them)."""
+    def gmean(key):
+        if not all(key in r for r in rows):
+            return {}
+        return {k: float(np.exp(np.mean([np.log(r[key][k]) for r in rows]))) for k in
+                ("measured", "nmf", "subedit", "gensss")}
 
-    m = {k: gmean("ratio_transport", k) for k in ("measured", "nmf", "subedit", "gensss")}
-    frame = {k: gmean("ratio_total", k) for k in m} if all("ratio_total" in r for r in rows) \
-        else {}
+    m, frame, paper = gmean("ratio_transport"), gmean("ratio_total"), gmean("paper_ratio")
     checks = {"measured_fastest": m["measured"] < 1.0 and m["measured"] < m["subedit"],
               "gensss_like_subedit": 1 / SIMILAR_TIME <= m["subedit"] <= SIMILAR_TIME,
               "peers_slowest": m["nmf"] > max(1.0, m["subedit"])}
     said = {"measured_fastest": "measured below GenSSS and SubEdit",
             "gensss_like_subedit": f"SubEdit within {SIMILAR_TIME}× of GenSSS",
             "peers_slowest": "Peers et al. above both"}
-    return {"mean_ratio": m, "frame_ratio": frame, "checks": checks, "ok": all(checks.values()),
+    return {"mean_ratio": m, "frame_ratio": frame, "paper_ratio": paper, "checks": checks,
+            "ok": all(checks.values()),
             "said": ", ".join(f"{said[k]}: {'yes' if v else 'no'}" for k, v in checks.items())}
 
 
@@ -1042,9 +1045,7 @@ def time_findings(scale: str | None = None) -> dict:
         f"steadily with K; criterion R² ≥ {LINEAR_R2} of the fit to both, and an F-test of it "
         f"against the line in K alone with p < {CLIP_P:g} and a positive cost per clipped "
         "entry (K alone reaching the R² too cannot tell them apart)", origin="ours"))
-    m, fr = order["mean_ratio"], order["frame_ratio"]
-    pm = {k: float(np.exp(np.mean([np.log(r["paper_ratio"][k]) for r in t4["rows"]])))
-          for k in m}
+    m, fr, pm = order["mean_ratio"], order["frame_ratio"], order["paper_ratio"]
     evaluated = {r["material"]: [f"{'RGB'[c]} {p['n_inside']}/{r['n_offsets']}"
                                  for c, p in enumerate(r["gensss_range"]) if p["mode"] == "eval"]
                  for r in t4["rows"]}

@@ -323,7 +323,8 @@ def _interface_bsdf(mi, scene: Scene, eta: float, log: RenderLog) -> Any:
              "int_ior": eta, "diffuse_reflectance": {"type": "rgb", "value": 0.0}}
     else:
         d = {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.0}}
-    key = (mi.variant(), json.dumps(log.count(d), sort_keys=True))
+    log.count(d)  # (the record counts each use; the loaded plugin is shared)
+    key = (mi.variant(), json.dumps(d, sort_keys=True))
     if key not in _BSDFS:
         _BSDFS[key] = mi.load_dict(d)
     return _BSDFS[key]

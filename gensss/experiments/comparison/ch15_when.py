@@ -502,8 +502,8 @@ def findings(scale: str | None = None) -> dict:
         :func:`summarize`}, ``sentences`` {name: :func:`sweep_sentence`}, ``holds`` (sweeps
         where the claim holds at every value), ``fails`` (sweeps with a value where a
         baseline beats GenSSS), ``beaten_everywhere`` (rivals GenSSS beats at no value of
-        any sweep), ``trends`` {method: {sweep: trend}}, ``verdicts`` (one ledger row per
-        sweep).
+        any sweep), ``trends`` {method: {sweep: trend}}, ``capped`` {method: (fits stopped
+        at their iteration cap, fits)}, ``verdicts`` (one ledger row per sweep).
     """
     sc = _scale.current(scale)
     sweeps = {n: fn(sc) for n, fn in SWEEP_FUNCTIONS.items()}
@@ -537,4 +537,15 @@ def findings_from(sweeps: dict, sc: str) -> dict:
             "beaten_everywhere": sorted(m for m in trends if all(
                 not summ[n]["by_method"][m]["gensss_wins"] for n in sweeps
                 if m in summ[n]["by_method"])),
-            "trends": trends, "verdicts": rows}
+            "trends": trends, "capped": _capped(summ), "verdicts": rows}
+
+
+def _capped(summ: dict) -> dict:
+    """Per method, (fits that stopped at their iteration cap, fits) over every sweep, for
+    the methods with any: their fit time is the cap's, not what converging costs."""
+    out: dict = {}
+    for sm in summ.values():
+        for m, b in sm["by_method"].items():
+            c, t = out.get(m, (0, 0))
+            out[m] = (c + b["capped"], t + b["fits"])
+    return {m: ct for m, ct in out.items() if ct[0]}
